@@ -13,10 +13,17 @@ altitude bin: bias per image axis, σ of the inliers, outlier rate, count. Two u
 
 Outliers are classified per bin robustly: an error beyond ``outlier_sigma`` times the bin's
 robust σ (1.4826 MAD per axis, at least ``min_outlier_px``) is an outlier; σ and bias come from
-the inliers (:func:`frontend.noise_model.measure` on each bin). The model's ``meta`` records, per
-bin, the part of the error common to all measurements of one image (``correlated_px``: the
-spread of the per-image mean error beyond what independent errors would give). A filter that
-treats the errors as independent cannot see that part, so it is reported, not hidden.
+the inliers (:func:`frontend.noise_model.measure` on each bin).
+
+Not all of the error is independent between the measurements of one image: map errors (the
+DEM's band limit, the relief inside a template, the illumination difference) repeat for every
+landmark of a region, and shift all MLs of an image together. Per bin, ``correlated_px`` is the
+spread of the per-image mean error beyond what independent errors would give, and
+``sigma_filter_px = sqrt(σ² + n σ_c²)`` (n the median measurements per image) is the σ that a
+filter treating the errors as independent must be told so that its information about the
+image's common error is right. The file keeps both: ``sigma_px`` (what the hardware's errors
+look like one by one: what the oracle draws) and, per table, ``sigma_filter_px`` (what the image
+front end tells the filter, :func:`filter_sigma_table`).
 
 Typical use (what ``visinav descend --characterize FILE`` does)::
 
@@ -85,7 +92,8 @@ def table_from_errors(rows, edges, outlier_sigma: float = 5.0, min_outlier_px: f
     Returns
     -------
     (table, extras) with extras a list of dicts per bin: ``outlier_px`` (the threshold used),
-    ``robust_sigma_px``, ``correlated_px``, ``count``, ``borrowed_from`` (or None).
+    ``robust_sigma_px``, ``correlated_px``, ``per_image`` (median measurements per image),
+    ``sigma_filter_px``, ``count``, ``borrowed_from`` (or None).
     """
     a = _rows(rows, what)
     edges = tuple(float(x) for x in edges)
@@ -104,7 +112,10 @@ def table_from_errors(rows, edges, outlier_sigma: float = 5.0, min_outlier_px: f
             t = measure(e, alt, (lo, hi), outlier_px=thr)
             sig[i], bias[i], rate[i] = t.sigma_px[0], t.bias_px[0], t.outlier_rate[0]
             inl = np.linalg.norm(e, axis=1) <= thr
-            ex.update(outlier_px=thr, robust_sigma_px=rs, correlated_px=_correlated(alt, e, inl))
+            corr = _correlated(alt, e, inl)
+            per_image = float(np.median(np.unique(alt[inl], return_counts=True)[1])) if inl.any() else 1.0
+            ex.update(outlier_px=thr, robust_sigma_px=rs, correlated_px=corr, per_image=per_image,
+                      sigma_filter_px=float(np.sqrt(sig[i] ** 2 + per_image * corr ** 2)))
         extras.append(ex)
     good = [i for i in range(n_bins) if sig[i] is not None]
     if not good:
@@ -115,6 +126,7 @@ def table_from_errors(rows, edges, outlier_sigma: float = 5.0, min_outlier_px: f
             j = min(good, key=lambda g: abs(g - i))
             sig[i], bias[i], rate[i] = sig[j], bias[j], rate[j]
             extras[i]["borrowed_from"] = j
+            extras[i]["sigma_filter_px"] = extras[j]["sigma_filter_px"]
     tab = AltitudeTable(edges, tuple(float(s) for s in sig), tuple(tuple(float(v) for v in b) for b in bias),
                         tuple(float(min(r, 0.99)) for r in rate), tuple(count))
     return tab, extras
@@ -159,15 +171,23 @@ def noise_model_from_errors(ml_rows, of_rows, *, ml_edges=ML_EDGES, of_edges=OF_
 
 
 def write_noise_model(model: NoiseModel, path) -> Path:
-    """Write ``model`` as JSON (schema visinav-noise/1) atomically; returns the path."""
+    """Write ``model`` as JSON (schema visinav-noise/1) atomically; returns the path.
+
+    A model from :func:`noise_model_from_errors` also gets each table's ``sigma_filter_px``
+    (an extra key of the table; readers of the schema that do not know it ignore it)."""
     p = Path(path)
     if p.exists() and p.is_dir():
         raise NoiseModelError(f"noise model path is a directory: {p}")
+    d = model.to_dict()
+    for kind in ("ml", "of"):
+        bins = (model.meta or {}).get(f"{kind}_bins")
+        if bins and len(bins) == len(d[kind]["sigma_px"]) and all("sigma_filter_px" in b for b in bins):
+            d[kind]["sigma_filter_px"] = [float(b["sigma_filter_px"]) for b in bins]
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=p.parent, suffix=".json.tmp")
     try:
         with os.fdopen(fd, "w") as fh:
-            json.dump(model.to_dict(), fh, indent=2, default=float)
+            json.dump(d, fh, indent=2, default=float)
         os.replace(tmp, p)
     except BaseException:
         if os.path.exists(tmp):
@@ -189,3 +209,20 @@ def load_error_tables(paths) -> dict:
         except (KeyError, ValueError, OSError) as exc:
             raise NoiseModelError(f"{path}: not a front-end error table: {exc}") from None
     return {"ml": np.vstack(ml) if ml else np.zeros((0, 5)), "of": np.vstack(of) if of else np.zeros((0, 5))}
+
+
+def filter_sigma_table(path, kind: str) -> AltitudeTable | None:
+    """The ``sigma_filter_px`` of a noise model file's ``kind`` table (``"ml"``/``"of"``) as an
+    :class:`AltitudeTable` (its σ column), or None when the file has none (a stated or older
+    model): then ``sigma_px`` is what to tell the filter."""
+    model = NoiseModel.load(path)  # validates the file, with its name in any error
+    d = json.loads(Path(path).read_text())
+    t = d[kind]
+    sf = t.get("sigma_filter_px")
+    if not sf:
+        return None
+    tab = model.table(kind)
+    try:
+        return AltitudeTable(tab.edges, tuple(float(v) for v in sf), tab.bias_px, tab.outlier_rate, tab.count)
+    except NoiseModelError as exc:
+        raise NoiseModelError(f"{path}: {kind}.sigma_filter_px: {exc}") from None

@@ -80,8 +80,12 @@ class NoiseConfig:
         OF σ per coordinate at the tracker's pyramid level (default 0.08, scaled by 2**level;
         measured 0.05 px at 300 m to 0.10 px below 100 m).
     noise_model : str
-        A measured noise model (JSON, ``visinav-noise/1``); when set, its σ at the estimated
-        altitude replace the stated ones above.
+        A measured noise model (JSON, ``visinav-noise/1``, :mod:`frontend.characterize`); when
+        set, its σ at the estimated altitude replace the stated ones above.
+    use_filter_sigma : bool
+        With a measured model, tell the filter its ``sigma_filter_px`` (the σ that also covers
+        the error common to one image's measurements, which a filter assuming independent
+        errors cannot see) where the file has it, else its ``sigma_px`` (default true).
     outlier_sigma : float
         In the statistics, a measurement whose error exceeds this many told σ (and 2 px) is an
         outlier (default 5).
@@ -92,6 +96,7 @@ class NoiseConfig:
     ml_sigma_coarse_map_px: float = 0.6
     of_sigma_px: float = 0.08
     noise_model: str = ""
+    use_filter_sigma: bool = True
     outlier_sigma: float = 5.0
 
     def __post_init__(self):
@@ -252,9 +257,7 @@ class ImageFrontend:
                                         ncc=o.ncc or None)
         self.stages = Stages(self.selection, design)
         self._check_design()
-        self.noise = (NoiseModel.load(config.noise.noise_model) if config.noise.noise_model else
-                      NoiseModel.constant(config.noise.ml_sigma_px, 0.0, 40.0,
-                                          of_sigma_px=config.noise.of_sigma_px * 2 ** config.of.level))
+        self.noise = self._noise_model(config)
         self.aligner = CoarseAligner(self.stages, config.coarse)
         self.tracker = OfTracker(config.of, self.stages)
         self.world = None
@@ -262,6 +265,24 @@ class ImageFrontend:
         self._reset_stats()
 
     # -- setup ------------------------------------------------------------------------------------
+    @staticmethod
+    def _noise_model(config) -> NoiseModel:
+        """What the σ told to the filter come from: the measured model (its filter σ where it
+        has them) or the stated constant one."""
+        n = config.noise
+        if not n.noise_model:
+            return NoiseModel.constant(n.ml_sigma_px, 0.0, 40.0, of_sigma_px=n.of_sigma_px * 2 ** config.of.level)
+        model = NoiseModel.load(n.noise_model)
+        if n.use_filter_sigma:
+            import dataclasses
+
+            from .characterize import filter_sigma_table
+
+            ml, of = filter_sigma_table(n.noise_model, "ml"), filter_sigma_table(n.noise_model, "of")
+            model = dataclasses.replace(model, ml=ml or model.ml, of=of or model.of,
+                                        source=f"{model.source} (filter σ)")
+        return model
+
     def _check_design(self):
         nc = self.design.ncc
         c = self.config

@@ -9,7 +9,7 @@ import pytest
 import sim
 from fixedpoint.errors import ConfigError, WorkbenchError
 from frontend import geometry as G
-from frontend.characterize import load_error_tables, noise_model_from_errors, write_noise_model
+from frontend.characterize import filter_sigma_table, load_error_tables, noise_model_from_errors, write_noise_model
 from frontend.ml_matcher import CoarseConfig, height_hypotheses, peak_ratio, pyramid_level
 from frontend.noise_model import NoiseModel, NoiseModelError
 from frontend.oracle import OracleConfig, OracleFrontend
@@ -242,6 +242,27 @@ def test_noise_model_from_errors_measures_sigma_bias_and_outliers(tmp_path):
     assert load_error_tables([tmp_path / "e.npz"])["ml"].shape == ml.shape
 
 
+def test_correlated_errors_raise_the_sigma_told_to_the_filter(tmp_path):
+    """40 measurements per image share a common error of 0.2 px beside their own 0.3 px: a filter
+    told 0.3 px would think it knows the common part to 0.3 / sqrt(40) = 0.05 px."""
+    rng = np.random.default_rng(7)
+    rows = []
+    for k in range(150):
+        alt = 400.0 + 0.3 * k
+        e = rng.normal(0, 0.3, (40, 2)) + rng.normal(0, 0.2, 2)
+        rows.append(np.column_stack([np.full(40, alt), e, np.zeros((40, 2))]))
+    ml = np.vstack(rows)
+    model = noise_model_from_errors(ml, _synthetic_rows(rng, 500, 100, 300, 0.06))
+    b = next(x for x in model.meta["ml_bins"] if x["alt_lo"] <= 420 < x["alt_hi"])
+    assert b["correlated_px"] == pytest.approx(0.2, rel=0.2) and b["per_image"] == 40
+    path = write_noise_model(model, tmp_path / "c.json")
+    told = filter_sigma_table(path, "ml").at(420.0)[0]
+    assert told == pytest.approx(np.sqrt(0.36 ** 2 + 40 * 0.2 ** 2), rel=0.2)  # σ here includes the common part
+    assert told > 3 * model.ml.at(420.0)[0]
+    uncorrelated = filter_sigma_table(path, "of").at(200.0)[0]
+    assert uncorrelated == pytest.approx(model.of.at(200.0)[0], rel=0.15)
+
+
 def test_noise_model_refuses_too_few_measurements(tmp_path):
     with pytest.raises(NoiseModelError, match="ML: no altitude bin has 5 or more"):
         noise_model_from_errors(np.zeros((3, 5)), np.zeros((10, 5)))
@@ -259,8 +280,11 @@ def test_image_frontend_tells_the_loaded_noise_model(world, tmp_path):
     fe.start(world, 1)
     ev = [e for e in world.image_schedule if e.ml][0]
     m = fe.ml(ev, _true_estimate(world, ev))
-    assert m.sigma_px == pytest.approx(model.ml.at(ev.alt)[0])
-    assert fe.noise.of.sigma_px == model.of.sigma_px
+    told = filter_sigma_table(path, "ml")
+    assert m.sigma_px == pytest.approx(told.at(fe.image_stats[-1]["alt_est"])[0])  # at the estimated altitude
+    assert fe.noise.of.sigma_px == filter_sigma_table(path, "of").sigma_px
+    white = make_frontend("fixed", config={"noise": {"noise_model": str(path), "use_filter_sigma": False}})
+    assert white.noise.ml.sigma_px == model.ml.sigma_px
 
 
 # -- configuration and bad input ---------------------------------------------------------------

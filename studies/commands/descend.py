@@ -136,9 +136,11 @@ def _write_characterization(path, error_files, frontend, scenario, seeds, meta_e
     model = noise_model_from_errors(tab["ml"], tab["of"], meta=meta,
                                     source=f"{frontend} front end, {scenario}, {len(seeds)} run(s)")
     write_noise_model(model, path)
-    ml = ", ".join(f"{lo:.0f}-{hi:.0f} m: {s:.3f}" for lo, hi, s in
-                   zip(model.ml.edges[:-1], model.ml.edges[1:], model.ml.sigma_px))
-    print(f"noise model ({len(tab['ml'])} ML, {len(tab['of'])} OF errors) -> {path}; ML σ px by altitude {ml}")
+    filt = [b.get("sigma_filter_px", s) for b, s in zip(model.meta["ml_bins"], model.ml.sigma_px)]
+    ml = ", ".join(f"{lo:.0f}-{hi:.0f} m: {s:.3f} ({f:.3f})" for lo, hi, s, f in
+                   zip(model.ml.edges[:-1], model.ml.edges[1:], model.ml.sigma_px, filt))
+    print(f"noise model ({len(tab['ml'])} ML, {len(tab['of'])} OF errors) -> {path}; ML σ px by altitude "
+          f"(σ told to the filter) {ml}")
     return model
 
 
