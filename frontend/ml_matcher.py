@@ -179,6 +179,12 @@ class CoarseConfig:
         least this many pass the consensus check (default 12): the filter's prior is too wide to
         gate a wrong alignment, so the front end confirms it itself, and otherwise tries again
         on the next image.
+    max_failed_images : int
+        After this many consecutive images of one ML phase whose coarse alignment failed, the
+        front end stops trying in that phase (default 6; 0: never stop). A front end that cannot
+        align (e.g. an FFT whose scaling leaves no SQNR) would otherwise spend up to
+        ``max_hypotheses`` FFT matches on every image - far beyond the design's
+        ``platform.fft_matches_per_frame`` - to no avail; its MLs count as ``coarse_failed``.
     """
 
     enabled: bool = True
@@ -193,6 +199,7 @@ class CoarseConfig:
     min_height_m: float = 50.0
     height_sigma_tolerance: float = 0.05
     min_confirmed: int = 12
+    max_failed_images: int = 6
 
     def __post_init__(self):
         def bad(name, msg):
@@ -221,6 +228,9 @@ class CoarseConfig:
             bad("min_height_m", f"must be > 1, got {self.min_height_m}")
         if self.min_confirmed < 0:
             bad("min_confirmed", f"must be >= 0, got {self.min_confirmed}")
+        if isinstance(self.max_failed_images, bool) or not isinstance(self.max_failed_images, int) \
+                or self.max_failed_images < 0:
+            bad("max_failed_images", f"must be an integer >= 0, got {self.max_failed_images!r}")
 
 
 # ----------------------------------------------------------------------------------------------

@@ -82,6 +82,25 @@ class NoiseModel:
         of = AltitudeTable(edges, (float(of_sigma_px or sigma_px),), ((0.0, 0.0),), (0.0,))
         return cls(ml, of, float(outlier_px), "stated")
 
+    def common_at(self, kind: str, alt: float) -> tuple[float, float]:
+        """(σ_c, σ told to a filter) at ``alt``: the per-axis σ of the error that all
+        measurements of one image share, and ``sqrt(σ² + n σ_c²)``, as a measured model's
+        ``meta`` records them per bin (:mod:`frontend.characterize`); (0, σ) when it has none."""
+        tab = self.table(kind)
+        sigma = tab.at(alt)[0]
+        bins = (self.meta or {}).get(f"{kind}_bins")
+        if not bins or len(bins) != len(tab.sigma_px):
+            return 0.0, sigma
+        b = bins[tab._bin(alt)]
+        if b.get("borrowed_from") is not None and 0 <= int(b["borrowed_from"]) < len(bins):
+            b = {**bins[int(b["borrowed_from"])], **{k: v for k, v in b.items() if k == "sigma_filter_px"}}
+        corr = b.get("correlated_px")
+        if corr is None or not np.isfinite(corr) or corr <= 0:
+            return 0.0, sigma
+        filt = b.get("sigma_filter_px")
+        filt = float(filt) if filt is not None and np.isfinite(filt) and filt >= sigma else sigma
+        return float(corr), filt
+
     def table(self, kind: str) -> AltitudeTable:
         if kind not in KINDS:
             raise NoiseModelError(f"kind must be one of {KINDS}, got {kind!r}")

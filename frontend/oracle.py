@@ -60,6 +60,11 @@ class OracleConfig:
         (default 0). The paper's maps (USGS orthoimagery on SRTM heights) had such errors; with
         a few metres here the touchdown error becomes metres as in Table II, and the position
         NEES grows, since no filter can see a common bias of all its landmarks.
+    common_error : bool
+        With a measured ``noise_model`` whose bins record ``correlated_px`` (the part of the
+        error one image's MLs share, :mod:`frontend.characterize`): draw it once per image and
+        tell the filter the σ that covers it (``sigma_filter_px``), as the image front end does
+        (default true). False draws independent errors only.
     """
 
     sigma_px: float = 0.5
@@ -73,6 +78,7 @@ class OracleConfig:
     border_px: float = 12.0
     ml_sigma_map_px: float = 0.3
     map_bias_m: float = 0.0
+    common_error: bool = True
 
     def __post_init__(self):
         if not (self.sigma_px > 0):
@@ -120,6 +126,8 @@ class OracleFrontend:
         self.cfg = cfg or OracleConfig()
         self.noise = self.cfg.noise()
         self.rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x0AC1E]))
+        self._rng_outlier = np.random.default_rng(np.random.SeedSequence([int(seed), 0x0071E5]))
+        self._rng_common = np.random.default_rng(np.random.SeedSequence([int(seed), 0xC0AA0]))
         self.tracks: list[_Track] = []
         self._tracked_keys: set = set()
         self.cam = world.camera
@@ -196,10 +204,13 @@ class OracleFrontend:
         n = len(uv_true)
         uv = uv_true + bias + sigma * self.rng.standard_normal((n, 2))
         out = np.zeros(n, dtype=bool)
-        if outliers and rate > 0 and n:
-            out = self.rng.random(n) < rate
-            k = int(out.sum())
-            uv[out] = uv_true[out] + self.rng.uniform(-self.noise.outlier_px, self.noise.outlier_px, (k, 2))
+        if outliers and n:
+            # a stream of its own, the same draws whatever the rate: runs with different noise
+            # models see the same random numbers (common random numbers for design comparisons)
+            u = self._rng_outlier.random(n)
+            e = self._rng_outlier.uniform(-self.noise.outlier_px, self.noise.outlier_px, (n, 2))
+            out = u < rate
+            uv[out] = uv_true[out] + e[out]
         return uv, out, sigma
 
     # -- ML ---------------------------------------------------------------------------------------
@@ -226,6 +237,14 @@ class OracleFrontend:
             bias_N = self._map_bias["coarse" if m is self.world.terrain else "fine"]
             p_L = p_L + self.world.local.vec_from_ned(bias_N[None, :])
         uv, out, _ = self._noisy(uv_true, "ml", alt, outliers=True, sigma=sigma)
+        if self.cfg.common_error and self.cfg.noise_model and len(uv):
+            # a measured model's per-image common error (map errors shared by a region's
+            # landmarks): one draw per image, and the filter is told the σ that covers it
+            z = self._rng_common.standard_normal(2)
+            corr, told = self.noise.common_at("ml", alt)
+            if corr > 0:
+                uv = uv + corr * z
+                sigma = told
         return MlMeasurement(uv, p_L, uv_true, out, sigma)
 
     def _ml_sigma(self, m, alt):

@@ -306,6 +306,7 @@ class ImageFrontend:
         self.of_errors: list = []   # rows (alt, e_u, e_v, u, v) of OF observations after the first
         self._images: dict = {}
         self._marginalized = 0
+        self._coarse_failures: dict = {}  # consecutive failed coarse alignments per ML phase
         self.stages.reset_timing()
 
     def start(self, world, seed: int = 0) -> None:
@@ -397,12 +398,20 @@ class ImageFrontend:
         else:
             search = cover + 1
         if search > cover and cfg.coarse.enabled:
+            failed = self._coarse_failures.get(event.phase, 0)
+            if cfg.coarse.max_failed_images and failed >= cfg.coarse.max_failed_images:
+                # this phase's coarse alignment has been given up (CoarseConfig.max_failed_images)
+                rej["coarse_failed"] += 1
+                stats["coarse_abandoned"] = 1
+                return self._ml_done(row, stats, rej, t0, MlMeasurement(z2, z3, z2, np.zeros(0, bool), sigma), None)
             maps = [(name, m)] + ([("coarse", terrain)] if m is not terrain else [])
             coarse = self.aligner.align(pyr, maps, K, R, p, P6, terrain, cfg.ml.max_scale)
             if not coarse.ok:
+                self._coarse_failures[event.phase] = failed + 1
                 rej["coarse_failed"] += 1
                 return self._ml_done(row, stats, rej, t0, MlMeasurement(z2, z3, z2, np.zeros(0, bool), sigma),
                                      coarse)
+            self._coarse_failures[event.phase] = 0
             try:
                 pred = predict(m, terrain, K, shape, R, coarse.p_CinG)
             except (MatchError, G.GeometryError):

@@ -8,6 +8,8 @@ for the same seed, the same terrain, trajectory and image times as "paper".
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import functools
 import math
 import zlib
@@ -170,11 +172,28 @@ def load_world(scenario: str | ScenarioConfig = "paper", seed: int = 0, **overri
     ``sim_start=700.0``). Worlds are cached (the last four (config, seed) pairs)."""
     cfg = scenario if isinstance(scenario, ScenarioConfig) else scenario_config(scenario)
     cfg = apply_overrides(cfg, overrides)
-    key = (cfg, int(seed) if isinstance(seed, (int, np.integer)) else seed)
+    s = int(seed) if isinstance(seed, (int, np.integer)) else seed
+    key = (cfg, s)
     if key in _CACHE:
         return _CACHE[key]
-    w = World(cfg, seed)
+    # a world that differs only in its image rates shares terrain, trajectory and maps (the
+    # rate sweeps of a study); only the schedule is rebuilt
+    base = next((w for (c, ws), w in _CACHE.items() if ws == s and _rates_free(c) == _rates_free(cfg)), None)
+    if base is not None:
+        base.terrain, base.fine_map  # noqa: B018 - build the maps once, so the copy shares them
+        w = copy.copy(base)
+        w.config = cfg
+        w.__dict__.pop("image_schedule", None)
+    else:
+        w = World(cfg, seed)
     if len(_CACHE) >= _CACHE_SIZE:
         _CACHE.pop(next(iter(_CACHE)))
     _CACHE[key] = w
     return w
+
+
+def _rates_free(cfg: ScenarioConfig) -> ScenarioConfig:
+    """``cfg`` with the schedule's rates (which only :attr:`World.image_schedule` reads) blanked."""
+    sch = cfg.schedule
+    return dataclasses.replace(cfg, schedule=dataclasses.replace(sch, frame_rate_hz=1.0, ml1_rate_hz=1.0,
+                                                                 ml2_rate_hz=1.0, of_rate_hz=1.0))
