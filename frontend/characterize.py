@@ -25,6 +25,16 @@ image's common error is right. The file keeps both: ``sigma_px`` (what the hardw
 look like one by one: what the oracle draws) and, per table, ``sigma_filter_px`` (what the image
 front end tells the filter, :func:`filter_sigma_table`).
 
+What the measured σ cannot show: errors that repeat *between* images (the same ground seen again
+carries the same map error; matches that lean on the predicted pose err with it). A filter counts
+that information again with every image and grows overconfident, however well each image's σ is
+measured. :func:`calibrate_filter_sigma` therefore tunes the σ told to the filter by the NEES of
+the very runs that measured the errors (covariance tuning by Monte Carlo, per altitude bin), and
+the file records the factor and the NEES it came from (``consistency_factor``, ``nees_ratio``,
+``sigma_calibrated_px`` in ``meta.ml_bins``; the table's ``sigma_filter_px`` is what an image
+front end tells). The oracle keeps telling the uncalibrated ``sigma_filter_px``: its drawn errors
+do not repeat between images.
+
 Typical use (what ``visinav descend --characterize FILE`` does)::
 
     model = noise_model_from_errors(fe.error_table()["ml"], fe.error_table()["of"],
@@ -170,6 +180,72 @@ def noise_model_from_errors(ml_rows, of_rows, *, ml_edges=ML_EDGES, of_edges=OF_
     return NoiseModel(ml_tab, of_tab, outlier_px, source, m)
 
 
+def consistency_factors(nees_rows, edges, dof: int = 3, max_factor: float = 4.0) -> list:
+    """Per altitude bin, the factor on the σ told to the filter that the filter's own NEES asks for.
+
+    The truth-based σ describe the errors one image at a time. Errors that repeat between images
+    (the same ground seen again carries the same map error; matches that lean on the predicted
+    pose err with it) are information a filter counts again with every image, and it grows
+    overconfident however well each image's σ is measured. Closed-loop runs with the truth show
+    by how much: in a bin whose average NEES is r times its ``dof``, the factor is ``sqrt(r)``
+    (at least 1, at most ``max_factor``) - covariance tuning by Monte Carlo, bin by bin.
+
+    Parameters
+    ----------
+    nees_rows : array-like (n, 4)
+        Rows (alt, NEES position, NEES velocity, NEES attitude) of the runs' trajectories.
+    edges : altitude bin edges (m)
+
+    Returns
+    -------
+    list of (factor, mean NEES ratio or None) per bin; bins without rows get (1.0, None).
+    """
+    a = np.asarray(nees_rows, float)
+    if a.ndim != 2 or a.shape[1] != 4:
+        raise NoiseModelError(f"NEES rows must be (n, 4): alt, position, velocity, attitude; got {a.shape}")
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (a[:, 0] >= lo) & (a[:, 0] < hi) & np.all(np.isfinite(a[:, 1:]), axis=1)
+        if not sel.any():
+            out.append((1.0, None))
+            continue
+        r = float(np.max(np.mean(a[sel, 1:], axis=0)) / dof)
+        out.append((float(np.clip(np.sqrt(max(r, 1.0)), 1.0, max_factor)), r))
+    return out
+
+
+def calibrate_filter_sigma(model: NoiseModel, nees_rows, told_rows, kinds=("ml",)) -> NoiseModel:
+    """``model`` with the σ an image front end should tell the filter calibrated by the NEES of
+    the runs that measured it.
+
+    In each bin: ``sigma_calibrated_px = max(sigma_filter_px, told × factor)``, with ``told`` the
+    median σ those runs told the filter (``told_rows``: (alt, σ) per image) and ``factor`` from
+    :func:`consistency_factors` (``consistency_factor``, ``nees_ratio`` are recorded in the bins).
+    The image front end tells ``sigma_calibrated_px`` (:func:`filter_sigma_table`); the oracle,
+    whose drawn errors do not repeat between images, keeps telling ``sigma_filter_px``.
+    """
+    import copy
+
+    meta = copy.deepcopy(model.meta or {})
+    told = np.asarray(told_rows, float).reshape(-1, 2)
+    told = told[np.all(np.isfinite(told), axis=1)]
+    for kind in kinds:
+        bins = meta.get(f"{kind}_bins")
+        tab = model.table(kind)
+        if not bins or len(bins) != len(tab.sigma_px):
+            raise NoiseModelError(f"{kind}: the model has no measured bins to calibrate")
+        for b, s, lo, hi, (k, r) in zip(bins, tab.sigma_px, tab.edges[:-1], tab.edges[1:],
+                                       consistency_factors(nees_rows, tab.edges)):
+            sf = float(b.get("sigma_filter_px", s))
+            sel = (told[:, 0] >= lo) & (told[:, 0] < hi)
+            t = float(np.median(told[sel, 1])) if sel.any() else sf
+            b.update(consistency_factor=k, nees_ratio=r, sigma_told_px=t, sigma_calibrated_px=max(sf, t * k))
+    meta["calibrated_by_nees"] = list(kinds)
+    import dataclasses
+
+    return dataclasses.replace(model, meta=meta, source=f"{model.source}; filter σ calibrated by NEES")
+
+
 def write_noise_model(model: NoiseModel, path) -> Path:
     """Write ``model`` as JSON (schema visinav-noise/1) atomically; returns the path.
 
@@ -182,7 +258,7 @@ def write_noise_model(model: NoiseModel, path) -> Path:
     for kind in ("ml", "of"):
         bins = (model.meta or {}).get(f"{kind}_bins")
         if bins and len(bins) == len(d[kind]["sigma_px"]) and all("sigma_filter_px" in b for b in bins):
-            d[kind]["sigma_filter_px"] = [float(b["sigma_filter_px"]) for b in bins]
+            d[kind]["sigma_filter_px"] = [float(b.get("sigma_calibrated_px", b["sigma_filter_px"])) for b in bins]
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=p.parent, suffix=".json.tmp")
     try:

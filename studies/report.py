@@ -70,7 +70,9 @@ def render_markdown(res: dict, figures: list[str]) -> str:
              f"{100 * v['tolerance']:.0f} %. Wall time {res['wall_time_s'] / 60:.1f} min.\n")
     L.append("## Answer\n")
     ref = v["reference_touchdown_pos_m"]
-    if v["cheapest_within"]:
+    if v.get("note"):
+        L.append(f"**No accuracy verdict**: {v['note']}.\n")
+    elif v["cheapest_within"]:
         best = next(r for r in v["rows"] if r["name"] == v["cheapest_within"])
         L.append(f"**The cheapest design whose median touchdown error stays within {100 * v['tolerance']:.0f} % of "
                  f"`{v['reference']}` ({_f(ref, '{:.3f}')} m) is `{best['name']}`**: {_f(best['touchdown_pos_m'], '{:.3f}')} m "
@@ -130,7 +132,7 @@ def render_markdown(res: dict, figures: list[str]) -> str:
 
     L.append("## Closed loop with rendered images\n")
     L.append("| design | runs | touchdown (m) | touchdown vel (m/s) | ML accepted | ML error σ (px) | OF error σ (px) | "
-             "front end per frame (ms, this CPU) | NEES p / v / att |")
+             "front end per frame (ms, this CPU) | NEES p / v / att (stated σ) |")
     L.append("|---|---|---|---|---|---|---|---|---|")
     for d in designs:
         c = d["closed_loop"]
@@ -142,7 +144,10 @@ def render_markdown(res: dict, figures: list[str]) -> str:
                  f"{_f(c.get('ml_err_std_px'), '{:.3f}')} | {_f(c.get('of_err_std_px'), '{:.3f}')} | "
                  f"{_f(c.get('frame_ms_median'), '{:.1f}')} | {_f(c.get('nees_position'))} / {_f(c.get('nees_velocity'))} / "
                  f"{_f(c.get('nees_attitude'))} |")
-    L.append("")
+    L.append("\nThese landings measure the noise: their filter is told the pipeline's stated σ, which does not "
+             "cover the per-image common error (hence NEES above 3); the Monte Carlo above tells it the measured "
+             "model's σ. To fly the closed loop with a measured model: `visinav descend --frontend fixed "
+             "--noise-model noise/<design>.json`.\n")
 
     rate_cells = [c for c in res["cells"] if c.endswith(f", {res['config']['latencies_s'][0] * 1e3:.0f} ms")]
     L.append("## Touchdown error vs matching rate (median, m)\n")
@@ -212,9 +217,14 @@ def _fig_wordlength(res, out):
                        label=f"±{100 * v['tolerance']:.0f} %")
         for sc, mk in (("BFP", "o-"), ("SCALED", "s--"), ("UNSCALED", "^:")):
             ds = sorted([d for d in fixed if _scaling(d) == sc], key=_bits)
-            if ds:
-                ax.plot([_bits(d) for d in ds], [d["cells"][ref_cell].get(key) or np.nan for d in ds], mk,
-                        label=f"fixed, FFT {sc}")
+            ok = [d for d in ds if d["cells"].get(ref_cell, {}).get(key) is not None]
+            if ok:
+                ax.plot([_bits(d) for d in ok], [d["cells"][ref_cell][key] for d in ok], mk, label=f"fixed, FFT {sc}")
+            lost = [d for d in ds if d not in ok]
+            if lost:
+                # no measured noise: the closed loop lost the landing; drawn at the top edge
+                ax.plot([_bits(d) for d in lost], [1.0] * len(lost), mk[0], mfc="none", mec="C3", ms=9, mew=1.5,
+                        transform=ax.get_xaxis_transform(), clip_on=False, label=f"FFT {sc}: landing lost")
         ax.set_xlabel("data-path width (bits)")
         ax.set_ylabel(f"median touchdown error ({unit})")
         ax.grid(True, alpha=0.3)
@@ -253,12 +263,24 @@ def _fig_pareto(res, out):
     ref_cell = res["reference_cell"]
     fig, axs = plt.subplots(1, 2, figsize=(10, 4))
     for ax, key, front in ((axs[0], "dsp", res["pareto_dsp"]), (axs[1], "bram18", res["pareto_bram"])):
-        pts = [(d["hardware"][key], d["cells"][ref_cell].get("touchdown_pos_m"), d["name"]) for d in res["designs"]]
+        fixed = [d for d in res["designs"] if d["frontend"] == "fixed"]
+        pts = [(d["hardware"][key], d["cells"].get(ref_cell, {}).get("touchdown_pos_m"), d["name"]) for d in fixed]
+        lost = 0
         for x, y, n in pts:
-            if y is None:
+            if y is None:  # the closed loop lost the landing: at the top edge
+                ax.plot(x, 1.0, "x", color="C3", ms=8, transform=ax.get_xaxis_transform(), clip_on=False)
+                ax.annotate(f"{n} (lost)", (x, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
+                            xytext=(4, -12 - 10 * lost), textcoords="offset points", color="C3")
+                lost += 1
                 continue
             ax.plot(x, y, "o", color="C3" if n in front else "C0")
             ax.annotate(n, (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        ref = next((d for d in res["designs"] if d["name"] == res["verdict"]["reference"]), None)
+        r = ref["cells"].get(ref_cell, {}).get("touchdown_pos_m") if ref else None
+        if r is not None:
+            tol = res["verdict"]["tolerance"]
+            ax.axhline(r, color="k", lw=0.8, label=f"{ref['name']} (reference)")
+            ax.axhline(r * (1 + tol), color="k", ls=":", lw=0.8, label=f"+{100 * tol:.0f} %")
         fr = sorted([(x, y) for x, y, n in pts if n in front and y is not None])
         if fr:
             ax.step([p[0] for p in fr], [p[1] for p in fr], "r-", where="post", lw=1, label="Pareto front")

@@ -298,6 +298,9 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
             noise_errors[n] = str(exc)
             log(f"design {n}: no noise model ({exc}); its closed-loop landings are its result")
             continue
+        from .commands.descend import calibrate_with_runs
+
+        model = calibrate_with_runs(model, [Path(f).parent / "trajectory.csv" for f in files])
         noise[n] = str(write_noise_model(model, out / "noise" / f"{n}.json"))
 
     # 3. Monte Carlo over rates and latencies with the measured noise
@@ -351,6 +354,12 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
               "pareto_bram": pareto([(d["name"], d["hardware"]["bram18"], d["cells"][ref_cell].get("touchdown_pos_m"))
                                      for d in designs if d["frontend"] == "fixed"]),
               "failed": failed, "wall_time_s": time.perf_counter() - t0}
+    if cfg.closed_loop_seeds == 0:
+        # without closed-loop landings no design's noise is measured: every design draws the same
+        # stated noise, so accuracy cannot tell them apart and no design may be called "as good"
+        result["verdict"]["cheapest_within"] = None
+        result["verdict"]["note"] = ("closed_loop_seeds = 0: every design drew the oracle's stated noise, so the "
+                                     "designs differ in cost and rate only; no accuracy verdict")
     write_json_atomic(out / "results.json", result)
     return result
 

@@ -162,6 +162,29 @@ def test_coarse_alignment_recovers_a_large_position_error(world):
     assert len(m.uv) >= 20 and np.sqrt(np.mean(e ** 2)) < 0.6
 
 
+def test_coarse_alignment_is_given_up_after_repeated_failures_in_a_phase(world):
+    """A front end whose coarse step never succeeds stops paying for it after
+    ``coarse.max_failed_images`` images of a phase (each try costs up to max_hypotheses FFT matches)."""
+    from frontend.ml_matcher import CoarseResult
+
+    evs = [e for e in world.image_schedule if e.ml][:12]
+    dp = world.local.vec_from_ned(np.array([[150.0, -120.0, 0.0]]))[0]
+    fe = make_frontend("fixed", config={"coarse": {"max_failed_images": 3}})
+    fe.start(world, 1)
+    calls = []
+    fe.aligner.align = lambda *a, **k: calls.append(1) or CoarseResult(False, reason="no_peak")
+    for ev in evs:
+        m = fe.ml(ev, _true_estimate(world, ev, sig_p=80.0, dp=dp))
+        assert len(m.uv) == 0
+    phases = {e.phase for e in evs}
+    assert len(calls) == 3 * len(phases)
+    rows = fe.image_stats[-len(evs):]
+    assert sum(r.get("coarse_abandoned", 0) for r in rows) == len(evs) - len(calls)
+    assert fe.summary()["ml_rejected"]["coarse_failed"] == len(evs)
+    with pytest.raises(ConfigError, match="max_failed_images"):
+        CoarseConfig(max_failed_images=-1)
+
+
 def test_coarse_step_is_skipped_when_the_pose_is_known(world):
     ev = [e for e in world.image_schedule if e.ml][5]
     fe = make_frontend("fixed")
@@ -261,6 +284,33 @@ def test_correlated_errors_raise_the_sigma_told_to_the_filter(tmp_path):
     assert told > 3 * model.ml.at(420.0)[0]
     uncorrelated = filter_sigma_table(path, "of").at(200.0)[0]
     assert uncorrelated == pytest.approx(model.of.at(200.0)[0], rel=0.15)
+
+
+def test_nees_calibration_raises_the_told_sigma_where_the_filter_was_overconfident(tmp_path):
+    from frontend.characterize import calibrate_filter_sigma, consistency_factors
+
+    rng = np.random.default_rng(3)
+    ml = _synthetic_rows(rng, 4000, 100, 3000, 0.3)
+    model = noise_model_from_errors(ml, _synthetic_rows(rng, 500, 100, 300, 0.06))
+    edges = model.ml.edges
+    # NEES rows: 4x too large (position) below 1100 m, consistent above
+    alt = np.linspace(50, 2900, 500)
+    nees = np.column_stack([alt, np.where(alt < 1100, 12.0, 3.0), np.full(500, 3.0), np.full(500, 2.0)])
+    f = consistency_factors(nees, edges)
+    lo_bin = int(np.searchsorted(edges, 500.0, side="right") - 1)
+    hi_bin = int(np.searchsorted(edges, 2000.0, side="right") - 1)
+    assert f[lo_bin][0] == pytest.approx(2.0) and f[lo_bin][1] == pytest.approx(4.0)
+    assert f[hi_bin][0] == 1.0
+    told = np.column_stack([alt, np.full(500, 0.25)])
+    cal = calibrate_filter_sigma(model, nees, told)
+    path = write_noise_model(cal, tmp_path / "cal.json")
+    tab = filter_sigma_table(path, "ml")
+    assert tab.at(500.0)[0] == pytest.approx(max(model.common_at("ml", 500.0)[1], 0.5), rel=1e-9)
+    assert tab.at(2000.0)[0] == pytest.approx(max(model.common_at("ml", 2000.0)[1], 0.25), rel=1e-9)
+    # what the oracle tells (its draws do not repeat between images) stays the uncalibrated σ
+    assert NoiseModel.load(path).common_at("ml", 500.0)[1] == pytest.approx(model.common_at("ml", 500.0)[1])
+    with pytest.raises(NoiseModelError, match="NEES rows must be"):
+        consistency_factors(np.zeros((3, 2)), edges)
 
 
 def test_noise_model_refuses_too_few_measurements(tmp_path):

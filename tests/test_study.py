@@ -179,6 +179,8 @@ def test_study_on_a_dask_local_cluster(tmp_path):
         assert all(c["runs"] == 1 and c["touchdown_pos_m"] > 0 for c in d["cells"].values())
     fixed = next(d for d in res["designs"] if d["name"] == "fixed-12-bfp")
     assert fixed["stage_stats"]["fft_sqnr_db"] > 30 and fixed["hardware"]["dsp"] > 0
+    # no closed loop: nothing measured tells the designs apart, so no accuracy verdict
+    assert res["verdict"]["cheapest_within"] is None and "closed_loop_seeds = 0" in res["verdict"]["note"]
 
 
 @pytest.mark.slow

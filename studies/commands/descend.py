@@ -128,15 +128,53 @@ def write_frontend_files(out, fe) -> list:
     return paths
 
 
+def calibrate_with_runs(model, trajectories):
+    """The model with its filter σ calibrated by the NEES of the runs that measured it
+    (:func:`frontend.characterize.calibrate_filter_sigma`; ``trajectory.csv`` files, with the
+    ``frontend_images.csv`` beside them for the σ each run told its filter)."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from frontend.characterize import calibrate_filter_sigma
+    from studies.io import read_csv
+
+    rows, told = [], []
+    for f in trajectories:
+        t = read_csv(f)
+        rows.append(np.column_stack([t["alt"], t["nees_p"], t["nees_v"], t["nees_att"]]))
+        img = Path(f).parent / "frontend_images.csv"
+        if img.exists():  # the σ the run told the filter, per image (alt estimated by the front end)
+            told.extend(_told_rows(img))
+    return calibrate_filter_sigma(model, np.vstack(rows), np.array(told).reshape(-1, 2)) if rows else model
+
+
+def _told_rows(path):
+    import csv
+
+    out = []
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            try:
+                out.append((float(r["alt"]), float(r["ml_sigma_px"])))
+            except (KeyError, ValueError):
+                continue
+    return out
+
+
 def _write_characterization(path, error_files, frontend, scenario, seeds, meta_extra=None):
+    from pathlib import Path
+
     from frontend.characterize import load_error_tables, noise_model_from_errors, write_noise_model
 
     tab = load_error_tables(error_files)
     meta = {"frontend": frontend, "scenario": str(scenario), "seeds": list(seeds), **(meta_extra or {})}
     model = noise_model_from_errors(tab["ml"], tab["of"], meta=meta,
                                     source=f"{frontend} front end, {scenario}, {len(seeds)} run(s)")
+    model = calibrate_with_runs(model, [Path(f).parent / "trajectory.csv" for f in error_files])
     write_noise_model(model, path)
-    filt = [b.get("sigma_filter_px", s) for b, s in zip(model.meta["ml_bins"], model.ml.sigma_px)]
+    filt = [b.get("sigma_calibrated_px", b.get("sigma_filter_px", s))
+            for b, s in zip(model.meta["ml_bins"], model.ml.sigma_px)]
     ml = ", ".join(f"{lo:.0f}-{hi:.0f} m: {s:.3f} ({f:.3f})" for lo, hi, s, f in
                    zip(model.ml.edges[:-1], model.ml.edges[1:], model.ml.sigma_px, filt))
     print(f"noise model ({len(tab['ml'])} ML, {len(tab['of'])} OF errors) -> {path}; ML σ px by altitude "

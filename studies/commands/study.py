@@ -41,9 +41,12 @@ def run(args):
     v = res["verdict"]
     best = v["cheapest_within"]
     ref = v["reference_touchdown_pos_m"]
-    msg = (f"cheapest design within {100 * v['tolerance']:.0f} % of {v['reference']} "
-           f"({ref:.3f} m median touchdown): {best}" if best and ref is not None else
-           f"no fixed design within {100 * v['tolerance']:.0f} % of {v['reference']}")
+    if v.get("note"):
+        msg = f"no accuracy verdict ({v['note']})"
+    elif best and ref is not None:
+        msg = f"cheapest design within {100 * v['tolerance']:.0f} % of {v['reference']} ({ref:.3f} m median touchdown): {best}"
+    else:
+        msg = f"no fixed design within {100 * v['tolerance']:.0f} % of {v['reference']}"
     print(f"{msg}; report {paths[0]} ({len(paths) - 1} figures), {res['wall_time_s'] / 60:.1f} min")
     for f in res["failed"]:
         print(f"run {f['key']} (design {f['design']}, seed {f['seed']}) failed: {f['error']}", file=sys.stderr)
