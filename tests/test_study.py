@@ -208,7 +208,10 @@ def test_study_end_to_end_with_closed_loop_report_and_figures(tmp_path):
         assert f"({png})" in md
     v = res["verdict"]
     assert v["reference"] == "float" and v["reference_touchdown_pos_m"] > 0
-    assert v["cheapest_within"] in (None, "fixed-12-bfp")
+    # the 12-bit BFP front end matches like float on the same images (a noise model within a few %):
+    # with common random numbers its landing stays within the 5 % tolerance
+    assert v["cheapest_within"] == "fixed-12-bfp"
+    assert 0.8 < next(r for r in v["rows"] if r["name"] == "fixed-12-bfp")["ratio"] <= 1.05
 
 
 # -- common random numbers and shared worlds (what makes design comparisons cheap and fair) ----------
