@@ -95,6 +95,13 @@ def with_datapath(design: FrontendConfig, bits: int, fft_scaling=None) -> Fronte
     return dataclasses.replace(design, fft=fft(design.fft), fft_match=fm, warp=wp, ncc=nc)
 
 
+def with_scaling(design: FrontendConfig, fft_scaling) -> FrontendConfig:
+    """``design`` with both FFT cores' scaling replaced (word lengths kept)."""
+    sc = _scaling(fft_scaling)
+    fm = dataclasses.replace(design.fft_match, fft=dataclasses.replace(design.fft_match.fft, scaling=sc))
+    return dataclasses.replace(design, fft=dataclasses.replace(design.fft, scaling=sc), fft_match=fm)
+
+
 def describe_datapath(design: FrontendConfig) -> dict:
     """The data-path words of ``design`` that :func:`with_datapath` sets, as text (for reports)."""
     return {"fft.input": str(design.fft.input), "fft.scaling": design.fft.scaling.name,

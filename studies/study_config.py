@@ -62,13 +62,14 @@ class DesignSpec:
         """The :class:`~hdl_models.config.FrontendConfig` this spec names (validated)."""
         from fixedpoint.settings import replace_path
         from hdl_models.config import load_design
-        from hdl_models.presets import with_datapath
+        from hdl_models.presets import with_datapath, with_scaling
 
         try:
             d = load_design(self.base)
-            if self.datapath_bits is not None or self.fft_scaling is not None:
-                d = with_datapath(d, self.datapath_bits, self.fft_scaling) if self.datapath_bits is not None else \
-                    with_datapath(d, d.fft.input.word, self.fft_scaling)
+            if self.datapath_bits is not None:
+                d = with_datapath(d, self.datapath_bits, self.fft_scaling)
+            elif self.fft_scaling is not None:  # the base design's words, another FFT scaling
+                d = with_scaling(d, self.fft_scaling)
             for k, v in self.set.items():
                 d = replace_path(d, k, v)
         except ConfigError as exc:

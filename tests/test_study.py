@@ -33,6 +33,15 @@ def test_datapath_preset_sets_every_word(bits):
     assert d.ncc.positions_per_clock == base.ncc.positions_per_clock and d.warp.h_fmt == base.warp.h_fmt
 
 
+def test_scaling_only_design_keeps_the_base_words():
+    from studies.study_config import DesignSpec
+
+    d = DesignSpec("x", "fixed", fft_scaling="SCALED").build()
+    base = FrontendConfig()
+    assert d.fft.scaling is FFTScaling.SCALED and d.fft_match.fft.scaling is FFTScaling.SCALED
+    assert d.fft.input == base.fft.input and d.ncc == base.ncc and d.warp == base.warp
+
+
 def test_datapath_preset_refuses_what_no_block_can_take():
     with pytest.raises(Exception, match="datapath_bits must be an integer in 8..18"):
         with_datapath(FrontendConfig(), 24)
