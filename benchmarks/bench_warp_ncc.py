@@ -8,7 +8,7 @@
   ``cv2.warpPerspective(INTER_LINEAR | WARP_INVERSE_MAP)``; and 100 templates of 21x21 from one
   descent image. Target: within 3x of OpenCV.
 
-Every figure is the best of several runs. Other work shares the cores, and a parallel region
+Every figure is the best of several runs, ours and its peer measured alternately. Other work shares the cores, and a parallel region
 whose second thread is descheduled waits for it, so each comparison is made twice: with the
 default threads of both libraries, and with one thread each (the per-core cost, which load
 disturbs much less). The model outputs are raw int64 arrays, as the number system's contract
@@ -25,6 +25,15 @@ try:
     from benchmarks.common import best_time, markdown_table, row
 except ImportError:  # run as a script from benchmarks/
     from common import best_time, markdown_table, row
+
+
+def _best_pair(ours, peer, repeat: int) -> tuple[float, float]:
+    """Best wall times of ``ours`` and ``peer``, measured alternately (load drifts hit both alike)."""
+    a = b = float("inf")
+    for _ in range(repeat):
+        a = min(a, best_time(ours, 1))
+        b = min(b, best_time(peer, 1))
+    return a, b
 
 
 @contextmanager
@@ -59,12 +68,10 @@ def _ncc_rows(quick: bool, repeat: int) -> list[dict]:
     def opencv():
         return [cv2.matchTemplate(w[k], t[k], cv2.TM_CCOEFF_NORMED) for k in range(n)]
 
-    ours = best_time(lambda: ncc(t, w, cfg), repeat)
-    peer = best_time(opencv, repeat)
+    ours, peer = _best_pair(lambda: ncc(t, w, cfg), opencv, repeat)
     ref = best_time(lambda: ncc_ref.ncc(t, w, cfg), repeat)
     with _one_thread():
-        ours1 = best_time(lambda: ncc(t, w, cfg), repeat)
-        peer1 = best_time(opencv, repeat)
+        ours1, peer1 = _best_pair(lambda: ncc(t, w, cfg), opencv, repeat)
     cv = np.stack(opencv())
     err = float(np.abs(fixed.score_value - cv).max())
     label = f"ncc fixed, {n} templates 21x21 in 100x100"
@@ -95,8 +102,7 @@ def _warp_rows(quick: bool, repeat: int) -> list[dict]:
     def opencv():
         return cv2.warpPerspective(src, H, (size, size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
 
-    peer = best_time(opencv, repeat)
-    ours = best_time(lambda: warp(src, H, (size, size), proj), repeat)
+    ours, peer = _best_pair(lambda: warp(src, H, (size, size), proj), opencv, repeat)
     ours_aff = best_time(lambda: warp(src, H, (size, size), aff), repeat)
     fixed = warp(src, H, (size, size), proj)
     fl = warp_ref.warp(src, H, (size, size), proj)
@@ -104,8 +110,7 @@ def _warp_rows(quick: bool, repeat: int) -> list[dict]:
     within = float(np.mean(np.abs(fixed.dst_value - fl.dst)[inside] <= 1.0))
     ref = best_time(lambda: warp_ref.warp(src, H, (size, size), proj), max(2, repeat // 2))
     with _one_thread():
-        ours1 = best_time(lambda: warp(src, H, (size, size), proj), repeat)
-        peer1 = best_time(opencv, repeat)
+        ours1, peer1 = _best_pair(lambda: warp(src, H, (size, size), proj), opencv, repeat)
     rows = [
         row(f"warp fixed PROJECTIVE {size}x{size}", ours, "s", "cv2.warpPerspective INTER_LINEAR", peer,
             target="<= 3x OpenCV", note=f"{size * size / ours / 1e6:.0f} M px/s; {100 * within:.3f} % of interior "
@@ -124,8 +129,7 @@ def _warp_rows(quick: bool, repeat: int) -> list[dict]:
         return [cv2.warpPerspective(tsrc[k], tH[k], (21, 21), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
                 for k in range(n)]
 
-    ours_t = best_time(lambda: warp(tsrc, tH, (21, 21), proj), repeat)
-    peer_t = best_time(opencv_templates, repeat)
+    ours_t, peer_t = _best_pair(lambda: warp(tsrc, tH, (21, 21), proj), opencv_templates, repeat)
     rows.append(row(f"warp fixed, {n} templates 21x21", ours_t, "s", "cv2.warpPerspective per template", peer_t,
                     note="one call for the batch (host-side H checks included) vs one OpenCV call each"))
     return rows
