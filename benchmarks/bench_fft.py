@@ -8,7 +8,8 @@
 
 Targets (2-core machine): the bit-accurate 2-D FFT at least as fast as numpy.fft.fft2, the
 bit-accurate match within 1.5x of the numpy float match. The two cores are shared with other
-work, so every figure is the best of several runs. ``--quick``: 256 x 256 (64 x 64 template).
+work, so every figure is the best of several runs, ours and its peers called in turn.
+``--quick``: 256 x 256 (64 x 64 template).
 """
 
 from __future__ import annotations
@@ -23,6 +24,16 @@ except ImportError:  # run as a script from benchmarks/
 from fixedpoint import Format
 from hdl_models.fft import FFTConfig, fft2
 from hdl_models.fft_config import FFTMatchConfig
+
+
+def best_times(fns, repeat: int) -> list[float]:
+    """Best wall time of each of ``fns`` over ``repeat`` rounds that call them in turn: ours and its
+    peer interleaved, so that the load of the shared machine hits both alike."""
+    best = [float("inf")] * len(fns)
+    for _ in range(repeat):
+        for i, fn in enumerate(fns):
+            best[i] = min(best[i], best_time(fn, repeat=1))
+    return best
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -41,9 +52,8 @@ def run(quick: bool = False) -> list[dict]:
                        ("default design (18-bit BFP)", FFTConfig(size=n))):
         re, im = gaussian_input(cfg, (n, n), rng)
         fft2(re, im, cfg)  # compile / warm up
-        ours = best_time(lambda: fft2(re, im, cfg), repeat=repeat)
         x = (re + 1j * im) * 2.0 ** -cfg.input.frac
-        peer = best_time(lambda: np.fft.fft2(x), repeat=repeat)
+        ours, peer = best_times([lambda: fft2(re, im, cfg), lambda: np.fft.fft2(x)], repeat)
         rows.append(row(f"fft2 {n}x{n} {label}", ours, "s", "numpy.fft.fft2 (complex128)", peer,
                         target="<= 1x numpy", note="bit-accurate, overflow/exponent reported"))
 
@@ -51,9 +61,9 @@ def run(quick: bool = False) -> list[dict]:
     tp, mp, truth, _ = match_cases(cfg, 1, seed=1, images=("moon",))[0]
     fixed_match.fft_match(tp, mp, cfg)
     fft_match_ref.fft_match(tp, mp, cfg)
-    ours = best_time(lambda: fixed_match.fft_match(tp, mp, cfg), repeat=repeat)
-    flt = best_time(lambda: fft_match_ref.fft_match(tp, mp, cfg), repeat=repeat)
-    cvt = best_time(lambda: cv2.matchTemplate(mp, tp, cv2.TM_CCOEFF_NORMED), repeat=repeat)
+    ours, flt, cvt = best_times([lambda: fixed_match.fft_match(tp, mp, cfg),
+                                 lambda: fft_match_ref.fft_match(tp, mp, cfg),
+                                 lambda: cv2.matchTemplate(mp, tp, cv2.TM_CCOEFF_NORMED)], repeat)
     same = fixed_match.fft_match(tp, mp, cfg).offset == fft_match_ref.fft_match(tp, mp, cfg).offset
     rows.append(row(f"fft_match {t}x{t} in {n}x{n}", ours, "s", "same match, numpy float FFTs", flt,
                     target="<= 1.5x numpy match", note=f"same peak as float: {same}"))
@@ -61,8 +71,8 @@ def run(quick: bool = False) -> list[dict]:
                     note="OpenCV: float32, optimized real DFTs, 2 threads"))
     ms_fixed = fixed_match.map_spectrum(mp, cfg)
     ms_float = fft_match_ref.map_spectrum(mp, cfg)
-    ours = best_time(lambda: fixed_match.fft_match(tp, mp, cfg, ms_fixed), repeat=repeat)
-    flt = best_time(lambda: fft_match_ref.fft_match(tp, mp, cfg, ms_float), repeat=repeat)
+    ours, flt = best_times([lambda: fixed_match.fft_match(tp, mp, cfg, ms_fixed),
+                            lambda: fft_match_ref.fft_match(tp, mp, cfg, ms_float)], repeat)
     rows.append(row(f"fft_match {t}x{t} in {n}x{n}, stored map spectrum", ours, "s",
                     "same, numpy float FFTs", flt, target="<= 1.5x numpy match"))
     return rows

@@ -86,6 +86,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import itertools
+import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -242,6 +243,39 @@ def _tables(n: int, t: int, rounding: Rounding, inverse: bool):
     return twr, twi, rev
 
 
+@functools.lru_cache(maxsize=64)
+def _ctables(n: int, t: int, rounding: Rounding, inverse: bool):
+    """Compact twiddle tables of the fast stage loops: the h = 2**s distinct twiddles of stage s at
+    [h - 1, 2h - 1) of one flat array (N - 1 words): in z order (s < zs) the twiddle of block b,
+    W_{rev_s(b) D}, in y order that of butterfly j, W_{j D} (D = N/2h) - the values of the rows of
+    :func:`_tables`, each stored once. int32 when a (conjugated) twiddle fits it, so that the
+    multiplier is a 32 x 32 -> 64 bit product."""
+    c, s = _rom(n, t, rounding)
+    m = n.bit_length() - 1
+    zs = _zs(m)
+    dt = np.int32 if t <= 31 else np.int64  # conj(-2**F) = +2**F needs t + 1 bits
+    cwr = np.zeros(max(n - 1, 1), dt)
+    cwi = np.zeros(max(n - 1, 1), dt)
+    sign = -1 if inverse else 1
+    for st in range(m):
+        h = 1 << st
+        d = n // (2 * h)
+        k = (_rev(st)[np.arange(h)] if st < zs else np.arange(h)) * d
+        cwr[h - 1:2 * h - 1] = c[k]
+        cwi[h - 1:2 * h - 1] = sign * s[k]
+    for a in (cwr, cwi):
+        a.flags.writeable = False
+    return cwr, cwi
+
+
+def _storage(scaling: FFTScaling, w: int, m: int):
+    """The ``proto`` of the stage kernels of a pass: a (1,) int32 array when every register of the
+    pass (its w-bit input and every stage's output) has at most 32 bits - the kernels then use
+    32 x 32 -> 64 bit multiplies - else int64 (see fft_kernels.frame_fast)."""
+    widest = w + m + 1 if scaling == FFTScaling.UNSCALED else w
+    return np.zeros(1, np.int32 if widest <= 32 else np.int64)
+
+
 # -- input checks --------------------------------------------------------------------------------
 def _check_cfg(cfg) -> FFTConfig:
     if not isinstance(cfg, FFTConfig):
@@ -321,6 +355,19 @@ def _pool(workers: int) -> ThreadPoolExecutor:
         return _POOL
 
 
+def _free_cores() -> int:
+    """Cores not busy with other runnable tasks right now (at least 1), from the kernel's count of
+    running tasks in /proc/loadavg (which includes the calling thread); the core count where that
+    is not available."""
+    try:
+        ncpu = len(os.sched_getaffinity(0))
+        with open("/proc/loadavg") as f:
+            running = int(f.read().split()[3].split("/")[0])
+    except (OSError, AttributeError, ValueError, IndexError):
+        return os.cpu_count() or 1
+    return max(1, ncpu - running + 1)
+
+
 def run_blocks(fn, n_items: int, *args, samples: int | None = None) -> None:
     """Run ``fn(lo, hi, *args)`` over [0, n_items) in dynamically scheduled chunks, on the calling
     thread plus ``numba.get_num_threads() - 1`` pool threads (``fn`` is a ``nogil`` kernel writing
@@ -328,8 +375,13 @@ def run_blocks(fn, n_items: int, *args, samples: int | None = None) -> None:
 
     Threads that block when idle, rather than numba's spinning parallel regions: the machine's two
     cores are shared, and a region that waits for a descheduled thread made 2 threads slower than 1.
+    For the same reason no more threads are started than there are cores not running other work
+    (:func:`_free_cores`): on a saturated machine a helper thread only adds waits for stragglers.
+    The bits never depend on the thread count.
     """
     workers = numba.get_num_threads()
+    if workers > 1 and n_items > 1 and (samples is None or samples >= PARALLEL_MIN_SAMPLES):
+        workers = min(workers, _free_cores())
     if workers <= 1 or n_items <= 1 or (samples is not None and samples < PARALLEL_MIN_SAMPLES):
         if n_items:
             fn(0, n_items, *args)
@@ -365,15 +417,64 @@ def serial_below(samples: int):
         numba.set_num_threads(old)
 
 
+#: Scratch memories of the 2-D passes (transpose memory, column results) kept between calls, up to
+#: this many bytes in all: a fresh 4 MB array costs ~0.5 ms of page faults per call.
+_SCRATCH_MAX_BYTES = 1 << 26
+_SCRATCH: dict = {}
+_SCRATCH_LOCK = threading.Lock()
+
+
+def _scratch(shape, dtype) -> np.ndarray:
+    """An uninitialized array, reused from an earlier call when one of this shape is free."""
+    key = (tuple(shape), np.dtype(dtype).str)
+    with _SCRATCH_LOCK:
+        free = _SCRATCH.get(key)
+        if free:
+            return free.pop()
+    return np.empty(shape, dtype)
+
+
+def _release(*arrays) -> None:
+    """Return scratch arrays for reuse, while the kept ones stay below the size limit (arrays of
+    other shapes, oldest first, are dropped to make room: the latest size is the likely next one)."""
+    with _SCRATCH_LOCK:
+        for a in arrays:
+            key = (a.shape, a.dtype.str)
+            free = _SCRATCH.pop(key, [])
+            total = sum(x.nbytes for v in _SCRATCH.values() for x in v) + (len(free) + 1) * a.nbytes
+            for k in list(_SCRATCH):
+                if total <= _SCRATCH_MAX_BYTES:
+                    break
+                total -= sum(x.nbytes for x in _SCRATCH.pop(k))
+            if total <= _SCRATCH_MAX_BYTES:
+                free.append(a)
+            _SCRATCH[key] = free  # (re-inserted: the most recent key)
+
+
+def _align_args(sa: np.ndarray, rnd: int):
+    """(sa, ca, ma) of fft_kernels._rnd_var for the right shifts ``sa`` >= 0 under rounding ``rnd``."""
+    sa = np.ascontiguousarray(sa, dtype=np.int64)
+    if rnd == int(Rounding.HALF_EVEN):
+        pos = sa > 0
+        ca = np.where(pos, (np.int64(1) << np.maximum(sa - 1, 0)) - 1, 0).astype(np.int64)
+        ma = pos.astype(np.int64)
+    else:
+        ca = np.zeros_like(sa)
+        ma = np.zeros_like(sa)
+    return sa, ca, ma
+
+
 def _run_pass(re2d, im2d, cfg: FFTConfig, w: int, sched, inverse: bool):
     """1-D transforms of every row of [frames, N] int64 arrays, in place. Returns (counts, totals, shifts)."""
     m = cfg.stages
     twr, twi, rev = _tables(cfg.size, cfg.twiddle_width, cfg.twiddle_rounding, bool(inverse))
+    cwr, cwi = _ctables(cfg.size, cfg.twiddle_width, cfg.twiddle_rounding, bool(inverse))
     nf = re2d.shape[0]
     counts = np.zeros(nf, np.int64)
     totals = np.zeros(nf, np.int64)
     shifts = np.zeros((nf, m), np.int64)
-    run_blocks(K.frames_block, nf, re2d, im2d, m, _zs(m), rev, twr, twi, cfg.twiddle_width - 1,
+    run_blocks(K.frames_block, nf, re2d, im2d, _storage(cfg.scaling, w, m), m, _zs(m), rev, cwr, cwi, twr, twi,
+               cfg.twiddle_width - 1,
                _MODE[cfg.scaling], np.asarray(sched, dtype=np.int64), w, int(cfg.rounding),
                int(cfg.overflow), counts, totals, shifts, samples=re2d.size)
     return counts, totals, shifts
@@ -451,11 +552,20 @@ def _fft(re, im, cfg: FFTConfig, inverse: bool = False) -> FFTResult:
                      stage_shifts=shifts.reshape(shape[:-1] + (cfg.stages,)))
 
 
-def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False) -> FFTResult:
-    """The body of :func:`fft2` (inputs not yet checked)."""
+def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False, out_dtype=np.int64,
+          real_only: bool = False, raw: bool = False) -> FFTResult:
+    """The body of :func:`fft2` (inputs not yet checked).
+
+    For callers inside the package (the matcher), bits unchanged: ``out_dtype`` int32 stores the
+    outputs in 32-bit words (when ``cfg.output_format(2)`` fits them), ``real_only`` skips writing
+    the imaginary output (``im`` is then an empty array), ``raw`` takes C-contiguous int32/int64
+    inputs of the right shape as they are (no int64 copy; their range is still checked)."""
     cfg = _check_cfg(cfg)
     inverse = _as_bool(inverse)
-    xr, xi = check_input(re, im, cfg, 2)
+    if raw:
+        xr, xi = re, im
+    else:
+        xr, xi = check_input(re, im, cfg, 2)
     shape = xr.shape
     batch = shape[:-2]
     n = cfg.size
@@ -468,43 +578,49 @@ def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False)
     tfmt = cfg.transpose_format()
     d = cfg.transpose_width - p1.word
     twr, twi, rev = _tables(n, cfg.twiddle_width, cfg.twiddle_rounding, inverse)
+    cwr, cwi = _ctables(n, cfg.twiddle_width, cfg.twiddle_rounding, inverse)
     zs, F, mode = _zs(m), cfg.twiddle_width - 1, _MODE[cfg.scaling]
     x3r = xr.reshape(nf, n, n)
     x3i = xi.reshape(nf, n, n)
     empty = np.zeros((0, 0, 0), np.int64)
 
-    # 1.-2. row pass, written straight into the transpose memory M[f, c, r]
-    mr = np.empty((nf, n, n), np.int64)
-    mi = np.empty((nf, n, n), np.int64)
+    # 1.-2. row pass, written straight into the transpose memory M (panels of B columns, see
+    # fft_kernels); its words are int32 when the transpose memory is at most 32 bits wide
+    tdt = np.int32 if cfg.transpose_width <= 32 else np.int64
+    cproto = _storage(cfg.scaling, cfg.transpose_width, m)  # the column pass's storage type
+    B = min(n, 64 // max(np.dtype(tdt).itemsize, cproto.itemsize))
+    mr, mi = _scratch((nf, n // B, n, B), tdt), _scratch((nf, n // B, n, B), tdt)
     yr, yi = (np.empty((nf, n, n), np.int64), np.empty((nf, n, n), np.int64)) if trace else (empty, empty)
     c1 = np.zeros(nf * n, np.int64)
     ct = np.zeros(nf * n, np.int64)
     t1 = np.zeros(nf * n, np.int64)
     s1 = np.zeros((nf * n, m), np.int64)
-    groups = nf * (n // K.G)
-    run_blocks(K.row_block, groups, x3r, x3i, mr, mi, yr, yi, trace, m, zs, rev, twr, twi, F, mode,
-               np.asarray(cfg.row_schedule(), np.int64), cfg.input.word, rnd, ovf, d,
-               cfg.transpose_width, c1, ct, t1, s1, samples=x3r.size)
+    run_blocks(K.row_block, nf * (n // min(K.G, n)), x3r, x3i, mr, mi, yr, yi, trace, _storage(cfg.scaling, cfg.input.word, m), m,
+               zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.row_schedule(), np.int64), cfg.input.word, rnd,
+               ovf, d, cfg.transpose_width, c1, ct, t1, s1, samples=x3r.size)
     _raise_if_out_of_range(c1, xr, xi, cfg)
     er = (t1 if bfp else np.zeros_like(t1)).reshape(nf, n)
     e1 = er.max(axis=1) if n else np.zeros(nf, np.int64)
 
-    # 3.-4. aligned read of M, column pass, natural-order output
-    outr = np.empty((nf, n, n), np.int64)
-    outi = np.empty((nf, n, n), np.int64)
+    # 3.-4. aligned read of M, column pass into panels Z of the column pass's storage type
+    zr, zi = _scratch((nf, n // B, n, B), cproto.dtype), _scratch((nf, n // B, n, B), cproto.dtype)
     ur, ui = (np.empty((nf, n, n), np.int64), np.empty((nf, n, n), np.int64)) if trace else (empty, empty)
     c2 = np.zeros(nf * n, np.int64)
     t2 = np.zeros(nf * n, np.int64)
     s2 = np.zeros((nf * n, m), np.int64)
-    run_blocks(K.col_block, groups, mr, mi, outr, outi, ur, ui, trace, e1, er, m, zs, rev, twr, twi, F, mode,
-               np.asarray(cfg.column_schedule(), np.int64), cfg.transpose_width, rnd, ovf, c2, t2, s2,
-               samples=x3r.size)
-    del mr, mi
+    run_blocks(K.col_block, nf * (n // B), mr, mi, zr, zi, ur, ui, trace, *_align_args(e1[:, None] - er, rnd),
+               cproto, m, zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.column_schedule(), np.int64),
+               cfg.transpose_width, rnd, ovf, c2, t2, s2, samples=x3r.size)
+    _release(mr, mi)
     ec = (t2 if bfp else np.zeros_like(t2)).reshape(nf, n)
     e2 = ec.max(axis=1) if n else np.zeros(nf, np.int64)
-    # 5. align every column to the frame's exponent (only block floating point has any shift)
-    if nf and np.any(ec != e2[:, None]):
-        run_blocks(K.align_block, nf * n, outr, outi, e2, ec, rnd, samples=x3r.size)
+    # 5. natural layout, every column aligned to the frame's exponent (only BFP has any shift)
+    if np.dtype(out_dtype) != np.int64 and cfg.output_format(2).word > 32:
+        raise AssertionError("int32 outputs of a wider format")  # pragma: no cover
+    outr = np.empty((nf, n, n), out_dtype)
+    outi = np.empty((0, 0, 0) if real_only else (nf, n, n), out_dtype)
+    run_blocks(K.align_block, nf * n, zr, zi, outr, outi, *_align_args(e2[:, None] - ec, rnd), samples=x3r.size)
+    _release(zr, zi)
     tr = {}
     if trace:
         tr = {"row_re": yr.reshape(shape), "row_im": yi.reshape(shape), "row_format": p1,
@@ -516,6 +632,6 @@ def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False)
               "overflow": {"row_pass": int(c1.sum()), "transpose": int(ct.sum()), "col_pass": int(c2.sum())},
               "exponent": {"min": int(exponent.min()) if exponent.size else 0,
                            "max": int(exponent.max()) if exponent.size else 0}}
-    return FFTResult(outr.reshape(shape), outi.reshape(shape), cfg.output_format(2), exponent, counts.reshape(batch),
+    return FFTResult(outr.reshape(shape), outi if real_only else outi.reshape(shape), cfg.output_format(2), exponent, counts.reshape(batch),
                      status, stage_shifts=s1.reshape(batch + (n, m)), col_stage_shifts=s2.reshape(batch + (n, m)),
                      row_exponent=er.reshape(batch + (n,)), col_exponent=ec.reshape(batch + (n,)), trace=tr)

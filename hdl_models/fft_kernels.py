@@ -1,30 +1,40 @@
 """numba kernels of the fixed-point FFT core; the datapath they implement is specified in
 :mod:`hdl_models.fft`.
 
-Everything here is raw int64 arithmetic through the primitives of :mod:`fixedpoint.kernels`
-(``shift_round`` at every rounding point, ``fit`` at every register). Implementation notes that do
-not change a bit:
+Everything here is raw integer arithmetic (int64 sums and products; no float) with every rounding
+point equal to ``shift_round`` and every register to ``fit`` of :mod:`fixedpoint.kernels`.
+Implementation notes that do not change a bit:
 
 * A radix-2 DIT stage pairs elements ``h = 2**s`` apart in the bit-reversed buffer ``y``. The model
   runs the first ``zs`` stages on ``z = y[rev]`` (i.e. on the natural-order input), where the same
   butterflies pair elements ``n / 2h`` apart and all the butterflies of a block share one twiddle,
-  then gathers once into ``y`` order (into the destination buffer) for the remaining stages. Both forms have long contiguous inner
-  loops that LLVM vectorizes; the butterflies and their order of evaluation inside a stage are
-  irrelevant to the result (each output is one exact sum, rounded once).
-* HALF_EVEN (the default) is a compile-time constant of the fast stage loop, so that
-  ``shift_round`` folds to a branch-free form and the loop vectorizes; TRUNCATE and the re-run of
-  a frame that overflowed use one checked loop with the modes as run-time values (slower).
-* The stages first run without per-value overflow handling, each stage's range checked by its OR
-  of magnitudes; a frame in which a value left its register (scaled mode only) is re-run with
-  every value fitted and counted - the same bits, since fit() is the identity in range.
+  then gathers once into ``y`` order (into the destination buffer) for the remaining stages. Both
+  forms have long contiguous inner loops that LLVM vectorizes; the butterflies and their order of
+  evaluation inside a stage are irrelevant to the result (each output is one exact sum, rounded
+  once).
+* Fast path (:func:`frame_fast`, used by every transform): when every register of the pass fits
+  32 bits (decided statically from the configuration, see ``fft._storage``) the multiplier
+  operands are marked as 32-bit values, so that the products are single 32 x 32 -> 64 bit
+  multiplies (the data stays in int64 words: no conversions in the loop); the rounding
+  mode is a compile-time constant with a branch-free HALF_EVEN (2**(sh-1) added once per
+  butterfly, ties cleared to even by a mask); each stage's range is tracked as the max and min of
+  its outputs (max(max, ~min) has the bit length of the OR of one's-complement magnitudes, the only
+  thing the block exponent and the range check read); the twiddles come from compact per-stage
+  tables; the stage loops are compiled for 512-bit vectors where the CPU has them.
+* The stages first run without per-value overflow handling; a frame in which a value left its
+  register (scaled mode only) is re-run with every value fitted and counted by the reference loop
+  (:func:`_stages`, :func:`_stage_checked`) - the same bits, since fit() is the identity in range.
 * An all-zero frame (e.g. the rows of a zero-padded template below the template) transforms to
   zeros with no shift in every mode; it is skipped, which is exact.
+* 2-D: the transpose memory and the column results live in panels of B columns (see
+  :func:`row_block`), so that no pass walks memory at a 2**k stride.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 
 from fixedpoint.kernels import HALF_EVEN, SATURATE, TRUNCATE, fit, shift_round
 
@@ -221,9 +231,246 @@ def frame(sr, si, xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, r
     return cnt, total
 
 
+# -- fast path -------------------------------------------------------------------------------------
+# The stage loops below compute the same butterflies as _stage, with three differences that do
+# not change a bit: when every stage register of the pass has at most 32 bits the multiplier
+# operands are passed through int32 (_op), so that LLVM multiplies with vpmuldq, a single
+# 32 x 32 -> 64 bit instruction, instead of a 3-uop 64-bit multiply; the rounding is the
+# branch-free form of HALF_EVEN (or TRUNCATE) with the mode a compile-time constant; the range of
+# a stage is tracked as the max and min of its outputs (one instruction each per value) instead of
+# the OR of one's-complement magnitudes - max(max, ~min) has the same bit length as that OR, the
+# only thing the block exponent and the range check read. The twiddles come from compact tables,
+# one word per distinct twiddle of a stage (h words for stage s, h = 2**s; see fft._ctables).
+
+@njit(cache=True, inline="always")
+def _fin(t, sh, mask, rnd):
+    """shift_round(s, sh, rnd) from t = s + 2**(sh-1) (HALF_EVEN) or t = s (TRUNCATE), 1 <= sh <= 62,
+    mask = 2**sh - 1, branch-free. HALF_EVEN: floor(t / 2**sh) rounds half up; a tie (s exactly
+    halfway, i.e. t a multiple of 2**sh) made it q + 1 - cleared to even, that is q for q even and
+    q + 1 for q odd. The 2**(sh-1) is added to a * 2**F once, for both outputs of a butterfly."""
+    if rnd == HALF_EVEN:
+        r = t >> sh
+        if (t & mask) == 0:
+            r &= np.int64(-2)
+        return r
+    return t >> sh
+
+
+@njit(cache=True, inline="always")
+def _op(v, narrow):
+    """A multiplier operand. ``narrow`` (every register of the pass fits 32 bits): v through int32,
+    which tells LLVM that only its low 32 bits matter - a single 32 x 32 -> 64 bit multiply
+    (vpmuldq) instead of a 64-bit one - while the data stays in int64 words (plain loads and
+    stores, no conversions); exact, since v fits."""
+    if narrow:
+        return np.int64(np.int32(v))
+    return np.int64(v)
+
+
+@njit(cache=True, inline="always")
+def _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, rnd, narrow):
+    """One stage, unchecked (as _stage with checked=False); block b pairs [2bL, 2bL + L) with
+    [2bL + L, 2bL + 2L); its butterfly i uses twiddle b (``perblock``) or i. Returns (max, min) of
+    the outputs (max starts at 0, min at -1: an empty set has magnitude 0)."""
+    sh = max(np.int64(1), min(np.int64(62), sh))  # sh = F + k lies in 7..34: lets LLVM drop checks
+    mask = (np.int64(1) << sh) - np.int64(1)
+    hv = (np.int64(1) << (sh - np.int64(1))) if rnd == HALF_EVEN else np.int64(0)
+    mx = np.int64(0)
+    mn = np.int64(-1)
+    for b in range(nblk):
+        base = 2 * L * b
+        ar_ = xr[base:base + L]
+        ai_ = xi[base:base + L]
+        br_ = xr[base + L:base + 2 * L]
+        bi_ = xi[base + L:base + 2 * L]
+        if perblock:
+            wr = np.int64(twr[b])
+            wi = np.int64(twi[b])
+            for i in range(L):
+                br = _op(br_[i], narrow)
+                bi = _op(bi_[i], narrow)
+                tr = br * wr - bi * wi
+                ti = br * wi + bi * wr
+                ar = (np.int64(ar_[i]) << F) + hv
+                ai = (np.int64(ai_[i]) << F) + hv
+                v1 = _fin(ar + tr, sh, mask, rnd)
+                v2 = _fin(ai + ti, sh, mask, rnd)
+                v3 = _fin(ar - tr, sh, mask, rnd)
+                v4 = _fin(ai - ti, sh, mask, rnd)
+                ar_[i] = v1
+                ai_[i] = v2
+                br_[i] = v3
+                bi_[i] = v4
+                mx = max(mx, max(max(v1, v2), max(v3, v4)))
+                mn = min(mn, min(min(v1, v2), min(v3, v4)))
+        else:
+            for i in range(L):
+                wr = np.int64(twr[i])
+                wi = np.int64(twi[i])
+                br = _op(br_[i], narrow)
+                bi = _op(bi_[i], narrow)
+                tr = br * wr - bi * wi
+                ti = br * wi + bi * wr
+                ar = (np.int64(ar_[i]) << F) + hv
+                ai = (np.int64(ai_[i]) << F) + hv
+                v1 = _fin(ar + tr, sh, mask, rnd)
+                v2 = _fin(ai + ti, sh, mask, rnd)
+                v3 = _fin(ar - tr, sh, mask, rnd)
+                v4 = _fin(ai - ti, sh, mask, rnd)
+                ar_[i] = v1
+                ai_[i] = v2
+                br_[i] = v3
+                bi_[i] = v4
+                mx = max(mx, max(max(v1, v2), max(v3, v4)))
+                mn = min(mn, min(min(v1, v2), min(v3, v4)))
+    return mx, mn
+
+
+@intrinsic
+def _wide_vectors(typingctx):
+    """Ask LLVM to vectorize the calling function with 512-bit vectors where the CPU has them.
+
+    Its cost model keeps 256-bit vectors on AVX-512 CPUs by default (``prefer-vector-width``); the
+    stage loops are integer work with no frequency penalty, and twice the lanes per instruction
+    makes them ~1.4x faster. A no-op on CPUs without AVX-512 (the attribute only caps the width)."""
+    def codegen(context, builder, signature, args):
+        set.add(builder.function.attributes, '"prefer-vector-width"="512"')  # (llvmlite knows no such name)
+        return context.get_dummy_value()
+    return types.void(), codegen
+
+
+@njit(cache=True)
+def _fstage_he(xr, xi, L, nblk, twr, twi, perblock, F, sh):
+    _wide_vectors()
+    return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, HALF_EVEN, False)
+
+
+@njit(cache=True)
+def _fstage_he32(xr, xi, L, nblk, twr, twi, perblock, F, sh):
+    _wide_vectors()
+    return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, HALF_EVEN, True)
+
+
+@njit(cache=True)
+def _fstage_tr(xr, xi, L, nblk, twr, twi, perblock, F, sh):
+    _wide_vectors()
+    return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, TRUNCATE, False)
+
+
+@njit(cache=True)
+def _fstage_tr32(xr, xi, L, nblk, twr, twi, perblock, F, sh):
+    _wide_vectors()
+    return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, TRUNCATE, True)
+
+
+@njit(cache=True)
+def _fstages(xr, xi, tr, ti, m, zs, rev, cwr, cwi, F, mode, shift_sch, w, rnd, shifts, mag, narrow):
+    """All stages of the frame in ``tr, ti`` (natural order), unchecked, result in ``xr, xi``
+    (as _stages). ``mag``: magnitude bound of the input (max, not OR: the same bit length).
+    Returns (sum of shifts, ok); ok is False as soon as a stage wrote a value outside its register."""
+    n = np.int64(1) << m
+    total = np.int64(0)
+    ar = tr
+    ai = ti
+    for s in range(m):
+        if s == zs:
+            _gather(xr, xi, tr, ti, rev)
+            ar = xr
+            ai = xi
+        if mode == SCALED:
+            k = np.int64(shift_sch[s])
+            ws = w
+        elif mode == UNSCALED:
+            k = np.int64(0)
+            ws = w + s + 2
+        else:
+            head = (w - 1) - bitlen(mag)
+            k = np.int64(max(0, BFP_GUARD - head))
+            ws = w
+        shifts[s] = k
+        total += k
+        h = np.int64(1) << s
+        o = h - 1
+        if s < zs:
+            L = n // (2 * h)
+            nblk = h
+            pb = True
+        else:
+            L = h
+            nblk = n // (2 * h)
+            pb = False
+        if narrow:
+            if rnd == HALF_EVEN:
+                mx, mn = _fstage_he32(ar, ai, L, nblk, cwr[o:o + h], cwi[o:o + h], pb, F, F + k)
+            else:
+                mx, mn = _fstage_tr32(ar, ai, L, nblk, cwr[o:o + h], cwi[o:o + h], pb, F, F + k)
+        elif rnd == HALF_EVEN:
+            mx, mn = _fstage_he(ar, ai, L, nblk, cwr[o:o + h], cwi[o:o + h], pb, F, F + k)
+        else:
+            mx, mn = _fstage_tr(ar, ai, L, nblk, cwr[o:o + h], cwi[o:o + h], pb, F, F + k)
+        mag = max(mx, ~mn)
+        if bitlen(mag) > ws - 1:
+            return total, False
+    if zs >= m:
+        _gather(xr, xi, tr, ti, rev)
+    return total, True
+
+
+@njit(cache=True)
+def frame_fast(sr, si, xr, xi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w, rnd, ovf,
+               shifts):
+    """:func:`frame` on the fast path: the natural-order frame ``sr, si`` (int64, only read) into
+    ``xr, xi`` (natural order); ``tr, ti`` int64 scratch; ``proto``: an int32 array when every
+    register of the pass fits 32 bits (the narrow multiplier), int64 otherwise. ``cwr, cwi``
+    are the compact twiddle tables (fft._ctables), ``twr, twi`` the full ones (fft._tables), used
+    only by the checked re-run of a frame that overflowed. Same returns as :func:`frame`."""
+    n = np.int64(1) << m
+    mx = np.int64(0)
+    mn = np.int64(-1)
+    nz = np.int64(0)
+    for k in range(n):
+        a = np.int64(sr[k])
+        b = np.int64(si[k])
+        tr[k] = a  # (copied before the checks: tr is scratch)
+        ti[k] = b
+        mx = max(mx, max(a, b))
+        mn = min(mn, min(a, b))
+        nz |= a | b
+    mag = max(mx, ~mn)
+    if bitlen(mag) > w - 1:  # an input outside the w-bit register: the caller reports it
+        return np.int64(-1), np.int64(0)
+    if nz == 0:  # (not mag: a frame of -1s has magnitude 0 but is not zero)
+        for k in range(n):
+            xr[k] = 0
+            xi[k] = 0
+        for s in range(m):
+            shifts[s] = 0
+        return np.int64(0), np.int64(0)
+    total, ok = _fstages(xr, xi, tr, ti, m, zs, rev, cwr, cwi, F, mode, shift_sch, w, rnd, shifts, mag,
+                         proto.itemsize == 4)
+    if ok:
+        return np.int64(0), total
+    # a value left its register (scaled mode): re-run with every value fitted and counted
+    x64r = np.empty(n, np.int64)
+    x64i = np.empty(n, np.int64)
+    t64r = np.empty(n, np.int64)
+    t64i = np.empty(n, np.int64)
+    for k in range(n):
+        t64r[k] = sr[k]
+        t64i[k] = si[k]
+    cnt, total, ok = _stages(x64r, x64i, t64r, t64i, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ovf,
+                             shifts, mag, True)
+    for k in range(n):
+        xr[k] = x64r[k]
+        xi[k] = x64i[k]
+    return cnt, total
+
+
 @njit(cache=True, nogil=True)
-def frames_block(lo, hi, re, im, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ovf, counts, totals, shifts):
-    """Transform rows lo..hi-1 of ``re, im`` ([frames, n], in place).
+def frames_block(lo, hi, re, im, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w, rnd, ovf, counts,
+                 totals, shifts):
+    """Transform rows lo..hi-1 of ``re, im`` ([frames, n] int64, in place); ``proto`` as in
+    :func:`frame_fast`.
 
     ``counts[f]``: overflows of frame f; ``totals[f]``: its summed stage shifts; ``shifts[f, s]``.
     Releases the GIL: the callers run disjoint blocks on a thread pool.
@@ -231,15 +478,19 @@ def frames_block(lo, hi, re, im, m, zs, rev, twr, twi, F, mode, shift_sch, w, rn
     n = re.shape[1]
     tr = np.empty(n, np.int64)
     ti = np.empty(n, np.int64)
-    sr = np.empty(n, np.int64)
-    si = np.empty(n, np.int64)
+    xr = np.empty(n, np.int64)
+    xi = np.empty(n, np.int64)
     for f in range(lo, hi):
-        sr[:] = re[f]
-        si[:] = im[f]
-        cnt, tot = frame(sr, si, re[f], im[f], tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ovf,
-                         shifts[f])
+        rr = re[f]
+        ri = im[f]
+        cnt, tot = frame_fast(rr, ri, xr, xi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w, rnd,
+                              ovf, shifts[f])
         counts[f] = cnt
         totals[f] = tot
+        if cnt >= 0:
+            for k in range(n):
+                rr[k] = xr[k]
+                ri[k] = xi[k]
 
 
 @njit(cache=True, inline="always")
@@ -247,131 +498,160 @@ def _load_aligned(dst, src, e1f, er_f, rnd):
     """dst[r] = src[r] shifted right by e1f - er_f[r], rounded (the BFP read alignment)."""
     for r in range(dst.size):
         # alignment shifts are at most 2 m < 62; the clamp only lets LLVM drop a branch
-        dst[r] = shift_round(src[r], min(np.int64(62), e1f - er_f[r]), rnd)
+        dst[r] = shift_round(np.int64(src[r]), min(np.int64(62), e1f - er_f[r]), rnd)
 
 
-#: Frames processed together by the 2-D passes: their results are written to the transposed
-#: layout as runs of G consecutive words (a 64-byte cache line), not word by word at a 2**k stride.
-G = 8
+@njit(cache=True, inline="always")
+def _rnd_var(x, sa, ca, ma):
+    """x / 2**sa rounded, branch-free, for a per-value shift 0 <= sa < 63 with precomputed
+    ca = 2**(sa-1) - 1 and ma = 1 (HALF_EVEN, sa > 0), or ca = ma = 0 (TRUNCATE, or sa = 0):
+    shift_round(x, sa, rounding) exactly."""
+    return (x + ca + ((x >> sa) & ma)) >> sa
+
+
+#: 2-D frames keep the transpose memory and the column-pass results in panels of B columns:
+#: P[f, cb, r, cc] holds element (r, cb B + cc), B = 64 bytes / word (one cache line per row of a
+#: panel; fewer when N < B). A row of the row pass is written as N/B whole lines, a panel is one
+#: contiguous block the column pass reads (its columns are strided inside the cached block), and
+#: the output pass reads whole lines of every panel while it writes rows of the natural layout:
+#: no access walks memory at a 2**k stride.
+
+
+#: Rows the row pass transforms before it writes them to the panels: G rows of a panel are G B
+#: consecutive words (a run of whole cache lines, not single lines 64 KB apart).
+G = 16
 
 
 @njit(cache=True, nogil=True)
-def row_block(lo, hi, xr, xi, mr, mi, yr, yi, keep, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ovf, d, wt,
-              counts, tcounts, totals, shifts):
+def row_block(lo, hi, xr, xi, pr, pi, yr, yi, keep, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w,
+              rnd, ovf, d, wt, counts, tcounts, totals, shifts):
     """Row pass of 2-D frames, writing the transpose memory directly.
 
-    ``xr, xi`` [nf, n, n] inputs; ``mr, mi`` [nf, n, n] receive M[f, c, r]: row r's result MSB-aligned
-    into ``wt`` bits (``<< d`` if d >= 0, else rounded by -d bits and fitted, counted in
+    ``xr, xi`` [nf, n, n] inputs; ``pr, pi`` [nf, n/B, n, B] (panels) receive M: row r's result
+    MSB-aligned into ``wt`` bits (``<< d`` if d >= 0, else rounded by -d bits and fitted, counted in
     ``tcounts``). With ``keep``, ``yr, yi`` receive the row results in natural layout.
-    ``counts, totals`` [nf*n], ``shifts`` [nf*n, m] as in :func:`frames_block`. Handles the groups
-    of G rows lo..hi-1 (group q: frame q // (n/G), rows (q mod n/G) G ..).
+    ``counts, tcounts, totals`` [nf*n], ``shifts`` [nf*n, m] as in :func:`frames_block`; ``proto``
+    as in :func:`frame_fast`. Handles the groups of g = min(G, n) rows lo..hi-1
+    (group q: frame q // (n/g), rows (q mod n/g) g ..).
     """
     n = xr.shape[1]
-    br = np.empty((G, n), np.int64)
-    bi = np.empty((G, n), np.int64)
+    nb = pr.shape[1]
+    B = pr.shape[3]
+    gs = min(G, n)
+    br = np.empty((gs, n), np.int64)
+    bi = np.empty((gs, n), np.int64)
     tr = np.empty(n, np.int64)
     ti = np.empty(n, np.int64)
     for q in range(lo, hi):
-        f = q // (n // G)
-        r0 = (q - f * (n // G)) * G
-        for g in range(G):
+        f = q // (n // gs)
+        r0 = (q - f * (n // gs)) * gs
+        for g in range(gs):
             k = f * n + r0 + g
-            cnt, tot = frame(xr[f][r0 + g], xi[f][r0 + g], br[g], bi[g], tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ovf,
-                             shifts[k])
+            cnt, tot = frame_fast(xr[f][r0 + g], xi[f][r0 + g], br[g], bi[g], tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi,
+                                  F, mode, shift_sch, w, rnd, ovf, shifts[k])
             counts[k] = cnt
             totals[k] = tot
             if keep:
                 yr[f][r0 + g] = br[g]
                 yi[f][r0 + g] = bi[g]
-        # (views, not 3-index stores: numba's per-index wraparound checks would dominate)
-        m2r = mr[f]
-        m2i = mi[f]
+        # (flat views and one index per word: per-panel views cost more than the copy)
+        p1r = pr[f].reshape(nb * n * B)
+        p1i = pi[f].reshape(nb * n * B)
         tc = np.int64(0)
         if d >= 0:
-            # re and im in separate sweeps: two interleaved 2**k-strided store streams thrash
-            for c in range(n):
-                dr = m2r[c, r0:r0 + G]
-                for g in range(G):
-                    dr[g] = br[g, c] << d
-            for c in range(n):
-                di = m2i[c, r0:r0 + G]
-                for g in range(G):
-                    di[g] = bi[g, c] << d
+            for cb in range(nb):
+                for g in range(gs):
+                    o = (cb * n + r0 + g) * B
+                    for cc in range(B):
+                        p1r[o + cc] = np.int64(br[g, cb * B + cc]) << d
+                        p1i[o + cc] = np.int64(bi[g, cb * B + cc]) << d
         else:
-            for c in range(n):
-                dr = m2r[c, r0:r0 + G]
-                di = m2i[c, r0:r0 + G]
-                for g in range(G):
-                    v, o = fit(shift_round(br[g, c], -d, rnd), wt, True, ovf)
-                    u, p = fit(shift_round(bi[g, c], -d, rnd), wt, True, ovf)
-                    dr[g] = v
-                    di[g] = u
-                    tc += np.int64(o) + np.int64(p)
+            for cb in range(nb):
+                for g in range(gs):
+                    o = (cb * n + r0 + g) * B
+                    for cc in range(B):
+                        v, o1 = fit(shift_round(np.int64(br[g, cb * B + cc]), -d, rnd), wt, True, ovf)
+                        u, o2 = fit(shift_round(np.int64(bi[g, cb * B + cc]), -d, rnd), wt, True, ovf)
+                        p1r[o + cc] = v
+                        p1i[o + cc] = u
+                        tc += np.int64(o1) + np.int64(o2)
         tcounts[f * n + r0] = tc
 
 
 @njit(cache=True, nogil=True)
-def col_block(lo, hi, mr, mi, outr, outi, ur, ui, keep, e1, er, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd,
-              ovf, counts, totals, shifts):
-    """Column pass of 2-D frames: reads M[f, c, :] aligned (row r shifted right by e1[f] - er[f, r]),
-    transforms it, writes out[f, r, c] (natural layout, not yet aligned across columns).
-    With ``keep``, ``ur, ui`` receive the aligned column inputs U[f, c, r]. Handles groups lo..hi-1
-    of G columns."""
-    n = mr.shape[1]
-    br = np.empty((G, n), np.int64)
-    bi = np.empty((G, n), np.int64)
+def col_block(lo, hi, pr, pi, zr, zi, ur, ui, keep, sa, ca, ma, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode,
+              shift_sch, w, rnd, ovf, counts, totals, shifts):
+    """Column pass of 2-D frames: reads column c of the panels ``pr, pi`` aligned (row r rounded
+    right by sa[f, r] = e1[f] - er[f, r], with ``ca, ma`` of :func:`_rnd_var`), transforms it
+    (``proto`` as in :func:`frame_fast`) and writes it into the panels ``zr, zi`` [nf, n/B, n, B]
+    (Z[c, r] at [f, c // B, r, c mod B]; not yet aligned across columns). With ``keep``, ``ur, ui``
+    receive the aligned column inputs U[f, c, r]. Handles panels q = lo..hi-1 (frame q // (n/B))."""
+    n = pr.shape[2]
+    nb = pr.shape[1]
+    B = pr.shape[3]
+    br = np.empty((B, n), np.int64)
+    bi = np.empty((B, n), np.int64)
     tr = np.empty(n, np.int64)
     ti = np.empty(n, np.int64)
     sr = np.empty(n, np.int64)
     si = np.empty(n, np.int64)
     for q in range(lo, hi):
-        f = q // (n // G)
-        c0 = (q - f * (n // G)) * G
-        for g in range(G):
-            c = c0 + g
+        f = q // nb
+        cb = q - f * nb
+        p2r = pr[f, cb]
+        p2i = pi[f, cb]
+        saf = sa[f]
+        caf = ca[f]
+        maf = ma[f]
+        for cc in range(B):
+            c = cb * B + cc
             k = f * n + c
-            if rnd == HALF_EVEN:
-                _load_aligned(sr, mr[f][c], e1[f], er[f], HALF_EVEN)
-                _load_aligned(si, mi[f][c], e1[f], er[f], HALF_EVEN)
-            else:
-                _load_aligned(sr, mr[f][c], e1[f], er[f], TRUNCATE)
-                _load_aligned(si, mi[f][c], e1[f], er[f], TRUNCATE)
+            for r in range(n):
+                sr[r] = _rnd_var(np.int64(p2r[r, cc]), saf[r], caf[r], maf[r])
+                si[r] = _rnd_var(np.int64(p2i[r, cc]), saf[r], caf[r], maf[r])
             if keep:
                 ur[f][c] = sr
                 ui[f][c] = si
-            cnt, tot = frame(sr, si, br[g], bi[g], tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ovf,
-                             shifts[k])
+            cnt, tot = frame_fast(sr, si, br[cc], bi[cc], tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch,
+                                  w, rnd, ovf, shifts[k])
             counts[k] = cnt
             totals[k] = tot
-        o2r = outr[f]
-        o2i = outi[f]
+        z2r = zr[f, cb]
+        z2i = zi[f, cb]
         for r in range(n):
-            dr = o2r[r, c0:c0 + G]
-            for g in range(G):
-                dr[g] = br[g, r]
-        for r in range(n):
-            di = o2i[r, c0:c0 + G]
-            for g in range(G):
-                di[g] = bi[g, r]
-
-
-@njit(cache=True, inline="always")
-def _align_row(xr, xi, e2f, ec_f, rnd):
-    for c in range(xr.size):
-        a = min(np.int64(62), e2f - ec_f[c])
-        xr[c] = shift_round(xr[c], a, rnd)
-        xi[c] = shift_round(xi[c], a, rnd)
+            dr = z2r[r]
+            di = z2i[r]
+            for cc in range(B):
+                dr[cc] = br[cc, r]
+                di[cc] = bi[cc, r]
 
 
 @njit(cache=True, nogil=True)
-def align_block(lo, hi, outr, outi, e2, ec, rnd):
-    """In place, rows q = lo..hi-1 of the [nf * n] row space: out[f, r, c] shifted right by
-    e2[f] - ec[f, c], rounded (the BFP output alignment)."""
+def align_block(lo, hi, zr, zi, outr, outi, sa, ca, ma):
+    """Rows q = lo..hi-1 of the [nf * n] row space: out[f, r, c] = Z[c, r] (from the panels
+    ``zr, zi``) rounded right by sa[f, c] = e2[f] - ec[f, c] (the BFP output alignment; ``ca, ma``
+    of :func:`_rnd_var`; all-zero shifts copy). An empty ``outi`` receives nothing (real part only)."""
     n = outr.shape[1]
+    nb = zr.shape[1]
+    B = zr.shape[3]
+    real_only = outi.size == 0
     for q in range(lo, hi):
         f = q // n
         r = q - f * n
-        if rnd == HALF_EVEN:
-            _align_row(outr[f][r], outi[f][r], e2[f], ec[f], HALF_EVEN)
-        else:
-            _align_row(outr[f][r], outi[f][r], e2[f], ec[f], TRUNCATE)
+        o1r = outr[f][r]
+        saf = sa[f]
+        caf = ca[f]
+        maf = ma[f]
+        for cb in range(nb):
+            sr = zr[f, cb, r]
+            for cc in range(B):
+                c = cb * B + cc
+                o1r[c] = _rnd_var(np.int64(sr[cc]), saf[c], caf[c], maf[c])
+        if real_only:
+            continue
+        o1i = outi[f][r]
+        for cb in range(nb):
+            si = zi[f, cb, r]
+            for cc in range(B):
+                c = cb * B + cc
+                o1i[c] = _rnd_var(np.int64(si[cc]), saf[c], caf[c], maf[c])

@@ -75,7 +75,7 @@ import numpy as np
 from fixedpoint import Format, Overflow, requantize
 
 from . import fft_match_kernels as MK
-from .fft import FFTResult, fft2, run_blocks, serial_below
+from .fft import FFTResult, _fft2, fft2, run_blocks, serial_below
 from .fft_config import FFTConfig, FFTError, FFTMatchConfig
 
 __all__ = ["FFTMatchConfig", "FFTMatchResult", "MapSpectrum", "FFTError", "map_spectrum", "fft_match",
@@ -373,9 +373,12 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     mu_t = (st + n // 2) // n
     r = st - n * mu_t
     a_t = n * int((Tm * Tm).sum()) - st * st
+    # (inside the matcher the spectra and the cross power are held in int32 words when their
+    # formats fit them, and only the real part of the correlation is written: the same bits)
+    narrow = not trace and fc.output_format(2).word <= 32
     frame = np.zeros((M, M), np.int64)
     frame[:t, :t] = _to_fft_input(Tm - mu_t, fc, cfg.rounding)
-    ft = fft2(frame, np.zeros_like(frame), fc)
+    ft = _fft2(frame, np.zeros_like(frame), fc, out_dtype=np.int32 if narrow else np.int64, raw=True)
     y_t, e_t = (int(v) for v in _rsqrt_scalar(a_t, cfg))
 
     # 7. cross power, block normalized into the FFT's input word
@@ -383,15 +386,16 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     orm = np.zeros(M * M, np.int64)  # one entry per block (calloc: only touched pages cost)
     run_blocks(MK.cross_or_block, M * M, *spec, orm, samples=M * M)
     s_p = MK.cross_shift(int(np.bitwise_or.reduce(orm[orm != 0])) if orm.any() else 0, w)
-    pr = np.empty(M * M, np.int64)
-    pi = np.empty(M * M, np.int64)
+    pdt = np.int32 if not trace and w <= 32 else np.int64
+    pr = np.empty(M * M, pdt)
+    pi = np.empty(M * M, pdt)
     cnt = np.zeros(M * M, np.int64)
     run_blocks(MK.normalize_block, M * M, *spec, s_p, w, int(cfg.rounding), pr, pi, cnt, samples=M * M)
     ov_p = int(cnt.sum())
     # 8. inverse FFT
     pr = pr.reshape(M, M)
     pi = pi.reshape(M, M)
-    corr = fft2(pr, pi, fc, inverse=True)
+    corr = _fft2(pr, pi, fc, inverse=True, real_only=not trace, raw=True)
     # 9. exponent of the correlation in integer units
     a = 9 - w
     E = _g(corr, fc) + s_p + _g(ft, fc) + (fc.input.frac - ms.fmt.frac + ms.exponent) + 2 * a - 2 * fc.stages

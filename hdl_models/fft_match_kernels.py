@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from fixedpoint.kernels import HALF_EVEN, SATURATE, fit, requant, shift_round
+from fixedpoint.kernels import HALF_EVEN, SATURATE, TRUNCATE, fit, requant, shift_round
 
 from .fft_kernels import _mag, bitlen
 
@@ -167,6 +167,84 @@ def cross_shift(orm_total: int, w: int) -> int:
     return max(0, int(orm_total).bit_length() + 2 - w)
 
 
+@njit(cache=True, inline="always")
+def _rs(x, sh, rnd):
+    """shift_round(x, sh, rnd) for sh <= 62 (sh <= 0: x) and rnd HALF_EVEN or TRUNCATE, branch-free:
+    HALF_EVEN as t = x + 2**(sh-1), floor(t / 2**sh), a tie (t a multiple of 2**sh) cleared to even."""
+    sa = max(np.int64(0), min(np.int64(62), sh))
+    if rnd == HALF_EVEN:
+        t = x + ((np.int64(1) << sa) >> np.int64(1))
+        q = t >> sa
+        if sa > 0 and (t & ((np.int64(1) << sa) - np.int64(1))) == 0:
+            q &= np.int64(-2)
+        return q
+    return x >> sa
+
+
+@njit(cache=True, inline="always")
+def _rq(x, sh, word, rnd):
+    """requant(x, sh, word, True, rnd, SATURATE) for |sh| < 63 and rnd HALF_EVEN or TRUNCATE (a
+    compile-time constant), branch-free: both directions are computed and one selected.
+
+    Right (sh >= 0): HALF_EVEN as t = x + 2**(sh-1), floor(t / 2**sh), a tie (t a multiple of
+    2**sh) cleared to even - shift_round exactly; then saturation. Left (sh < 0): the overflow
+    decided on the unshifted value, as requant does."""
+    lo = -(np.int64(1) << (word - 1))
+    hi = (np.int64(1) << (word - 1)) - np.int64(1)
+    q = _rs(x, sh, rnd)
+    ovr = q < lo or q > hi
+    qv = min(max(q, lo), hi)
+    k = max(np.int64(0), min(np.int64(62), -sh))
+    ovl = x > (hi >> k) or x < -((-lo) >> k)
+    lv = x << k
+    if ovl:
+        lv = lo if x < 0 else hi
+    if sh >= 0:
+        return qv, ovr
+    return lv, ovl
+
+
+@njit(cache=True, inline="always")
+def _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s, score_word,
+                 rnd, corr_out, b_out, score_out, counts):
+    """scores_block for HALF_EVEN / TRUNCATE (``rnd`` a constant): the same values through the
+    branch-free :func:`_rq`, so that the row loop vectorizes. The shifts stay far inside
+    (-63, 63): |shift_c| is below the correlation word, the normalizer shifts below 64 / 2."""
+    K = s_box.shape[1]
+    one = np.int64(1) << f_s
+    lim = one + (one >> 3)
+    sh_t = k2 + rbits - 2 - f_s
+    for yy in range(lo, hi):
+        c1 = c_out[yy]
+        s1 = s_box[yy]
+        y1 = y_i[yy]
+        e1 = e_i[yy]
+        co = corr_out[yy]
+        bo = b_out[yy]
+        so = score_out[yy]
+        cnt_c = np.int64(0)
+        cnt_s = np.int64(0)
+        for xx in range(K):
+            cv, o1 = _rq(c1[xx], shift_c, corr_word, rnd)
+            co[xx] = cv
+            cnt_c += np.int64(o1)
+            b = n * cv - r * s1[xx]
+            bo[xx] = b
+            yi = y1[xx]
+            bn, o2 = _rq(b, (e_t + e1[xx]) >> 1, k2 + 4, rnd)
+            p = _rs(y_t * yi, rbits, rnd)
+            v = _rs(bn * p, sh_t, rnd)
+            av = -v if v < 0 else v
+            if av > one:
+                v = (one if v > 0 else -one) if av < lim else np.int64(0)
+            v, o3 = _rq(v, np.int64(0), score_word, rnd)  # fit
+            flat = yi == 0
+            so[xx] = 0 if flat else v
+            cnt_s += 0 if flat else np.int64(o3)
+        counts[yy, 0] = cnt_c
+        counts[yy, 1] = cnt_s
+
+
 @njit(cache=True, nogil=True)
 def scores_block(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s, score_word,
                  rnd, corr_out, b_out, score_out, counts):
@@ -181,6 +259,14 @@ def scores_block(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, 
       OpenCV's rule: |R| <= 1 kept, 1 < |R| < 1.125 -> +-1, else 0; a flat window (y_i = 0) -> 0.
     counts[y, 0] / counts[y, 1] receive the row's overflows (correlation / score register).
     """
+    if rnd == HALF_EVEN and abs(shift_c) < 62 and sh_ok(k2, rbits, f_s):
+        _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s,
+                     score_word, HALF_EVEN, corr_out, b_out, score_out, counts)
+        return
+    if rnd == TRUNCATE and abs(shift_c) < 62 and sh_ok(k2, rbits, f_s):
+        _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s,
+                     score_word, TRUNCATE, corr_out, b_out, score_out, counts)
+        return
     K = s_box.shape[1]
     one = np.int64(1) << f_s
     lim = one + (one >> 3)
@@ -212,6 +298,13 @@ def scores_block(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, 
             cnt_s += np.int64(o3)
         counts[yy, 0] = cnt_c
         counts[yy, 1] = cnt_s
+
+
+@njit(cache=True, inline="always")
+def sh_ok(k2, rbits, f_s):
+    """The constant shifts of the score datapath lie where _rq is exact (0..62)."""
+    sh_t = k2 + rbits - 2 - f_s
+    return 0 <= rbits <= 62 and 0 <= sh_t <= 62
 
 
 @njit(cache=True)
