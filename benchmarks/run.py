@@ -39,6 +39,7 @@ def main(argv=None):
     ap.add_argument("--from-json", action="store_true",
                     help="do not run: put the table of results/latest.json into README.md")
     args = ap.parse_args(argv)
+    load_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else None  # timings depend on it
     if args.from_json:
         data = json.loads((HERE / "results" / "latest.json").read_text())
         groups = list(dict.fromkeys(r["group"] for r in data["rows"]))
@@ -62,7 +63,7 @@ def main(argv=None):
     out = HERE / "results"
     out.mkdir(exist_ok=True)
     meta = {"machine": platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version(),
-            "quick": args.quick, "date": time.strftime("%Y-%m-%d")}
+            "quick": args.quick, "date": time.strftime("%Y-%m-%d"), "loadavg_start": load_start}
     fd, tmp = tempfile.mkstemp(dir=out, suffix=".json")
     with os.fdopen(fd, "w") as fh:
         json.dump({"meta": meta, "rows": all_rows}, fh, indent=2, default=str)
@@ -80,8 +81,12 @@ def _update_readme(all_rows, names, meta):
                             for g in names)
         head, rest = text.split(BEGIN, 1)
         _, tail = rest.split(END, 1)
+        load = meta.get("loadavg_start")
+        busy = ("; measured while other jobs shared the cores" if load is None or load > 0.5 * (meta["cpus"] or 1)
+                else "")
         stamp = (f"_{meta['date']}, {meta['cpus']} cores, Python {meta['python']}"
-                 f"{', quick sizes' if meta.get('quick') else ''}; measured while other jobs shared the cores_\n\n")
+                 f"{', quick sizes' if meta.get('quick') else ''}"
+                 f"{f'; 1-min load average {load:.2f} at the start' if load is not None else ''}{busy}_\n\n")
         readme.write_text(head + BEGIN + "\n" + stamp + table + "\n" + END + tail)
         print("README.md table updated")
 
