@@ -136,6 +136,19 @@ def _gather(dr, di, sr, si, rev):
         di[k] = si[rev[k]]
 
 
+@njit(cache=True, inline="always")
+def _stage_shift(mode, s, shift_sch, w, mag):
+    """(right shift, register word) of stage ``s``: the schedule's shift (SCALED), none and a
+    growing register (UNSCALED), or the shift that keeps BFP_GUARD bits of headroom above the
+    bound ``mag`` of the stage's input (BLOCK_FLOATING_POINT)."""
+    if mode == SCALED:
+        return np.int64(shift_sch[s]), np.int64(w)
+    if mode == UNSCALED:
+        return np.int64(0), np.int64(w + s + 2)
+    head = (w - 1) - bitlen(mag)
+    return np.int64(max(0, BFP_GUARD - head)), np.int64(w)
+
+
 @njit(cache=True)
 def _stages(xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ovf, shifts, orm, checked):
     """All stages of a frame held in ``tr, ti`` (natural order); the result lands in ``xr, xi``.
@@ -154,16 +167,7 @@ def _stages(xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ov
             _gather(xr, xi, tr, ti, rev)
             ar = xr
             ai = xi
-        if mode == SCALED:
-            k = np.int64(shift_sch[s])
-            ws = w
-        elif mode == UNSCALED:
-            k = np.int64(0)
-            ws = w + s + 2
-        else:
-            head = (w - 1) - bitlen(orm)
-            k = np.int64(max(0, BFP_GUARD - head))
-            ws = w
+        k, ws = _stage_shift(mode, s, shift_sch, w, orm)
         shifts[s] = k
         total += k
         h = np.int64(1) << s
@@ -377,16 +381,7 @@ def _fstages(xr, xi, tr, ti, m, zs, rev, cwr, cwi, F, mode, shift_sch, w, rnd, s
             _gather(xr, xi, tr, ti, rev)
             ar = xr
             ai = xi
-        if mode == SCALED:
-            k = np.int64(shift_sch[s])
-            ws = w
-        elif mode == UNSCALED:
-            k = np.int64(0)
-            ws = w + s + 2
-        else:
-            head = (w - 1) - bitlen(mag)
-            k = np.int64(max(0, BFP_GUARD - head))
-            ws = w
+        k, ws = _stage_shift(mode, s, shift_sch, w, mag)
         shifts[s] = k
         total += k
         h = np.int64(1) << s
