@@ -553,22 +553,27 @@ def _fft(re, im, cfg: FFTConfig, inverse: bool = False) -> FFTResult:
 
 
 def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False, out_dtype=np.int64,
-          real_only: bool = False, raw: bool = False) -> FFTResult:
+          real_only: bool = False, raw: bool = False, rows: int | None = None) -> FFTResult:
     """The body of :func:`fft2` (inputs not yet checked).
 
     For callers inside the package (the matcher), bits unchanged: ``out_dtype`` int32 stores the
     outputs in 32-bit words (when ``cfg.output_format(2)`` fits them), ``real_only`` skips writing
     the imaginary output (``im`` is then an empty array), ``raw`` takes C-contiguous int32/int64
-    inputs of the right shape as they are (no int64 copy; their range is still checked)."""
+    inputs of the right shape as they are (no int64 copy; their range is still checked).
+    ``rows`` (with ``raw``): the inputs are [..., rows, N], the first rows of frames whose other
+    rows are zero (a template at the top of a zero frame; trace off)."""
     cfg = _check_cfg(cfg)
     inverse = _as_bool(inverse)
     if raw:
         xr, xi = re, im
     else:
         xr, xi = check_input(re, im, cfg, 2)
-    shape = xr.shape
-    batch = shape[:-2]
     n = cfg.size
+    if rows is not None:
+        if not raw or trace or not 0 < rows <= n or xr.shape[-2:] != (rows, n) or xi.shape != xr.shape:
+            raise AssertionError("rows needs raw [..., rows, N] inputs and no trace")  # pragma: no cover
+    shape = xr.shape[:-2] + (n, n)
+    batch = shape[:-2]
     m = cfg.stages
     nf = int(np.prod(batch, dtype=np.int64))
     bfp = cfg.scaling == FFTScaling.BLOCK_FLOATING_POINT
@@ -580,8 +585,8 @@ def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False,
     twr, twi, rev = _tables(n, cfg.twiddle_width, cfg.twiddle_rounding, inverse)
     cwr, cwi = _ctables(n, cfg.twiddle_width, cfg.twiddle_rounding, inverse)
     zs, F, mode = _zs(m), cfg.twiddle_width - 1, _MODE[cfg.scaling]
-    x3r = xr.reshape(nf, n, n)
-    x3i = xi.reshape(nf, n, n)
+    x3r = xr.reshape(nf, xr.shape[-2], n)
+    x3i = xi.reshape(nf, xr.shape[-2], n)
     empty = np.zeros((0, 0, 0), np.int64)
 
     # 1.-2. row pass, written straight into the transpose memory M (panels of B columns, see
@@ -597,7 +602,7 @@ def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False,
     s1 = np.zeros((nf * n, m), np.int64)
     run_blocks(K.row_block, nf * (n // min(K.G, n)), x3r, x3i, mr, mi, yr, yi, trace, _storage(cfg.scaling, cfg.input.word, m), m,
                zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.row_schedule(), np.int64), cfg.input.word, rnd,
-               ovf, d, cfg.transpose_width, c1, ct, t1, s1, samples=x3r.size)
+               ovf, d, cfg.transpose_width, c1, ct, t1, s1, samples=nf * n * n)
     _raise_if_out_of_range(c1, xr, xi, cfg)
     er = (t1 if bfp else np.zeros_like(t1)).reshape(nf, n)
     e1 = er.max(axis=1) if n else np.zeros(nf, np.int64)
@@ -610,7 +615,7 @@ def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False,
     s2 = np.zeros((nf * n, m), np.int64)
     run_blocks(K.col_block, nf * (n // B), mr, mi, zr, zi, ur, ui, trace, *_align_args(e1[:, None] - er, rnd),
                cproto, m, zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.column_schedule(), np.int64),
-               cfg.transpose_width, rnd, ovf, c2, t2, s2, samples=x3r.size)
+               cfg.transpose_width, rnd, ovf, c2, t2, s2, samples=nf * n * n)
     _release(mr, mi)
     ec = (t2 if bfp else np.zeros_like(t2)).reshape(nf, n)
     e2 = ec.max(axis=1) if n else np.zeros(nf, np.int64)
@@ -619,7 +624,7 @@ def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False,
         raise AssertionError("int32 outputs of a wider format")  # pragma: no cover
     outr = np.empty((nf, n, n), out_dtype)
     outi = np.empty((0, 0, 0) if real_only else (nf, n, n), out_dtype)
-    run_blocks(K.align_block, nf * n, zr, zi, outr, outi, *_align_args(e2[:, None] - ec, rnd), samples=x3r.size)
+    run_blocks(K.align_block, nf * n, zr, zi, outr, outi, *_align_args(e2[:, None] - ec, rnd), samples=nf * n * n)
     _release(zr, zi)
     tr = {}
     if trace:

@@ -527,9 +527,12 @@ def row_block(lo, hi, xr, xi, pr, pi, yr, yi, keep, proto, m, zs, rev, cwr, cwi,
     ``tcounts``). With ``keep``, ``yr, yi`` receive the row results in natural layout.
     ``counts, tcounts, totals`` [nf*n], ``shifts`` [nf*n, m] as in :func:`frames_block`; ``proto``
     as in :func:`frame_fast`. Handles the groups of g = min(G, n) rows lo..hi-1
-    (group q: frame q // (n/g), rows (q mod n/g) g ..).
+    (group q: frame q // (n/g), rows (q mod n/g) g ..). ``xr, xi`` may hold only the first
+    ``xr.shape[1]`` <= n rows of each frame: the rows below are zero, and are transformed as
+    :func:`frame_fast` transforms a zero row (zeros, no shift, no overflow) without being stored.
     """
-    n = xr.shape[1]
+    n = pr.shape[2]
+    nx = xr.shape[1]
     nb = pr.shape[1]
     B = pr.shape[3]
     gs = min(G, n)
@@ -542,6 +545,18 @@ def row_block(lo, hi, xr, xi, pr, pi, yr, yi, keep, proto, m, zs, rev, cwr, cwi,
         r0 = (q - f * (n // gs)) * gs
         for g in range(gs):
             k = f * n + r0 + g
+            if r0 + g >= nx:  # an implicit zero row: what frame_fast gives for one
+                for c in range(n):
+                    br[g, c] = 0
+                    bi[g, c] = 0
+                for s in range(m):
+                    shifts[k, s] = 0
+                counts[k] = 0
+                totals[k] = 0
+                if keep:
+                    yr[f][r0 + g] = br[g]
+                    yi[f][r0 + g] = bi[g]
+                continue
             cnt, tot = frame_fast(xr[f][r0 + g], xi[f][r0 + g], br[g], bi[g], tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi,
                                   F, mode, shift_sch, w, rnd, ovf, shifts[k])
             counts[k] = cnt

@@ -375,22 +375,25 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     a_t = n * int((Tm * Tm).sum()) - st * st
     # (inside the matcher the spectra and the cross power are held in int32 words when their
     # formats fit them, and only the real part of the correlation is written: the same bits)
+    # (and the FFT is handed the template's t rows of the frame: the zero rows below it are
+    # transformed as zero rows, without being stored)
     narrow = not trace and fc.output_format(2).word <= 32
-    frame = np.zeros((M, M), np.int64)
+    rows = None if trace else t
+    frame = np.zeros((M if trace else t, M), np.int64)
     frame[:t, :t] = _to_fft_input(Tm - mu_t, fc, cfg.rounding)
-    ft = _fft2(frame, np.zeros_like(frame), fc, out_dtype=np.int32 if narrow else np.int64, raw=True)
+    ft = _fft2(frame, np.zeros_like(frame), fc, out_dtype=np.int32 if narrow else np.int64, raw=True, rows=rows)
     y_t, e_t = (int(v) for v in _rsqrt_scalar(a_t, cfg))
 
     # 7. cross power, block normalized into the FFT's input word
     spec = (ft.re.reshape(-1), ft.im.reshape(-1), ms.re.reshape(-1), ms.im.reshape(-1))
-    orm = np.zeros(M * M, np.int64)  # one entry per block (calloc: only touched pages cost)
-    run_blocks(MK.cross_or_block, M * M, *spec, orm, samples=M * M)
-    s_p = MK.cross_shift(int(np.bitwise_or.reduce(orm[orm != 0])) if orm.any() else 0, w)
+    orm = np.empty(M, np.int64)  # one entry per row
+    run_blocks(MK.cross_or_block, M, *spec, M, orm, samples=M * M)
+    s_p = MK.cross_shift(int(np.bitwise_or.reduce(orm)), w)
     pdt = np.int32 if not trace and w <= 32 else np.int64
     pr = np.empty(M * M, pdt)
     pi = np.empty(M * M, pdt)
-    cnt = np.zeros(M * M, np.int64)
-    run_blocks(MK.normalize_block, M * M, *spec, s_p, w, int(cfg.rounding), pr, pi, cnt, samples=M * M)
+    cnt = np.empty(M, np.int64)
+    run_blocks(MK.normalize_block, M, *spec, s_p, w, int(cfg.rounding), M, pr, pi, cnt, samples=M * M)
     ov_p = int(cnt.sum())
     # 8. inverse FFT
     pr = pr.reshape(M, M)
@@ -401,16 +404,17 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     E = _g(corr, fc) + s_p + _g(ft, fc) + (fc.input.frac - ms.fmt.frac + ms.exponent) + 2 * a - 2 * fc.stages
     K = M - t + 1
     cfmt = corr_format(cfg)
-    c_int = np.empty((K, K), np.int64)
-    b = np.empty((K, K), np.int64)
+    c_int = np.empty((K if trace else 1, K), np.int64)  # (one scratch row each unless traced)
+    b = np.empty((K if trace else 1, K), np.int64)
     sc = np.empty((K, K), np.int64)
-    c_valid = np.ascontiguousarray(corr.re[:K, :K])
     counts = np.zeros((K, 2), np.int64)
-    run_blocks(MK.scores_block, K, c_valid, -E, cfmt.word, n, r, ms.box_sum, ms.rsqrt_y, ms.rsqrt_e, y_t, e_t,
+    row_max = np.empty(K, np.int64)
+    row_arg = np.empty(K, np.int64)
+    run_blocks(MK.scores_block, K, corr.re, -E, cfmt.word, n, r, ms.box_sum, ms.rsqrt_y, ms.rsqrt_e, y_t, e_t,
                cfg.rsqrt_mantissa_bits, cfg.rsqrt_bits, cfg.score.frac, cfg.score.word, int(cfg.rounding),
-               c_int, b, sc, counts, samples=M * M)
+               c_int, b, sc, counts, row_max, row_arg, samples=M * M)
     ov_c, ov_s = (int(v) for v in counts.sum(axis=0))
-    row, col, peak, second, found = MK.peaks(sc, cfg.exclusion_radius)
+    row, col, peak, second, found = MK.peaks_rows(sc, row_max, row_arg, cfg.exclusion_radius)
     status = {
         "overflow": {"template_fft": int(ft.overflow), "map_fft": ms.status["overflow"]["map_fft"],
                      "cross_power": int(ov_p), "correlation_fft": int(corr.overflow),

@@ -128,24 +128,31 @@ def _cross(tr, ti, ir, ii, k):
 
 
 @njit(cache=True, nogil=True)
-def cross_or_block(lo, hi, tr, ti, ir, ii, orm):
-    """First pass of the normalizer: orm[lo] = OR of |P| (one's complement) over [lo, hi). The
-    products are recomputed in the second pass rather than stored (as the hardware would)."""
-    o = np.int64(0)
-    for k in range(lo, hi):
-        a, b = _cross(tr, ti, ir, ii, k)
-        o |= _mag(a) | _mag(b)
-    orm[lo] = o
+def cross_or_block(lo, hi, tr, ti, ir, ii, W, orm):
+    """First pass of the normalizer, rows lo..hi-1 of W samples (flat arrays): orm[row] = OR of
+    |P| (one's complement) over the row. The products are recomputed in the second pass rather
+    than stored (as the hardware would)."""
+    for row in range(lo, hi):
+        o = np.int64(0)
+        for k in range(row * W, (row + 1) * W):
+            a, b = _cross(tr, ti, ir, ii, k)
+            o |= _mag(a) | _mag(b)
+        orm[row] = o
 
 
 @njit(cache=True, inline="always")
 def _normalize(lo, hi, tr, ti, ir, ii, s, w, rnd, out_r, out_i):
     c = np.int64(0)
     s = max(np.int64(0), min(np.int64(62), s))  # a no-op (s <= 2*48 - w < 62) that lets LLVM drop branches
+    fast = rnd == HALF_EVEN or rnd == TRUNCATE  # (a constant where the caller passes one)
     for k in range(lo, hi):
         a, b = _cross(tr, ti, ir, ii, k)
-        v, o1 = fit(shift_round(a, s, rnd), w, True, SATURATE)
-        u, o2 = fit(shift_round(b, s, rnd), w, True, SATURATE)
+        if fast:  # the branch-free requant: the loop vectorizes
+            v, o1 = _rq(a, s, w, rnd)
+            u, o2 = _rq(b, s, w, rnd)
+        else:
+            v, o1 = fit(shift_round(a, s, rnd), w, True, SATURATE)
+            u, o2 = fit(shift_round(b, s, rnd), w, True, SATURATE)
         out_r[k] = v
         out_i[k] = u
         c += np.int64(o1) + np.int64(o2)
@@ -153,12 +160,17 @@ def _normalize(lo, hi, tr, ti, ir, ii, s, w, rnd, out_r, out_i):
 
 
 @njit(cache=True, nogil=True)
-def normalize_block(lo, hi, tr, ti, ir, ii, s, w, rnd, out_r, out_i, cnt):
-    """P_n = fit(rho(conj(T) I, s), w) for [lo, hi); cnt[lo] receives the block's overflows."""
-    if rnd == HALF_EVEN:  # the default, a constant so that the loop vectorizes
-        cnt[lo] = _normalize(lo, hi, tr, ti, ir, ii, s, w, HALF_EVEN, out_r, out_i)
-    else:
-        cnt[lo] = _normalize(lo, hi, tr, ti, ir, ii, s, w, rnd, out_r, out_i)
+def normalize_block(lo, hi, tr, ti, ir, ii, s, w, rnd, W, out_r, out_i, cnt):
+    """P_n = fit(rho(conj(T) I, s), w) for rows lo..hi-1 of W samples (flat arrays); cnt[row]
+    receives the row's overflows."""
+    for row in range(lo, hi):
+        a, b = row * W, (row + 1) * W
+        if rnd == HALF_EVEN:  # the default, a constant so that the loop vectorizes
+            cnt[row] = _normalize(a, b, tr, ti, ir, ii, s, w, HALF_EVEN, out_r, out_i)
+        elif rnd == TRUNCATE:
+            cnt[row] = _normalize(a, b, tr, ti, ir, ii, s, w, TRUNCATE, out_r, out_i)
+        else:
+            cnt[row] = _normalize(a, b, tr, ti, ir, ii, s, w, rnd, out_r, out_i)
 
 
 def cross_shift(orm_total: int, w: int) -> int:
@@ -206,7 +218,7 @@ def _rq(x, sh, word, rnd):
 
 @njit(cache=True, inline="always")
 def _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s, score_word,
-                 rnd, corr_out, b_out, score_out, counts):
+                 rnd, corr_out, b_out, score_out, counts, row_max, row_arg):
     """scores_block for HALF_EVEN / TRUNCATE (``rnd`` a constant): the same values through the
     branch-free :func:`_rq`, so that the row loop vectorizes. The shifts stay far inside
     (-63, 63): |shift_c| is below the correlation word, the normalizer shifts below 64 / 2."""
@@ -214,13 +226,14 @@ def _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, 
     one = np.int64(1) << f_s
     lim = one + (one >> 3)
     sh_t = k2 + rbits - 2 - f_s
+    keep = corr_out.shape[0] > 1
     for yy in range(lo, hi):
         c1 = c_out[yy]
         s1 = s_box[yy]
         y1 = y_i[yy]
         e1 = e_i[yy]
-        co = corr_out[yy]
-        bo = b_out[yy]
+        co = corr_out[yy if keep else 0]
+        bo = b_out[yy if keep else 0]
         so = score_out[yy]
         cnt_c = np.int64(0)
         cnt_s = np.int64(0)
@@ -243,11 +256,25 @@ def _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, 
             cnt_s += 0 if flat else np.int64(o3)
         counts[yy, 0] = cnt_c
         counts[yy, 1] = cnt_s
+        _row_peak(so, yy, row_max, row_arg)
+
+
+@njit(cache=True, inline="always")
+def _row_peak(so, yy, row_max, row_arg):
+    """row_max[yy], row_arg[yy]: the largest value of the row and its first column."""
+    best = so[0]
+    for xx in range(1, so.size):
+        best = max(best, so[xx])
+    col = 0
+    while so[col] != best:
+        col += 1
+    row_max[yy] = best
+    row_arg[yy] = col
 
 
 @njit(cache=True, nogil=True)
 def scores_block(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s, score_word,
-                 rnd, corr_out, b_out, score_out, counts):
+                 rnd, corr_out, b_out, score_out, counts, row_max, row_arg):
     """The score surface from the raw inverse-FFT output, rows lo..hi-1.
 
     Per valid position (y, x):
@@ -257,29 +284,34 @@ def scores_block(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, 
       p' = rho(y_t y_i, rbits);  t = b' p'
       R  = rho(t, k2 + rbits - 2 - f_s)                    (score raw, f_s fractional bits)
       OpenCV's rule: |R| <= 1 kept, 1 < |R| < 1.125 -> +-1, else 0; a flat window (y_i = 0) -> 0.
-    counts[y, 0] / counts[y, 1] receive the row's overflows (correlation / score register).
+    counts[y, 0] / counts[y, 1] receive the row's overflows (correlation / score register);
+    row_max[y], row_arg[y] the row's largest score and its first column (for :func:`peaks_rows`).
+    ``c_out`` may be wider than the K valid columns. ``corr_out, b_out`` [K, K] receive C and B;
+    with one row each they are scratch (the values are not kept).
     """
     if rnd == HALF_EVEN and abs(shift_c) < 62 and sh_ok(k2, rbits, f_s):
         _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s,
-                     score_word, HALF_EVEN, corr_out, b_out, score_out, counts)
+                     score_word, HALF_EVEN, corr_out, b_out, score_out, counts, row_max, row_arg)
         return
     if rnd == TRUNCATE and abs(shift_c) < 62 and sh_ok(k2, rbits, f_s):
         _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s,
-                     score_word, TRUNCATE, corr_out, b_out, score_out, counts)
+                     score_word, TRUNCATE, corr_out, b_out, score_out, counts, row_max, row_arg)
         return
     K = s_box.shape[1]
     one = np.int64(1) << f_s
     lim = one + (one >> 3)
     sh_t = k2 + rbits - 2 - f_s
+    keep = corr_out.shape[0] > 1
     for yy in range(lo, hi):
         cnt_c = np.int64(0)
         cnt_s = np.int64(0)
+        ko = yy if keep else 0
         for xx in range(K):
             cv, o1 = requant(c_out[yy, xx], shift_c, corr_word, True, rnd, SATURATE)
-            corr_out[yy, xx] = cv
+            corr_out[ko, xx] = cv
             cnt_c += np.int64(o1)
             b = n * cv - r * s_box[yy, xx]
-            b_out[yy, xx] = b
+            b_out[ko, xx] = b
             yi = y_i[yy, xx]
             if yi == 0:
                 score_out[yy, xx] = 0
@@ -298,6 +330,7 @@ def scores_block(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, 
             cnt_s += np.int64(o3)
         counts[yy, 0] = cnt_c
         counts[yy, 1] = cnt_s
+        _row_peak(score_out[yy], yy, row_max, row_arg)
 
 
 @njit(cache=True, inline="always")
@@ -327,6 +360,34 @@ def peaks(score, radius):
     for y in range(K0):
         for x in range(K1):
             if abs(y - br) > radius or abs(x - bc) > radius:
+                if not found or score[y, x] > second:
+                    second = score[y, x]
+                    found = True
+    return br, bc, best, second, found
+
+
+@njit(cache=True)
+def peaks_rows(score, row_max, row_arg, radius):
+    """:func:`peaks` of ``score`` from its per-row maxima and their first columns (as
+    :func:`scores_block` leaves them): the same five values, reading only the rows within
+    ``radius`` of the peak."""
+    K0, K1 = score.shape
+    br = 0
+    for y in range(1, K0):
+        if row_max[y] > row_max[br]:
+            br = y
+    bc = row_arg[br]
+    best = row_max[br]
+    found = False
+    second = score[0, 0]
+    for y in range(K0):
+        if abs(y - br) > radius:
+            if not found or row_max[y] > second:
+                second = row_max[y]
+                found = True
+            continue
+        for x in range(K1):
+            if abs(x - bc) > radius:
                 if not found or score[y, x] > second:
                     second = score[y, x]
                     found = True

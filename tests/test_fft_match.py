@@ -14,6 +14,7 @@ import pytest
 
 from frontend import fft_match_ref
 from frontend.fft_stats import match_cases, match_study
+from fixedpoint import Format
 from hdl_models.fft import FFTConfig
 from hdl_models.fft_match import FFTError, FFTMatchConfig, fft_match, map_spectrum
 
@@ -194,3 +195,51 @@ def test_match_study_over_fft_configurations():
     coarse, fine = rows
     assert fine["agree_cv2_rate"] == 1.0 and fine["peak_value_error_max"] < 0.01
     assert coarse["peak_value_error_max"] > 10 * fine["peak_value_error_max"]
+
+
+@pytest.mark.parametrize("fft_kw, rounding", [
+    ({}, "HALF_EVEN"),
+    ({"rounding": "TRUNCATE"}, "TRUNCATE"),
+    ({}, "HALF_AWAY"),
+    ({"scaling": "scaled", "schedule": (1, 1, 0, 1, 1, 0, 1)}, "HALF_EVEN"),
+    ({"scaling": "unscaled", "input": Format(12, 11), "transpose_width": 16}, "TRUNCATE"),
+    ({"input": Format(12, 11), "transpose_width": 14, "twiddle_width": 12}, "HALF_UP"),
+])
+def test_matcher_fast_path_equals_the_traced_datapath(fft_kw, rounding):
+    """The matcher's fast path (the template's rows only into the FFT, narrow words, no kept
+    intermediates, peaks from per-row maxima) gives every bit the traced datapath gives: surface,
+    offset, peak, second and status; on a map with a flat patch and on a periodic map (ties)."""
+    cfg = FFTMatchConfig(template_size=24, fft=FFTConfig(size=128, **fft_kw), rounding=rounding)
+    cases = [c[:2] for c in match_cases(cfg, 2, seed=5)]
+    tp, mp = cases[0]
+    flat = mp.copy()
+    flat[10:70, 20:90] = 117
+    rng = np.random.default_rng(1)
+    tile = rng.integers(0, 256, (16, 16))
+    periodic = np.tile(tile, (8, 8)).astype(np.uint8)
+    cases += [(tp, flat), (periodic[:24, :24].copy(), periodic)]
+    for tp, mp in cases:
+        fast = fft_match(tp, mp, cfg)
+        full = fft_match(tp, mp, cfg, trace=True)
+        assert np.array_equal(fast.score, full.score)
+        assert (fast.offset, fast.peak, fast.second) == (full.offset, full.peak, full.second)
+        assert fast.status == full.status
+
+
+def test_peaks_from_row_maxima_equal_the_full_scan():
+    """peaks_rows (what the matcher uses) against peaks (a plain scan): first maximum in C order,
+    second outside the exclusion radius, on surfaces with many ties and with no pixel outside."""
+    from hdl_models import fft_match_kernels as MK
+
+    rng = np.random.default_rng(4)
+    for k in range(300):
+        shape = tuple(rng.integers(1, 30, 2))
+        s = rng.integers(-3, 4, shape).astype(np.int64)
+        radius = int(rng.integers(0, 12))
+        rmax = s.max(axis=1)
+        rarg = s.argmax(axis=1)
+        got = MK.peaks_rows(s, rmax, rarg, radius)
+        want = MK.peaks(s, radius)
+        assert got[:3] == want[:3] and got[4] == want[4], (k, shape, radius)
+        if want[4]:
+            assert got[3] == want[3]
