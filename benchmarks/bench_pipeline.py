@@ -6,9 +6,11 @@ estimate is the true pose with a steady-state covariance, so every frame does th
 
 - ML frame: Harris corners, 80 templates warped to the map frame in one ``warp`` call and
   searched in covariance-sized map windows in one ``ncc`` call, consensus check;
-- acquisition ML frame: the same after the FFT pre-alignment (a 128 x 128 template warped and
-  correlated with a 1024 x 1024 map window around the prediction; the map spectrum stored, as the
-  hardware keeps it) and 80 templates in the design's full 100 x 100 windows;
+- acquisition ML frame: the same after the FFT pre-alignment, for a horizontal uncertainty of
+  80 m (1σ) on the 1 m/px map: a 128 x 128 template warped and correlated with the 512 x 512
+  window of the 2x decimated map around the prediction (the map spectrum stored, as the hardware
+  keeps it; ``CoarseConfig.preferred_map_px``), then 80 templates in windows sized from the
+  alignment's error;
 - OF frame: 40 live tracks, their templates warped in one call and searched in one call, new
   corners started;
 - whole frame: ML + OF of one image (the 330-230 m overlap of the phases), with and without the
@@ -48,7 +50,7 @@ def _estimate(world, ev, sig_h=0.05, sig_v=0.05, sig_th=2e-5):
 
 def _frontend_rows(quick: bool, repeat: int) -> list[dict]:
     import sim
-    from frontend.pipeline import make_frontend
+    from frontend.pipeline import PipelineConfig, make_frontend
 
     world = sim.load_world("paper", seed=0)
     evs = world.image_schedule
@@ -56,7 +58,8 @@ def _frontend_rows(quick: bool, repeat: int) -> list[dict]:
     of_evs = [e for e in evs if e.of][:10]
     times = {}
     for kind in ("fixed", "float"):
-        fe = make_frontend(kind)
+        # (truth statistics off: they are the simulator's bookkeeping, not front-end work)
+        fe = make_frontend(kind, config=PipelineConfig(truth_stats=False))
         fe.start(world, 0)
         est = _estimate(world, ml_ev)
         # a position uncertainty the NCC windows cannot hold: the FFT step runs (one height)
@@ -66,7 +69,9 @@ def _frontend_rows(quick: bool, repeat: int) -> list[dict]:
         t_ml = best_time(lambda: fe.ml(ml_ev, est), repeat)
         t_acq = best_time(lambda: fe.ml(ml_ev, acq), max(2, repeat // 2))
         n_ml = fe.image_stats[-1]["ml_corners"]
-        coarse = fe.image_stats[-1].get("coarse_map_px"), fe.image_stats[-1].get("coarse_template_px")
+        last = fe.image_stats[-1]
+        coarse = last.get("coarse_map_px"), last.get("coarse_template_px"), last.get("coarse_map"), \
+            last.get("ml_window_px")
         for k, e in enumerate(of_evs[:-1]):    # build 40 live tracks
             fe.of(e, k, _estimate(world, e))
         last = of_evs[-1]
@@ -86,7 +91,8 @@ def _frontend_rows(quick: bool, repeat: int) -> list[dict]:
     rows = []
     for key, label in (("ml", f"ML frame, {fx['n_ml']} templates (warp + ncc + Harris + consensus)"),
                        ("acq", f"acquisition ML frame: FFT {fx['coarse'][0]}x{fx['coarse'][0]} / T={fx['coarse'][1]} "
-                               f"+ {fx['n_ml']} templates in 100x100"),
+                               f"on map {fx['coarse'][2]} + {fx['n_ml']} templates in "
+                               f"{fx['coarse'][3]}x{fx['coarse'][3]}"),
                        ("of", f"OF frame, {fx['n_of']} tracks")):
         rows.append(row(f"{label}, fixed", fx[key], "s", "same pipeline, float stages", fl[key],
                         target="<= 1.5x float", note=f"{1 / fx[key]:.0f} frames/s fixed, {1 / fl[key]:.0f} float"))

@@ -155,6 +155,20 @@ class CoarseConfig:
     max_map_px : int
         Largest map window (FFT size, a power of two; default 1024). The window is the smallest
         power of two holding the 3σ region and the template, at most this.
+    preferred_map_px : int
+        Window the step aligns in when it can (default 512): besides each map, its 2x, 4x, ...
+        2**decimations x block-averaged levels are candidates, and the finest of them whose
+        window of at most this holds the 3σ region, and whose image scale holds a full
+        ``template_px`` template, is used. A large uncertainty then costs a coarser map rather
+        than a larger FFT (a 512-point 2-D FFT takes a quarter of a 1024-point one's time).
+        Otherwise the finest map (undecimated) whose ``max_map_px`` window holds the region, else
+        the coarsest map.
+    decimations : int
+        How many halvings of each map are candidates (default 2; 0: the maps alone).
+    aligned_sigma_px : float
+        σ of an alignment's horizontal position, in pixels of the map it was found on (default
+        1.0: the integer peak, and the template's scale and height errors). The ML search windows
+        after the step are sized from it instead of from the prior.
     min_peak : float
         Coarse matches whose peak score is below this fail (default 0.3).
     max_ambiguity : float
@@ -191,6 +205,9 @@ class CoarseConfig:
     template_px: int = 128
     min_template_px: int = 32
     max_map_px: int = 1024
+    preferred_map_px: int = 512
+    decimations: int = 2
+    aligned_sigma_px: float = 1.0
     min_peak: float = 0.3
     max_ambiguity: float = 0.95
     scale_step: float = 1.1
@@ -212,6 +229,15 @@ class CoarseConfig:
             bad("max_map_px", f"must be a power of two in 16..4096, got {self.max_map_px}")
         if self.max_map_px < 2 * self.min_template_px:
             bad("max_map_px", f"must be at least twice min_template_px, got {self.max_map_px}")
+        if self.preferred_map_px & (self.preferred_map_px - 1) or \
+                not 2 * self.min_template_px <= self.preferred_map_px <= self.max_map_px:
+            bad("preferred_map_px", f"must be a power of two in 2 min_template_px..max_map_px, got "
+                                    f"{self.preferred_map_px}")
+        if isinstance(self.decimations, bool) or not isinstance(self.decimations, int) \
+                or not 0 <= self.decimations <= 4:
+            bad("decimations", f"must be an integer in 0..4, got {self.decimations!r}")
+        if not (math.isfinite(self.aligned_sigma_px) and self.aligned_sigma_px > 0):
+            bad("aligned_sigma_px", f"must be > 0, got {self.aligned_sigma_px}")
         if not -1 <= self.min_peak < 1:
             bad("min_peak", f"must be in [-1, 1), got {self.min_peak}")
         if not 0 < self.max_ambiguity <= 1:
@@ -372,6 +398,22 @@ class CoarseResult:
     height_m: float = float("nan")
     reason: str = ""
     seconds: float = 0.0
+    P6: np.ndarray | None = None       # covariance of (attitude, position) after the alignment
+
+
+def aligned_covariance(P6, up_G, sigma_m: float, sigma_up_m: float = math.inf) -> np.ndarray:
+    """The pose covariance after a coarse alignment, for sizing the search windows: the prior's
+    attitude block; the horizontal position replaced by the alignment's isotropic σ (m); the
+    vertical σ the prior's, or ``sigma_up_m`` (what the height hypotheses resolved) when smaller;
+    attitude-position cross terms dropped (the alignment measured the position)."""
+    P6 = np.asarray(P6, float)
+    u = np.asarray(up_G, float)
+    uu = np.outer(u, u)
+    out = np.zeros((6, 6))
+    out[:3, :3] = P6[:3, :3]
+    var_up = min(float(u @ P6[3:, 3:] @ u), sigma_up_m ** 2)
+    out[3:, 3:] = var_up * uu + sigma_m ** 2 * (np.eye(3) - uu)
+    return out
 
 
 def _window(ortho: np.ndarray, r0: int, c0: int, M: int) -> np.ndarray:
@@ -392,6 +434,17 @@ def _fits(H_t2l: np.ndarray, T: int, shape) -> bool:
     rows, cols = shape
     return bool(np.isfinite(c).all() and (c[:, 0] >= 0).all() and (c[:, 0] <= cols - 1).all()
                 and (c[:, 1] >= 0).all() and (c[:, 1] <= rows - 1).all())
+
+
+def _template_homography(pyr: Pyramid, pred: Prediction, T: int, max_scale: float):
+    """(level image, template-to-level homography, template row, col in the map) of the T x T
+    map-frame template centred on the prediction; the homography is None when the level image
+    does not hold all of it."""
+    L = pyramid_level(pred.scale, max_scale)
+    lvl = pyr.level(L)
+    c0, r0 = pred.centre_map[0] - 0.5 * (T - 1), pred.centre_map[1] - 0.5 * (T - 1)
+    H = G.scaling(2.0 ** -L) @ pred.H_m2i @ G.translation(c0, r0)
+    return lvl, (H if _fits(H, T, lvl.shape) else None), r0, c0
 
 
 def height_hypotheses(h_est: float, sigma_h: float, cfg: CoarseConfig) -> np.ndarray:
@@ -431,6 +484,22 @@ class CoarseAligner:
         self._cache: dict = {}
         self._order: list = []
         self.cache_size = cache_size
+        self._levels: dict = {}
+
+    def candidates(self, maps: list) -> list:
+        """``maps`` ((name, Map), finest first) with their decimated levels, finest first, as
+        (name, Map, True for one of ``maps``)."""
+        out = []
+        for name, m in maps:
+            for k in range(self.cfg.decimations + 1):
+                f = 1 << k
+                if f > 1 and min(m.ortho.shape) // f < 2 * self.cfg.min_template_px:
+                    break  # no room for a template's window at this level
+                key = (id(m), f)
+                if key not in self._levels:
+                    self._levels[key] = (m, m if f == 1 else m.decimated(f))  # (m kept: its id stays unique)
+                out.append((name if f == 1 else f"{name}/{f}", self._levels[key][1], f == 1))
+        return sorted(out, key=lambda c: c[1].m_per_px)
 
     def _spectrum(self, m, name, r0, c0, M, T):
         fcfg = self.stages.fft_config(T, M)
@@ -462,17 +531,27 @@ class CoarseAligner:
         up_G = np.asarray(terrain.local.R_GtoN, float).T @ np.array([0.0, 0.0, -1.0])
         height0 = G.camera_depth_to_plane(G.Plane.of_map(maps[0][1], h_plane), p_CinG)
         p_lift = p_CinG + max(0.0, cfg.min_height_m - height0) * up_G
-        # 1. which map: the finest whose largest window holds the 3σ region around the prediction
-        chosen = None
-        for name, m in maps:
+        # 1. which map: the finest of the maps and their decimated levels whose window of at most
+        # preferred_map_px holds the 3σ region and whose image scale holds a full template; else
+        # the finest map whose largest window holds the 3σ region, else the last, coarsest map
+        chosen = fit = None
+        for name, m, original in self.candidates(maps):
             try:
                 pred = predict(m, terrain, K, shape, R_GtoC, p_lift)
             except (MatchError, G.GeometryError):
                 continue
             r3 = search_sigma3(pred, K, R_GtoC, p_lift, P6, shape)
-            chosen = (name, m, pred, r3)
-            if 2 * r3 + cfg.template_px <= M_max:
+            need = 2 * r3 + cfg.template_px
+            if need + 16 <= cfg.preferred_map_px and \
+                    _template_homography(pyr, pred, cfg.template_px, max_scale)[1] is not None:
+                chosen = (name, m, pred, r3)
                 break
+            if original:
+                chosen = (name, m, pred, r3)
+                if fit is None and need <= M_max:
+                    fit = chosen
+        else:
+            chosen = fit or chosen
         if chosen is None:
             return CoarseResult(False, reason="no_plane", seconds=time.perf_counter() - t0)
         name, m, pred, r3 = chosen
@@ -488,16 +567,10 @@ class CoarseAligner:
                 ph = predict(m, terrain, K, shape, R_GtoC, p_h)
             except (MatchError, G.GeometryError):
                 continue
-            L = pyramid_level(ph.scale, max_scale)
-            lvl = pyr.level(L)
-            S = G.scaling(2.0 ** -L)
             # 2. the largest template that the image holds at this scale and orientation
-            H_t2l = None
             for T in sides:
-                c0, r0 = ph.centre_map[0] - 0.5 * (T - 1), ph.centre_map[1] - 0.5 * (T - 1)
-                cand = S @ ph.H_m2i @ G.translation(c0, r0)
-                if _fits(cand, T, lvl.shape):
-                    H_t2l = cand
+                lvl, H_t2l, r0, c0 = _template_homography(pyr, ph, T, max_scale)
+                if H_t2l is not None:
                     break
             if H_t2l is None:
                 continue
@@ -532,12 +605,15 @@ class CoarseAligner:
                                 seconds=time.perf_counter() - t0)
         peak, amb, h, p_h, d_row, d_col, T, M = best
         mpp = m.m_per_px
+        # the best of several height hypotheses is within half a step of the truth (uniform)
+        sigma_up = h * (cfg.scale_step - 1.0) / math.sqrt(12.0) if len(hyps) > 1 else math.inf
         shift_N = np.array([-d_row * mpp, d_col * mpp, 0.0])   # map rows grow southwards
         p_new = p_h + pred.plane.R_GtoN.T @ shift_N
         ok = peak >= cfg.min_peak and amb <= cfg.max_ambiguity
         reason = "" if ok else ("weak" if peak < cfg.min_peak else "ambiguous")
         return CoarseResult(ok, p_new if ok else None, name, T, M, tried, float(peak), float(amb),
-                            (float(shift_N[0]), float(shift_N[1])), float(h), reason, time.perf_counter() - t0)
+                            (float(shift_N[0]), float(shift_N[1])), float(h), reason, time.perf_counter() - t0,
+                            aligned_covariance(P6, up_G, cfg.aligned_sigma_px * mpp, sigma_up) if ok else None)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -691,9 +767,13 @@ def relief_corrected(m, rc: np.ndarray, pred: Prediction, T: int) -> np.ndarray:
     rr = r0[:, None] + np.arange(T)[None, :]
     cc = c0[:, None] + np.arange(T)[None, :]
     dem = m.dem[rr[:, :, None], cc[:, None, :]]
-    img = m.ortho.astype(np.float64)
-    gx = 0.5 * (img[rr[:, :, None], cc[:, None, :] + 1] - img[rr[:, :, None], cc[:, None, :] - 1])
-    gy = 0.5 * (img[rr[:, :, None] + 1, cc[:, None, :]] - img[rr[:, :, None] - 1, cc[:, None, :]])
+    # the templates' footprints with a one-pixel rim, gathered before the float conversion (not
+    # the whole map: a 2000 x 2000 map in float64 is 32 MB per image)
+    rr1 = r0[:, None] + np.arange(-1, T + 1)[None, :]
+    cc1 = c0[:, None] + np.arange(-1, T + 1)[None, :]
+    img = m.ortho[rr1[:, :, None], cc1[:, None, :]].astype(np.float64)
+    gx = 0.5 * (img[:, 1:-1, 2:] - img[:, 1:-1, :-2])
+    gy = 0.5 * (img[:, 2:, 1:-1] - img[:, :-2, 1:-1])
     w = (gx * khat[:, 0, None, None] + gy * khat[:, 1, None, None]) ** 2
     sw = w.sum(axis=(1, 2))
     h_mean = np.where(sw > 0, (w * dem).sum(axis=(1, 2)) / np.where(sw > 0, sw, 1.0), dem.mean(axis=(1, 2)))

@@ -418,6 +418,10 @@ class ImageFrontend:
                 rej["no_plane"] += 1
                 return self._ml_done(row, stats, rej, t0, MlMeasurement(z2, z3, z2, np.zeros(0, bool), sigma),
                                      coarse)
+            # the search windows now only need to hold the alignment's error (paper, Sec. III:
+            # "the dimensions of the search areas for ML matching are significantly reduced")
+            r3 = search_sigma3(pred, K, R, coarse.p_CinG, coarse.P6, shape)
+            search = int(max(cfg.ml.min_search_px, math.ceil(r3 * cfg.ml.search_sigma / 3.0)))
         search = min(search, cover)
         sigma = self.ml_sigma(pred.scale, pred.height, coarse_map=m is terrain)
         mt = match_templates(pyr, m, pred, search, cfg.ml, self.stages, Wmax)

@@ -380,7 +380,8 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     narrow = not trace and fc.output_format(2).word <= 32
     rows = None if trace else t
     frame = np.zeros((M if trace else t, M), np.int64)
-    frame[:t, :t] = _to_fft_input(Tm - mu_t, fc, cfg.rounding)
+    with serial_below(t * t):  # (a parallel region for a template's samples costs more than it saves)
+        frame[:t, :t] = _to_fft_input(Tm - mu_t, fc, cfg.rounding)
     ft = _fft2(frame, np.zeros_like(frame), fc, out_dtype=np.int32 if narrow else np.int64, raw=True, rows=rows)
     y_t, e_t = (int(v) for v in _rsqrt_scalar(a_t, cfg))
 

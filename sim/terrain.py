@@ -167,6 +167,27 @@ class Map:
         ned = np.atleast_2d(self.local.to_ned(np.asarray(center_G, dtype=np.float64)))[0]
         return make_map(self.surface, self.local, self.shading, m_per_px, (ned[0], ned[1]), size_px)
 
+    def decimated(self, factor: int) -> "Map":
+        """This map with ``factor`` x ``factor`` pixel blocks averaged into one (a level of the map
+        pyramid a lander stores for coarse matching): DEM and log-albedo block means, orthoimage
+        block means rounded half up, pixel (0, 0) at the centre of the first block. Rows and
+        columns that do not fill a block are dropped."""
+        f = int(factor)
+        if f < 1 or f != factor:
+            raise SimError(f"map decimation factor must be a positive integer, got {factor!r}")
+        H, W = (d // f for d in self.dem.shape)
+        if H < 2 or W < 2:
+            raise SimError(f"a {self.dem.shape[0]}x{self.dem.shape[1]} map decimated by {f} has no pixels left")
+
+        def blocks(a):
+            return a[:H * f, :W * f].reshape(H, f, W, f).astype(np.float64).sum(axis=(1, 3))
+
+        ortho = ((blocks(self.ortho) + (f * f) // 2) // (f * f)).astype(np.uint8)
+        half = 0.5 * (f - 1) * self.m_per_px
+        return dataclasses.replace(self, dem=blocks(self.dem) / (f * f), ortho=ortho,
+                                   log_albedo=(blocks(self.log_albedo) / (f * f)).astype(np.float32),
+                                   m_per_px=self.m_per_px * f, north0=self.north0 - half, east0=self.east0 + half)
+
     def georeference(self) -> dict:
         """The georeference as plain values (for ``scenario.json``)."""
         H, W = self.dem.shape

@@ -162,6 +162,51 @@ def test_coarse_alignment_recovers_a_large_position_error(world):
     assert len(m.uv) >= 20 and np.sqrt(np.mean(e ** 2)) < 0.6
 
 
+def test_coarse_step_aligns_on_a_decimated_map_and_narrows_the_windows(world):
+    """80 m (1σ) of horizontal error on the 1 m/px map needs a 1024 window there; the step
+    aligns in a 512 window of the 2x decimated map instead (a quarter of the FFT work), and the
+    ML windows after it hold the alignment's error, not the prior's. With decimation off it
+    takes the 1024 window of the full map; both recover the offset."""
+    ev = [e for e in world.image_schedule if e.ml][5]
+    dp = world.local.vec_from_ned(np.array([[150.0, -120.0, 0.0]]))[0]
+    est = _true_estimate(world, ev, sig_p=80.0, dp=dp)
+    Rn = world.local.R_GtoN
+    est.P[3:, 3:] = Rn.T @ np.diag([80.0 ** 2, 80.0 ** 2, 1.0]) @ Rn  # the height known to 1 m
+    rows = {}
+    for dec in (2, 0):
+        fe = make_frontend("fixed", config={"coarse": {"decimations": dec}})
+        fe.start(world, 1)
+        m = fe.ml(ev, est)
+        rows[dec] = fe.image_stats[-1]
+        e = m.uv - TruthView(world, ev.t).project(m.p_LinG)
+        assert len(m.uv) >= 20 and np.sqrt(np.mean(e ** 2)) < 0.6
+    a, b = rows[2], rows[0]
+    assert (a["coarse_map"], a["coarse_map_px"]) == ("fine/2", 512)
+    assert (b["coarse_map"], b["coarse_map_px"]) == ("fine", 1024)
+    for r in (a, b):
+        assert r["coarse_ok"] == 1
+        assert r["coarse_shift_n"] == pytest.approx(-150.0, abs=4.0)
+        assert r["coarse_shift_e"] == pytest.approx(120.0, abs=4.0)
+        # 1 px of a 2 m/px alignment, 3σ and the template: far inside the 100 x 100 design window
+        assert r["ml_window_px"] <= 41
+
+
+def test_coarse_aligner_candidates_and_config_errors(world):
+    from frontend.ml_matcher import CoarseAligner
+
+    al = CoarseAligner(None, CoarseConfig(decimations=2))
+    cands = al.candidates([("fine", world.fine_map), ("coarse", world.terrain)])
+    assert [c[0] for c in cands] == ["fine", "fine/2", "fine/4", "coarse", "coarse/2", "coarse/4"]
+    assert [c[2] for c in cands] == [True, False, False, True, False, False]
+    assert al.candidates([("fine", world.fine_map)])[1][1] is cands[1][1]  # decimated once, kept
+    for bad, msg in (({"preferred_map_px": 384}, "preferred_map_px: must be a power of two"),
+                     ({"preferred_map_px": 2048}, "preferred_map_px"),
+                     ({"decimations": 5}, "decimations: must be an integer in 0..4"),
+                     ({"aligned_sigma_px": 0.0}, "aligned_sigma_px: must be > 0")):
+        with pytest.raises(ConfigError, match=msg):
+            CoarseConfig(**bad)
+
+
 def test_coarse_alignment_is_given_up_after_repeated_failures_in_a_phase(world):
     """A front end whose coarse step never succeeds stops paying for it after
     ``coarse.max_failed_images`` images of a phase (each try costs up to max_hypotheses FFT matches)."""

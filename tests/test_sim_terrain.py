@@ -32,6 +32,22 @@ def test_paper_map_sizes_and_georeference_roundtrip(world):
     assert np.degrees(lon0[0]) == pytest.approx(-106.48, abs=0.001)
 
 
+def test_decimated_map_is_the_block_mean_at_the_block_centre(world):
+    f = world.fine_map
+    d = f.decimated(2)
+    assert d.m_per_px == 2.0 and d.shape == (1000, 1000) and d.ortho.dtype == np.uint8
+    blk = f.ortho[:4, :6].astype(np.int64).reshape(2, 2, 3, 2).sum(axis=(1, 3))
+    assert np.array_equal(d.ortho[:2, :3], (blk + 2) // 4)  # rounded half up
+    assert d.dem[3, 5] == pytest.approx(f.dem[6:8, 10:12].mean())
+    # a decimated pixel centre is the centre of its block, in the same site frame
+    assert np.allclose(d.pixel_to_ned([3.0], [5.0])[0, :2], f.pixel_to_ned([6.5], [10.5])[0, :2])
+    assert world.terrain.decimated(4).shape == (250, 285)
+    with pytest.raises(SimError, match="decimation factor must be a positive integer"):
+        f.decimated(1.5)
+    with pytest.raises(SimError, match="has no pixels left"):
+        f.decimated(2000)
+
+
 def test_relief_is_the_real_jacksboro_dem(world):
     from matplotlib import cbook
     from scipy.ndimage import zoom
