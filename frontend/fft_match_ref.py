@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hdl_models.fft_config import FFTError, FFTMatchConfig
-from hdl_models.fft_match import (FFTMatchResult, MapSpectrum, _check_cfg, _check_spectrum, _digest,
-                                  check_images, check_map, check_template)
+from hdl_models.fft_config import FFTMatchConfig
+from hdl_models.fft_match import FFTMatchResult, MapSpectrum, _check_cfg, _digest, check_map, match_inputs
 from hdl_models.fft_match_kernels import peaks
 
 __all__ = ["map_spectrum", "fft_match"]
@@ -53,17 +52,7 @@ def fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum: MapSpectru
               trace: bool = False) -> FFTMatchResult:
     """Float64 FFT normalized cross-correlation (see :func:`hdl_models.fft_match.fft_match`)."""
     cfg = _check_cfg(cfg)
-    if map_u8 is None and map_spectrum is None:
-        raise FFTError("fft_match needs map_u8, or a map_spectrum computed from it")
-    if map_u8 is not None:
-        Tm, I = check_images(template_u8, map_u8, cfg)
-    else:
-        Tm, I = check_template(template_u8, cfg), None
-    if map_spectrum is None:
-        map_spectrum = _map_spectrum(I, cfg)
-    else:
-        _check_spectrum(map_spectrum, cfg, I, fixed=False)
-    ms = map_spectrum
+    Tm, ms = match_inputs(template_u8, map_u8, cfg, map_spectrum, _map_spectrum, fixed=False)
     M, t = cfg.map_size, cfg.template_size
     n = t * t
     st = int(Tm.sum())

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from hdl_models.ncc import (CASE_COUNTS, MACS_PER_THREAD, NCCConfig, NCCResult, Subpixel, assemble_result,
+from hdl_models.ncc import (CASE_COUNTS, MACS_PER_THREAD, NCCConfig, NCCResult, Subpixel, assemble_result, first_max,
                             check_inputs)
 from hdl_models.warp_threads import threads_for
 
@@ -80,15 +80,7 @@ def _kernel(T, Wd, quadratic, keep, score, peak, sub, pscore, counts, sums_case,
                     score[k, i, j] = 0.0
                 else:
                     score[k, i, j] = num / np.sqrt(den_t * den_w)
-        best = score[k, 0, 0]
-        bi = 0
-        bj = 0
-        for i in range(r1):
-            for j in range(r2):
-                if score[k, i, j] > best:
-                    best = score[k, i, j]
-                    bi = i
-                    bj = j
+        best, bi, bj = first_max(score[k])  # the integer peak
         peak[k, 0] = bi
         peak[k, 1] = bj
         pscore[k] = best

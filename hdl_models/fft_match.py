@@ -351,7 +351,10 @@ def fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum: MapSpectru
         return _fft_match(template_u8, map_u8, cfg, map_spectrum, trace)
 
 
-def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bool) -> FFTMatchResult:
+def match_inputs(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, compute_spectrum, fixed: bool):
+    """The checked template (int64) and map spectrum of a match (the bit-accurate model's or the
+    float reference's: ``compute_spectrum(map, cfg)`` when none is given, ``fixed`` the kind a
+    given one must be)."""
     if map_u8 is None and map_spectrum is None:
         raise FFTError("fft_match needs map_u8, or a map_spectrum computed from it")
     if map_u8 is not None:
@@ -359,10 +362,13 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     else:
         Tm, I = check_template(template_u8, cfg), None
     if map_spectrum is None:
-        map_spectrum = _map_spectrum(I, cfg)
-    else:
-        _check_spectrum(map_spectrum, cfg, I, fixed=True)
-    ms = map_spectrum
+        return Tm, compute_spectrum(I, cfg)
+    _check_spectrum(map_spectrum, cfg, I, fixed=fixed)
+    return Tm, map_spectrum
+
+
+def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bool) -> FFTMatchResult:
+    Tm, ms = match_inputs(template_u8, map_u8, cfg, map_spectrum, _map_spectrum, fixed=True)
     fc = cfg.fft
     M, t = cfg.map_size, cfg.template_size
     n = t * t

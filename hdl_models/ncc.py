@@ -308,6 +308,22 @@ def div_round(n, d, rounding):
     return q + 1 if n >= 0 else q  # HALF_AWAY
 
 
+@njit(cache=True, inline="always")
+def first_max(s):
+    """(value, row, col) of the first maximum of the 2-D array ``s`` in row-major order (as
+    ``cv2.minMaxLoc``): the integer peak of a score surface."""
+    best = s[0, 0]
+    bi = 0
+    bj = 0
+    for i in range(s.shape[0]):
+        for j in range(s.shape[1]):
+            if s[i, j] > best:
+                best = s[i, j]
+                bi = i
+                bj = j
+    return best, bi, bj
+
+
 @njit(cache=True)
 def _rq(x, shift, word, rounding, overflow):
     """Signed requantization (fixedpoint's primitive behind a plain call, inlined by LLVM)."""
@@ -524,16 +540,7 @@ def _kernel(key: tuple):
                         nflat += np.int64(flat)
                         nnorm += np.int64(o1)
                         nsat += np.int64(o2)
-            # the integer peak: first maximum in row-major order
-            best = score[k, 0, 0]
-            bi = 0
-            bj = 0
-            for i in range(r1):
-                for j in range(r2):
-                    if score[k, i, j] > best:
-                        best = score[k, i, j]
-                        bi = i
-                        bj = j
+            best, bi, bj = first_max(score[k])  # the integer peak
             peak[k, 0] = bi
             peak[k, 1] = bj
             pscore[k] = best
