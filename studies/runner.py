@@ -13,7 +13,9 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import os
+import signal
 import sys
+import threading
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -98,16 +100,43 @@ def run_tasks(fn: Callable[[dict], dict], tasks: list[dict], out: str | Path | N
             for t in todo:
                 keep(_call(fn, t))
         else:
-            ctx = mp.get_context("spawn")  # numba's worker threads and fork do not mix
-            with ProcessPoolExecutor(max_workers=min(workers or os.cpu_count() or 1, len(todo)),
-                                     mp_context=ctx) as pool:
-                futs = [pool.submit(_call, fn, t) for t in todo]
-                for f in as_completed(futs):
-                    keep(f.result())
+            _run_local(fn, todo, min(workers or os.cpu_count() or 1, len(todo)), keep)
     finally:
         if bar is not None:
             bar.close()
     return [done[k] for k in keys if k in done]
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM while local runs were going: handled like Ctrl-C (the CLI exits 130)."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+def _run_local(fn, todo, workers, keep):
+    """The tasks on a pool of ``workers`` spawned processes. Ctrl-C or SIGTERM stops the workers
+    too (a worker would otherwise finish its descent, minutes, after its parent was gone); the
+    results kept so far stay, and the same command resumes."""
+    ctx = mp.get_context("spawn")  # numba's worker threads and fork do not mix
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, _raise_terminated) if main else None
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    try:
+        futs = [pool.submit(_call, fn, t) for t in todo]
+        for f in as_completed(futs):
+            keep(f.result())
+    except BaseException:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            proc.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    else:
+        pool.shutdown()
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, old)
 
 
 def _run_dask(fn, todo, scheduler, keep):

@@ -51,3 +51,47 @@ def test_dask_local_cluster(tmp_path):
         recs = run_tasks(square, [{"key": f"k{i}", "x": i} for i in range(4)], tmp_path,
                          scheduler=client, progress=False)
     assert [r["result"]["y"] for r in recs] == [0, 1, 4, 9]
+
+
+def sleeper(task):
+    import os
+    import time
+
+    with open(os.path.join(task["dir"], f"{task['key']}.pid"), "w") as f:
+        f.write(str(os.getpid()))
+    time.sleep(120)
+    return {}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            return "\nState:\tZ" not in f.read()
+    except FileNotFoundError:
+        return False
+
+
+def test_sigterm_stops_the_local_workers_too(tmp_path):
+    """A run killed with SIGTERM (not only Ctrl-C) takes its worker processes with it."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    code = ("import sys; from studies.runner import run_tasks; from tests.test_studies_runner import sleeper; "
+            f"run_tasks(sleeper, [{{'key': k, 'dir': {str(tmp_path)!r}}} for k in 'ab'], None, workers=2, "
+            "progress=False)")
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=os.getcwd())
+    pids = []
+    deadline = time.time() + 60
+    while time.time() < deadline and len(pids) < 2:
+        pids = [int(p.read_text()) for p in tmp_path.glob("*.pid") if p.read_text()]
+        time.sleep(0.2)
+    assert len(pids) == 2, "the workers did not start"
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=30) != 0
+    deadline = time.time() + 10
+    while time.time() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.2)
+    assert not any(_alive(p) for p in pids)
