@@ -134,8 +134,9 @@ class WeightTable(enum.Enum):
 _C_BORDER, _C_NUM, _C_COORD, _C_DST, _C_BADW = range(5)
 _COUNT_NAMES = ("border", "num", "coords", "dst", "w_nonpositive")
 
-#: Output rows per chunk of work a thread claims (warp_threads.run_shared).
-ROWS_PER_TASK = 16
+#: Output rows per chunk of work a thread claims (warp_threads.run_shared): the last chunk a
+#: thread finishes is what the other may wait for (4 rows of 1024 px: about 20 us).
+ROWS_PER_TASK = 4
 
 #: Output pixels that pay for waking a worker thread (about 0.5 ms of work).
 PIXELS_PER_THREAD = 1 << 16
@@ -282,6 +283,12 @@ class WarpConfig:
     def dst_fmt(self) -> Format:
         return Format(8, 0, False)
 
+    @property
+    def coord_dtype(self) -> np.dtype:
+        """The word the raw coordinates are stored in: int32 when ``coord_fmt`` fits it (the
+        coords port is most of a warp's output bytes), else int64."""
+        return np.dtype(np.int32 if self.coord_word <= 32 else np.int64)
+
 
 @dataclass(frozen=True)
 class WarpResult:
@@ -290,10 +297,14 @@ class WarpResult:
     Attributes
     ----------
     dst : ndarray [N, Ty, Tx] (or [Ty, Tx] for one warp)
-        Fixed: raw int64 in ``dst_fmt`` (u8.0). Float: float64 grey levels, unrounded.
+        Fixed: raw integers in ``dst_fmt`` (u8.0), stored as uint8. Float: float64 grey levels,
+        unrounded.
     coords : ndarray [..., Ty, Tx, 2]
-        Source coordinates (x, y) of every output pixel. Fixed: raw int64 in ``coord_fmt``.
-        Float: float64 pixels (the exact projective mapping).
+        Source coordinates (x, y) of every output pixel. Fixed: raw integers in ``coord_fmt``,
+        stored as ``WarpConfig.coord_dtype`` (int32 for coord_word <= 32). Float: float64
+        pixels (the exact projective mapping).
+        (The narrow words are storage only: widen them, ``astype(np.int64)``, before arithmetic
+        that may leave their range.)
     border : ndarray [N] int64 (or a 0-d array)
         Output pixels whose coordinate lies outside the source (they take in ``border_value``).
     h : ndarray [..., 3, 3]
@@ -340,7 +351,7 @@ class WarpResult:
     def image_u8(self) -> np.ndarray:
         """dst as a uint8 image: the fixed result exactly, the float one rounded half up."""
         if self.dst_fmt is not None:
-            return self.dst.astype(np.uint8)
+            return self.dst.astype(np.uint8, copy=False)
         return np.clip(np.floor(self.dst + 0.5), 0, 255).astype(np.uint8)
 
 
@@ -834,16 +845,16 @@ def _kernels(key: tuple):
         nchunks = (nrows + ROWS_PER_TASK - 1) // ROWS_PER_TASK
         py, px = psrc.shape[1], psrc.shape[2]
         sy, sx = py - 4, px - 4
+        buf = np.empty((5, tx), np.int64)  # row buffers of this thread
+        taps = np.empty((4, tx), np.uint8)
+        b32 = np.empty((2, tx), np.int32)
+        I = np.empty(tx, np.int64)
+        T = np.empty((2, tx), np.uint16)
+        X32, Y32 = b32[0], b32[1]
         while True:
             c = atomic_add(ctl, 0, 1)
             if c >= nchunks:
                 break
-            buf = np.empty((5, tx), np.int64)  # row buffers, allocated per chunk
-            taps = np.empty((4, tx), np.uint8)
-            b32 = np.empty((2, tx), np.int32)
-            I = np.empty(tx, np.int64)
-            T = np.empty((2, tx), np.uint16)
-            X32, Y32 = b32[0], b32[1]
             for g in range(c * ROWS_PER_TASK, min(nrows, (c + 1) * ROWS_PER_TASK)):
                 k = g // ty
                 y = g - k * ty
@@ -883,17 +894,17 @@ def _kernels(key: tuple):
         nchunks = (nrows + ROWS_PER_TASK - 1) // ROWS_PER_TASK
         py, px = psrc.shape[1], psrc.shape[2]
         sy, sx = py - 4, px - 4
+        buf = np.empty((2, tx), np.int64)  # row buffers of this thread
+        taps = np.empty((4, tx), np.uint8)
+        b32 = np.empty((2, tx), np.int32)
+        I = np.empty(tx, np.int64)
+        T = np.empty((2, tx), np.uint16)
+        scratch = np.empty(2 * tx, np.int64)  # coordinates are inputs here: not written back
+        X32, Y32 = b32[0], b32[1]
         while True:
             c = atomic_add(ctl, 0, 1)
             if c >= nchunks:
                 break
-            buf = np.empty((2, tx), np.int64)  # row buffers, allocated per chunk
-            taps = np.empty((4, tx), np.uint8)
-            b32 = np.empty((2, tx), np.int32)
-            I = np.empty(tx, np.int64)
-            T = np.empty((2, tx), np.uint16)
-            scratch = np.empty(2 * tx, np.int64)  # coordinates are inputs here: not written back
-            X32, Y32 = b32[0], b32[1]
             for g in range(c * ROWS_PER_TASK, min(nrows, (c + 1) * ROWS_PER_TASK)):
                 k = g // ty
                 y = g - k * ty
@@ -1117,17 +1128,35 @@ def _check_raw_h(hr: np.ndarray, cfg: WarpConfig, ty: int, tx: int) -> None:
                         f"(h_fmt {cfg.h_fmt} + {growth} growth bits); at most 63 are exact")
 
 
-def _status(counts: np.ndarray, pixels: int) -> dict:
-    tot = counts.sum(axis=0)
+@njit(cache=True)
+def _case_sums(counts, n):
+    """The per-row counters [n * ty, k] summed per warp ([n, k]) and in total ([k]).
+
+    A loop, because numpy's axis sums of such narrow arrays took 25 us per warp call.
+    """
+    rows, k = counts.shape
+    ty = rows // n if n else 0
+    per = np.zeros((n, k), np.int64)
+    for c in range(n):
+        for g in range(c * ty, (c + 1) * ty):
+            for j in range(k):
+                per[c, j] += counts[g, j]
+    tot = np.zeros(k, np.int64)
+    for c in range(n):
+        for j in range(k):
+            tot[j] += per[c, j]
+    return per, tot
+
+
+def _status(tot: np.ndarray, pixels: int) -> dict:
     ovf = {"coords": int(tot[_C_COORD]), "dst": int(tot[_C_DST]), "num": int(tot[_C_NUM])}
     return {"overflow": ovf, "border_pixels": int(tot[_C_BORDER]), "w_nonpositive": int(tot[_C_BADW]),
             "pixels": int(pixels)}
 
 
 def _result(dst, coords, h, cfg, counts, single):
-    n, ty = dst.shape[0], dst.shape[1]
-    status = _status(counts, dst.size)
-    per = counts.reshape(n, ty, len(_COUNT_NAMES)).sum(axis=1)
+    per, tot = _case_sums(counts, dst.shape[0])
+    status = _status(tot, dst.size)
     per_case = {name: per[:, i] for i, name in enumerate(_COUNT_NAMES)}
     border = per[:, _C_BORDER]
     if single:
@@ -1165,7 +1194,7 @@ def interpolate(src_u8, coords_raw, cfg: WarpConfig | None = None) -> tuple[np.n
 
     Returns
     -------
-    (dst, border) : raw u8 values (int64, coords' shape without the last axis) and the count
+    (dst, border) : raw u8 values (uint8, coords' shape without the last axis) and the count
         of border pixels per image (int64 [N], or a 0-d array for one image).
     """
     from fixedpoint.errors import FixedPointError
@@ -1190,7 +1219,7 @@ def interpolate(src_u8, coords_raw, cfg: WarpConfig | None = None) -> tuple[np.n
         c = c[None] if c.ndim == 3 else c
         src_of = np.zeros(c.shape[0], dtype=np.int64)
         srcb = src[None]
-    dst = np.empty(c.shape[:-1], dtype=np.int64)
+    dst = np.empty(c.shape[:-1], dtype=np.uint8)
     counts = np.zeros((dst.shape[0] * dst.shape[1], len(_COUNT_NAMES)), dtype=np.int64)
     with threads_for(dst.size, PIXELS_PER_THREAD):
         run_shared(_kernels(_key(cfg))[1], (_padded(srcb, cfg.border_value), src_of, c, dst, counts),
@@ -1231,8 +1260,8 @@ def warp_raw(src_u8, H_raw, out_shape, cfg: WarpConfig | None = None) -> WarpRes
     srcb, hb, src_of, single = broadcast_warps(src, hr, "H_raw")
     _check_raw_h(hb, cfg, ty, tx)
     n = hb.shape[0]
-    dst = np.empty((n, ty, tx), dtype=np.int64)
-    coords = np.empty((n, ty, tx, 2), dtype=np.int64)
+    dst = np.empty((n, ty, tx), dtype=np.uint8)  # (u8.0; the coordinates in cfg.coord_dtype)
+    coords = np.empty((n, ty, tx, 2), dtype=cfg.coord_dtype)
     counts = np.zeros((n * ty, len(_COUNT_NAMES)), dtype=np.int64)
     with threads_for(dst.size, PIXELS_PER_THREAD):
         run_shared(_kernels(_key(cfg))[0], (_padded(srcb, cfg.border_value), src_of, np.ascontiguousarray(hb),
