@@ -18,7 +18,8 @@ estimate is the true pose with a steady-state covariance, so every frame does th
 
 LVS-class frame (stages alone, as a Mars 2020 LVS frame would load them): ``fft_match`` of a
 128 x 128 template in a 1024 x 1024 map window (stored spectrum; and with the map spectrum
-computed), ``ncc`` of 100 templates 21 x 21 in 100 x 100 windows, one 1024 x 1024 ``warp``.
+computed), ``ncc`` of 100 templates 21 x 21 in 100 x 100 windows, one 1024 x 1024 ``warp``; each
+stage alone, and the frame (the three back to back, stored spectrum) timed as one.
 
 Every figure is the best of several runs (the machine is shared; timings are noisy).
 """
@@ -128,13 +129,16 @@ def _lvs_rows(quick: bool, repeat: int) -> list[dict]:
         spec = st.map_spectrum(src, cfg)
         st.fft_match(tpl, cfg, spec)
         st.ncc(t, w)
-        st.warp(src, H, (M, M))
+        st.warp(src, H, (M, M), keep_coords=False)
         out[kind] = {
             "fft": best_time(lambda: st.fft_match(tpl, cfg, spec), repeat),
             "fft_cold": best_time(lambda: st.fft_match(tpl, cfg, st.map_spectrum(src, cfg)), max(2, repeat // 2)),
             "ncc": best_time(lambda: st.ncc(t, w), repeat),
-            "warp": best_time(lambda: st.warp(src, H, (M, M)), max(2, repeat // 2)),
+            "warp": best_time(lambda: st.warp(src, H, (M, M), keep_coords=False), max(2, repeat // 2)),
         }
+        # the frame as the front end runs it: the three stages back to back, timed as one
+        out[kind]["frame"] = best_time(lambda: (st.fft_match(tpl, cfg, spec), st.ncc(t, w), st.warp(src, H, (M, M), keep_coords=False)),
+                                       2 * repeat)
     fx, fl = out["fixed"], out["float"]
     rows = [
         row(f"LVS fft_match {T}x{T} in {M}x{M} (stored map spectrum), fixed", fx["fft"], "s",
@@ -144,10 +148,9 @@ def _lvs_rows(quick: bool, repeat: int) -> list[dict]:
         row(f"LVS ncc {n} templates 21x21 in 100x100, fixed", fx["ncc"], "s", "frontend.ncc_ref (float64)", fl["ncc"]),
         row(f"LVS warp {M}x{M}, fixed", fx["warp"], "s", "frontend.warp_ref (float64, numpy)", fl["warp"]),
     ]
-    tot_fx = fx["fft"] + fx["ncc"] + fx["warp"]
-    tot_fl = fl["fft"] + fl["ncc"] + fl["warp"]
+    tot_fx, tot_fl = fx["frame"], fl["frame"]
     rows.append(row("LVS-class frame (fft_match + ncc + warp), fixed", tot_fx, "s", "float stages", tot_fl,
-                    note=f"{1 / tot_fx:.1f} frames/s fixed, {1 / tot_fl:.1f} float (stored map spectrum)"))
+                    target="<= 50 ms (20 Hz), <= 1.5x float", note=f"{1 / tot_fx:.1f} frames/s fixed, {1 / tot_fl:.1f} float (stored map spectrum)"))
     return rows
 
 

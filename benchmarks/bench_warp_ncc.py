@@ -6,13 +6,14 @@
 - Warp: one 1024x1024 output (the JPL remapper's size) of a 1024x1024 source through a
   perspective homography, the fixed model (PROJECTIVE, and AFFINE) against
   ``cv2.warpPerspective(INTER_LINEAR | WARP_INVERSE_MAP)``; and 100 templates of 21x21 from one
-  descent image. Target: within 3x of OpenCV.
+  descent image. Target: within 3x of OpenCV. The model is called as the front end calls it:
+  the image only, like OpenCV (``keep_coords=False``); a second row adds the ``coords`` port
+  (8 MB of coordinates per 1024x1024 warp, for test vectors), which OpenCV has no peer of.
 
 Every figure is the best of several runs, ours and its peer measured alternately. Other work shares the cores, and a parallel region
 whose second thread is descheduled waits for it, so each comparison is made twice: with the
 default threads of both libraries, and with one thread each (the per-core cost, which load
-disturbs much less). The model outputs are raw int64 arrays, as the number system's contract
-wants, where OpenCV writes uint8.
+disturbs much less). The model writes its raw u8 output as uint8, as OpenCV does.
 """
 
 from __future__ import annotations
@@ -102,21 +103,24 @@ def _warp_rows(quick: bool, repeat: int) -> list[dict]:
     def opencv():
         return cv2.warpPerspective(src, H, (size, size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
 
-    ours, peer = _best_pair(lambda: warp(src, H, (size, size), proj), opencv, repeat)
-    ours_aff = best_time(lambda: warp(src, H, (size, size), aff), repeat)
+    ours, peer = _best_pair(lambda: warp(src, H, (size, size), proj, keep_coords=False), opencv, repeat)
+    ours_c, peer_c = _best_pair(lambda: warp(src, H, (size, size), proj), opencv, repeat)
+    ours_aff = best_time(lambda: warp(src, H, (size, size), aff, keep_coords=False), repeat)
     fixed = warp(src, H, (size, size), proj)
     fl = warp_ref.warp(src, H, (size, size), proj)
     inside = (fl.coords >= 1).all(axis=-1) & (fl.coords <= size - 2).all(axis=-1)
     within = float(np.mean(np.abs(fixed.dst_value - fl.dst)[inside] <= 1.0))
     ref = best_time(lambda: warp_ref.warp(src, H, (size, size), proj), max(2, repeat // 2))
     with _one_thread():
-        ours1, peer1 = _best_pair(lambda: warp(src, H, (size, size), proj), opencv, repeat)
+        ours1, peer1 = _best_pair(lambda: warp(src, H, (size, size), proj, keep_coords=False), opencv, repeat)
     rows = [
         row(f"warp fixed PROJECTIVE {size}x{size}", ours, "s", "cv2.warpPerspective INTER_LINEAR", peer,
             target="<= 3x OpenCV", note=f"{size * size / ours / 1e6:.0f} M px/s; {100 * within:.3f} % of interior "
                                         f"pixels within 1 grey level of float64"),
         row(f"warp fixed PROJECTIVE {size}x{size}, 1 thread each", ours1, "s", "cv2.warpPerspective INTER_LINEAR",
             peer1, target="<= 3x OpenCV", note="per-core cost"),
+        row(f"warp fixed PROJECTIVE {size}x{size} + coords port", ours_c, "s", "cv2.warpPerspective INTER_LINEAR",
+            peer_c, note="also writes the source coordinates of every pixel (int32 x, y)"),
         row(f"warp fixed AFFINE {size}x{size}", ours_aff, "s", "cv2.warpPerspective INTER_LINEAR", peer,
             note="per-template affine generator (no divider); large outputs leave its accuracy range"),
         row(f"warp fixed PROJECTIVE {size}x{size}", ours, "s", "frontend.warp_ref (float64, numpy)", ref),
@@ -129,7 +133,7 @@ def _warp_rows(quick: bool, repeat: int) -> list[dict]:
         return [cv2.warpPerspective(tsrc[k], tH[k], (21, 21), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
                 for k in range(n)]
 
-    ours_t, peer_t = _best_pair(lambda: warp(tsrc, tH, (21, 21), proj), opencv_templates, repeat)
+    ours_t, peer_t = _best_pair(lambda: warp(tsrc, tH, (21, 21), proj, keep_coords=False), opencv_templates, repeat)
     rows.append(row(f"warp fixed, {n} templates 21x21", ours_t, "s", "cv2.warpPerspective per template", peer_t,
                     note="one call for the batch (host-side H checks included) vs one OpenCV call each"))
     return rows

@@ -586,7 +586,7 @@ class CoarseAligner:
             # keep the window on the map where the map is large enough
             wr0 = int(np.clip(wr0, min(0, Hm - M), max(0, Hm - M)))
             wc0 = int(np.clip(wc0, min(0, Wm - M), max(0, Wm - M)))
-            wres = self.stages.warp(lvl, H_t2l, (T, T))
+            wres = self.stages.warp(lvl, H_t2l, (T, T), keep_coords=False)
             if int(np.asarray(wres.border)) > 0:
                 continue
             tpl = wres.image_u8()
@@ -712,7 +712,7 @@ def match_templates(pyr: Pyramid, m, pred: Prediction, search_px: int, cfg: MlCo
     base = G.scaling(1.0 / f) @ pred.H_m2i
     for k in range(len(keep)):
         Hs[k] = base @ G.translation(mp[k, 0] - h, mp[k, 1] - h)
-    wres = stages.warp(lvl, Hs, (T, T))
+    wres = stages.warp(lvl, Hs, (T, T), keep_coords=False)
     tpl = wres.image_u8()
     inside = np.asarray(wres.border).reshape(-1) == 0
     _bump(rej, "template_border", int((~inside).sum()))

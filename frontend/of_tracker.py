@@ -206,7 +206,7 @@ class OfTracker:
             srcs.append(t.ref_patch)
         # 2. one warp call and one NCC call for every live track
         if pend:
-            wres = self.stages.warp(np.stack(srcs), np.stack(Hs), (T, T))
+            wres = self.stages.warp(np.stack(srcs), np.stack(Hs), (T, T), keep_coords=False)
             tpl = wres.image_u8()
             inside = np.asarray(wres.border).reshape(-1) == 0
             win = np.stack([img[r0:r0 + W, c0:c0 + W] for _, _, r0, c0 in pend])

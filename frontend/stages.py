@@ -120,9 +120,10 @@ class Stages:
         self.timing = {s: 0.0 for s in STAGES}
         self.calls = {s: 0 for s in STAGES}
 
-    def warp(self, src_u8, H, out_shape):
-        """``warp(src, H, out_shape, design.warp)`` of the selected implementation (a WarpResult)."""
-        return self._timed("warp", self._warp, src_u8, H, out_shape, self.warp_cfg)
+    def warp(self, src_u8, H, out_shape, *, keep_coords: bool = True):
+        """``warp(src, H, out_shape, design.warp, keep_coords=...)`` of the selected implementation
+        (a WarpResult)."""
+        return self._timed("warp", self._warp, src_u8, H, out_shape, self.warp_cfg, keep_coords=keep_coords)
 
     def ncc(self, templates_u8, windows_u8):
         """``ncc(templates, windows, design.ncc)`` of the selected implementation (an NCCResult)."""

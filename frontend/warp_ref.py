@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hdl_models.warp import (WarpConfig, WarpError, WarpResult, broadcast_warps, check_out_shape, check_source,
-                             normalize_homography)
+from hdl_models.warp import (WarpConfig, WarpError, WarpResult, _as_flag, broadcast_warps, check_out_shape,
+                             check_source, normalize_homography)
 
 
 def source_points(H, out_shape) -> np.ndarray:
@@ -65,7 +65,7 @@ def bilinear(src_u8: np.ndarray, pts: np.ndarray, border_value: float = 0.0) -> 
             + fy * ((1 - fx) * tap(y0 + 1, x0) + fx * tap(y0 + 1, x0 + 1)))
 
 
-def warp(src_u8, H, out_shape, cfg: WarpConfig | None = None) -> WarpResult:
+def warp(src_u8, H, out_shape, cfg: WarpConfig | None = None, *, keep_coords: bool = True) -> WarpResult:
     """Float64 warp of ``src_u8`` through homographies ``H`` (the model's signature).
 
     Parameters
@@ -77,6 +77,8 @@ def warp(src_u8, H, out_shape, cfg: WarpConfig | None = None) -> WarpResult:
     out_shape : (rows, cols)
     cfg : WarpConfig
         Only ``border_value`` is used.
+    keep_coords : bool
+        False leaves ``coords`` None (as the model's).
 
     Returns
     -------
@@ -99,7 +101,8 @@ def warp(src_u8, H, out_shape, cfg: WarpConfig | None = None) -> WarpResult:
     border = outside.sum(axis=(1, 2)).astype(np.int64)
     status = {"overflow": {}, "border_pixels": int(border.sum()), "pixels": int(dst.size)}
     h = normalize_homography(hb, (ty, tx))
+    keep = _as_flag(keep_coords, "keep_coords")
     if single:
-        return WarpResult(dst[0], pts[0], np.asarray(border[0]), h[0], None, None, None, status,
+        return WarpResult(dst[0], pts[0] if keep else None, np.asarray(border[0]), h[0], None, None, None, status,
                           {"border": border[0]})
-    return WarpResult(dst, pts, border, h, None, None, None, status, {"border": border})
+    return WarpResult(dst, pts if keep else None, border, h, None, None, None, status, {"border": border})

@@ -299,7 +299,7 @@ class WarpResult:
     dst : ndarray [N, Ty, Tx] (or [Ty, Tx] for one warp)
         Fixed: raw integers in ``dst_fmt`` (u8.0), stored as uint8. Float: float64 grey levels,
         unrounded.
-    coords : ndarray [..., Ty, Tx, 2]
+    coords : ndarray [..., Ty, Tx, 2], or None (``keep_coords=False``)
         Source coordinates (x, y) of every output pixel. Fixed: raw integers in ``coord_fmt``,
         stored as ``WarpConfig.coord_dtype`` (int32 for coord_word <= 32). Float: float64
         pixels (the exact projective mapping).
@@ -344,6 +344,8 @@ class WarpResult:
     @property
     def coords_value(self) -> np.ndarray:
         """coords in pixels (float64), (x, y) on the last axis."""
+        if self.coords is None:
+            raise WarpError("this warp did not keep its coordinates (keep_coords=False)")
         if self.coord_fmt is None:
             return self.coords
         return np.ldexp(self.coords.astype(np.float64), -self.coord_fmt.frac)
@@ -521,8 +523,10 @@ def _padded(src: np.ndarray, value: int) -> np.ndarray:
     from the frame without a test per tap.
     """
     n, r, c = src.shape
-    out = np.full((n, r + 4, c + 4), value, dtype=np.uint8)
+    out = np.empty((n, r + 4, c + 4), dtype=np.uint8)
     out[:, 2:-2, 2:-2] = src
+    for frame in (out[:, :2], out[:, -2:], out[:, 2:-2, :2], out[:, 2:-2, -2:]):  # (not the interior twice)
+        frame.fill(value)
     return out
 
 
@@ -851,6 +855,8 @@ def _kernels(key: tuple):
         I = np.empty(tx, np.int64)
         T = np.empty((2, tx), np.uint16)
         X32, Y32 = b32[0], b32[1]
+        keep = coords.shape[0] == n  # else the coordinates only pass through a row buffer
+        cbuf = np.empty(2 * tx, coords.dtype)
         while True:
             c = atomic_add(ctl, 0, 1)
             if c >= nchunks:
@@ -858,7 +864,7 @@ def _kernels(key: tuple):
             for g in range(c * ROWS_PER_TASK, min(nrows, (c + 1) * ROWS_PER_TASK)):
                 k = g // ty
                 y = g - k * ty
-                crow = coords[k, y].reshape(-1)
+                crow = coords[k, y].reshape(-1) if keep else cbuf
                 ok, nn, nc = fast_coords_row(h[k], y, lut, crow, X32, Y32, buf[4], I, sx, sy, px)
                 nbad = 0
                 if not ok:
@@ -1160,7 +1166,8 @@ def _result(dst, coords, h, cfg, counts, single):
     per_case = {name: per[:, i] for i, name in enumerate(_COUNT_NAMES)}
     border = per[:, _C_BORDER]
     if single:
-        dst, coords, border, h = dst[0], coords[0], border[0], h[0]
+        dst, border, h = dst[0], border[0], h[0]
+        coords = None if coords is None else coords[0]
         per_case = {k: v[0] for k, v in per_case.items()}
     return WarpResult(dst, coords, np.asarray(border), h, cfg.dst_fmt, cfg.coord_fmt, cfg.h_fmt, status, per_case)
 
@@ -1230,7 +1237,7 @@ def interpolate(src_u8, coords_raw, cfg: WarpConfig | None = None) -> tuple[np.n
     return dst, border
 
 
-def warp_raw(src_u8, H_raw, out_shape, cfg: WarpConfig | None = None) -> WarpResult:
+def warp_raw(src_u8, H_raw, out_shape, cfg: WarpConfig | None = None, *, keep_coords: bool = True) -> WarpResult:
     """Warp with homographies given as raw coefficients in ``cfg.h_fmt`` (what the FPGA gets).
 
     Parameters
@@ -1241,6 +1248,10 @@ def warp_raw(src_u8, H_raw, out_shape, cfg: WarpConfig | None = None) -> WarpRes
         Raw coefficients (see :func:`quantize_homography`); output (x, y, 1) -> source.
     out_shape : (rows, cols)
     cfg : WarpConfig
+    keep_coords : bool
+        Return the coordinates (the ``coords`` port, default); False leaves ``coords`` None, as
+        a front end that only needs the image does (the coordinate array is most of a warp's
+        output bytes; every other output is the same).
 
     Returns
     -------
@@ -1261,15 +1272,21 @@ def warp_raw(src_u8, H_raw, out_shape, cfg: WarpConfig | None = None) -> WarpRes
     _check_raw_h(hb, cfg, ty, tx)
     n = hb.shape[0]
     dst = np.empty((n, ty, tx), dtype=np.uint8)  # (u8.0; the coordinates in cfg.coord_dtype)
-    coords = np.empty((n, ty, tx, 2), dtype=cfg.coord_dtype)
+    coords = np.empty((n if _as_flag(keep_coords, "keep_coords") else 0, ty, tx, 2), dtype=cfg.coord_dtype)
     counts = np.zeros((n * ty, len(_COUNT_NAMES)), dtype=np.int64)
     with threads_for(dst.size, PIXELS_PER_THREAD):
         run_shared(_kernels(_key(cfg))[0], (_padded(srcb, cfg.border_value), src_of, np.ascontiguousarray(hb),
                                             lut_for(cfg.recip), dst, coords, counts), _chunks(dst))
-    return _result(dst, coords, hb, cfg, counts, single)
+    return _result(dst, coords if keep_coords else None, hb, cfg, counts, single)
 
 
-def warp(src_u8, H, out_shape, cfg: WarpConfig | None = None) -> WarpResult:
+def _as_flag(v, name: str) -> bool:
+    if not isinstance(v, (bool, np.bool_)):
+        raise WarpError(f"{name} must be True or False, got {v!r}")
+    return bool(v)
+
+
+def warp(src_u8, H, out_shape, cfg: WarpConfig | None = None, *, keep_coords: bool = True) -> WarpResult:
     """Bit-accurate warp of ``src_u8`` through float homographies ``H``.
 
     The float H is prepared as the host would (:func:`quantize_homography`: normalized to w = 1.5
@@ -1284,9 +1301,12 @@ def warp(src_u8, H, out_shape, cfg: WarpConfig | None = None) -> WarpResult:
     out_shape : (rows, cols)
     cfg : WarpConfig
 
+    keep_coords : bool
+        As in :func:`warp_raw`.
+
     Returns
     -------
-    WarpResult (raw int64 data with their formats, status).
+    WarpResult (raw integer data with their formats, status).
     """
     cfg = _cfg(cfg)
     src = check_source(src_u8)
@@ -1295,4 +1315,4 @@ def warp(src_u8, H, out_shape, cfg: WarpConfig | None = None) -> WarpResult:
     if Ha.shape[-2:] != (3, 3) or Ha.ndim not in (2, 3):
         raise WarpError(f"H must be [3, 3] or [N, 3, 3], got shape {Ha.shape}")
     broadcast_warps(src, Ha, "H")  # shape agreement first, for a clear message
-    return warp_raw(src, quantize_homography(Ha, (ty, tx), cfg), (ty, tx), cfg)
+    return warp_raw(src, quantize_homography(Ha, (ty, tx), cfg), (ty, tx), cfg, keep_coords=keep_coords)

@@ -213,6 +213,27 @@ def test_status_and_per_case_counts(cases):
     assert int(far.border) == 16 and np.all(far.dst == 9)
 
 
+@pytest.mark.parametrize("mapping", [Mapping.PROJECTIVE, Mapping.AFFINE])
+def test_warp_without_the_coords_port_gives_the_same_bits(cases, mapping):
+    """keep_coords=False (what the front end calls: it only needs the image) changes nothing
+    but the coords port, batched and single, including rows that leave the fast path."""
+    src, H = cases
+    cfg = WarpConfig(mapping=mapping)
+    big = np.array([[2.0, 0.3, -40.0], [-0.2, 1.9, -30.0], [1e-3, -8e-4, 1.0]])  # border, saturation
+    for s_, h_, shape in ((src[:40], H[:40], (21, 21)), (src[5], H[5], (21, 21)), (src[7], big, (48, 64))):
+        full = warp(s_, h_, shape, cfg)
+        lean = warp(s_, h_, shape, cfg, keep_coords=False)
+        assert lean.coords is None and full.coords is not None
+        assert np.array_equal(lean.dst, full.dst) and np.array_equal(lean.border, full.border)
+        assert lean.status == full.status
+        assert all(np.array_equal(lean.per_case[k], full.per_case[k]) for k in full.per_case)
+    assert warp_ref.warp(src[5], H[5], (21, 21), keep_coords=False).coords is None
+    with pytest.raises(WarpError, match="did not keep its coordinates"):
+        lean.coords_value
+    with pytest.raises(WarpError, match="keep_coords must be True or False"):
+        warp(src[5], H[5], (21, 21), keep_coords="no")
+
+
 def test_coordinate_saturation_is_counted_not_silent():
     cfg = WarpConfig(coord_word=14, src_size=8)  # +-16 px coordinates
     src = np.full((8, 8), 100, np.uint8)
