@@ -98,6 +98,7 @@ from fixedpoint import Format, Overflow, Rounding, quantize
 from fixedpoint.ops import as_raw
 
 from . import fft_kernels as K
+from . import scratch
 from .fft_config import FFTArch, FFTConfig, FFTError, FFTScaling
 
 __all__ = ["FFTConfig", "FFTScaling", "FFTArch", "FFTError", "FFTResult", "fft", "fft2", "twiddle_rom",
@@ -417,40 +418,6 @@ def serial_below(samples: int):
         numba.set_num_threads(old)
 
 
-#: Scratch memories of the 2-D passes (transpose memory, column results) kept between calls, up to
-#: this many bytes in all: a fresh 4 MB array costs ~0.5 ms of page faults per call.
-_SCRATCH_MAX_BYTES = 1 << 26
-_SCRATCH: dict = {}
-_SCRATCH_LOCK = threading.Lock()
-
-
-def _scratch(shape, dtype) -> np.ndarray:
-    """An uninitialized array, reused from an earlier call when one of this shape is free."""
-    key = (tuple(shape), np.dtype(dtype).str)
-    with _SCRATCH_LOCK:
-        free = _SCRATCH.get(key)
-        if free:
-            return free.pop()
-    return np.empty(shape, dtype)
-
-
-def _release(*arrays) -> None:
-    """Return scratch arrays for reuse, while the kept ones stay below the size limit (arrays of
-    other shapes, oldest first, are dropped to make room: the latest size is the likely next one)."""
-    with _SCRATCH_LOCK:
-        for a in arrays:
-            key = (a.shape, a.dtype.str)
-            free = _SCRATCH.pop(key, [])
-            total = sum(x.nbytes for v in _SCRATCH.values() for x in v) + (len(free) + 1) * a.nbytes
-            for k in list(_SCRATCH):
-                if total <= _SCRATCH_MAX_BYTES:
-                    break
-                total -= sum(x.nbytes for x in _SCRATCH.pop(k))
-            if total <= _SCRATCH_MAX_BYTES:
-                free.append(a)
-            _SCRATCH[key] = free  # (re-inserted: the most recent key)
-
-
 def _align_args(sa: np.ndarray, rnd: int):
     """(sa, ca, ma) of fft_kernels._rnd_var for the right shifts ``sa`` >= 0 under rounding ``rnd``."""
     sa = np.ascontiguousarray(sa, dtype=np.int64)
@@ -594,7 +561,7 @@ def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False,
     tdt = np.int32 if cfg.transpose_width <= 32 else np.int64
     cproto = _storage(cfg.scaling, cfg.transpose_width, m)  # the column pass's storage type
     B = min(n, 64 // max(np.dtype(tdt).itemsize, cproto.itemsize))
-    mr, mi = _scratch((nf, n // B, n, B), tdt), _scratch((nf, n // B, n, B), tdt)
+    mr, mi = scratch.take((nf, n // B, n, B), tdt), scratch.take((nf, n // B, n, B), tdt)
     yr, yi = (np.empty((nf, n, n), np.int64), np.empty((nf, n, n), np.int64)) if trace else (empty, empty)
     c1 = np.zeros(nf * n, np.int64)
     ct = np.zeros(nf * n, np.int64)
@@ -608,7 +575,7 @@ def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False,
     e1 = er.max(axis=1) if n else np.zeros(nf, np.int64)
 
     # 3.-4. aligned read of M, column pass into panels Z of the column pass's storage type
-    zr, zi = _scratch((nf, n // B, n, B), cproto.dtype), _scratch((nf, n // B, n, B), cproto.dtype)
+    zr, zi = scratch.take((nf, n // B, n, B), cproto.dtype), scratch.take((nf, n // B, n, B), cproto.dtype)
     ur, ui = (np.empty((nf, n, n), np.int64), np.empty((nf, n, n), np.int64)) if trace else (empty, empty)
     c2 = np.zeros(nf * n, np.int64)
     t2 = np.zeros(nf * n, np.int64)
@@ -616,7 +583,7 @@ def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False,
     run_blocks(K.col_block, nf * (n // B), mr, mi, zr, zi, ur, ui, trace, *_align_args(e1[:, None] - er, rnd),
                cproto, m, zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.column_schedule(), np.int64),
                cfg.transpose_width, rnd, ovf, c2, t2, s2, samples=nf * n * n)
-    _release(mr, mi)
+    scratch.give_back(mr, mi)
     ec = (t2 if bfp else np.zeros_like(t2)).reshape(nf, n)
     e2 = ec.max(axis=1) if n else np.zeros(nf, np.int64)
     # 5. natural layout, every column aligned to the frame's exponent (only BFP has any shift)
@@ -625,7 +592,7 @@ def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False,
     outr = np.empty((nf, n, n), out_dtype)
     outi = np.empty((0, 0, 0) if real_only else (nf, n, n), out_dtype)
     run_blocks(K.align_block, nf * n, zr, zi, outr, outi, *_align_args(e2[:, None] - ec, rnd), samples=nf * n * n)
-    _release(zr, zi)
+    scratch.give_back(zr, zi)
     tr = {}
     if trace:
         tr = {"row_re": yr.reshape(shape), "row_im": yi.reshape(shape), "row_format": p1,

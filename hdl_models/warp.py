@@ -107,6 +107,7 @@ from fixedpoint import Format, Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
 from fixedpoint.kernels import SATURATE, requant, shift_round
 
+from . import scratch
 from .rsqrt import msb_index
 from .warp_recip import RecipConfig, lut_for, recip_lut
 from .warp_threads import atomic_add, run_shared, threads_for
@@ -520,14 +521,23 @@ def _padded(src: np.ndarray, value: int) -> np.ndarray:
 
     A coordinate whose taps lie outside reads the border value; clamping x0 into [-2, cols] (and
     y0 likewise) keeps each tap's inside/outside status, so the interpolator loads its four taps
-    from the frame without a test per tap.
+    from the frame without a test per tap. A scratch memory (``scratch.give_back`` it after use).
     """
     n, r, c = src.shape
-    out = np.empty((n, r + 4, c + 4), dtype=np.uint8)
+    out = scratch.take((n, r + 4, c + 4), np.uint8)
     out[:, 2:-2, 2:-2] = src
     for frame in (out[:, :2], out[:, -2:], out[:, 2:-2, :2], out[:, 2:-2, -2:]):  # (not the interior twice)
         frame.fill(value)
     return out
+
+
+def _run_framed(kernel, srcb: np.ndarray, cfg, args: tuple, nchunks: int) -> None:
+    """``kernel(framed sources, *args)`` through :func:`warp_threads.run_shared`."""
+    framed = _padded(srcb, cfg.border_value)
+    try:
+        run_shared(kernel, (framed,) + args, nchunks)
+    finally:
+        scratch.give_back(framed)
 
 
 def _chunks(dst: np.ndarray) -> int:
@@ -1229,8 +1239,7 @@ def interpolate(src_u8, coords_raw, cfg: WarpConfig | None = None) -> tuple[np.n
     dst = np.empty(c.shape[:-1], dtype=np.uint8)
     counts = np.zeros((dst.shape[0] * dst.shape[1], len(_COUNT_NAMES)), dtype=np.int64)
     with threads_for(dst.size, PIXELS_PER_THREAD):
-        run_shared(_kernels(_key(cfg))[1], (_padded(srcb, cfg.border_value), src_of, c, dst, counts),
-                   _chunks(dst))
+        _run_framed(_kernels(_key(cfg))[1], srcb, cfg, (src_of, c, dst, counts), _chunks(dst))
     border = counts[:, _C_BORDER].reshape(dst.shape[0], dst.shape[1]).sum(axis=1)
     if single:
         return dst[0], np.asarray(border[0])
@@ -1275,8 +1284,8 @@ def warp_raw(src_u8, H_raw, out_shape, cfg: WarpConfig | None = None, *, keep_co
     coords = np.empty((n if _as_flag(keep_coords, "keep_coords") else 0, ty, tx, 2), dtype=cfg.coord_dtype)
     counts = np.zeros((n * ty, len(_COUNT_NAMES)), dtype=np.int64)
     with threads_for(dst.size, PIXELS_PER_THREAD):
-        run_shared(_kernels(_key(cfg))[0], (_padded(srcb, cfg.border_value), src_of, np.ascontiguousarray(hb),
-                                            lut_for(cfg.recip), dst, coords, counts), _chunks(dst))
+        _run_framed(_kernels(_key(cfg))[0], srcb, cfg, (src_of, np.ascontiguousarray(hb), lut_for(cfg.recip), dst,
+                                                        coords, counts), _chunks(dst))
     return _result(dst, coords if keep_coords else None, hb, cfg, counts, single)
 
 
