@@ -683,6 +683,9 @@ def _kernels(key: tuple):
     narrow = (not affine) and _narrow_products(lbits, steps, Fr, nw)
     exact_w = C >= 2 * F  # weights are exact products: the bilinear sum factors
     ws = C - 2 * F if exact_w else 0
+    # ... and with 255 * 2**(2F + ws) below 2**30 every value of the sum fits a 32-bit lane
+    # (8 to an AVX2 register instead of 4); the rounding adds at most 2**(C-1)
+    lanes32 = exact_w and 8 + 2 * F + ws <= 30 and C <= 30
 
     @njit(cache=True)
     def fast_coords_row(h, y, lut, crow, X, Y, r0, I, sx, sy, px):
@@ -798,10 +801,11 @@ def _kernels(key: tuple):
         return True, 0, 0
 
     @njit(cache=True)
-    def fast_interp_row(flat, X, Y, I, T0, T1, dst_row, crow, sx, sy, px):
+    def fast_interp_row(flat, X, Y, I, T0, T1, dst_row, crow, keep, sx, sy, px):
         """Fast interpolation of one row from X, Y and the tap addresses I; returns (ok, overflows, border).
 
-        Also writes the coordinates X, Y out to ``crow`` (x, y interleaved), in the same pass.
+        With ``keep``, also writes the coordinates X, Y out to ``crow`` (x, y interleaved), in the
+        same pass.
         """
         tx = X.size
         upx = np.uint64(px)
@@ -818,11 +822,46 @@ def _kernels(key: tuple):
         uymax = np.uint64(ymax)
         nb = 0
         vor = 0
+        if lanes32:
+            m32 = np.int32(mask)
+            one32 = np.int32(onef)
+            ux32 = np.uint32(xmax)
+            uy32 = np.uint32(ymax)
+            vor32 = np.int32(0)
+            for x in range(tx):
+                xx = np.int32(X[x])
+                yy = np.int32(Y[x])
+                if keep:
+                    crow[2 * x] = xx
+                    crow[2 * x + 1] = yy
+                ax = np.int32(xx & m32)
+                ay = np.int32(yy & m32)
+                t0 = np.int32(T0[x])
+                t1 = np.int32(T1[x])
+                p0 = np.int32(t0 & np.int32(255))
+                p1 = np.int32(t0 >> np.int32(8))
+                p2 = np.int32(t1 & np.int32(255))
+                p3 = np.int32(t1 >> np.int32(8))
+                bx0 = np.int32(one32 - ax)
+                top = np.int32(np.int32(p0 * bx0) + np.int32(p1 * ax))
+                bot = np.int32(np.int32(p2 * bx0) + np.int32(p3 * ax))
+                acc = np.int32(np.int32(np.int32(one32 - ay) * top) + np.int32(ay * bot))
+                acc = np.int32(acc << np.int32(ws))
+                if table == 0:
+                    acc = np.int32(acc + np.int32((ax == 0) & (ay == 0)) * np.int32(p3 - p0))
+                v = np.int32(_rsh_c(acc, C, oround))
+                vor32 = np.int32(vor32 | v)
+                dst_row[x] = v
+                nb += np.int64((np.uint32(xx) > ux32) | (np.uint32(yy) > uy32))
+            if vor32 & ~np.int32(255):
+                return False, 0, 0
+            return True, 0, nb
         for x in range(tx):
             xx = np.int64(X[x])
             yy = np.int64(Y[x])
-            crow[2 * x] = xx
-            crow[2 * x + 1] = yy
+            if keep:
+                crow[2 * x] = xx
+                crow[2 * x + 1] = yy
             ax = xx & mask
             ay = yy & mask
             t0 = np.int64(T0[x])
@@ -889,7 +928,7 @@ def _kernels(key: tuple):
                         Y32[x] = b
                         I[x] = (min(max(b >> F, -2), sy) + 2) * px + min(max(a >> F, -2), sx) + 2
                 pimg = psrc[src_of[k]]
-                ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst[k, y], crow, sx, sy, px)
+                ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst[k, y], crow, keep, sx, sy, px)
                 if not ok:
                     X, Y = buf[0], buf[1]
                     for x in range(tx):
@@ -931,7 +970,7 @@ def _kernels(key: tuple):
                     Y32[x] = b
                     I[x] = (min(max(b >> F, -2), sy) + 2) * px + min(max(a >> F, -2), sx) + 2
                 pimg = psrc[src_of[k]]
-                ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst[k, y], scratch, sx, sy, px)
+                ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst[k, y], scratch, False, sx, sy, px)
                 if not ok:
                     X, Y = buf[0], buf[1]
                     for x in range(tx):
