@@ -393,6 +393,14 @@ def _tap_address(a, b, F, sx, sy, px):
 
 
 @njit(cache=True, inline="always")
+def _put_xy(crow, x, a, b, keep):
+    """Coordinates (a, b) of pixel x into the interleaved row ``crow`` when ``keep``."""
+    if keep:
+        crow[2 * x] = a
+        crow[2 * x + 1] = b
+
+
+@njit(cache=True, inline="always")
 def _mulu(a, b, narrow):
     """a * b; with ``narrow`` (both known to lie in [0, 2**32)) as a 32 x 32 -> 64-bit product."""
     if narrow:
@@ -831,9 +839,7 @@ def _kernels(key: tuple):
             for x in range(tx):
                 xx = np.int32(X[x])
                 yy = np.int32(Y[x])
-                if keep:
-                    crow[2 * x] = xx
-                    crow[2 * x + 1] = yy
+                _put_xy(crow, x, xx, yy, keep)
                 ax = np.int32(xx & m32)
                 ay = np.int32(yy & m32)
                 t0 = np.int32(T0[x])
@@ -859,9 +865,7 @@ def _kernels(key: tuple):
         for x in range(tx):
             xx = np.int64(X[x])
             yy = np.int64(Y[x])
-            if keep:
-                crow[2 * x] = xx
-                crow[2 * x + 1] = yy
+            _put_xy(crow, x, xx, yy, keep)
             ax = xx & mask
             ay = yy & mask
             t0 = np.int64(T0[x])
