@@ -393,6 +393,17 @@ def _tap_address(a, b, F, sx, sy, px):
 
 
 @njit(cache=True, inline="always")
+def _stage_row(xs, ys, X32, Y32, I, F, sx, sy, px):
+    """A row's coordinates into the interpolator's 32-bit row buffers, with their tap addresses."""
+    for x in range(X32.size):
+        a = xs[x]
+        b = ys[x]
+        X32[x] = a
+        Y32[x] = b
+        I[x] = _tap_address(a, b, F, sx, sy, px)
+
+
+@njit(cache=True, inline="always")
 def _put_xy(crow, x, a, b, keep):
     """Coordinates (a, b) of pixel x into the interleaved row ``crow`` when ``keep``."""
     if keep:
@@ -923,14 +934,9 @@ def _kernels(key: tuple):
                 if not ok:
                     X, Y = buf[0], buf[1]
                     nn, nc, nbad = coords_row(h[k], y, lut, X, Y, buf[2], buf[3], buf[4])
+                    _stage_row(X, Y, X32, Y32, I, F, sx, sy, px)
                     for x in range(tx):
-                        a = X[x]
-                        b = Y[x]
-                        crow[2 * x] = a
-                        crow[2 * x + 1] = b
-                        X32[x] = a
-                        Y32[x] = b
-                        I[x] = (min(max(b >> F, -2), sy) + 2) * px + min(max(a >> F, -2), sx) + 2
+                        _put_xy(crow, x, X[x], Y[x], True)
                 pimg = psrc[src_of[k]]
                 ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst[k, y], crow, keep, sx, sy, px)
                 if not ok:
@@ -967,12 +973,7 @@ def _kernels(key: tuple):
             for g in range(c * ROWS_PER_TASK, min(nrows, (c + 1) * ROWS_PER_TASK)):
                 k = g // ty
                 y = g - k * ty
-                for x in range(tx):
-                    a = coords[k, y, x, 0]
-                    b = coords[k, y, x, 1]
-                    X32[x] = a
-                    Y32[x] = b
-                    I[x] = (min(max(b >> F, -2), sy) + 2) * px + min(max(a >> F, -2), sx) + 2
+                _stage_row(coords[k, y, :, 0], coords[k, y, :, 1], X32, Y32, I, F, sx, sy, px)
                 pimg = psrc[src_of[k]]
                 ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst[k, y], scratch, False, sx, sy, px)
                 if not ok:
