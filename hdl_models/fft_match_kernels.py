@@ -217,16 +217,19 @@ def _rq(x, sh, word, rnd):
 
 
 @njit(cache=True, inline="always")
+def _score_consts(s_box, corr_out, k2, rbits, f_s):
+    """(K, 1.0 and 1.125 in score units, the final shift, whether C and B are kept) of a score pass."""
+    one = np.int64(1) << f_s
+    return s_box.shape[1], one, one + (one >> 3), k2 + rbits - 2 - f_s, corr_out.shape[0] > 1
+
+
+@njit(cache=True, inline="always")
 def _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s, score_word,
                  rnd, corr_out, b_out, score_out, counts, row_max, row_arg):
     """scores_block for HALF_EVEN / TRUNCATE (``rnd`` a constant): the same values through the
     branch-free :func:`_rq`, so that the row loop vectorizes. The shifts stay far inside
     (-63, 63): |shift_c| is below the correlation word, the normalizer shifts below 64 / 2."""
-    K = s_box.shape[1]
-    one = np.int64(1) << f_s
-    lim = one + (one >> 3)
-    sh_t = k2 + rbits - 2 - f_s
-    keep = corr_out.shape[0] > 1
+    K, one, lim, sh_t, keep = _score_consts(s_box, corr_out, k2, rbits, f_s)
     for yy in range(lo, hi):
         c1 = c_out[yy]
         s1 = s_box[yy]
@@ -297,11 +300,7 @@ def scores_block(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, 
         _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s,
                      score_word, TRUNCATE, corr_out, b_out, score_out, counts, row_max, row_arg)
         return
-    K = s_box.shape[1]
-    one = np.int64(1) << f_s
-    lim = one + (one >> 3)
-    sh_t = k2 + rbits - 2 - f_s
-    keep = corr_out.shape[0] > 1
+    K, one, lim, sh_t, keep = _score_consts(s_box, corr_out, k2, rbits, f_s)
     for yy in range(lo, hi):
         cnt_c = np.int64(0)
         cnt_s = np.int64(0)

@@ -393,6 +393,15 @@ def _tap_address(a, b, F, sx, sy, px):
 
 
 @njit(cache=True, inline="always")
+def _row_buffers(nbuf, tx):
+    """A thread's row buffers: ``nbuf`` int64 rows, the four tap rows (uint8), the 32-bit X, Y
+    rows, the tap addresses and the two packed tap-pair rows."""
+    b32 = np.empty((2, tx), np.int32)
+    return (np.empty((nbuf, tx), np.int64), np.empty((4, tx), np.uint8), b32[0], b32[1], np.empty(tx, np.int64),
+            np.empty((2, tx), np.uint16))
+
+
+@njit(cache=True, inline="always")
 def _stage_row(xs, ys, X32, Y32, I, F, sx, sy, px):
     """A row's coordinates into the interpolator's 32-bit row buffers, with their tap addresses."""
     for x in range(X32.size):
@@ -911,14 +920,8 @@ def _kernels(key: tuple):
         n, ty, tx = dst.shape
         nrows = n * ty
         nchunks = (nrows + ROWS_PER_TASK - 1) // ROWS_PER_TASK
-        py, px = psrc.shape[1], psrc.shape[2]
-        sy, sx = py - 4, px - 4
-        buf = np.empty((5, tx), np.int64)  # row buffers of this thread
-        taps = np.empty((4, tx), np.uint8)
-        b32 = np.empty((2, tx), np.int32)
-        I = np.empty(tx, np.int64)
-        T = np.empty((2, tx), np.uint16)
-        X32, Y32 = b32[0], b32[1]
+        sy, sx, px = psrc.shape[1] - 4, psrc.shape[2] - 4, psrc.shape[2]
+        buf, taps, X32, Y32, I, T = _row_buffers(5, tx)
         keep = coords.shape[0] == n  # else the coordinates only pass through a row buffer
         cbuf = np.empty(2 * tx, coords.dtype)
         while True:
@@ -957,15 +960,8 @@ def _kernels(key: tuple):
         n, ty, tx = dst.shape
         nrows = n * ty
         nchunks = (nrows + ROWS_PER_TASK - 1) // ROWS_PER_TASK
-        py, px = psrc.shape[1], psrc.shape[2]
-        sy, sx = py - 4, px - 4
-        buf = np.empty((2, tx), np.int64)  # row buffers of this thread
-        taps = np.empty((4, tx), np.uint8)
-        b32 = np.empty((2, tx), np.int32)
-        I = np.empty(tx, np.int64)
-        T = np.empty((2, tx), np.uint16)
-        scratch = np.empty(2 * tx, np.int64)  # coordinates are inputs here: not written back
-        X32, Y32 = b32[0], b32[1]
+        sy, sx, px = psrc.shape[1] - 4, psrc.shape[2] - 4, psrc.shape[2]
+        buf, taps, X32, Y32, I, T = _row_buffers(2, tx)
         while True:
             c = atomic_add(ctl, 0, 1)
             if c >= nchunks:
@@ -975,7 +971,7 @@ def _kernels(key: tuple):
                 y = g - k * ty
                 _stage_row(coords[k, y, :, 0], coords[k, y, :, 1], X32, Y32, I, F, sx, sy, px)
                 pimg = psrc[src_of[k]]
-                ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst[k, y], scratch, False, sx, sy, px)
+                ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst[k, y], X32, False, sx, sy, px)
                 if not ok:
                     X, Y = buf[0], buf[1]
                     for x in range(tx):
