@@ -25,7 +25,10 @@ def test_j2_gravity_plus_centrifugal_is_wgs84_normal_gravity():
         # magnitude within the J4.. terms the model leaves out, direction along the ellipsoid normal
         assert abs(np.linalg.norm(g) - EARTH.normal_gravity(lat)) < 6e-5
         down = R_GtoN(lat, 0.7)[2]
-        assert np.degrees(np.arccos(g @ down / np.linalg.norm(g))) < 5e-4  # < 2 arcsec
+        # angle by atan2(|a x b|, a.b): arccos of a rounded cosine can exceed 1 by an ulp (NaN) and
+        # has no resolution near 0, where this angle is
+        ang = np.arctan2(np.linalg.norm(np.cross(g, down)), g @ down)
+        assert np.degrees(ang) < 5e-4  # < 2 arcsec
 
 
 def test_gravity_gradient_matches_finite_differences():
