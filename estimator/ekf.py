@@ -32,7 +32,7 @@ from .params import CameraModel, FilterParams, Planet
 from .propagation import _cov_kernel, _step_kernel
 from .quaternion import _qmul, _qnormalize, _quat_to_rot, _skew, _small_angle_quat
 from .state import CLONE_DIM, IMU_DIM, Clone, State
-from .state_helper import augment_clone, inject_correction, joseph_update, kalman_gain
+from .state_helper import add_consider, augment_clone, inject_correction, joseph_update, kalman_gain, schmidt_gain
 from .state_helper import marginalize as _marginalize_clone
 
 __all__ = ["Ekf", "UpdateReport", "MlBatch", "OfTrack"]
@@ -51,12 +51,19 @@ class MlBatch:
 
     clone_id : the clone of the image's own time (from :meth:`Ekf.augment`).
     uv : (K, 2) measured pixels (u = column, v = row).
-    p_LinG : (K, 3) known landmark positions in G, m.
+    p_LinG : (K, 3) landmark positions in G as the map gives them, m.
+    map_block : name of the consider block (:meth:`Ekf.add_map_consider`) holding the error
+        common to this map's landmarks (its registration), or None: the landmarks are exact.
+    p_cov : (3, 3) or (K, 3, 3) covariance (m², in G) of each landmark's own map error (the part
+        not common to the map: DEM noise, rectification), or None. It enters each measurement's
+        noise as ``σ² I + J Σ_L Jᵀ`` (J the projection's Jacobian with respect to the landmark).
     """
 
     clone_id: int
     uv: np.ndarray
     p_LinG: np.ndarray
+    map_block: str | None = None
+    p_cov: np.ndarray | None = None
 
 
 @dataclass
@@ -119,6 +126,15 @@ class _MlBlock:
     uv: np.ndarray      # (K, 2)
     p_LinG: np.ndarray  # (K, 3)
     sigma: float
+    map_block: str | None = None
+    p_cov: np.ndarray | None = None  # (K, 3, 3) or None
+
+    def blocks(self) -> list:
+        return [self.clone_id] + ([self.map_block] if self.map_block else [])
+
+    def subset(self, keep: np.ndarray) -> "_MlBlock":
+        return _MlBlock(self.clone_id, self.uv[keep], self.p_LinG[keep], self.sigma, self.map_block,
+                        None if self.p_cov is None else self.p_cov[keep])
 
 
 @dataclass
@@ -447,6 +463,30 @@ class Ekf:
         self.counts["clones_marginalized"] += 1
         return clone_id
 
+    def add_map_consider(self, name: str, P_map) -> None:
+        """Carry a map's registration error as a Schmidt consider block ``name``.
+
+        ``P_map`` (3, 3) is the covariance (m², in G) of the error common to every landmark of
+        that map (the georeference shift and the DEM's offset, from the map's specification).
+        ML batches that name it (:class:`MlBatch` ``map_block``) get its Jacobian; the filter
+        never estimates it (a lander has nothing to tell a map's registration error from its own
+        position error but the map itself), so the position covariance keeps the map's
+        uncertainty instead of shrinking below it, and the filter stays consistent with a
+        misregistered map. The alternative, estimating the block as a normal state, converges to
+        whatever makes the landmarks agree with the IMU (weakly observable over a descent) and
+        makes the filter overconfident about it; only the Schmidt form's covariance is that of
+        the estimator actually run.
+        """
+        P_map = np.asarray(P_map, dtype=np.float64)
+        if P_map.shape != (3, 3) or not np.all(np.isfinite(P_map)):
+            raise EstimatorError(f"add_map_consider: P_map must be a finite (3, 3) matrix, got shape {P_map.shape}")
+        if np.min(np.linalg.eigvalsh(0.5 * (P_map + P_map.T))) < 0:
+            raise EstimatorError("add_map_consider: P_map is not positive semi-definite")
+        try:
+            add_consider(self.state, name, P_map)
+        except ValueError as exc:
+            raise EstimatorError(str(exc)) from None
+
     # ------------------------------------------------------------------ updates
     def update_ml(self, clone_id: int | None, uv, p_LinG, sigma_px: float | None = None,
                   iterate: bool | None = None) -> UpdateReport:
@@ -539,21 +579,45 @@ class Ekf:
         return rep
 
     # --- ML (eqs. 14–17)
-    def _ml_rows(self, q_GtoC, p_CinG, uv, p_LinG, sigma):
-        """Whitened residuals (K, 2) and Jacobians (K, 2, 6) over [δθ_C, p̃_C]; depths (K,)."""
+    def _ml_rows(self, q_GtoC, p_CinG, uv, p_LinG, sigma, map_block=None, p_cov=None):
+        """Whitened residuals (K, 2) and Jacobians (K, 2, 6) over [δθ_C, p̃_C] — (K, 2, 9) with
+        ``map_block``, whose error shifts every landmark: ``∂h/∂b = ∂h/∂p_L = −∂h/∂p_C`` —;
+        depths (K,); predicted pixels (K, 2).
+
+        Whitening: by σ, or with ``p_cov`` by the Cholesky factor of each landmark's
+        ``σ² I + Hp Σ_L Hpᵀ`` (the landmark's own map error seen in the image).
+        """
         cam = self.camera
         R = _quat_to_rot(q_GtoC)
         uv_hat, Hth, Hp, pc = project_jacobians(R, p_CinG, p_LinG, cam.fx, cam.fy, cam.cx, cam.cy)
-        H = np.concatenate([Hth, Hp], axis=2) / sigma
-        r = (uv - uv_hat) / sigma
-        return r, H, pc[:, 2], uv_hat
+        parts = [Hth, Hp] + ([-Hp] if map_block else [])
+        H = np.concatenate(parts, axis=2)
+        r = uv - uv_hat
+        if p_cov is None:
+            return r / sigma, H / sigma, pc[:, 2], uv_hat
+        C = Hp @ p_cov @ np.transpose(Hp, (0, 2, 1))
+        C[:, 0, 0] += sigma * sigma
+        C[:, 1, 1] += sigma * sigma
+        # closed-form 2x2 Cholesky C = L Lᵀ and L⁻¹ applied to r and H
+        l11 = np.sqrt(C[:, 0, 0])
+        l21 = C[:, 1, 0] / l11
+        l22 = np.sqrt(np.maximum(C[:, 1, 1] - l21 * l21, 1e-30))
+        r0 = r[:, 0] / l11
+        r1 = (r[:, 1] - l21 * r0) / l22
+        H0 = H[:, 0, :] / l11[:, None]
+        H1 = (H[:, 1, :] - l21[:, None] * H0) / l22[:, None]
+        return np.stack([r0, r1], axis=1), np.stack([H0, H1], axis=1), pc[:, 2], uv_hat
 
     def _prepare_ml(self, item, sigma, rep: UpdateReport) -> _MlBlock | None:
+        map_block, p_cov = None, None
         if isinstance(item, MlBatch):
             cid, uv, pl = item.clone_id, item.uv, item.p_LinG
+            map_block, p_cov = item.map_block, item.p_cov
         else:
             cid, uv, pl = item
         cid = int(cid)
+        if map_block is not None and map_block not in self.state.consider:
+            raise EstimatorError(f"ML update: no consider block {map_block!r} (add it with add_map_consider)")
         if any(pid == cid for _, pid in self._pending):
             raise UnknownCloneError(f"clone {cid} is scheduled for a time not yet reached "
                                     f"(filter time {self.state.t}); propagate past it first")
@@ -564,14 +628,21 @@ class Ekf:
             raise EstimatorError(f"ML update: {uv.shape[0]} measurements but {pl.shape[0]} landmarks")
         if uv.shape[0] == 0:
             return None
+        if p_cov is not None:
+            p_cov = np.asarray(p_cov, dtype=np.float64)
+            p_cov = np.broadcast_to(p_cov, (uv.shape[0], 3, 3)).copy() if p_cov.shape == (3, 3) else p_cov
+            if p_cov.shape != (uv.shape[0], 3, 3) or not np.all(np.isfinite(p_cov)):
+                raise EstimatorError(f"ML update: p_cov must be a finite (3, 3) or ({uv.shape[0]}, 3, 3) array, "
+                                     f"got shape {p_cov.shape}")
         prm = self.params
         cam = self.camera
         good = np.isfinite(uv).all(axis=1) & np.isfinite(pl).all(axis=1)
         _bump(rep.ml_rejected, "nan", int((~good).sum()))
-        uv, pl = uv[good], pl[good]
+        blk = _MlBlock(clone.id, uv, pl, sigma, map_block, p_cov).subset(good)
+        uv, pl = blk.uv, blk.p_LinG
         if uv.shape[0] == 0:
             return None
-        r, H, Z, uv_hat = self._ml_rows(clone.q_GtoC, clone.p_CinG, uv, pl, sigma)
+        r, H, Z, uv_hat = self._ml_rows(clone.q_GtoC, clone.p_CinG, uv, pl, sigma, map_block, blk.p_cov)
         front = Z > prm.min_depth_m
         _bump(rep.ml_rejected, "behind", int((~front).sum()))
         inside = np.ones(front.shape, dtype=bool)
@@ -585,11 +656,11 @@ class Ekf:
         keep = front & inside
         if not keep.any():
             return None
-        r, H, uv, pl = r[keep], H[keep], uv[keep], pl[keep]
-        # χ² gate per landmark (2 dof) against the clone's prior covariance
+        r, H, blk = r[keep], H[keep], blk.subset(keep)
+        # χ² gate per landmark (2 dof) against the prior covariance of the blocks it touches
         if prm.gate_confidence > 0:
-            sl = self.state.block_slice(clone.id)
-            Pc = self.state.P[sl, sl]
+            ix = self.state.indices(blk.blocks())
+            Pc = self.state.P[np.ix_(ix, ix)]
             S = H @ Pc @ np.transpose(H, (0, 2, 1)) + np.eye(2)
             det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
             g = (S[:, 1, 1] * r[:, 0] ** 2 - (S[:, 0, 1] + S[:, 1, 0]) * r[:, 0] * r[:, 1]
@@ -599,9 +670,9 @@ class Ekf:
             rep.ml_chi2.extend(g[ok].tolist())
             if not ok.any():
                 return None
-            uv, pl = uv[ok], pl[ok]
-        rep.ml_used += uv.shape[0]
-        return _MlBlock(clone.id, uv, pl, sigma)
+            blk = blk.subset(ok)
+        rep.ml_used += blk.uv.shape[0]
+        return blk
 
     # --- OF (eqs. 18–19)
     def _clone_cache(self) -> dict:
@@ -663,8 +734,7 @@ class Ekf:
         Hf = (-Hp / sigma).reshape(-1, 3)
         Ho, ro = nullspace_project(Hf, Hx, r)          # eq. 19 by Givens rotations
         if prm.gate_confidence > 0:
-            idx = (IMU_DIM + CLONE_DIM * np.array([cache[c][0] for c in ids])[:, None]
-                   + np.arange(CLONE_DIM)[None, :]).reshape(-1)
+            idx = st.indices(ids)
             S = Ho @ st.P[np.ix_(idx, idx)] @ Ho.T
             S[np.diag_indices_from(S)] += 1.0
             try:
@@ -694,7 +764,12 @@ class Ekf:
         touched.sort(key=order.__getitem__)           # window order: tidy columns
         col = {c: CLONE_DIM * i for i, c in enumerate(touched)}
         k = CLONE_DIM * len(touched)
-        idx = st.indices(touched)
+        # consider blocks that ML rows touch: their columns after the clones'
+        consider = sorted({b.map_block for b in ml_blocks if b.map_block})
+        for name in consider:
+            col[name] = k
+            k += st.block_slice(name).stop - st.block_slice(name).start
+        idx = st.indices(touched + consider)
         n_ml = sum(2 * b.uv.shape[0] for b in ml_blocks)
         n_of = sum(b.r.shape[0] for b in of_blocks)
         L = n_ml + n_of
@@ -725,10 +800,13 @@ class Ekf:
                     j = col[b.clone_id]
                     q = _qnormalize(_qmul(_small_angle_quat(delta_c[j:j + 3]), c.q_GtoC))
                     pC = c.p_CinG + delta_c[j + 3:j + 6]
-                    rb, Hb, Z, _ = self._ml_rows(q, pC, b.uv, b.p_LinG, b.sigma)
+                    rb, Hb, Z, _ = self._ml_rows(q, pC, b.uv, b.p_LinG, b.sigma, b.map_block, b.p_cov)
                     ok &= bool(np.all(Z > prm.min_depth_m))
                     K = rb.shape[0]
-                    H[row:row + 2 * K, j:j + 6] = Hb.reshape(2 * K, 6)
+                    H[row:row + 2 * K, j:j + 6] = Hb[:, :, 0:6].reshape(2 * K, 6)
+                    if b.map_block:
+                        jm = col[b.map_block]
+                        H[row:row + 2 * K, jm:jm + 3] = Hb[:, :, 6:9].reshape(2 * K, 3)
                     r[row:row + 2 * K] = rb.reshape(-1)
                     row += 2 * K
                 H[row:] = H_of
@@ -750,9 +828,13 @@ class Ekf:
                 else:
                     Hc, rc = H, r_eff
                 K, _ = kalman_gain(P, idx, Hc)
+                # what an estimator of the consider blocks would take them to be: never applied,
+                # but the post-fit check below must not blame the landmarks for it
+                d_consider = {name: K[st.block_slice(name)] @ rc for name in consider}
+                schmidt_gain(st, K)                        # consider blocks: never corrected
                 new_delta = K @ rc
                 step = np.max(np.abs(new_delta[idx] - delta[idx]) / np.where(sig > 0, sig, 1.0)) if it else np.inf
-                result = (Hc, K, new_delta)
+                result = (Hc, K, new_delta, d_consider)
                 delta = new_delta
                 rep.iterations = it + 1
                 if step < prm.iekf_tol_sigma:
@@ -771,11 +853,13 @@ class Ekf:
                 c = st.clones[b.clone_id]
                 j = col[b.clone_id]
                 q = _qnormalize(_qmul(_small_angle_quat(delta_c[j:j + 3]), c.q_GtoC))
-                rb, _, _, _ = self._ml_rows(q, c.p_CinG + delta_c[j + 3:j + 6], b.uv, b.p_LinG, b.sigma)
+                p_L = b.p_LinG + result[3][b.map_block] if b.map_block else b.p_LinG
+                rb, _, _, _ = self._ml_rows(q, c.p_CinG + delta_c[j + 3:j + 6], b.uv, p_L, b.sigma,
+                                            b.map_block, b.p_cov)
                 ok = np.sum(rb ** 2, axis=1) <= thr
                 dropped += int((~ok).sum())
                 if ok.any():
-                    kept.append(_MlBlock(b.clone_id, b.uv[ok], b.p_LinG[ok], b.sigma))
+                    kept.append(b.subset(ok))
             if not dropped:
                 break
             _bump(rep.ml_rejected, "postfit", dropped)
@@ -788,7 +872,7 @@ class Ekf:
             L = n_ml + n_of
             rep.rows = L
             result = solve(ml_blocks)
-        Hc, K, delta = result
+        Hc, K, delta, _ = result
         rep.rows_compressed = Hc.shape[0]
         Pn = joseph_update(P, idx, Hc, K)
         if not (np.isfinite(delta).all() and np.isfinite(Pn).all()):

@@ -6,9 +6,15 @@ operations live in :mod:`estimator.state_helper` (propagate, augment, update, ma
 the updaters call with Jacobians and the list of state blocks they touch (the OpenVINS
 ``ov_msckf::StateHelper`` pattern).
 
-Error-state order (15 + 6N): ``[δθ_B, b̃_g, ṽ_B, b̃_a, p̃_B]`` then ``[δθ_Ci, p̃_Ci]`` for each clone in
-window order (oldest first). Block keys accepted by :meth:`State.indices`:
-``"imu"`` (15), ``"theta" | "bg" | "v" | "ba" | "p"`` (3 each), or an ``int`` clone id (6).
+Error-state order (15 + C + 6N): ``[δθ_B, b̃_g, ṽ_B, b̃_a, p̃_B]``, then the *consider* blocks
+(C in all, e.g. ``"map"``: the map's registration error, 3), then ``[δθ_Ci, p̃_Ci]`` for each clone
+in window order (oldest first). Block keys accepted by :meth:`State.indices`: ``"imu"`` (15),
+``"theta" | "bg" | "v" | "ba" | "p"`` (3 each), a consider block's name, or an ``int`` clone id (6).
+
+Consider blocks (Schmidt–Kalman "consider" states) are parameters whose uncertainty the filter
+carries and whose cross-covariances it tracks, but which it never corrects: their estimate stays
+at zero (the value the map gives) and updates zero their rows of the gain
+(:func:`estimator.state_helper.schmidt_gain`). They are constant in time (no process noise).
 """
 
 from __future__ import annotations
@@ -57,6 +63,7 @@ class State:
     x: np.ndarray
     P: np.ndarray
     clones: dict = field(default_factory=dict)
+    consider: dict = field(default_factory=dict)  # name -> (start, dim) in the error state
 
     # --- views of the evolving state
     @property
@@ -80,9 +87,18 @@ class State:
         return self.x[13:16]
 
     @property
+    def consider_dim(self) -> int:
+        """Total dimension C of the consider blocks."""
+        return sum(d for _, d in self.consider.values())
+
+    @property
     def n(self) -> int:
-        """Error-state dimension 15 + 6N."""
-        return IMU_DIM + CLONE_DIM * len(self.clones)
+        """Error-state dimension 15 + C + 6N."""
+        return IMU_DIM + self.consider_dim + CLONE_DIM * len(self.clones)
+
+    def consider_indices(self) -> np.ndarray:
+        """Error-state indices of every consider block (C,)."""
+        return np.arange(IMU_DIM, IMU_DIM + self.consider_dim)
 
     @property
     def clone_ids(self) -> list[int]:
@@ -99,12 +115,16 @@ class State:
     def clone_index(self, clone_id: int) -> int:
         """Start of the clone's 6 error-state rows ``[δθ_C, p̃_C]`` in ``P``."""
         self.clone(clone_id)
-        return IMU_DIM + CLONE_DIM * list(self.clones).index(clone_id)
+        return IMU_DIM + self.consider_dim + CLONE_DIM * list(self.clones).index(clone_id)
 
     def block_slice(self, key: Hashable) -> slice:
         if isinstance(key, str):
+            if key in self.consider:
+                s, d = self.consider[key]
+                return slice(s, s + d)
             if key not in _IMU_BLOCKS:
-                raise KeyError(f"unknown state block {key!r} (known: {', '.join(_IMU_BLOCKS)} or a clone id)")
+                raise KeyError(f"unknown state block {key!r} (known: {', '.join([*_IMU_BLOCKS, *self.consider])} "
+                               f"or a clone id)")
             s, d = _IMU_BLOCKS[key]
             return slice(s, s + d)
         i = self.clone_index(int(key))
@@ -117,4 +137,5 @@ class State:
 
     def copy(self) -> "State":
         return State(self.t, self.x.copy(), self.P.copy(),
-                     {k: Clone(c.id, c.t, c.q_GtoC.copy(), c.p_CinG.copy()) for k, c in self.clones.items()})
+                     {k: Clone(c.id, c.t, c.q_GtoC.copy(), c.p_CinG.copy()) for k, c in self.clones.items()},
+                     dict(self.consider))

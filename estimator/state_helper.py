@@ -8,6 +8,7 @@ number of rows, not O(n³).
 - :func:`propagate_covariance`  — eq. 9 with Φ and Q_d of eqs. 10–11
 - :func:`augment_clone`         — eqs. 12–13 (covariance part): ``P ← [[P, PJᵀ], [JP, JPJᵀ]]``
 - :func:`kalman_gain`, :func:`joseph_update`, :func:`ekf_update` — section IV-F
+- :func:`add_consider`, :func:`schmidt_gain` — consider (Schmidt–Kalman) parameters
 - :func:`inject_correction`     — ``x ← δx ⊞ x``, quaternions by ``q ← δq ⊗ q``
 - :func:`marginalize`           — drop a clone's rows and columns
 """
@@ -31,6 +32,8 @@ __all__ = [
     "ekf_update",
     "inject_correction",
     "marginalize",
+    "add_consider",
+    "schmidt_gain",
 ]
 
 
@@ -141,10 +144,45 @@ def inject_correction(state: State, dx: np.ndarray) -> None:
     x[7:10] += dx[6:9]
     x[10:13] += dx[9:12]
     x[13:16] += dx[12:15]
+    base = IMU_DIM + state.consider_dim  # consider blocks are never corrected (schmidt_gain)
     for i, c in enumerate(state.clones.values()):
-        s = IMU_DIM + CLONE_DIM * i
+        s = base + CLONE_DIM * i
         c.q_GtoC = _qnormalize(_qmul(_small_angle_quat(dx[s:s + 3]), c.q_GtoC))
         c.p_CinG = c.p_CinG + dx[s + 3:s + 6]
+
+
+def add_consider(state: State, name: str, P_block: np.ndarray) -> None:
+    """Insert a consider block ``name`` of covariance ``P_block`` (d, d), uncorrelated with the
+    rest, after the IMU block and any earlier consider blocks (before the clones). In place.
+
+    A consider parameter (Schmidt 1966; the "consider" or Schmidt–Kalman filter) is an error the
+    filter cannot observe well enough to estimate but must not ignore: a map's registration error
+    seen through landmarks of that map. Its covariance enters every innovation covariance and its
+    cross-covariance with the state grows with each update, so the filter stays consistent.
+    """
+    if name in state.consider or name in ("imu", "theta", "bg", "v", "ba", "p"):
+        raise ValueError(f"state block {name!r} exists already")
+    Pb = np.asarray(P_block, dtype=np.float64)
+    d = Pb.shape[0]
+    if Pb.shape != (d, d) or d == 0 or not np.all(np.isfinite(Pb)):
+        raise ValueError(f"consider block {name!r}: covariance must be a finite square matrix, got shape {Pb.shape}")
+    at = IMU_DIM + state.consider_dim
+    n = state.n
+    Pn = np.zeros((n + d, n + d))
+    old = np.r_[0:at, at + d:n + d]
+    Pn[np.ix_(old, old)] = state.P
+    Pn[at:at + d, at:at + d] = 0.5 * (Pb + Pb.T)
+    state.P = Pn
+    state.consider[name] = (at, d)
+
+
+def schmidt_gain(state: State, K: np.ndarray) -> np.ndarray:
+    """The Schmidt–Kalman gain: ``K`` (n, m) with the consider blocks' rows set to zero (in place,
+    returned). With the Joseph form (:func:`joseph_update`, valid for any gain) the covariance
+    stays the true one of the suboptimal, never-correcting estimator."""
+    if state.consider:
+        K[IMU_DIM:IMU_DIM + state.consider_dim, :] = 0.0
+    return K
 
 
 def ekf_update(state: State, Hc: np.ndarray, r: np.ndarray, blocks: Sequence[Hashable],
@@ -165,6 +203,7 @@ def ekf_update(state: State, Hc: np.ndarray, r: np.ndarray, blocks: Sequence[Has
     """
     idx = state.indices(blocks)
     K, _ = kalman_gain(state.P, idx, Hc, R)
+    schmidt_gain(state, K)
     dx = K @ r
     Pn = joseph_update(state.P, idx, Hc, K, R)
     state.P = 0.5 * (Pn + Pn.T)

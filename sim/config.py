@@ -31,6 +31,7 @@ __all__ = [
     "ImuConfig",
     "CameraConfig",
     "ScheduleConfig",
+    "MapProductConfig",
     "ScenarioConfig",
     "SCENARIOS",
     "scenario_config",
@@ -319,6 +320,110 @@ class ScheduleConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class MapProductConfig:
+    """The map the lander carries: an orthoimage + DEM *product* made from the truth by a seeded
+    map-making model with the errors of the paper's products (Sec. V: USGS 1 m Digital
+    Orthophoto Quarter Quadrangles of 2001 on SRTM 1-arc-second heights, flown in 2006).
+    See :mod:`sim.mapping` for the model.
+
+    scale : multiplies every error sigma below (georeference, DEM, rectification, albedo change).
+        0 (default) is the pristine map: exactly :func:`sim.terrain.make_map` of the truth,
+        bit for bit, and no map-camera effects; 1 is the published specifications. At any
+        scale > 0 the map camera's blur and JPEG compression apply as configured (they are
+        not errors of a size).
+    horizontal_ce90_m : horizontal accuracy of the orthoimage, circular error at 90 %: DOQs meet
+        National Map Accuracy Standards for 1:12,000 products, 1/30 inch at scale = 10.16 m
+        (USGS, *Standards for Digital Orthophotos*, 1996; NMAS 1947). Drawn as a bivariate
+        normal shift of sigma = CE90 / 2.1460 per axis (4.73 m).
+    rotation_sigma_mrad, scale_sigma_ppm : rotation (mrad) and scale error (ppm) of the
+        georeference, 1 sigma. Derived from the shift spec, not published on their own: control
+        points of 4.73 m error a quarter-quad apart (~6 km) fix the rotation and scale to
+        sqrt(2) 4.73 / 6000 = 1.1e-3 (1.1 mrad, 1100 ppm).
+    dem_post_m : DEM posting (m): SRTM 1 arc-second = 30.9 m north-south; the map's DEM is the
+        bilinear interpolation of these posts, so relief finer than two posts is not in it.
+    dem_abs_le90_m : SRTM absolute vertical accuracy, linear error at 90 % (16 m; mission
+        specification, Rabus et al. 2003, Farr et al. 2007; RMSE 9.73 m). Split into a
+        site-wide offset and a correlated field using ``dem_rel_le90_m``.
+    dem_rel_le90_m : SRTM relative (point-to-point) vertical accuracy at 90 % (10 m; same
+        specification): the correlated field's sigma is 10 / 1.6449 = 6.08 m, the common offset's
+        sqrt(9.73^2 - 6.08^2) = 7.6 m.
+    dem_correlation_m : correlation length of the relative DEM error (m). Assumed: SRTM height
+        errors decorrelate over hundreds of metres (phase noise smoothed over a few posts, plus
+        canopy and slope effects); 500 m, not a published figure.
+    dem_horizontal_ce90_m : SRTM absolute horizontal accuracy, CE90 (20 m; same specification):
+        the DEM's own shift against the truth, independent of the orthoimage's.
+    rect_dem_rmse_m : RMSE of the DEM the orthoimage was rectified with (7 m: DOQs are
+        rectified with USGS DEMs of RMSE <= 7 m, *Standards for Digital Orthophotos*). A height
+        error dz there displaces the orthoimage by dz r / H (r: distance from the photo nadir).
+    rect_correlation_m : correlation length of that DEM's error (m); assumed as ``dem_correlation_m``.
+    photo_height_m : flying height of the source photography above ground (m): NAPP photography
+        at 1:40,000 with a 152 mm (6 inch) lens, 6096 m.
+    photo_nadir_spread_m : the photo nadir lies uniformly within this radius of the map centre
+        (m): a DOQQ is cut from the central part of its photo (assumed 2000 m).
+    native_gsd_m : ground sample distance of the source product (m): the DOQ's 1 m.
+    mtf_nyquist : MTF of the map camera (lens, film, scanner) at the product's Nyquist
+        frequency; a Gaussian PSF of sigma = sqrt(-2 ln MTF) / pi native pixels (0.3 -> 0.49 px).
+        Assumed (typical of scanned aerial film), not in the DOQ standard.
+    jpeg_quality : JPEG quality of the distributed orthoimage (``cv2.imencode``), 1..100, or 0
+        for none. 75 is libjpeg's default; assumed.
+    albedo_change_sigma : log-albedo change between the map's epoch and the flight (RMS),
+        a seeded field (vegetation, disturbed soil, moisture over five years). Assumed 0.1
+        (10 % reflectance change RMS); not a published figure.
+    albedo_change_correlation_m : its correlation length (m), assumed 20 m (shrubs, patches).
+    """
+
+    scale: float = 0.0
+    horizontal_ce90_m: float = 10.16
+    rotation_sigma_mrad: float = 1.1
+    scale_sigma_ppm: float = 1100.0
+    dem_post_m: float = 30.9
+    dem_abs_le90_m: float = 16.0
+    dem_rel_le90_m: float = 10.0
+    dem_correlation_m: float = 500.0
+    dem_horizontal_ce90_m: float = 20.0
+    rect_dem_rmse_m: float = 7.0
+    rect_correlation_m: float = 500.0
+    photo_height_m: float = 6096.0
+    photo_nadir_spread_m: float = 2000.0
+    native_gsd_m: float = 1.0
+    mtf_nyquist: float = 0.3
+    jpeg_quality: int = 75
+    albedo_change_sigma: float = 0.1
+    albedo_change_correlation_m: float = 20.0
+
+    def __post_init__(self):
+        for n in ("scale", "horizontal_ce90_m", "rotation_sigma_mrad", "scale_sigma_ppm", "dem_abs_le90_m",
+                  "dem_rel_le90_m", "dem_horizontal_ce90_m", "rect_dem_rmse_m", "photo_nadir_spread_m",
+                  "albedo_change_sigma"):
+            v = getattr(self, n)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"map_product.{n} must be a finite number >= 0, got {v!r}")
+        for n in ("dem_post_m", "dem_correlation_m", "rect_correlation_m", "photo_height_m", "native_gsd_m",
+                  "albedo_change_correlation_m"):
+            v = getattr(self, n)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"map_product.{n} must be a finite number > 0, got {v!r}")
+        if self.dem_rel_le90_m > self.dem_abs_le90_m:
+            raise ConfigError(f"map_product.dem_rel_le90_m ({self.dem_rel_le90_m}) exceeds dem_abs_le90_m "
+                              f"({self.dem_abs_le90_m}): the relative error is part of the absolute one")
+        if not (isinstance(self.mtf_nyquist, (int, float)) and 0.0 < self.mtf_nyquist <= 1.0):
+            raise ConfigError(f"map_product.mtf_nyquist must be within (0, 1], got {self.mtf_nyquist!r}")
+        if not (isinstance(self.jpeg_quality, int) and 0 <= self.jpeg_quality <= 100):
+            raise ConfigError(f"map_product.jpeg_quality must be an integer 0..100 (0: none), got {self.jpeg_quality!r}")
+        if self.scale * self.rotation_sigma_mrad > 50.0 or self.scale * self.scale_sigma_ppm > 50_000.0:
+            raise ConfigError("map_product: rotation or scale error above 5 % (scale x sigma): not a map of this world")
+
+    def displacement_bound_m(self) -> float:
+        """A bound (m) on how far the product's content can sit from its claimed place: 4 sigma of
+        every horizontal error at a 5 km lever arm, plus the rectification displacement."""
+        s = self.scale
+        geo = 4.0 * (self.horizontal_ce90_m / 2.1460 + 5000.0 * 1e-3 * self.rotation_sigma_mrad
+                     + 5000.0 * 1e-6 * self.scale_sigma_ppm)
+        rect = 4.0 * self.rect_dem_rmse_m * (self.photo_nadir_spread_m + 5000.0) / self.photo_height_m
+        return s * (geo + rect + 4.0 * self.dem_horizontal_ce90_m / 2.1460)
+
+
+@dataclasses.dataclass(frozen=True)
 class ScenarioConfig:
     """A whole scenario. ``sim_start``: time the simulation begins (s, within the trajectory;
     ``None`` = the trajectory's ``start_time``): the "short" scenario is the last 120 s."""
@@ -330,9 +435,16 @@ class ScenarioConfig:
     imu: ImuConfig = ImuConfig()
     camera: CameraConfig = CameraConfig()
     schedule: ScheduleConfig = ScheduleConfig()
+    map_product: MapProductConfig = MapProductConfig()
     sim_start: float | None = None
 
     def __post_init__(self):
+        bound = self.map_product.displacement_bound_m()
+        half = 0.5 * min(self.terrain.size_north, self.terrain.size_east)
+        if bound > 0.1 * half:
+            raise ConfigError(
+                f"map_product.scale = {self.map_product.scale} moves the map's content up to {bound:.0f} m from "
+                f"its place, more than a tenth of the {2 * half:.0f} m world: the map would leave the world")
         if self.sim_start is not None:
             tr = self.trajectory
             if not tr.start_time <= self.sim_start < tr.start_time + tr.duration:
@@ -379,10 +491,23 @@ def _mars() -> dict:
     }
 
 
-SCENARIOS: dict[str, Any] = {"paper": _paper, "short": _short, "mars": _mars}
+def _pristine() -> dict:
+    # the world of the first versions: the matcher's map is the truth, exactly georeferenced
+    return {"name": "pristine", "map_product": {"scale": 0.0}}
+
+
+def _realistic() -> dict:
+    # the paper's descent against a map product with its published errors (sim.mapping)
+    return {"name": "realistic", "map_product": {"scale": 1.0}}
+
+
+SCENARIOS: dict[str, Any] = {"paper": _paper, "short": _short, "mars": _mars, "pristine": _pristine,
+                             "realistic": _realistic}
 """Scenario presets by name: ``paper`` (the sounding-rocket descent at White Sands, Earth),
-``short`` (its final 120 s), ``mars`` (Table I's Mars dynamics at Jezero). Values are functions
-returning the override dict applied to the defaults."""
+``short`` (its final 120 s), ``mars`` (Table I's Mars dynamics at Jezero), ``pristine`` (the
+paper's descent with the map equal to the truth, the regression world) and ``realistic`` (the
+paper's descent with a map product of the published DOQ/SRTM accuracy, :mod:`sim.mapping`).
+Values are functions returning the override dict applied to the defaults."""
 
 
 def _merge(base: dict, over: dict) -> dict:

@@ -423,3 +423,13 @@ def render_kernel(img, offmap, R_CtoN, o, fx, fy, cx, cy, dem, gn, ge, la, n0, e
                 v = 255.0
             img[y, x] = np.uint8(v)
             offmap[y, x] = 0
+
+
+@numba.njit(cache=True, parallel=True)
+def octave_field(n, e, tab, salt):
+    """Sum of every octave of ``tab`` at ground points (n, e) (m) (N,) -> (N,): a seeded random
+    field that is a pure function of ground position (the map product's error fields)."""
+    out = np.empty(n.shape[0], dtype=np.float64)
+    for i in numba.prange(n.shape[0]):
+        out[i] = octave_sum(n[i], e[i], tab, salt, 0.0, np.inf)
+    return out

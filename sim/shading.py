@@ -19,7 +19,7 @@ import numpy as np
 
 from .kernels import _shade_grid, shade
 
-__all__ = ["sun_vector", "shade", "shade_grid", "height_gradient"]
+__all__ = ["sun_vector", "shade", "shade_grid", "shade_grid_float", "height_gradient"]
 
 
 def sun_vector(elevation_deg: float, azimuth_deg: float) -> np.ndarray:
@@ -35,10 +35,16 @@ def height_gradient(dem: np.ndarray, m_per_px: float) -> tuple[np.ndarray, np.nd
     return -d_row, d_col
 
 
+def shade_grid_float(dem: np.ndarray, log_albedo: np.ndarray, m_per_px: float, sun: np.ndarray, ambient: float,
+                     exposure: float) -> np.ndarray:
+    """:func:`shade` per pixel of a raster, before rounding (float DN, not clipped), shape of ``dem``."""
+    gn, ge = height_gradient(dem, m_per_px)
+    return _shade_grid(np.asarray(log_albedo, dtype=np.float64), gn, ge, np.asarray(sun, dtype=np.float64),
+                       float(ambient), float(exposure))
+
+
 def shade_grid(dem: np.ndarray, log_albedo: np.ndarray, m_per_px: float, sun: np.ndarray, ambient: float,
                exposure: float) -> np.ndarray:
     """The 8-bit orthoimage of a raster: :func:`shade` per pixel, rounded half up, clipped to 0..255."""
-    gn, ge = height_gradient(dem, m_per_px)
-    dn = _shade_grid(np.asarray(log_albedo, dtype=np.float64), gn, ge, np.asarray(sun, dtype=np.float64),
-                     float(ambient), float(exposure))
+    dn = shade_grid_float(dem, log_albedo, m_per_px, sun, ambient, exposure)
     return np.clip(np.floor(dn + 0.5), 0, 255).astype(np.uint8)

@@ -72,6 +72,9 @@ class Map:
     local : :class:`sim.frames.LocalFrame`
     surface : :class:`sim.surface.Surface`, the truth the map samples
     shading : :class:`MapShading`
+    product : :class:`sim.mapping.MapProduct` or None
+        The map-making model whose errors this map carries (None: the pristine map, a
+        band-limited sample of the truth at its exact georeference).
     """
 
     dem: np.ndarray
@@ -83,6 +86,7 @@ class Map:
     local: LocalFrame
     surface: Surface
     shading: MapShading
+    product: object = None
 
     # -- geometry --------------------------------------------------------------------------------
     @property
@@ -131,6 +135,27 @@ class Map:
         """Landmark lookup: map pixels (fractional allowed) -> 3-D global points on the DEM (n, 3) (m)."""
         return self.local.from_ned(self.pixel_to_ned(rows, cols))
 
+    def true_ned(self, rows, cols) -> np.ndarray:
+        """The true ground points (NED, (n, 3) m) that the orthoimage shows at fractional pixels:
+        for a product, where its errors put them (:meth:`sim.mapping.MapProduct.true_ned`); for the
+        pristine map, the true surface below the pixel. Statistics only: a lander cannot know it."""
+        rows = np.atleast_1d(np.asarray(rows, dtype=np.float64))
+        cols = np.atleast_1d(np.asarray(cols, dtype=np.float64))
+        n, e = self.north0 - rows * self.m_per_px, self.east0 + cols * self.m_per_px
+        if self.product is not None:
+            return self.product.true_ned(n, e)
+        return np.stack([n, e, -self.surface.height(n, e)], axis=-1)
+
+    def true_G(self, rows, cols) -> np.ndarray:
+        """:meth:`true_ned` in G (n, 3) (m)."""
+        return self.local.from_ned(self.true_ned(rows, cols))
+
+    def true_G_of(self, p_inG) -> np.ndarray:
+        """The true points shown where the map puts landmarks ``p_inG`` (n, 3) (their claimed
+        north/east): (n, 3) in G."""
+        rc = self.G_to_pixel(p_inG)
+        return self.true_G(rc[:, 0], rc[:, 1])
+
     def G_to_pixel(self, p_inG) -> np.ndarray:
         """Global points (n, 3) -> fractional map (row, col) (n, 2) below them (the map is a vertical
         projection in the site frame: the height of the point does not matter)."""
@@ -165,7 +190,7 @@ class Map:
         """A map of the same world at ``m_per_px``, ``size_px`` pixels (int: square; or (rows, cols)),
         centred (to the nearest pixel of the aligned grid) below ``center_G`` (3,) in G."""
         ned = np.atleast_2d(self.local.to_ned(np.asarray(center_G, dtype=np.float64)))[0]
-        return make_map(self.surface, self.local, self.shading, m_per_px, (ned[0], ned[1]), size_px)
+        return make_map(self.surface, self.local, self.shading, m_per_px, (ned[0], ned[1]), size_px, self.product)
 
     def decimated(self, factor: int) -> "Map":
         """This map with ``factor`` x ``factor`` pixel blocks averaged into one (a level of the map
@@ -211,7 +236,7 @@ class Map:
 
 
 def make_map(surface: Surface, local: LocalFrame, shading: MapShading, m_per_px: float, center_ne,
-             size_px) -> Map:
+             size_px, product=None) -> Map:
     """Sample ``surface`` into a :class:`Map` (see the module docstring for the band limit).
 
     Parameters
@@ -219,6 +244,8 @@ def make_map(surface: Surface, local: LocalFrame, shading: MapShading, m_per_px:
     m_per_px : ground pixel size (m), > 0
     center_ne : (north, east) of the requested centre (m, site NED)
     size_px : int or (rows, cols)
+    product : None (the pristine map) or a :class:`sim.mapping.MapProduct` whose DEM and
+        orthoimage the map holds instead of the truth's
 
     Raises
     ------
@@ -245,15 +272,19 @@ def make_map(surface: Surface, local: LocalFrame, shading: MapShading, m_per_px:
             f"a {H}x{W} map at {m} m/px centred at north {cn:.0f} m, east {ce:.0f} m leaves the terrain "
             f"footprint (north {n_min:.0f}..{n_max:.0f}, east {e_min:.0f}..{e_max:.0f} m)"
         )
-    dem, la = surface.sample(north0, east0, m, (H, W), 2.0 * m, 2.0 * m)
-    ortho = shade_grid(dem, la, m, shading.sun, shading.ambient, shading.exposure)
+    if product is None:
+        dem, la = surface.sample(north0, east0, m, (H, W), 2.0 * m, 2.0 * m)
+        ortho = shade_grid(dem, la, m, shading.sun, shading.ambient, shading.exposure)
+    else:
+        dem = product.dem(north0, east0, m, (H, W))
+        ortho, la = product.ortho(north0, east0, m, (H, W), shading.sun, shading.ambient, shading.exposure)
     for a in (dem, la, ortho):
         a.setflags(write=False)
     return Map(dem=dem, ortho=ortho, log_albedo=la, m_per_px=m, north0=float(north0), east0=float(east0),
-               local=local, surface=surface, shading=shading)
+               local=local, surface=surface, shading=shading, product=product)
 
 
-def footprint_map(surface: Surface, local: LocalFrame, shading: MapShading, m_per_px: float) -> Map:
+def footprint_map(surface: Surface, local: LocalFrame, shading: MapShading, m_per_px: float, product=None) -> Map:
     """The map of the whole footprint at ``m_per_px`` (the paper's 7x8 km at ~7 m/px)."""
     n_min, n_max, e_min, e_max = surface.extent
     H = int(math.floor((n_max - n_min) / m_per_px + 1e-9)) + 1
@@ -261,7 +292,7 @@ def footprint_map(surface: Surface, local: LocalFrame, shading: MapShading, m_pe
     # the aligned grid may not fit an odd extent symmetrically: shrink by one pixel where needed
     for _ in range(3):
         try:
-            return make_map(surface, local, shading, m_per_px, (0.0, 0.0), (H, W))
+            return make_map(surface, local, shading, m_per_px, (0.0, 0.0), (H, W), product)
         except OffMapError:
             H, W = H - 1, W - 1
-    return make_map(surface, local, shading, m_per_px, (0.0, 0.0), (H, W))
+    return make_map(surface, local, shading, m_per_px, (0.0, 0.0), (H, W), product)

@@ -21,6 +21,7 @@ from .config import ScenarioConfig, apply_overrides, scenario_config
 from .errors import SimError
 from .frames import LocalFrame
 from .imu import ImuParams, ImuSamples, simulate_imu
+from .mapping import MapProduct
 from .planet import Planet, get_planet
 from .render import RayCaster, RenderInfo
 from .schedule import ImageEvent, build_schedule
@@ -60,6 +61,12 @@ class World:
         ends = tr._eval(np.array([t_a, tr.t_end])).p_N  # noqa: SLF001
         self.fine_center_ne = (float(ends[:, 0].mean()), float(ends[:, 1].mean()))
         self.touchdown_ne = (float(ends[1, 0]), float(ends[1, 1]))
+        # the map product's errors: a fifth seed stream (spawned after the other four, so a
+        # pristine world's terrain, trajectory, IMU and images are unchanged by it)
+        s_map = ss.spawn(1)[0]
+        mp = config.map_product
+        self.map_product: MapProduct | None = (
+            MapProduct(mp, self.surface, self.local, np.random.default_rng(s_map)) if mp.scale > 0 else None)
         self.caster = RayCaster(self.surface, self.local, self.camera, config.terrain, config.camera,
                                 self.fine_center_ne, self.touchdown_ne)
 
@@ -67,14 +74,16 @@ class World:
     @functools.cached_property
     def terrain(self) -> Map:
         """The map of the whole footprint at ``terrain.map_m_per_px`` (paper: 7x8 km at ~7 m/px)."""
-        return footprint_map(self.surface, self.local, self.map_shading, self.config.terrain.map_m_per_px)
+        return footprint_map(self.surface, self.local, self.map_shading, self.config.terrain.map_m_per_px,
+                             self.map_product)
 
     @functools.cached_property
     def fine_map(self) -> Map:
         """The second ML phase's map (paper: 2x2 km at 1 m/px) around the ground track below 1600 m."""
         c = self.config.terrain
         size = int(round(c.fine_size / c.fine_m_per_px))
-        return make_map(self.surface, self.local, self.map_shading, c.fine_m_per_px, self.fine_center_ne, size)
+        return make_map(self.surface, self.local, self.map_shading, c.fine_m_per_px, self.fine_center_ne, size,
+                        self.map_product)
 
     def paper_maps(self) -> tuple[Map, Map]:
         """``(terrain, fine_map)``: the maps of ML phases 1 and 2."""
@@ -157,7 +166,8 @@ class World:
                              "elevation": self.config.site.elevation},
                     "local_frame": {"R_GtoN": self.local.R_GtoN.tolist(),
                                     "p_origin_inG": self.local.p_origin_inG.tolist()},
-                    "coarse": self.terrain.georeference(), "fine": self.fine_map.georeference()},
+                    "coarse": self.terrain.georeference(), "fine": self.fine_map.georeference(),
+                    "product_errors": self.map_product.describe() if self.map_product is not None else None},
             "config": to_dict(self.config),
         }
 

@@ -1,0 +1,244 @@
+"""The map is a product, not the truth: a seeded map-making model of an orthoimage + DEM product.
+
+A lander carries a map made years before the flight by other cameras and other instruments; its
+errors, not the matcher's, set the floor of a map-relative landing (the paper's Table II: 6.4 m at
+touchdown on USGS 1 m DOQs with SRTM heights). This module makes such a product from the true
+surface (:mod:`sim.surface`), with one error realization per world (its own seed stream), so the
+coarse and the fine map of one world are two resolutions of one product, as on a real lander.
+
+Geometry. A product pixel claims the ground point ``p_c = (north, east)`` of its georeference
+(:mod:`sim.terrain`). What it *shows* is another point:
+
+* orthoimage content at ``p_c`` is the true ground at
+  ``T(p_c) = c + (1 + s) R(theta) (p_c - c) + t + dz_r(p_c) (p_c - nadir) / H``:
+  the georeference error (shift ``t``, rotation ``theta``, scale ``s`` about the map centre ``c``)
+  and the orthorectification error: the photo was rectified with a DEM off by ``dz_r`` (m), which
+  moves the content radially from the photo's nadir by ``dz_r r / H`` (``H`` the flying height);
+* the DEM value at ``p_c`` is the true height, band-limited to the DEM's posts, at ``p_c + t_d``
+  (the DEM's own horizontal error), plus its vertical error ``dh = offset + field(p_c)``
+  (a site-wide offset and a spatially correlated field), interpolated bilinearly between posts.
+
+So a landmark looked up in the map, ``(p_c, dem(p_c))``, is off from the true point its template
+shows, ``(T(p_c), h(T(p_c)))``, by a common part (shift, offset: what a Schmidt registration
+state can describe) and a part that varies over the map (DEM field, rectification, relief between
+posts). :meth:`MapProduct.true_ned` gives that true point, for statistics only.
+
+Appearance. The orthoimage is the world's shading model (:mod:`sim.shading`) under the map's own
+sun, of the albedo at the map's epoch (the truth plus a seeded log-albedo change field), blurred
+by the map camera's PSF (Gaussian from its MTF at Nyquist), rounded to 8 bits and JPEG-compressed
+(``cv2.imencode``). The numbers and their sources are in :class:`sim.config.MapProductConfig`.
+
+At ``scale = 0`` nothing of this is made: the world uses :func:`sim.terrain.make_map` (the
+pristine map of earlier versions, bit for bit).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import cv2
+import numpy as np
+
+from .config import MapProductConfig
+from .errors import SimError
+from .frames import LocalFrame
+from .kernels import octave_field
+from .noise import Octaves, make_octaves, octave_table
+from .shading import shade_grid_float
+from .surface import Surface
+
+__all__ = ["MapErrors", "MapProduct", "CE90_PER_SIGMA", "LE90_PER_SIGMA"]
+
+CE90_PER_SIGMA = 2.1460  # circular error at 90 % of a circular bivariate normal, in sigmas per axis
+LE90_PER_SIGMA = 1.6449  # linear error at 90 % of a normal, in sigmas
+
+
+@dataclasses.dataclass(frozen=True)
+class MapErrors:
+    """One drawn realization of the product's errors (plain values; ``describe()`` writes them).
+
+    Attributes
+    ----------
+    shift_ne : (2,) georeference shift ``t`` (m, north/east)
+    rotation_rad, scale : georeference rotation (rad, about down) and scale error
+    center_ne : (2,) centre of rotation and scale (m): the site origin's ground point
+    dem_shift_ne : (2,) DEM horizontal error ``t_d`` (m)
+    dem_offset_m : site-wide vertical offset of the DEM (m)
+    dem_field_sigma_m : RMS of the correlated DEM error field (m)
+    rect_sigma_m : RMS of the rectification DEM's error field (m)
+    photo_nadir_ne : (2,) nadir of the source photo (m)
+    albedo_change_sigma : RMS of the log-albedo change field
+    """
+
+    shift_ne: tuple
+    rotation_rad: float
+    scale: float
+    center_ne: tuple
+    dem_shift_ne: tuple
+    dem_offset_m: float
+    dem_field_sigma_m: float
+    rect_sigma_m: float
+    photo_nadir_ne: tuple
+    albedo_change_sigma: float
+
+
+def _unit_field(rng: np.random.Generator, correlation_m: float, extent, n_probe: int = 4096) -> tuple[Octaves, float]:
+    """A seeded field of unit RMS over the footprint: octaves of value noise from
+    ``4 correlation_m`` down to ``correlation_m / 4`` (Hurst 0.5), and its normalizer (the RMS
+    measured on ``n_probe`` seeded points of the footprint)."""
+    tab = octave_table(rng, make_octaves(rng, 4.0 * correlation_m, 0.25 * correlation_m, 1.0, 0.5))
+    n_min, n_max, e_min, e_max = extent
+    pn = rng.uniform(n_min, n_max, n_probe)
+    pe = rng.uniform(e_min, e_max, n_probe)
+    v = octave_field(pn, pe, tab.table, tab.salt)
+    rms = float(np.sqrt(np.mean((v - v.mean()) ** 2)))
+    return tab, (1.0 / rms if rms > 0 else 0.0)
+
+
+class MapProduct:
+    """The map product of one world (see the module docstring).
+
+    Parameters
+    ----------
+    cfg : MapProductConfig, with ``scale > 0``
+    surface : the truth
+    local : the site frame
+    rng : the product's own random stream (draws every error once, in a fixed order)
+    """
+
+    def __init__(self, cfg: MapProductConfig, surface: Surface, local: LocalFrame, rng: np.random.Generator):
+        if not cfg.scale > 0:
+            raise SimError("a MapProduct needs map_product.scale > 0 (scale 0 is the pristine map)")
+        self.cfg = cfg
+        self.surface = surface
+        self.local = local
+        k = cfg.scale
+        s_h = k * cfg.horizontal_ce90_m / CE90_PER_SIGMA
+        shift = s_h * rng.standard_normal(2)
+        rot = k * cfg.rotation_sigma_mrad * 1e-3 * rng.standard_normal()
+        scl = k * cfg.scale_sigma_ppm * 1e-6 * rng.standard_normal()
+        dem_shift = k * cfg.dem_horizontal_ce90_m / CE90_PER_SIGMA * rng.standard_normal(2)
+        sig_abs = cfg.dem_abs_le90_m / LE90_PER_SIGMA
+        sig_rel = cfg.dem_rel_le90_m / LE90_PER_SIGMA
+        offset = k * math.sqrt(max(sig_abs ** 2 - sig_rel ** 2, 0.0)) * rng.standard_normal()
+        r = cfg.photo_nadir_spread_m * math.sqrt(rng.random())
+        a = rng.uniform(0.0, 2.0 * math.pi)
+        nadir = (r * math.cos(a), r * math.sin(a))
+        self._dem_field, self._dem_norm = _unit_field(rng, cfg.dem_correlation_m, surface.extent)
+        self._rect_field, self._rect_norm = _unit_field(rng, cfg.rect_correlation_m, surface.extent)
+        self._alb_field, self._alb_norm = _unit_field(rng, cfg.albedo_change_correlation_m, surface.extent)
+        self.errors = MapErrors(shift_ne=(float(shift[0]), float(shift[1])), rotation_rad=float(rot),
+                                scale=float(scl), center_ne=(0.0, 0.0),
+                                dem_shift_ne=(float(dem_shift[0]), float(dem_shift[1])),
+                                dem_offset_m=float(offset), dem_field_sigma_m=k * sig_rel,
+                                rect_sigma_m=k * cfg.rect_dem_rmse_m, photo_nadir_ne=nadir,
+                                albedo_change_sigma=k * cfg.albedo_change_sigma)
+
+    # -- error fields (functions of the claimed ground position) ----------------------------------
+    def _field(self, which: str, n, e) -> np.ndarray:
+        tab, norm, sigma = {"dem": (self._dem_field, self._dem_norm, self.errors.dem_field_sigma_m),
+                            "rect": (self._rect_field, self._rect_norm, self.errors.rect_sigma_m),
+                            "albedo": (self._alb_field, self._alb_norm, self.errors.albedo_change_sigma)}[which]
+        n, e = np.broadcast_arrays(np.asarray(n, np.float64), np.asarray(e, np.float64))
+        if sigma == 0.0:
+            return np.zeros(n.shape)
+        v = octave_field(np.ascontiguousarray(n).ravel(), np.ascontiguousarray(e).ravel(), tab.table, tab.salt)
+        return (sigma * norm * v).reshape(n.shape)
+
+    def dem_error_field(self, n, e) -> np.ndarray:
+        """The correlated part of the DEM's vertical error at claimed points (m) (the offset is
+        :attr:`MapErrors.dem_offset_m`)."""
+        return self._field("dem", n, e)
+
+    def source_ne(self, n, e) -> tuple[np.ndarray, np.ndarray]:
+        """``T(p_c)``: the true ground (north, east) the orthoimage shows at claimed (n, e) (m)."""
+        er = self.errors
+        n = np.asarray(n, np.float64)
+        e = np.asarray(e, np.float64)
+        dn, de = n - er.center_ne[0], e - er.center_ne[1]
+        c, s = math.cos(er.rotation_rad), math.sin(er.rotation_rad)
+        k = 1.0 + er.scale
+        tn = er.center_ne[0] + k * (c * dn - s * de) + er.shift_ne[0]
+        te = er.center_ne[1] + k * (s * dn + c * de) + er.shift_ne[1]
+        dz = self._field("rect", n, e) / self.cfg.photo_height_m
+        return tn + dz * (n - er.photo_nadir_ne[0]), te + dz * (e - er.photo_nadir_ne[1])
+
+    def true_ned(self, n, e) -> np.ndarray:
+        """The true 3-D point (NED, (..., 3) m) shown by the orthoimage at claimed (n, e)."""
+        tn, te = self.source_ne(n, e)
+        return np.stack([tn, te, -self.surface.height(tn, te)], axis=-1)
+
+    # -- the product's rasters ---------------------------------------------------------------------
+    def dem(self, north0: float, east0: float, m_per_px: float, shape: tuple) -> np.ndarray:
+        """The product's DEM on a map grid (float64 (H, W) m): SRTM-like posts of the band-limited
+        truth at the DEM's own shift, plus the vertical error, bilinear between posts."""
+        H, W = shape
+        post = self.cfg.dem_post_m
+        er = self.errors
+        # posts on the DEM's own grid (aligned to the site), covering the map with one post to spare
+        n_hi, n_lo = north0 + post, north0 - (H - 1) * m_per_px - post
+        e_lo, e_hi = east0 - post, east0 + (W - 1) * m_per_px + post
+        pn0 = math.ceil(n_hi / post) * post
+        pe0 = math.floor(e_lo / post) * post
+        Hp = int(math.ceil((pn0 - n_lo) / post)) + 1
+        Wp = int(math.ceil((e_hi - pe0) / post)) + 1
+        h_post, _ = self.surface.sample(pn0 + er.dem_shift_ne[0], pe0 + er.dem_shift_ne[1], post, (Hp, Wp),
+                                        2.0 * post, np.inf)
+        PN, PE = np.meshgrid(pn0 - post * np.arange(Hp), pe0 + post * np.arange(Wp), indexing="ij")
+        h_post = h_post + er.dem_offset_m + self.dem_error_field(PN, PE)
+        rows = (pn0 - (north0 - m_per_px * np.arange(H))) / post
+        cols = (east0 + m_per_px * np.arange(W) - pe0) / post
+        mx, my = np.meshgrid(cols.astype(np.float32), rows.astype(np.float32))
+        # cv2.remap interpolates in float32: heights relative to their mean keep millimetres
+        mean = float(h_post.mean())
+        dem = cv2.remap((h_post - mean).astype(np.float32), mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return dem.astype(np.float64) + mean
+
+    def ortho(self, north0: float, east0: float, m_per_px: float, shape: tuple, sun, ambient: float,
+              exposure: float) -> tuple[np.ndarray, np.ndarray]:
+        """The product's orthoimage on a map grid: (uint8 (H, W), float32 log-albedo (H, W))."""
+        H, W = shape
+        n_c = north0 - m_per_px * np.arange(H)
+        e_c = east0 + m_per_px * np.arange(W)
+        # the source coordinates on a coarse lattice (the error fields are smooth at the map's
+        # pixel scale), bilinear to every pixel
+        step = max(1, int(8.0 / m_per_px))
+        rs, cs = np.arange(0, H + step, step).clip(max=H - 1), np.arange(0, W + step, step).clip(max=W - 1)
+        rs, cs = np.unique(rs), np.unique(cs)
+        CN, CE = np.meshgrid(n_c[rs], e_c[cs], indexing="ij")
+        sn, se = self.source_ne(CN, CE)
+        margin = int(math.ceil(max(np.abs(sn - CN).max(), np.abs(se - CE).max()) / m_per_px)) + 3
+        gn0, ge0 = north0 + margin * m_per_px, east0 - margin * m_per_px
+        Hg, Wg = H + 2 * margin, W + 2 * margin
+        h_t, la_t = self.surface.sample(gn0, ge0, m_per_px, (Hg, Wg), 2.0 * m_per_px, 2.0 * m_per_px)
+        if self.errors.albedo_change_sigma > 0:
+            GN, GE = np.meshgrid(gn0 - m_per_px * np.arange(Hg), ge0 + m_per_px * np.arange(Wg), indexing="ij")
+            la_t = (la_t + self._field("albedo", GN, GE)).astype(np.float32)
+        img = shade_grid_float(h_t, la_t, m_per_px, sun, ambient, exposure).astype(np.float32)
+        # source pixel of every map pixel in the truth grid
+        r_src = ((gn0 - sn) / m_per_px).astype(np.float32)
+        c_src = ((se - ge0) / m_per_px).astype(np.float32)
+        fr = np.interp(np.arange(H), rs, np.arange(len(rs))).astype(np.float32)
+        fc = np.interp(np.arange(W), cs, np.arange(len(cs))).astype(np.float32)
+        FC, FR = np.meshgrid(fc, fr)
+        my = cv2.remap(r_src, FC, FR, cv2.INTER_LINEAR)
+        mx = cv2.remap(c_src, FC, FR, cv2.INTER_LINEAR)
+        ortho = cv2.remap(img, mx, my, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+        la = cv2.remap(la_t, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        sigma_px = math.sqrt(-2.0 * math.log(self.cfg.mtf_nyquist)) / math.pi * self.cfg.native_gsd_m / m_per_px
+        if sigma_px > 0.05:
+            ortho = cv2.GaussianBlur(ortho, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
+        out = np.clip(np.floor(ortho + 0.5), 0, 255).astype(np.uint8)
+        if self.cfg.jpeg_quality:
+            ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(self.cfg.jpeg_quality)])
+            if not ok:
+                raise SimError("JPEG encoding of the map product failed")
+            out = cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+        return out, la
+
+    def describe(self) -> dict:
+        """The drawn errors as plain values (for ``scenario.json``)."""
+        d = dataclasses.asdict(self.errors)
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+

@@ -1,0 +1,119 @@
+"""The filter knows maps have errors: a Schmidt consider block for a map's registration error and
+each landmark's own map covariance in its measurement noise (estimator.ekf.Ekf.add_map_consider,
+MlBatch.map_block / p_cov)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from estimator import EstimatorError, FilterParams, MlBatch
+from tests.test_estimator_synth import DT_IMU, SynthWorld, make_filter
+
+P0 = np.diag(np.repeat([math.radians(0.05), 1e-6, 0.05, 1e-4, 30.0], 3) ** 2)
+P_MAP = np.diag([5.0, 5.0, 8.0]) ** 2   # ~ DOQ shift sigma (4.7 m) and SRTM offset (7.6 m), in G
+
+
+def _one_update(seed, consider: bool, p_cov=None, bias_scale=1.0, tell_cov=True):
+    """Start at the truth with P0, one ML image whose landmarks share a map bias drawn from
+    P_MAP: returns (position error (3,), its covariance (3, 3), the filter)."""
+    world = SynthWorld()
+    rng = np.random.default_rng(seed)
+    ekf = make_filter(world, FilterParams(marginalize_after_update=False), P0=P0)
+    x_err = rng.multivariate_normal(np.zeros(3), P0[12:15, 12:15])
+    # the filter starts off the truth by a draw from its own prior
+    ekf.state.x[13:16] += x_err
+    if consider:
+        ekf.add_map_consider("map", P_MAP)
+    t = 0.0
+    w, a = world.imu_exact(t)
+    ekf.propagate(t, w, a)
+    t = round(t + DT_IMU, 10)
+    w, a = world.imu_exact(t)
+    ekf.propagate(t, w, a)
+    cid = ekf.augment()
+    L = world.landmarks(rng, 300, t_span=(t, t), spread=60)
+    uv, vis = world.project(t, L, rng, 0.5)
+    uv, L = uv[vis][:60], L[vis][:60]
+    bias = bias_scale * rng.multivariate_normal(np.zeros(3), P_MAP)
+    L_map = L - bias                      # the map puts every landmark off by the same vector
+    if p_cov is not None:
+        L_map = L_map + rng.multivariate_normal(np.zeros(3), p_cov, size=len(L_map))
+    ekf.update(ml=[MlBatch(cid, uv, L_map, "map" if consider else None, p_cov if tell_cov else None)],
+               sigma_px=0.5)
+    from tests.test_estimator_synth import true_state
+    e = ekf.p_BinG - true_state(world, t)[13:16]
+    return e, ekf.covariance("p"), ekf
+
+
+RUNS = 150
+
+
+def _band(runs=RUNS, dof=3, conf=0.99):
+    """The two-sided band of the mean NEES of ``runs`` consistent runs (chi2 of runs * dof / runs)."""
+    from scipy.stats import chi2
+
+    a = (1.0 - conf) / 2
+    return chi2.ppf(a, runs * dof) / runs, chi2.ppf(1 - a, runs * dof) / runs
+
+
+def _nees(consider, p_cov=None, runs=RUNS, tell_cov=True):
+    return np.mean([float(e @ np.linalg.solve(P, e)) for e, P, _ in
+                    (_one_update(s, consider, p_cov, tell_cov=tell_cov) for s in range(runs))])
+
+
+def test_without_the_consider_block_a_map_bias_makes_the_filter_overconfident():
+    assert _nees(consider=False) > 30.0     # 60 landmarks of 0.5 px: P shrinks far below the bias
+
+
+def test_with_the_consider_block_the_position_nees_is_consistent():
+    lo, hi = _band()                        # 150 runs of a 3-dof NEES, 99 % band
+    assert lo < _nees(consider=True) < hi
+
+
+def test_consider_block_keeps_its_prior_and_is_never_corrected():
+    _, P, ekf = _one_update(3, consider=True)
+    sl = ekf.state.block_slice("map")
+    assert np.array_equal(ekf.state.P[sl, sl], 0.5 * (P_MAP + P_MAP.T))
+    # the posterior position covariance cannot fall below the map's own uncertainty
+    assert np.all(np.linalg.eigvalsh(P - 0.9 * P_MAP) > 0)
+    # cross-covariance with the position is what the update built
+    assert np.abs(ekf.state.P[12:15, sl]).max() > 1.0
+
+
+def test_landmark_covariance_enters_the_measurement_noise():
+    p_cov = np.diag([2.0, 2.0, 4.0]) ** 2   # each landmark's own map error (DEM noise, rectification)
+
+    lo, hi = _band()
+    told, untold = _nees(True, p_cov), _nees(True, p_cov, tell_cov=False)
+    assert lo < told < hi
+    assert untold > hi
+
+
+def test_consider_blocks_shift_the_clones_and_survive_marginalization():
+    _, _, ekf = _one_update(1, consider=True)
+    st = ekf.state
+    cid = st.clone_ids[0]
+    assert st.clone_index(cid) == 15 + 3
+    assert st.n == 15 + 3 + 6 * len(st.clones)
+    ekf.marginalize(cid)
+    assert st.n == 15 + 3 and st.block_slice("map") == slice(15, 18)
+
+
+def test_bad_consider_input_is_refused():
+    world = SynthWorld()
+    ekf = make_filter(world, P0=P0)
+    with pytest.raises(EstimatorError, match="P_map"):
+        ekf.add_map_consider("map", np.full((3, 3), np.nan))
+    with pytest.raises(EstimatorError, match="semi-definite"):
+        ekf.add_map_consider("map", -np.eye(3))
+    ekf.add_map_consider("map", P_MAP)
+    with pytest.raises(EstimatorError, match="exists"):
+        ekf.add_map_consider("map", P_MAP)
+    w, a = world.imu_exact(0.0)
+    ekf.propagate(0.0, w, a)
+    cid = ekf.augment()
+    with pytest.raises(EstimatorError, match="no consider block"):
+        ekf.update(ml=[MlBatch(cid, np.zeros((1, 2)), np.zeros((1, 3)), "other")])
+    with pytest.raises(EstimatorError, match="p_cov"):
+        ekf.update(ml=[MlBatch(cid, np.zeros((2, 2)), np.zeros((2, 3)), "map", np.zeros((3, 3, 3)))])
