@@ -32,7 +32,8 @@ from .params import CameraModel, FilterParams, Planet
 from .propagation import _cov_kernel, _step_kernel
 from .quaternion import _qmul, _qnormalize, _quat_to_rot, _skew, _small_angle_quat
 from .state import CLONE_DIM, IMU_DIM, Clone, State
-from .state_helper import add_consider, augment_clone, inject_correction, joseph_update, kalman_gain, schmidt_gain
+from .state_helper import (add_consider, augment_clone, extend_consider, inject_correction, joseph_update,
+                           kalman_gain, schmidt_gain, shrink_consider)
 from .state_helper import marginalize as _marginalize_clone
 
 __all__ = ["Ekf", "UpdateReport", "MlBatch", "OfTrack"]
@@ -52,8 +53,12 @@ class MlBatch:
     clone_id : the clone of the image's own time (from :meth:`Ekf.augment`).
     uv : (K, 2) measured pixels (u = column, v = row).
     p_LinG : (K, 3) landmark positions in G as the map gives them, m.
-    map_block : name of the consider block (:meth:`Ekf.add_map_consider`) holding the error
-        common to this map's landmarks (its registration), or None: the landmarks are exact.
+    map_block : name of a consider block (:meth:`Ekf.add_map_consider`) holding error common to
+        these landmarks (the map's registration), or a sequence of names (e.g. the registration
+        and the error local to this image's footprint), or None: the landmarks are exact.
+    map_jac : per block, (K, 3, d) ``∂p_L,true/∂b`` in G for the block's d parameters (e.g.
+        shift, offset, rotation, scale: :func:`sim.mapping.registration_jacobian_ned`) or None
+        for a 3-D shift in G (the identity); one array/None, or a sequence like ``map_block``.
     p_cov : (3, 3) or (K, 3, 3) covariance (m², in G) of each landmark's own map error (the part
         not common to the map: DEM noise, rectification), or None. It enters each measurement's
         noise as ``σ² I + J Σ_L Jᵀ`` (J the projection's Jacobian with respect to the landmark).
@@ -64,6 +69,7 @@ class MlBatch:
     p_LinG: np.ndarray
     map_block: str | None = None
     p_cov: np.ndarray | None = None
+    map_jac: np.ndarray | None = None
 
 
 @dataclass
@@ -126,15 +132,24 @@ class _MlBlock:
     uv: np.ndarray      # (K, 2)
     p_LinG: np.ndarray  # (K, 3)
     sigma: float
-    map_block: str | None = None
-    p_cov: np.ndarray | None = None  # (K, 3, 3) or None
+    maps: tuple = ()                   # ((consider block name, (K, 3, d) Jacobian or None), ...)
+    p_cov: np.ndarray | None = None    # (K, 3, 3) or None
 
     def blocks(self) -> list:
-        return [self.clone_id] + ([self.map_block] if self.map_block else [])
+        return [self.clone_id] + [name for name, _ in self.maps]
 
     def subset(self, keep: np.ndarray) -> "_MlBlock":
-        return _MlBlock(self.clone_id, self.uv[keep], self.p_LinG[keep], self.sigma, self.map_block,
+        return _MlBlock(self.clone_id, self.uv[keep], self.p_LinG[keep], self.sigma,
+                        tuple((n, None if J is None else J[keep]) for n, J in self.maps),
                         None if self.p_cov is None else self.p_cov[keep])
+
+    def shifted(self, d_consider: dict) -> np.ndarray:
+        """The landmarks moved by consider-block corrections ``{name: (d,)}``."""
+        p = self.p_LinG
+        for n, J in self.maps:
+            db = d_consider[n]
+            p = p + (db if J is None else J @ db)
+        return p
 
 
 @dataclass
@@ -466,8 +481,10 @@ class Ekf:
     def add_map_consider(self, name: str, P_map) -> None:
         """Carry a map's registration error as a Schmidt consider block ``name``.
 
-        ``P_map`` (3, 3) is the covariance (m², in G) of the error common to every landmark of
-        that map (the georeference shift and the DEM's offset, from the map's specification).
+        ``P_map`` (d, d) is the covariance of the error common to every landmark of that map, from
+        the map's specification: a 3-D shift in G (m², d = 3), or any d parameters whose effect
+        on each landmark the ML batches give as ``map_jac`` (the georeference shift, the DEM's
+        offset, rotation and scale: :func:`sim.mapping.registration_covariance`, d = 5).
         ML batches that name it (:class:`MlBatch` ``map_block``) get its Jacobian; the filter
         never estimates it (a lander has nothing to tell a map's registration error from its own
         position error but the map itself), so the position covariance keeps the map's
@@ -478,14 +495,58 @@ class Ekf:
         the estimator actually run.
         """
         P_map = np.asarray(P_map, dtype=np.float64)
-        if P_map.shape != (3, 3) or not np.all(np.isfinite(P_map)):
-            raise EstimatorError(f"add_map_consider: P_map must be a finite (3, 3) matrix, got shape {P_map.shape}")
-        if np.min(np.linalg.eigvalsh(0.5 * (P_map + P_map.T))) < 0:
+        if P_map.size == 0:
+            P_map = np.zeros((0, 0))
+        if P_map.ndim != 2 or P_map.shape[0] != P_map.shape[1] or not np.all(np.isfinite(P_map)):
+            raise EstimatorError(f"add_map_consider: P_map must be a finite square matrix, got shape {P_map.shape}")
+        if P_map.size and np.min(np.linalg.eigvalsh(0.5 * (P_map + P_map.T))) < 0:
             raise EstimatorError("add_map_consider: P_map is not positive semi-definite")
         try:
             add_consider(self.state, name, P_map)
         except ValueError as exc:
             raise EstimatorError(str(exc)) from None
+
+    def extend_consider(self, name: str, B, P_cond) -> None:
+        """Append entries ``new = B old + w`` to consider block ``name``
+        (:func:`estimator.state_helper.extend_consider`): new nodes of a map error field."""
+        if name not in self.state.consider:
+            raise EstimatorError(f"extend_consider: {name!r} is not a consider block")
+        try:
+            extend_consider(self.state, name, B, P_cond)
+        except ValueError as exc:
+            raise EstimatorError(str(exc)) from None
+
+    def shrink_consider(self, name: str, keep) -> None:
+        """Marginalize the entries of consider block ``name`` where ``keep`` is False."""
+        if name not in self.state.consider:
+            raise EstimatorError(f"shrink_consider: {name!r} is not a consider block")
+        try:
+            shrink_consider(self.state, name, keep)
+        except ValueError as exc:
+            raise EstimatorError(str(exc)) from None
+
+    def decay_consider(self, name: str, correlation: float, P_stationary) -> None:
+        """Let consider block ``name`` become partly new: a first-order Gauss–Markov step
+        ``b ← c b + w``, ``cov(w) = (1 − c²) P_stationary``, with ``c = correlation`` in [0, 1].
+
+        For a map error that is common to one image's landmarks but changes as the footprint
+        moves over the map (the DEM's correlated error under the lander): ``c`` is the
+        correlation between the old footprint's error and the new one's.
+        """
+        c = float(correlation)
+        if not 0.0 <= c <= 1.0:
+            raise EstimatorError(f"decay_consider: correlation must be within [0, 1], got {correlation!r}")
+        sl = self.state.block_slice(name)
+        if name not in self.state.consider:
+            raise EstimatorError(f"decay_consider: {name!r} is not a consider block")
+        Ps = np.asarray(P_stationary, dtype=np.float64)
+        d = sl.stop - sl.start
+        if Ps.shape != (d, d) or not np.all(np.isfinite(Ps)):
+            raise EstimatorError(f"decay_consider: P_stationary must be a finite ({d}, {d}) matrix, got {Ps.shape}")
+        P = self.state.P
+        P[sl, :] *= c
+        P[:, sl] *= c
+        P[sl, sl] += (1.0 - c * c) * 0.5 * (Ps + Ps.T)
 
     # ------------------------------------------------------------------ updates
     def update_ml(self, clone_id: int | None, uv, p_LinG, sigma_px: float | None = None,
@@ -579,10 +640,11 @@ class Ekf:
         return rep
 
     # --- ML (eqs. 14–17)
-    def _ml_rows(self, q_GtoC, p_CinG, uv, p_LinG, sigma, map_block=None, p_cov=None):
-        """Whitened residuals (K, 2) and Jacobians (K, 2, 6) over [δθ_C, p̃_C] — (K, 2, 9) with
-        ``map_block``, whose error shifts every landmark: ``∂h/∂b = ∂h/∂p_L = −∂h/∂p_C`` —;
-        depths (K,); predicted pixels (K, 2).
+    def _ml_rows(self, q_GtoC, p_CinG, uv, p_LinG, sigma, maps=(), p_cov=None):
+        """Whitened residuals (K, 2) and Jacobians (K, 2, 6) over [δθ_C, p̃_C] — (K, 2, 6 + Σd) with
+        consider blocks ``maps`` ((name, J), ...), whose errors move the landmarks:
+        ``∂h/∂b = ∂h/∂p_L ∂p_L/∂b`` with ``∂h/∂p_L = −∂h/∂p_C`` and ``∂p_L/∂b = J`` (identity
+        when None) —; depths (K,); predicted pixels (K, 2).
 
         Whitening: by σ, or with ``p_cov`` by the Cholesky factor of each landmark's
         ``σ² I + Hp Σ_L Hpᵀ`` (the landmark's own map error seen in the image).
@@ -590,7 +652,7 @@ class Ekf:
         cam = self.camera
         R = _quat_to_rot(q_GtoC)
         uv_hat, Hth, Hp, pc = project_jacobians(R, p_CinG, p_LinG, cam.fx, cam.fy, cam.cx, cam.cy)
-        parts = [Hth, Hp] + ([-Hp] if map_block else [])
+        parts = [Hth, Hp] + [-Hp if J is None else -Hp @ J for _, J in maps]
         H = np.concatenate(parts, axis=2)
         r = uv - uv_hat
         if p_cov is None:
@@ -609,15 +671,20 @@ class Ekf:
         return np.stack([r0, r1], axis=1), np.stack([H0, H1], axis=1), pc[:, 2], uv_hat
 
     def _prepare_ml(self, item, sigma, rep: UpdateReport) -> _MlBlock | None:
-        map_block, p_cov = None, None
+        map_block, p_cov, map_jac = None, None, None
         if isinstance(item, MlBatch):
             cid, uv, pl = item.clone_id, item.uv, item.p_LinG
-            map_block, p_cov = item.map_block, item.p_cov
+            map_block, p_cov, map_jac = item.map_block, item.p_cov, item.map_jac
         else:
             cid, uv, pl = item
         cid = int(cid)
-        if map_block is not None and map_block not in self.state.consider:
-            raise EstimatorError(f"ML update: no consider block {map_block!r} (add it with add_map_consider)")
+        names = [] if map_block is None else [map_block] if isinstance(map_block, str) else list(map_block)
+        jacs = [map_jac] * len(names) if map_jac is None or isinstance(map_jac, np.ndarray) else list(map_jac)
+        if len(jacs) != len(names):
+            raise EstimatorError(f"ML update: {len(names)} consider blocks but {len(jacs)} Jacobians")
+        for name in names:
+            if name not in self.state.consider:
+                raise EstimatorError(f"ML update: no consider block {name!r} (add it with add_map_consider)")
         if any(pid == cid for _, pid in self._pending):
             raise UnknownCloneError(f"clone {cid} is scheduled for a time not yet reached "
                                     f"(filter time {self.state.t}); propagate past it first")
@@ -634,15 +701,27 @@ class Ekf:
             if p_cov.shape != (uv.shape[0], 3, 3) or not np.all(np.isfinite(p_cov)):
                 raise EstimatorError(f"ML update: p_cov must be a finite (3, 3) or ({uv.shape[0]}, 3, 3) array, "
                                      f"got shape {p_cov.shape}")
+        maps = []
+        for name, J in zip(names, jacs):
+            sl = self.state.block_slice(name)
+            d = sl.stop - sl.start
+            if J is None and d != 3:
+                raise EstimatorError(f"ML update: block {name!r} has {d} parameters; give map_jac (K, 3, {d})")
+            if J is not None:
+                J = np.asarray(J, dtype=np.float64)
+                if J.shape != (uv.shape[0], 3, d) or not np.all(np.isfinite(J)):
+                    raise EstimatorError(f"ML update: map_jac of {name!r} must be a finite ({uv.shape[0]}, 3, {d}) "
+                                         f"array, got shape {J.shape}")
+            maps.append((name, J))
         prm = self.params
         cam = self.camera
         good = np.isfinite(uv).all(axis=1) & np.isfinite(pl).all(axis=1)
         _bump(rep.ml_rejected, "nan", int((~good).sum()))
-        blk = _MlBlock(clone.id, uv, pl, sigma, map_block, p_cov).subset(good)
+        blk = _MlBlock(clone.id, uv, pl, sigma, tuple(maps), p_cov).subset(good)
         uv, pl = blk.uv, blk.p_LinG
         if uv.shape[0] == 0:
             return None
-        r, H, Z, uv_hat = self._ml_rows(clone.q_GtoC, clone.p_CinG, uv, pl, sigma, map_block, blk.p_cov)
+        r, H, Z, uv_hat = self._ml_rows(clone.q_GtoC, clone.p_CinG, uv, pl, sigma, blk.maps, blk.p_cov)
         front = Z > prm.min_depth_m
         _bump(rep.ml_rejected, "behind", int((~front).sum()))
         inside = np.ones(front.shape, dtype=bool)
@@ -765,7 +844,7 @@ class Ekf:
         col = {c: CLONE_DIM * i for i, c in enumerate(touched)}
         k = CLONE_DIM * len(touched)
         # consider blocks that ML rows touch: their columns after the clones'
-        consider = sorted({b.map_block for b in ml_blocks if b.map_block})
+        consider = sorted({n for b in ml_blocks for n, _ in b.maps})
         for name in consider:
             col[name] = k
             k += st.block_slice(name).stop - st.block_slice(name).start
@@ -800,13 +879,16 @@ class Ekf:
                     j = col[b.clone_id]
                     q = _qnormalize(_qmul(_small_angle_quat(delta_c[j:j + 3]), c.q_GtoC))
                     pC = c.p_CinG + delta_c[j + 3:j + 6]
-                    rb, Hb, Z, _ = self._ml_rows(q, pC, b.uv, b.p_LinG, b.sigma, b.map_block, b.p_cov)
+                    rb, Hb, Z, _ = self._ml_rows(q, pC, b.uv, b.p_LinG, b.sigma, b.maps, b.p_cov)
                     ok &= bool(np.all(Z > prm.min_depth_m))
                     K = rb.shape[0]
                     H[row:row + 2 * K, j:j + 6] = Hb[:, :, 0:6].reshape(2 * K, 6)
-                    if b.map_block:
-                        jm = col[b.map_block]
-                        H[row:row + 2 * K, jm:jm + 3] = Hb[:, :, 6:9].reshape(2 * K, 3)
+                    at = 6
+                    for name, _ in b.maps:
+                        sl = st.block_slice(name)
+                        d = sl.stop - sl.start
+                        H[row:row + 2 * K, col[name]:col[name] + d] = Hb[:, :, at:at + d].reshape(2 * K, d)
+                        at += d
                     r[row:row + 2 * K] = rb.reshape(-1)
                     row += 2 * K
                 H[row:] = H_of
@@ -853,9 +935,8 @@ class Ekf:
                 c = st.clones[b.clone_id]
                 j = col[b.clone_id]
                 q = _qnormalize(_qmul(_small_angle_quat(delta_c[j:j + 3]), c.q_GtoC))
-                p_L = b.p_LinG + result[3][b.map_block] if b.map_block else b.p_LinG
-                rb, _, _, _ = self._ml_rows(q, c.p_CinG + delta_c[j + 3:j + 6], b.uv, p_L, b.sigma,
-                                            b.map_block, b.p_cov)
+                rb, _, _, _ = self._ml_rows(q, c.p_CinG + delta_c[j + 3:j + 6], b.uv, b.shifted(result[3]),
+                                            b.sigma, b.maps, b.p_cov)
                 ok = np.sum(rb ** 2, axis=1) <= thr
                 dropped += int((~ok).sum())
                 if ok.any():

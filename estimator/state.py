@@ -63,7 +63,7 @@ class State:
     x: np.ndarray
     P: np.ndarray
     clones: dict = field(default_factory=dict)
-    consider: dict = field(default_factory=dict)  # name -> (start, dim) in the error state
+    consider: dict = field(default_factory=dict)  # name -> dim, in error-state order after the IMU block
 
     # --- views of the evolving state
     @property
@@ -89,7 +89,7 @@ class State:
     @property
     def consider_dim(self) -> int:
         """Total dimension C of the consider blocks."""
-        return sum(d for _, d in self.consider.values())
+        return sum(self.consider.values())
 
     @property
     def n(self) -> int:
@@ -120,8 +120,11 @@ class State:
     def block_slice(self, key: Hashable) -> slice:
         if isinstance(key, str):
             if key in self.consider:
-                s, d = self.consider[key]
-                return slice(s, s + d)
+                s = IMU_DIM
+                for name, d in self.consider.items():
+                    if name == key:
+                        return slice(s, s + d)
+                    s += d
             if key not in _IMU_BLOCKS:
                 raise KeyError(f"unknown state block {key!r} (known: {', '.join([*_IMU_BLOCKS, *self.consider])} "
                                f"or a clone id)")

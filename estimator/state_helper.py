@@ -33,6 +33,8 @@ __all__ = [
     "inject_correction",
     "marginalize",
     "add_consider",
+    "extend_consider",
+    "shrink_consider",
     "schmidt_gain",
 ]
 
@@ -154,6 +156,7 @@ def inject_correction(state: State, dx: np.ndarray) -> None:
 def add_consider(state: State, name: str, P_block: np.ndarray) -> None:
     """Insert a consider block ``name`` of covariance ``P_block`` (d, d), uncorrelated with the
     rest, after the IMU block and any earlier consider blocks (before the clones). In place.
+    ``d`` may be 0: a block that :func:`extend_consider` fills later.
 
     A consider parameter (Schmidt 1966; the "consider" or Schmidt–Kalman filter) is an error the
     filter cannot observe well enough to estimate but must not ignore: a map's registration error
@@ -163,8 +166,9 @@ def add_consider(state: State, name: str, P_block: np.ndarray) -> None:
     if name in state.consider or name in ("imu", "theta", "bg", "v", "ba", "p"):
         raise ValueError(f"state block {name!r} exists already")
     Pb = np.asarray(P_block, dtype=np.float64)
+    Pb = Pb if Pb.size else np.zeros((0, 0))
     d = Pb.shape[0]
-    if Pb.shape != (d, d) or d == 0 or not np.all(np.isfinite(Pb)):
+    if Pb.shape != (d, d) or not np.all(np.isfinite(Pb)):
         raise ValueError(f"consider block {name!r}: covariance must be a finite square matrix, got shape {Pb.shape}")
     at = IMU_DIM + state.consider_dim
     n = state.n
@@ -173,7 +177,53 @@ def add_consider(state: State, name: str, P_block: np.ndarray) -> None:
     Pn[np.ix_(old, old)] = state.P
     Pn[at:at + d, at:at + d] = 0.5 * (Pb + Pb.T)
     state.P = Pn
-    state.consider[name] = (at, d)
+    state.consider[name] = d
+
+
+def extend_consider(state: State, name: str, B: np.ndarray, P_cond: np.ndarray) -> None:
+    """Append ``a`` parameters to consider block ``name`` (d entries), linearly related to it:
+    ``new = B old + w``, ``B`` (a, d), ``w ~ N(0, P_cond)`` (a, a) independent of everything.
+
+    So every covariance with the new entries follows from the block's: ``P[:, new] = P[:, old] Bᵀ``,
+    ``P[new, new] = B P[old, old] Bᵀ + P_cond``. For a map error field on nodes: the values at
+    new nodes given the nodes already carried (``B = C_no C_oo⁻¹``, ``P_cond`` the conditional
+    prior), so what the filter learnt through the old nodes carries over to their neighbours.
+    """
+    sl = state.block_slice(name)
+    d = sl.stop - sl.start
+    Pc = np.asarray(P_cond, dtype=np.float64)
+    a = Pc.shape[0] if Pc.ndim == 2 else -1
+    B = np.asarray(B, dtype=np.float64)
+    if B.size == 0 and a >= 0:
+        B = np.zeros((a, d))
+    if a < 0 or B.shape != (a, d) or Pc.shape != (a, a) or not (np.all(np.isfinite(B)) and np.all(np.isfinite(Pc))):
+        raise ValueError(f"extend_consider {name!r}: B must be finite ({a}, {d}) and P_cond ({a}, {a})")
+    n = state.n
+    at = sl.stop
+    cross = state.P[:, sl] @ B.T                     # (n, a)
+    Pn = np.empty((n + a, n + a))
+    old = np.r_[0:at, at + a:n + a]
+    Pn[np.ix_(old, old)] = state.P
+    Pn[old, at:at + a] = cross
+    Pn[at:at + a, old] = cross.T
+    nn = B @ cross[sl] + 0.5 * (Pc + Pc.T)
+    Pn[at:at + a, at:at + a] = 0.5 * (nn + nn.T)
+    state.P = Pn
+    state.consider[name] = d + a
+
+
+def shrink_consider(state: State, name: str, keep: np.ndarray) -> None:
+    """Drop the entries of consider block ``name`` where ``keep`` (d,) is False: marginalize them
+    (delete their rows and columns; exact for a Gaussian)."""
+    sl = state.block_slice(name)
+    keep = np.asarray(keep, dtype=bool).reshape(-1)
+    if keep.shape != (sl.stop - sl.start,):
+        raise ValueError(f"shrink_consider {name!r}: keep must have {sl.stop - sl.start} entries")
+    drop = np.arange(sl.start, sl.stop)[~keep]
+    if drop.size:
+        rest = np.setdiff1d(np.arange(state.n), drop)
+        state.P = np.ascontiguousarray(state.P[np.ix_(rest, rest)])
+    state.consider[name] = int(keep.sum())
 
 
 def schmidt_gain(state: State, K: np.ndarray) -> np.ndarray:

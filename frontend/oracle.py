@@ -231,7 +231,9 @@ class OracleFrontend:
         pick = spread_select(uv_dem[:, 1], uv_dem[:, 0], self.rng.random(len(uv_dem)),
                              (self.cam.height, self.cam.width), (5, 8), self.cfg.max_mls)
         p_L = p_L[pick]
-        uv_true, inside = self._project(R_GtoC, p_CinG, self._truth(p_L))
+        # the true point the map's template shows there (the map product's errors put it
+        # elsewhere than the landmark the map gives; pristine: the true ground below it)
+        uv_true, inside = self._project(R_GtoC, p_CinG, m.true_G_of(p_L))
         p_L, uv_true = p_L[inside], uv_true[inside]
         if self.cfg.map_bias_m > 0:
             bias_N = self._map_bias["coarse" if m is self.world.terrain else "fine"]

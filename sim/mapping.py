@@ -48,7 +48,9 @@ from .noise import Octaves, make_octaves, octave_table
 from .shading import shade_grid_float
 from .surface import Surface
 
-__all__ = ["MapErrors", "MapProduct", "CE90_PER_SIGMA", "LE90_PER_SIGMA"]
+__all__ = ["MapErrors", "MapProduct", "CE90_PER_SIGMA", "LE90_PER_SIGMA", "REGISTRATION_DIM",
+           "registration_covariance", "registration_jacobian_ned", "landmark_covariance_ned", "field_correlation",
+           "split_footprint_covariance"]
 
 CE90_PER_SIGMA = 2.1460  # circular error at 90 % of a circular bivariate normal, in sigmas per axis
 LE90_PER_SIGMA = 1.6449  # linear error at 90 % of a normal, in sigmas
@@ -84,16 +86,122 @@ class MapErrors:
 
 
 def _unit_field(rng: np.random.Generator, correlation_m: float, extent, n_probe: int = 4096) -> tuple[Octaves, float]:
-    """A seeded field of unit RMS over the footprint: octaves of value noise from
-    ``4 correlation_m`` down to ``correlation_m / 4`` (Hurst 0.5), and its normalizer (the RMS
-    measured on ``n_probe`` seeded points of the footprint)."""
-    tab = octave_table(rng, make_octaves(rng, 4.0 * correlation_m, 0.25 * correlation_m, 1.0, 0.5))
+    """A seeded field of unit RMS over the footprint, of correlation ``≈ exp(-(d / L)²)`` at
+    distance ``d`` (:func:`field_correlation`; ``L = correlation_m``): octaves of value noise from
+    ``2.5 L`` down to ``L / 4`` (Hurst 1: the coarsest lattice carries ~3/4 of the variance), and
+    its normalizer (the RMS measured on ``n_probe`` seeded points of the footprint)."""
+    tab = octave_table(rng, make_octaves(rng, 2.5 * correlation_m, 0.25 * correlation_m, 1.0, 1.0))
     n_min, n_max, e_min, e_max = extent
     pn = rng.uniform(n_min, n_max, n_probe)
     pe = rng.uniform(e_min, e_max, n_probe)
     v = octave_field(pn, pe, tab.table, tab.salt)
     rms = float(np.sqrt(np.mean((v - v.mean()) ** 2)))
     return tab, (1.0 / rms if rms > 0 else 0.0)
+
+
+REGISTRATION_DIM = 7
+"""The registration block ``b = [dN, dE, dD, theta, s, tN, tE]``: the georeference shift (m, NED),
+the DEM's site-wide offset (m, along down), the rotation (rad, about down, north toward east) and
+scale error of the georeference about the site origin, and the DEM's own horizontal shift (m)."""
+
+
+def registration_covariance(cfg: MapProductConfig) -> np.ndarray:
+    """What the map's *specification* says of the error common to all its landmarks: the
+    covariance (5, 5) of the registration block (:data:`REGISTRATION_DIM`). This is what a lander
+    knows (the product's published accuracy), not the drawn errors."""
+    k = cfg.scale
+    s_h = k * cfg.horizontal_ce90_m / CE90_PER_SIGMA
+    s_abs, s_rel = cfg.dem_abs_le90_m / LE90_PER_SIGMA, cfg.dem_rel_le90_m / LE90_PER_SIGMA
+    s_v = k * math.sqrt(max(s_abs ** 2 - s_rel ** 2, 0.0))
+    s_dh = k * cfg.dem_horizontal_ce90_m / CE90_PER_SIGMA
+    return np.diag([s_h ** 2, s_h ** 2, s_v ** 2, (k * cfg.rotation_sigma_mrad * 1e-3) ** 2,
+                    (k * cfg.scale_sigma_ppm * 1e-6) ** 2, s_dh ** 2, s_dh ** 2])
+
+
+def registration_jacobian_ned(ne: np.ndarray, grad_ne: np.ndarray, center_ne=(0.0, 0.0)) -> np.ndarray:
+    """``d(true point - map's landmark)/d b`` (K, 3, 5) in NED at landmarks of claimed ground
+    position ``ne`` (K, 2) where the DEM's slope is ``grad_ne`` (K, 2) = (dh/dn, dh/de).
+
+    A horizontal displacement ``d`` of what the orthoimage shows moves the true point's height by
+    ``grad . d``, so every horizontal column has a down component ``-grad . d`` (NED down = -h);
+    the DEM's own shift ``t`` makes it read the height of ``p + t``: ``+grad . t`` along down.
+    """
+    ne = np.atleast_2d(np.asarray(ne, dtype=np.float64))
+    g = np.atleast_2d(np.asarray(grad_ne, dtype=np.float64))
+    dn, de = ne[:, 0] - center_ne[0], ne[:, 1] - center_ne[1]
+    J = np.zeros((len(ne), 3, REGISTRATION_DIM))
+    J[:, 0, 0] = 1.0
+    J[:, 1, 1] = 1.0
+    J[:, 2, 2] = 1.0
+    J[:, 0, 3], J[:, 1, 3] = -de, dn        # rotation theta: (dn, de) -> (-theta de, theta dn)
+    J[:, 0, 4], J[:, 1, 4] = dn, de         # scale s: (dn, de) -> s (dn, de)
+    for col in (0, 1, 3, 4):
+        J[:, 2, col] = -(g[:, 0] * J[:, 0, col] + g[:, 1] * J[:, 1, col])
+    J[:, 2, 5], J[:, 2, 6] = g[:, 0], g[:, 1]
+    return J
+
+
+def landmark_covariance_ned(cfg: MapProductConfig, grad_ne: np.ndarray, dist_m: np.ndarray,
+                            dem_field: bool = True) -> np.ndarray:
+    """The specification's covariance of each landmark's own map error (m², NED, (K, 3, 3)): what
+    the registration block does not describe.
+
+    Horizontal: the rectification displacement ``dz_r r / H`` (``r`` at its RMS over the possible
+    photo nadirs and the landmark's distance ``dist_m`` (K,) from the map centre), with its down
+    component through the local slope ``grad_ne`` (K, 2). Vertical: the DEM's relative error
+    (left out with ``dem_field=False``, for a filter that carries that field on nodes); the
+    DEM's own shift is in the registration block.
+    """
+    k = cfg.scale
+    grad = np.atleast_2d(np.asarray(grad_ne, dtype=np.float64))
+    d = np.atleast_1d(np.asarray(dist_m, dtype=np.float64))
+    r2 = 0.5 * cfg.photo_nadir_spread_m ** 2 + d ** 2
+    s_d2 = (k * cfg.rect_dem_rmse_m / cfg.photo_height_m) ** 2 * r2
+    s_rel = k * cfg.dem_rel_le90_m / LE90_PER_SIGMA if dem_field else 0.0
+    g2 = np.sum(grad ** 2, axis=1)
+    out = np.zeros((len(d), 3, 3))
+    out[:, 0, 0] = out[:, 1, 1] = s_d2
+    out[:, 0, 2] = out[:, 2, 0] = -s_d2 * grad[:, 0]
+    out[:, 1, 2] = out[:, 2, 1] = -s_d2 * grad[:, 1]
+    out[:, 2, 2] = s_rel ** 2 + s_d2 * g2
+    return out
+
+
+def field_correlation(d_m, correlation_m: float) -> np.ndarray:
+    """Correlation of the product's error fields between points ``d_m`` apart (m):
+    ``exp(-(d / L)²)``, the shape of the fields :class:`MapProduct` draws (see
+    ``tests/test_sim_mapping.py``, which measures it)."""
+    return np.exp(-(np.asarray(d_m, dtype=np.float64) / correlation_m) ** 2)
+
+
+def split_footprint_covariance(cov: np.ndarray, ne: np.ndarray, correlation_m: float):
+    """Split the landmarks' own map errors of one image into the part they share and the rest.
+
+    The map's error fields are correlated over ``correlation_m``; landmarks of one image closer
+    than that see nearly the same error, which no filter may average away. With ``rho`` the mean
+    correlation of the image's landmark pairs (:func:`field_correlation` of their distances),
+    the shared part has covariance ``rho mean(cov)`` (one error for the whole footprint) and
+    each landmark keeps ``(1 - rho) cov_i`` of its own.
+
+    Parameters
+    ----------
+    cov : (K, 3, 3) each landmark's own error covariance (:func:`landmark_covariance_ned`, any frame)
+    ne : (K, 2) the landmarks' ground (north, east) (m)
+    correlation_m : the fields' correlation length (m)
+
+    Returns
+    -------
+    shared : (3, 3); own : (K, 3, 3); rho : float; center_ne : (2,) the footprint's centre (m)
+    """
+    cov = np.asarray(cov, dtype=np.float64)
+    ne = np.atleast_2d(np.asarray(ne, dtype=np.float64))
+    K = len(ne)
+    if K >= 2:
+        d = np.hypot(ne[:, None, 0] - ne[None, :, 0], ne[:, None, 1] - ne[None, :, 1])
+        rho = float((field_correlation(d, correlation_m).sum() - K) / (K * (K - 1)))
+    else:
+        rho = 1.0
+    return rho * cov.mean(axis=0), (1.0 - rho) * cov, rho, ne.mean(axis=0)
 
 
 class MapProduct:

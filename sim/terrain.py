@@ -141,7 +141,9 @@ class Map:
         pristine map, the true surface below the pixel. Statistics only: a lander cannot know it."""
         rows = np.atleast_1d(np.asarray(rows, dtype=np.float64))
         cols = np.atleast_1d(np.asarray(cols, dtype=np.float64))
-        n, e = self.north0 - rows * self.m_per_px, self.east0 + cols * self.m_per_px
+        return self._true_ned_ne(self.north0 - rows * self.m_per_px, self.east0 + cols * self.m_per_px)
+
+    def _true_ned_ne(self, n, e) -> np.ndarray:
         if self.product is not None:
             return self.product.true_ned(n, e)
         return np.stack([n, e, -self.surface.height(n, e)], axis=-1)
@@ -151,10 +153,42 @@ class Map:
         return self.local.from_ned(self.true_ned(rows, cols))
 
     def true_G_of(self, p_inG) -> np.ndarray:
-        """The true points shown where the map puts landmarks ``p_inG`` (n, 3) (their claimed
-        north/east): (n, 3) in G."""
-        rc = self.G_to_pixel(p_inG)
-        return self.true_G(rc[:, 0], rc[:, 1])
+        """The true points (n, 3) in G shown where the map puts landmarks ``p_inG`` (n, 3) (at
+        their claimed north/east; for the pristine map, the true surface below them)."""
+        ned = np.atleast_2d(self.local.to_ned(p_inG))
+        return self.local.from_ned(self._true_ned_ne(ned[:, 0], ned[:, 1]))
+
+    # -- what the map's specification says of its errors (a lander knows these) ------------------
+    @property
+    def has_errors(self) -> bool:
+        """True for a map product with errors (:mod:`sim.mapping`), False for the pristine map."""
+        return self.product is not None
+
+    def landmark_errors_G(self, p_inG, dem_field: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """The specification's error model at landmarks ``p_inG`` (K, 3) as this map gives them:
+        ``(J (K, 3, 5), cov (K, 3, 3))`` in G: the Jacobian of the true point with respect to the
+        registration block (:func:`sim.mapping.registration_jacobian_ned`) and each landmark's own
+        error covariance (:func:`sim.mapping.landmark_covariance_ned`, m²), both with the slope of
+        this map's DEM there; ``dem_field=False`` leaves the DEM's correlated relative error out
+        of the covariance (for a filter that carries that field itself). A pristine map has
+        neither: ``(None, None)``."""
+        if self.product is None:
+            return None, None
+        from .mapping import landmark_covariance_ned, registration_jacobian_ned
+
+        p = np.atleast_2d(np.asarray(p_inG, dtype=np.float64))
+        rc = self.G_to_pixel(p)
+        H, W = self.dem.shape
+        r = np.clip(rc[:, 0], 1, H - 2)
+        c = np.clip(rc[:, 1], 1, W - 2)
+        m = self.m_per_px
+        grad = np.stack([-(bilinear(self.dem, r + 1, c) - bilinear(self.dem, r - 1, c)) / (2 * m),
+                         (bilinear(self.dem, r, c + 1) - bilinear(self.dem, r, c - 1)) / (2 * m)], axis=1)
+        ned = np.atleast_2d(self.local.to_ned(p))
+        J = registration_jacobian_ned(ned[:, :2], grad, self.product.errors.center_ne)
+        cov = landmark_covariance_ned(self.product.cfg, grad, np.hypot(ned[:, 0], ned[:, 1]), dem_field)
+        R = self.local.R_GtoN  # NED -> G is R^T
+        return np.einsum("ji,kjl->kil", R, J), np.einsum("ji,kjl,lm->kim", R, cov, R)
 
     def G_to_pixel(self, p_inG) -> np.ndarray:
         """Global points (n, 3) -> fractional map (row, col) (n, 2) below them (the map is a vertical

@@ -85,6 +85,14 @@ class World:
         return make_map(self.surface, self.local, self.map_shading, c.fine_m_per_px, self.fine_center_ne, size,
                         self.map_product)
 
+    def map_registration_covariance(self) -> np.ndarray:
+        """The map product's specified registration covariance ((5, 5), block
+        :data:`sim.mapping.REGISTRATION_DIM`): what a lander knows of the error common to its
+        maps' landmarks; zero for a pristine map."""
+        from .mapping import registration_covariance
+
+        return registration_covariance(self.config.map_product)
+
     def paper_maps(self) -> tuple[Map, Map]:
         """``(terrain, fine_map)``: the maps of ML phases 1 and 2."""
         return self.terrain, self.fine_map

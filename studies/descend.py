@@ -30,6 +30,7 @@ from fixedpoint.errors import ConfigError, WorkbenchError
 from frontend.oracle import OracleConfig, OracleFrontend
 
 FRONTENDS = ("none", "oracle", "float", "fixed")
+MAP_ERRORS = ("consider", "ignore")
 PHASE_ROWS = ("begin_ml1", "end_ml1", "begin_ml2", "end_ml2", "begin_of", "touchdown")
 
 #: trajectory.csv columns (DESIGN.md contract 3), local NED frame at the landing site
@@ -89,6 +90,13 @@ class DescendConfig:
         Its IMU noise densities are replaced by the scenario's IMU's, so the filter is told the
         truth about its sensor unless ``keep_filter_imu_noise`` is set.
     keep_filter_imu_noise : bool
+    map_errors : str
+        What the filter is told of the map's errors when the map is a product with errors
+        (:mod:`sim.mapping`; a pristine map has none): ``"consider"`` (default) carries the
+        specification's registration error as a Schmidt consider block (``Ekf.add_map_consider``)
+        and each landmark's own map covariance in its measurement noise (``MlBatch.p_cov``);
+        ``"ignore"`` tells it nothing (the landmarks are taken as exact: the filter of the
+        pristine world, overconfident against a real map).
     """
 
     delay_steps: int = 0
@@ -99,8 +107,11 @@ class DescendConfig:
     oracle: OracleConfig = field(default_factory=OracleConfig)
     filter: FilterParams = field(default_factory=FilterParams)
     keep_filter_imu_noise: bool = False
+    map_errors: str = "consider"
 
     def __post_init__(self):
+        if self.map_errors not in MAP_ERRORS:
+            raise ConfigError(f"map_errors must be one of {', '.join(MAP_ERRORS)}, got {self.map_errors!r}")
         if self.delay_steps < 0:
             raise ConfigError(f"delay_steps must be >= 0, got {self.delay_steps}")
         if self.record_every < 1:
@@ -174,6 +185,128 @@ class _Recorder:
         return e
 
 
+class _MapErrorModel:
+    """What the filter is told of its maps' errors (``DescendConfig.map_errors = "consider"``),
+    from the map product's specification (:mod:`sim.mapping`), never from the drawn errors.
+
+    Three Schmidt consider blocks (:meth:`estimator.Ekf.add_map_consider`), never estimated:
+
+    1. ``"map"`` — the registration common to every landmark of the product (both maps are
+       resolutions of one product): georeference shift, DEM offset, rotation, scale (5 numbers,
+       :func:`sim.mapping.registration_covariance`), with each landmark's Jacobian.
+    2. ``"map_field"`` — the DEM's correlated relative error (the largest error that varies over
+       the map, 6 m over ~500 m) on nodes of a grid of spacing ``L / sqrt(2)``; a landmark's error
+       is the simple-kriging interpolation of its cell's four nodes, plus the kriging residual in
+       its own noise. Landmarks seen again in later images, and their neighbours, see the same
+       nodes, so the filter cannot average the field away over images. Nodes join when the
+       footprint reaches them, conditioned on the nodes carried
+       (:meth:`estimator.Ekf.extend_consider`), and leave when it is far
+       (:meth:`estimator.Ekf.shrink_consider`).
+    3. ``"map_local"`` — what one image's landmarks share of the rest of their own errors
+       (rectification, slope-coupled shifts; :func:`sim.mapping.split_footprint_covariance`),
+       a Gauss–Markov step per image over the distance the footprint moved
+       (:meth:`estimator.Ekf.decay_consider`).
+
+    What is left of each landmark's own error goes into its measurement noise (``MlBatch.p_cov``).
+    The obvious alternative, every landmark's map error as independent measurement noise, lets
+    80 landmarks in hundreds of images average away errors they share: measured here, the filter
+    then holds its attitude to a fifth of its error after ML phase 1, and the velocity drifts
+    from there (``docs/map_errors.md``).
+    """
+
+    def __init__(self, world, ekf):
+        from sim.mapping import LE90_PER_SIGMA, field_correlation, split_footprint_covariance
+
+        self.world, self.ekf = world, ekf
+        mp = world.config.map_product
+        self._corr, self._split = field_correlation, split_footprint_covariance
+        self.L = mp.dem_correlation_m
+        self.sigma_f = mp.scale * mp.dem_rel_le90_m / LE90_PER_SIGMA
+        self.step = self.L / math.sqrt(2.0)
+        self.down_G = world.local.R_GtoN[2]           # the NED down axis in G
+        ekf.add_map_consider("map", world.map_registration_covariance())
+        self.field = self.sigma_f > 0
+        if self.field:
+            ekf.add_map_consider("map_field", np.zeros((0, 0)))
+        ekf.add_map_consider("map_local", np.zeros((3, 3)))
+        self.nodes: list[tuple[int, int]] = []        # node (i, j) at (i step, j step) NE, in block order
+        self._center = None
+        cell = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], float) * self.step
+        self._C4inv = np.linalg.inv(self._cov(cell, cell) + 1e-9 * np.eye(4))
+
+    def _cov(self, a, b):
+        """Field correlation between ground points a (m, 2) and b (n, 2)."""
+        d = np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1])
+        return self._corr(d, self.L)
+
+    def _node_ne(self, nodes) -> np.ndarray:
+        return np.asarray(nodes, float).reshape(-1, 2) * self.step
+
+    def _update_nodes(self, needed: set, center, radius) -> None:
+        ekf = self.ekf
+        # retire nodes the footprint has left far behind (marginalize: exact)
+        if self.nodes:
+            ne = self._node_ne(self.nodes)
+            keep = np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]) <= radius + 3.0 * self.L
+            keep |= np.array([n in needed for n in self.nodes])
+            if not keep.all():
+                ekf.shrink_consider("map_field", keep)
+                self.nodes = [n for n, k in zip(self.nodes, keep) if k]
+        new = sorted(needed.difference(self.nodes))
+        if not new:
+            return
+        s2 = self.sigma_f ** 2
+        ne_new = self._node_ne(new)
+        C_nn = s2 * self._cov(ne_new, ne_new)
+        if self.nodes:
+            ne_old = self._node_ne(self.nodes)
+            C_no = s2 * self._cov(ne_new, ne_old)
+            C_oo = s2 * self._cov(ne_old, ne_old) + 1e-6 * s2 * np.eye(len(ne_old))
+            B = np.linalg.solve(C_oo, C_no.T).T
+            P_cond = C_nn - B @ C_no.T
+        else:
+            B = np.zeros((len(new), 0))
+            P_cond = C_nn
+        ekf.extend_consider("map_field", B, P_cond + 1e-6 * s2 * np.eye(len(new)))
+        self.nodes.extend(new)
+
+    def batch(self, cid, ev, uv, p_LinG) -> MlBatch:
+        w = self.world
+        mp = w.terrain if ev.phase == "ml1" else w.fine_map
+        J, cov = mp.landmark_errors_G(p_LinG, dem_field=False)
+        ne = np.atleast_2d(w.local.to_ned(p_LinG))[:, :2]
+        blocks, jacs = ["map"], [J]
+        if self.field:
+            cov, Jf = self._field_rows(ne, cov)
+            blocks.append("map_field")
+            jacs.append(Jf)
+        # the rest: shared over the footprint (decaying as it moves) and each landmark's own
+        shared, own, _, center = self._split(cov, ne, self.L)
+        c = 0.0 if self._center is None else float(self._corr(np.hypot(*(center - self._center)), self.L))
+        self.ekf.decay_consider("map_local", c, shared)
+        self._center = center
+        return MlBatch(cid, uv, p_LinG, (*blocks, "map_local"), own, (*jacs, None))
+
+    def _field_rows(self, ne, cov):
+        """The DEM field on nodes: each landmark's cell, its kriging weights, the kriging residual
+        into its own covariance. Returns (covariance (K, 3, 3), field Jacobian (K, 3, d))."""
+        ij0 = np.floor(ne / self.step).astype(np.int64)
+        offs = np.array([[0, 0], [1, 0], [0, 1], [1, 1]])
+        cells = ij0[:, None, :] + offs[None, :, :]                  # (K, 4, 2)
+        c = self._corr(np.hypot(*(ne[:, None, :] - cells * self.step).transpose(2, 0, 1)), self.L)  # (K, 4)
+        wts = c @ self._C4inv                                       # C4 is symmetric
+        resid = np.maximum(1.0 - np.sum(wts * c, axis=1), 0.0) * self.sigma_f ** 2
+        center = ne.mean(axis=0)
+        radius = float(np.max(np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]))) if len(ne) else 0.0
+        self._update_nodes({(int(a), int(b)) for a, b in cells.reshape(-1, 2)}, center, radius)
+        index = {n: i for i, n in enumerate(self.nodes)}
+        Jf = np.zeros((len(ne), 3, len(self.nodes)))
+        for q in range(4):
+            col = np.array([index[(int(a), int(b))] for a, b in cells[:, q]])
+            Jf[np.arange(len(ne)), :, col] += wts[:, q:q + 1] * self.down_G[None, :]
+        return cov + resid[:, None, None] * np.outer(self.down_G, self.down_G)[None], Jf
+
+
 def _phase_row(name, t, alt, e):
     return {"name": name, "t": float(t), "altitude": float(alt), "pos_err": float(np.linalg.norm(e["p"])),
             "vel_err": float(np.linalg.norm(e["v"])),
@@ -222,6 +355,9 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
     q0, bg0, v0, ba0, p0, P0 = initial_estimate(world, imu, cfg, params, rng)
     ekf = Ekf(params, CameraModel.from_object(world.camera), Planet.from_object(world.planet),
               float(imu.t[0]), q0, p0, v0, b_g=bg0, b_a=ba0, P0=P0)
+    # the filter knows its maps have errors (from their specification, not the drawn ones)
+    map_consider = frontend != "none" and cfg.map_errors == "consider" and world.map_product is not None
+    map_model = _MapErrorModel(world, ekf) if map_consider else None
     fe = None
     if frontend == "oracle":
         fe = OracleFrontend(world, cfg.oracle, seed=int(seed))
@@ -257,7 +393,10 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
             info["ml_measured"] = len(m.uv)
             info["ml_outliers"] = int(np.sum(m.outlier)) if hasattr(m, "outlier") else 0
             if len(m.uv):
-                ml = [MlBatch(cid, m.uv, m.p_LinG)]
+                if map_model is not None:
+                    ml = [map_model.batch(cid, ev, m.uv, m.p_LinG)]
+                else:
+                    ml = [MlBatch(cid, m.uv, m.p_LinG)]
                 sig_ml = m.sigma_px
         if ev.of:
             tracks, sig_of = fe.of(ev, cid, est) if needs_estimate else fe.of(ev, cid)
@@ -340,7 +479,7 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
                "wall_time_s": time.perf_counter() - t_wall,
                "flight_time_s": float(imu.t[-1] - imu.t[0]),
                "config": {"delay_steps": cfg.delay_steps, "filter": params.to_dict(),
-                          "oracle": _plain(cfg.oracle)}}
+                          "oracle": _plain(cfg.oracle), "map_errors": cfg.map_errors if map_consider else "none"}}
     out = {"results": results, "trajectory": traj, "images": images}
     if fe is not None and hasattr(fe, "summary"):
         # an image front end: its statistics against the truth (counts, rejections, match errors,
