@@ -411,7 +411,8 @@ class MapProductConfig:
         if not (isinstance(self.jpeg_quality, int) and 0 <= self.jpeg_quality <= 100):
             raise ConfigError(f"map_product.jpeg_quality must be an integer 0..100 (0: none), got {self.jpeg_quality!r}")
         if self.scale * self.rotation_sigma_mrad > 50.0 or self.scale * self.scale_sigma_ppm > 50_000.0:
-            raise ConfigError("map_product: rotation or scale error above 5 % (scale x sigma): not a map of this world")
+            raise ConfigError(f"map_product.scale = {self.scale} makes the rotation or scale error above 5 % "
+                              "(scale x sigma): not a map of this world")
 
     def displacement_bound_m(self) -> float:
         """A bound (m) on how far the product's content can sit from its claimed place: 4 sigma of
