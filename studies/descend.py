@@ -228,7 +228,6 @@ class _MapErrorModel:
         self.field = self.sigma_f > 0
         if self.field:
             ekf.add_map_consider("map_field", np.zeros((0, 0)))
-        ekf.add_map_consider("map_local", np.zeros((3, 3)))
         self.nodes: list[tuple[int, int]] = []        # node (i, j) at (i step, j step) NE, in block order
         self._center = None
         cell = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], float) * self.step
@@ -282,8 +281,11 @@ class _MapErrorModel:
             jacs.append(Jf)
         # the rest: shared over the footprint (decaying as it moves) and each landmark's own
         shared, own, _, center = self._split(cov, ne, self.L)
-        c = 0.0 if self._center is None else float(self._corr(np.hypot(*(center - self._center)), self.L))
-        self.ekf.decay_consider("map_local", c, shared)
+        if self._center is None:
+            self.ekf.add_map_consider("map_local", shared)   # at the first image: no zero-variance block
+        else:
+            self.ekf.decay_consider("map_local", float(self._corr(np.hypot(*(center - self._center)), self.L)),
+                                    shared)
         self._center = center
         return MlBatch(cid, uv, p_LinG, (*blocks, "map_local"), own, (*jacs, None))
 
