@@ -1,4 +1,9 @@
-"""Atomic output files: a result appears whole or not at all (write to a temporary, then rename)."""
+"""Atomic output files: a result appears whole or not at all (write to a temporary, then rename).
+
+Output *directories* (creation, replacement of what the tool wrote only, cleanup on a signal)
+are owned by :mod:`fixedpoint.outdir` (on the ground floor so that :mod:`vectors` can use it
+too); its functions are re-exported here for the commands.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,10 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from fixedpoint.outdir import (  # noqa: F401 - re-exported: the one output-directory helper
+    MARKER, OutputError, Terminated, check_replaceable, open_run_dir, signals_as_exceptions, staged_dir,
+)
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> Path:

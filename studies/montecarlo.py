@@ -17,18 +17,38 @@ from .descend import TRAJECTORY_COLUMNS
 from .io import read_csv
 
 
+def task_dir(task: dict) -> tuple[Path, str]:
+    """(absolute directory of a run's files, the same relative to the output directory).
+
+    A task names its directory relative to the output directory (``"dir"``; the runner hands
+    the output directory as ``"root"``), so records hold paths that survive a resume from
+    another working directory. ``"out"`` (an absolute or working-directory path) still works.
+    """
+    if "dir" in task:
+        rel = str(task["dir"])
+        return Path(task.get("root") or ".") / rel, rel
+    return Path(task["out"]), str(task["out"])
+
+
 def descend_task(task: dict) -> dict:
     """One run of a Monte Carlo (module level: picklable for the process pool and Dask)."""
     from .descend_cli import write_descent
 
-    out = Path(task["out"])
+    out, rel = task_dir(task)
     r = write_descent(out, task["scenario"], task["frontend"], task["seed"], task.get("config"),
                       figures=task.get("figures", False))
-    return {"results": r, "trajectory": str(out / "trajectory.csv")}
+    return {"results": r, "trajectory": str(Path(rel) / "trajectory.csv")}
 
 
-def summarize(records: list[dict]) -> dict:
-    """Per-run rows, medians and the NEES-over-time statistics of the finished runs."""
+def result_path(root, rel) -> Path:
+    """A path a result recorded relative to the output directory ``root`` (absolute ones as is)."""
+    p = Path(rel)
+    return p if p.is_absolute() or root is None else Path(root) / p
+
+
+def summarize(records: list[dict], root=None) -> dict:
+    """Per-run rows, medians and the NEES-over-time statistics of the finished runs (their
+    trajectories are read relative to the output directory ``root``)."""
     ok = [r for r in records if r["ok"]]
     rows = []
     for r in ok:
@@ -48,7 +68,7 @@ def summarize(records: list[dict]) -> dict:
             vals = np.array([row.get(k, np.nan) for row in rows], float)
             summary[f"median_{k}"] = float(np.nanmedian(vals))
     # NEES over time: runs share the scenario's sample times
-    trs = [read_csv(r["result"]["trajectory"]) for r in ok]
+    trs = [read_csv(result_path(root, r["result"]["trajectory"])) for r in ok]
     n = min(len(t["t"]) for t in trs)
     t = trs[0]["t"][:n]
     R = len(trs)

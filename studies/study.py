@@ -96,15 +96,17 @@ def loop_task(task: dict) -> dict:
 
     from .commands.descend import write_frontend_files
     from .descend_cli import write_descent
+    from .montecarlo import task_dir
 
     spec = _spec(task["spec"])
     design = spec.build() if spec.frontend == "fixed" else None
     fe = make_frontend(spec.frontend, design=design, config={"stages": dict(spec.stages)})
-    out = Path(task["out"])
+    out, rel = task_dir(task)
     r = write_descent(out, task["scenario"], spec.frontend, int(task["seed"]), None, figures=task.get("figures", False),
                       image_frontend=fe)
     write_frontend_files(out, fe)
-    return {"results": _slim(r), "errors": str(out / "frontend_errors.npz")}
+    # relative to the study's directory: a resume from another working directory finds it
+    return {"results": _slim(r), "errors": str(Path(rel) / "frontend_errors.npz")}
 
 
 def oracle_task(task: dict) -> dict:
@@ -114,8 +116,12 @@ def oracle_task(task: dict) -> dict:
     from .descend import DescendConfig, run_descent
 
     base = DescendConfig()
+    from .montecarlo import result_path
+
+    nm = task.get("noise_model") or ""
+    nm = str(result_path(task.get("root"), nm)) if nm else ""
     cfg = dataclasses.replace(base, delay_steps=int(task["delay_steps"]), record_every=25,
-                              oracle=dataclasses.replace(base.oracle, noise_model=task.get("noise_model") or ""))
+                              oracle=dataclasses.replace(base.oracle, noise_model=nm))
     rate = task["rate"]
     run = run_descent(task["scenario"], "oracle", int(task["seed"]), cfg,
                       scenario_overrides=rate_overrides(None if rate == PAPER_RATE else float(rate)))
@@ -249,30 +255,45 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
 
     import sim
 
+    from .io import open_run_dir
+    from .montecarlo import result_path
+    from .runner import claim_out, file_digest, run_key
+
     log = log or (lambda m: print(m, file=sys.stderr))
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     specs = {d.name: d for d in cfg.designs}
     hw = {n: hardware(s) for n, s in specs.items()}  # impossible designs fail here, before any run
     imu_hz = sim.load_world(cfg.scenario, seed=cfg.base_seed).imu.rate_hz
+    open_run_dir(out, "study")
+    # one --out holds one study: another configuration is refused, naming what differs
+    ident = study_identity(cfg)
+    claim_out(out, "identity.json", ident, "study")
     write_json_atomic(out / "study.json", {"schema": SCHEMA, "config": _config_dict(cfg)})
     workers = workers or cfg.workers
+    base_sha = {n: file_digest(s.base) for n, s in specs.items()}
+    keys: dict[str, str] = {}  # readable label -> run key (label + hash of the task)
+
+    def add(label, task):
+        keys[label] = task["key"] = run_key(label, task)
+        return task
 
     # 1. stage statistics + closed loop
     tasks = []
     for n, s in specs.items():
         if s.frontend == "fixed":
-            tasks.append({"key": f"stage-{n}", "kind": "stage", "spec": to_dict(s), "seed": cfg.base_seed,
-                          "cases": cfg.stage_cases})
+            tasks.append(add(f"stage-{n}", {"kind": "stage", "spec": to_dict(s), "base_sha256": base_sha[n],
+                                            "seed": cfg.base_seed, "cases": cfg.stage_cases}))
         for k in range(cfg.closed_loop_seeds):
             seed = cfg.base_seed + k
-            tasks.append({"key": f"loop-{n}-s{seed:04d}", "kind": "loop", "spec": to_dict(s), "seed": seed,
-                          "scenario": cfg.loop_scenario, "out": str(out / "loop" / n / f"seed{seed:04d}"),
-                          "figures": k == 0})
+            t = add(f"loop-{n}-s{seed:04d}", {"kind": "loop", "spec": to_dict(s), "base_sha256": base_sha[n],
+                                             "seed": seed, "scenario": cfg.loop_scenario, "figures": k == 0})
+            t["dir"] = f"loop/{n}/{t['key']}"  # the run's files under its key: never another run's
+            tasks.append(t)
     recs1 = run_tasks(_dispatch, tasks, out, workers=workers, scheduler=scheduler, desc="stages + closed loop",
                       progress=progress) if tasks else []
-    by_key = {r["key"]: r for r in recs1}
+    label_of = {k: label for label, k in keys.items()}
+    by_key = {label_of[r["key"]]: r for r in recs1}
     failed = [_failure(r) for r in recs1 if not r["ok"]]
 
     # 2. noise characterization per design
@@ -281,7 +302,7 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
 
     noise, noise_errors = {}, {}
     for n, s in specs.items():
-        files = [by_key[f"loop-{n}-s{cfg.base_seed + k:04d}"]["result"]["errors"]
+        files = [result_path(out, by_key[f"loop-{n}-s{cfg.base_seed + k:04d}"]["result"]["errors"])
                  for k in range(cfg.closed_loop_seeds) if by_key.get(f"loop-{n}-s{cfg.base_seed + k:04d}", {}).get("ok")]
         if not files:
             noise[n] = None
@@ -301,7 +322,8 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
         from .commands.descend import calibrate_with_runs
 
         model = calibrate_with_runs(model, [Path(f).parent / "trajectory.csv" for f in files])
-        noise[n] = str(write_noise_model(model, out / "noise" / f"{n}.json"))
+        write_noise_model(model, out / "noise" / f"{n}.json")
+        noise[n] = f"noise/{n}.json"  # relative to the study's directory
 
     # 3. Monte Carlo over rates and latencies with the measured noise
     cl = cells(cfg)
@@ -315,13 +337,16 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
             for i, (rate, lat) in enumerate(cl):
                 if k >= (cfg.seeds if i == 0 else cfg.sweep_seeds):
                     continue
-                tasks.append({"key": cell_key(n, rate, lat, seed), "kind": "oracle", "design": n, "rate": rate,
-                              "latency_s": lat, "delay_steps": int(round(lat * imu_hz)), "seed": seed,
-                              "scenario": cfg.scenario, "noise_model": noise[n]})
+                # the noise model's content is part of the run: a changed model is another run
+                tasks.append(add(cell_key(n, rate, lat, seed), {
+                    "kind": "oracle", "design": n, "rate": rate, "latency_s": lat,
+                    "delay_steps": int(round(lat * imu_hz)), "seed": seed, "scenario": cfg.scenario,
+                    "noise_model": noise[n], "noise_sha256": file_digest(out / noise[n]) if noise[n] else None}))
     recs2 = run_tasks(_dispatch, tasks, out, workers=workers, scheduler=scheduler, desc="Monte Carlo",
                       progress=progress)
     failed += [_failure(r) for r in recs2 if not r["ok"]]
-    by2 = {r["key"]: r for r in recs2}
+    label_of = {k: label for label, k in keys.items()}
+    by2 = {label_of[r["key"]]: r for r in recs2}
 
     designs = []
     for n, s in specs.items():
@@ -343,7 +368,7 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
                         "stage_stats": stage["result"] if stage and stage["ok"] else None,
                         "closed_loop": _loop_summary(loops), "noise_model": noise[n],
                         "noise_error": noise_errors.get(n),
-                        "noise": _noise_digest(noise[n]), "cells": cells_out, "nees_t": nees_t})
+                        "noise": _noise_digest(out / noise[n] if noise[n] else None), "cells": cells_out, "nees_t": nees_t})
     ref_cell = cell_name(PAPER_RATE, cl[0][1])
     result = {"schema": SCHEMA, "config": _config_dict(cfg), "designs": designs,
               "cells": [cell_name(r, l) for r, l in cl], "reference_cell": ref_cell,
@@ -362,6 +387,17 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
                                      "designs differ in cost and rate only; no accuracy verdict")
     write_json_atomic(out / "results.json", result)
     return result
+
+
+def study_identity(cfg: StudyConfig) -> dict:
+    """What defines a study's runs: its configuration (but the number of local workers) and the
+    content of every design file it reads."""
+    from .runner import file_digest
+
+    d = _config_dict(cfg)
+    d.pop("workers", None)
+    d["design_files"] = {s.name: file_digest(s.base) for s in cfg.designs if s.base}
+    return d
 
 
 def _dispatch(task: dict) -> dict:

@@ -165,13 +165,14 @@ def test_failed_run_is_reported_with_design_and_seed_and_resume_retries_it(tmp_p
     res = run_study(cfg, out, workers=1, progress=False)
     assert [(f["design"], f["seed"]) for f in res["failed"]] == [("fixed-12-bfp", 0)]
     assert "injected failure" in res["failed"][0]["error"]
-    done = json.loads((out / "runs" / "mc-float-5Hz-0ms-s0000.json").read_text())
+    (rec,) = (out / "runs").glob("mc-float-5Hz-0ms-s0000-*.json")  # the key carries the task's hash
+    done = json.loads(rec.read_text())
     assert done["ok"]
-    first_mtime = (out / "runs" / "mc-float-5Hz-0ms-s0000.json").stat().st_mtime_ns
+    first_mtime = rec.stat().st_mtime_ns
     monkeypatch.setattr(st, "oracle_task", real)
     res2 = run_study(cfg, out, workers=1, progress=False)
     assert res2["failed"] == []
-    assert (out / "runs" / "mc-float-5Hz-0ms-s0000.json").stat().st_mtime_ns == first_mtime  # not re-run
+    assert rec.stat().st_mtime_ns == first_mtime  # not re-run
     assert json.loads((out / "results.json").read_text())["failed"] == []
 
 

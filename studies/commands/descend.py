@@ -47,6 +47,8 @@ def run(args):
     for opt, val in (("--design", args.design), ("--pipeline", args.pipeline), ("--characterize", args.characterize)):
         if val and not image:
             raise WorkbenchError(f"{opt} needs an image front end (--frontend float or fixed), not {args.frontend!r}")
+    from pathlib import Path
+
     if args.noise_model:
         if args.frontend == "none":
             raise WorkbenchError("--noise-model needs a front end that measures (oracle, float or fixed)")
@@ -56,7 +58,7 @@ def run(args):
         if args.frontend == "oracle":
             import dataclasses
 
-            cfg = dataclasses.replace(cfg, oracle=dataclasses.replace(cfg.oracle, noise_model=str(args.noise_model)))
+            cfg = dataclasses.replace(cfg, oracle=dataclasses.replace(cfg.oracle, noise_model=str(Path(args.noise_model).resolve())))
     image_frontend = _image_frontend(args) if image else None
     if args.runs == 1:
         return _single(args, cfg, image_frontend)
@@ -71,7 +73,9 @@ def _pipeline_config(args):
 
     pc = load_pipeline_config(args.pipeline)
     if args.noise_model:
-        pc = dataclasses.replace(pc, noise=dataclasses.replace(pc.noise, noise_model=str(args.noise_model)))
+        from pathlib import Path
+
+        pc = dataclasses.replace(pc, noise=dataclasses.replace(pc.noise, noise_model=str(Path(args.noise_model).resolve())))
     return pc
 
 
@@ -189,13 +193,14 @@ def image_descend_task(task: dict) -> dict:
 
     from frontend.pipeline import make_frontend
     from studies.descend_cli import write_descent
+    from studies.montecarlo import task_dir
 
-    out = Path(task["out"])
+    out, rel = task_dir(task)
     fe = make_frontend(task["frontend"], design=task.get("design"), config=task.get("pipeline"))
     r = write_descent(out, task["scenario"], task["frontend"], task["seed"], task.get("config"),
                       figures=task.get("figures", False), image_frontend=fe)
     write_frontend_files(out, fe)
-    return {"results": r, "trajectory": str(out / "trajectory.csv")}
+    return {"results": r, "trajectory": str(Path(rel) / "trajectory.csv")}
 
 
 def _single(args, cfg, image_frontend):
@@ -210,9 +215,19 @@ def _single(args, cfg, image_frontend):
         bar.n = int(100 * f)
         bar.refresh()
 
+    from studies.io import staged_dir
+
+    # the whole directory is assembled aside and put in place at the end: a signal or an error
+    # never leaves one seed's trajectory beside another's results, nor a hidden directory
     try:
-        res = write_descent(args.out, args.scenario, args.frontend, args.seed, cfg, image_frontend=image_frontend,
-                            progress=progress)
+        with staged_dir(args.out, "descend") as tmp:
+            res = write_descent(tmp, args.scenario, args.frontend, args.seed, cfg, image_frontend=image_frontend,
+                                progress=progress)
+            files = write_frontend_files(tmp, image_frontend) if image_frontend is not None else None
+            if files is not None and args.characterize:
+                # measured from the staged files, which become args.out's once in place
+                _write_characterization(args.characterize, [files[1]], args.frontend, args.scenario, [args.seed],
+                                        {"design": args.design, "pipeline": args.pipeline})
     finally:
         bar.close()
     td = next(p for p in res["phases"] if p["name"] == "touchdown")
@@ -220,16 +235,35 @@ def _single(args, cfg, image_frontend):
           f"NEES p/v/att {res['nees']['position']:.2f}/{res['nees']['velocity']:.2f}/{res['nees']['attitude']:.2f}; "
           f"{res['wall_time_s']:.1f} s for {res['flight_time_s']:.0f} s of flight -> {args.out}")
     if image_frontend is not None:
-        files = write_frontend_files(args.out, image_frontend)
         f = res.get("frontend_stats", {})
         mle, ofe, fs = f.get("ml_errors", {}), f.get("of_errors", {}), f.get("frame_seconds", {})
         print(f"front end: {f.get('ml_accepted', 0)} of {f.get('ml_corners', 0)} ML templates accepted, match error "
               f"σ {mle.get('std') or 0:.3f} px; {f.get('of_observations', 0)} OF observations, σ "
               f"{ofe.get('std') or 0:.3f} px; {1e3 * (fs.get('median') or 0):.1f} ms per frame (median)")
-        if args.characterize:
-            _write_characterization(args.characterize, [files[1]], args.frontend, args.scenario, [args.seed],
-                                    {"design": args.design, "pipeline": args.pipeline})
     return 0
+
+
+def run_identity(args, cfg) -> dict:
+    """Everything but the seed that defines one run of ``descend``: scenario, front end, the
+    descend settings as used, and for every file a run reads its absolute path and sha256 (the
+    content, not the name, is what the run depends on)."""
+    from pathlib import Path
+
+    from fixedpoint.settings import to_dict
+    from studies.runner import file_digest
+
+    def f(path):
+        return None if not path else {"path": str(Path(path).resolve()), "sha256": file_digest(path)}
+
+    scen = args.scenario
+    ident = {"scenario": f(scen) if str(scen).endswith(".toml") else scen, "frontend": args.frontend,
+             "config": to_dict(cfg), "noise_model": f(args.noise_model),
+             "oracle_noise_model": f(cfg.oracle.noise_model) if args.frontend == "oracle" else None}
+    if args.frontend in ("float", "fixed"):
+        pc = _pipeline_config(args)
+        ident.update(design=f(args.design), pipeline=to_dict(pc), pipeline_file=f(args.pipeline),
+                     pipeline_noise_model=f(pc.noise.noise_model))
+    return ident
 
 
 def _monte_carlo(args, cfg):
@@ -238,21 +272,30 @@ def _monte_carlo(args, cfg):
     from fixedpoint.settings import to_dict
     from studies.io import savefig_atomic, write_csv_atomic, write_json_atomic
     from studies.montecarlo import descend_task, nees_figure, summarize
-    from studies.runner import run_tasks
+    from studies.runner import claim_out, run_key, run_tasks
 
     out = Path(args.out)
     image = args.frontend in ("float", "fixed")
-    # the configuration travels as a plain dict: command-line overrides (--noise-model) included
-    tasks = [{"key": f"seed{s:04d}", "scenario": args.scenario, "frontend": args.frontend, "seed": s,
-              "config": to_dict(cfg), "out": str(out / f"seed{s:04d}"), "figures": False}
-             for s in range(args.seed, args.seed + args.runs)]
-    if image:
-        pc = to_dict(_pipeline_config(args))
-        for t in tasks:
-            t.update(design=args.design, pipeline=pc)
+    ident = run_identity(args, cfg)
+    from studies.io import open_run_dir
+
+    open_run_dir(out, "descend-runs")
+    # one --out holds one configuration: another one is refused, naming what differs
+    claim_out(out, "config.json", ident, "Monte Carlo")
+    scenario = ident["scenario"]["path"] if isinstance(ident["scenario"], dict) else args.scenario
+    tasks = []
+    for s in range(args.seed, args.seed + args.runs):
+        # the configuration travels as a plain dict: command-line overrides (--noise-model) included
+        t = {"scenario": scenario, "frontend": args.frontend, "seed": s, "config": to_dict(cfg),
+             "figures": False, "identity": ident}
+        if image:
+            t.update(design=ident["design"]["path"] if ident["design"] else None, pipeline=ident["pipeline"])
+        key = run_key(f"seed{s:04d}", t)
+        t.update(key=key, dir=key)  # the run's files live under its key: never another run's
+        tasks.append(t)
     recs = run_tasks(image_descend_task if image else descend_task, tasks, out, workers=args.workers,
                      desc="descents")
-    mc = summarize(recs)
+    mc = summarize(recs, out)
     s = mc["summary"]
     if mc["rows"]:
         keys = list(mc["rows"][0])
@@ -269,7 +312,7 @@ def _monte_carlo(args, cfg):
     if image and args.characterize:
         ok = [r for r in recs if r["ok"]]
         if ok:
-            _write_characterization(args.characterize, [Path(r["task"]["out"]) / "frontend_errors.npz" for r in ok],
+            _write_characterization(args.characterize, [out / r["task"]["dir"] / "frontend_errors.npz" for r in ok],
                                     args.frontend, args.scenario, [r["task"]["seed"] for r in ok],
                                     {"design": args.design, "pipeline": args.pipeline})
     if s["ok"]:
