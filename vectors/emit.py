@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -15,15 +16,87 @@ MAX_CASES = 1 << 20
 
 
 def load_inputs_npz(path: str | Path) -> dict:
-    """Arrays of an ``.npz`` file by name; a missing or unreadable file raises VectorError."""
+    """Arrays of an ``.npz`` file by name, validated.
+
+    The file must be a plain file holding a zip archive of ``.npy`` arrays (no pickles): an
+    empty, truncated or corrupt archive, a lone ``.npy``, or a member that is not an integer
+    array of at most 8 axes is refused. Each member's size is read from its header and judged
+    by :func:`fixedpoint.limits.check_bytes` before it is loaded.
+
+    Raises
+    ------
+    VectorError
+        naming the file and the defect.
+    """
+    import stat
+    import zipfile
+
+    from fixedpoint.limits import check_bytes
+
     p = Path(path)
-    if not p.is_file():
-        raise VectorError(f"inputs file not found: {p}")
     try:
-        with np.load(p, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except (ValueError, OSError) as exc:
-        raise VectorError(f"{p}: not a readable .npz file: {exc}") from None
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise VectorError(f"inputs file not found: {p}") from None
+    except OSError as exc:
+        raise VectorError(f"{p}: cannot read the inputs: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise VectorError(f"{p}: a directory, expected an .npz file")
+    if not stat.S_ISREG(st.st_mode):
+        raise VectorError(f"{p}: not a plain file (an .npz is one)")
+    if st.st_size == 0:
+        raise VectorError(f"{p}: empty file, not an .npz archive")
+    with open(p, "rb") as fh:
+        head = fh.read(6)
+    if head.startswith(b"\x93NUMPY"):
+        raise VectorError(f"{p}: a single .npy array, not an .npz archive (save with numpy.savez(file, x=...))")
+    if not head.startswith(b"PK"):
+        raise VectorError(f"{p}: not an .npz archive (no zip signature)")
+    out, total = {}, 0
+    try:
+        with zipfile.ZipFile(p) as zf:
+            names = zf.namelist()
+            if not names:
+                raise VectorError(f"{p}: the .npz archive holds no arrays")
+            for member in names:
+                if not member.endswith(".npy"):
+                    raise VectorError(f"{p}: member {member[:60]!r} is not an .npy array")
+                with zf.open(member) as fh:
+                    version = np.lib.format.read_magic(fh)
+                    shape, _, dtype = (np.lib.format.read_array_header_1_0(fh) if version == (1, 0)
+                                       else np.lib.format.read_array_header_2_0(fh))
+                name = member[:-4]
+                if dtype.hasobject or dtype.kind not in "iub":
+                    raise VectorError(f"{p}: array {name} has dtype {dtype}; inputs are raw integers")
+                if len(shape) > 8:
+                    raise VectorError(f"{p}: array {name} has {len(shape)} axes, more than any port's")
+                n = 1
+                for d in shape:
+                    n *= int(d)
+                total += n * 8  # loaded, then held as int64
+            check_bytes(3 * total, f"the inputs of {p}")
+            with np.load(p, allow_pickle=False) as z:
+                for k in z.files:
+                    out[k] = z[k]
+    except VectorError:
+        raise
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, ValueError, OSError, KeyError,
+            NotImplementedError) as exc:
+        msg = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
+        raise VectorError(f"{p}: not a readable .npz file (truncated or corrupt: {msg})") from None
+    return out
+
+
+def _check_size(stage, cfg, cases: int) -> None:
+    """Refuse ``cases`` cases whose words would not fit in memory, before any is generated: one
+    case is generated and run to count its words (inputs, outputs and their ``.hex`` text)."""
+    from fixedpoint.limits import check_bytes
+
+    one = stage.validate_inputs(cfg, stage.random_inputs(cfg, 1, np.random.default_rng(0)))
+    outs, _ = stage.run(cfg, one)
+    words = sum(int(np.size(a)) for a in (*one.values(), *outs.values()))
+    # int64 arrays of every port, the hex text of each port (up to 13 bytes a word), a copy
+    check_bytes(cases * words * (8 + 13 + 8), f"--cases {cases} of {stage.name} ({words} words a case)")
 
 
 def emit_vector_set(stage_name: str, out: str | Path, *, cases: int | None = None, seed: int | None = None,
@@ -44,6 +117,7 @@ def emit_vector_set(stage_name: str, out: str | Path, *, cases: int | None = Non
             raise VectorError(f"--cases must be an integer in 1..{MAX_CASES}, got {cases!r}")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise VectorError(f"--seed must be a non-negative integer, got {seed!r}")
+        _check_size(stage, cfg, int(cases))
         raw_inputs = stage.random_inputs(cfg, int(cases), np.random.default_rng(int(seed)))
         raw_inputs = stage.validate_inputs(cfg, raw_inputs)
     else:

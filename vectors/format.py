@@ -15,9 +15,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import shutil
+import re
+import stat
 import subprocess
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -182,94 +182,205 @@ def write_vector_set(out: str | Path, stage: str, ports: list[tuple[Port, np.nda
     names = [p.name for p, _ in ports]
     if len(set(names)) != len(names):
         raise VectorError(f"duplicate port names in {names}")
-    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / "manifest.json").exists())):
-        raise VectorError(f"{out} exists and is not a vector set; refusing to replace it")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    from fixedpoint.outdir import OutputError, foreign_entries, staged_dir
+
     try:
-        entries = []
-        for port, raw in ports:
-            if tuple(raw.shape) != tuple(port.shape):
-                raise VectorError(f"port {port.name}: array shape {raw.shape} != declared {port.shape}")
-            as_raw(raw, port.fmt, f"port {port.name}")
-            blob = encode_hex(raw, port.fmt)
-            (tmp / port.file).write_bytes(blob)
-            entries.append(port.manifest_entry(hashlib.sha256(blob).hexdigest()))
-        manifest = {"schema": SCHEMA, "stage": stage, "cases": int(cases.pop()), "seed": seed,
-                    "generator": {"version": _version(), "commit": _git_commit()},
-                    "config": config, "ports": entries}
-        if extra:
-            manifest.update(extra)
-        with open(tmp / "manifest.json", "w") as fh:
-            json.dump(manifest, fh, indent=2, sort_keys=False)
-            fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        if out.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
-            os.rmdir(old)
-            os.rename(out, old)
-            os.rename(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        # the one output-directory helper: only a directory of the tool's own files is replaced,
+        # the set is staged aside and renamed into place, and a signal removes the staging dir
+        with staged_dir(out) as tmp:
+            entries = []
+            for port, raw in ports:
+                if tuple(raw.shape) != tuple(port.shape):
+                    raise VectorError(f"port {port.name}: array shape {raw.shape} != declared {port.shape}")
+                as_raw(raw, port.fmt, f"port {port.name}")
+                blob = encode_hex(raw, port.fmt)
+                (tmp / port.file).write_bytes(blob)
+                entries.append(port.manifest_entry(hashlib.sha256(blob).hexdigest()))
+            manifest = {"schema": SCHEMA, "stage": stage, "cases": int(cases.pop()), "seed": seed,
+                        "generator": {"version": _version(), "commit": _git_commit()},
+                        "config": config, "ports": entries}
+            if extra:
+                manifest.update(extra)
+            with open(tmp / "manifest.json", "w") as fh:
+                json.dump(manifest, fh, indent=2, sort_keys=False)
+                fh.write("\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+    except OutputError as exc:
+        if out.is_dir() and not out.is_symlink():
+            names = foreign_entries(out)
+            raise VectorError(f"{out} exists and is not a vector set; refusing to replace it (it holds files "
+                              f"visinav did not write: {', '.join(names[:5])}{' ...' if len(names) > 5 else ''})") from None
+        raise VectorError(f"{out} exists and is not a vector set; refusing to replace it ({exc})") from None
     return out
 
 
-def _port_from_manifest(entry: dict, where: str) -> Port:
-    try:
-        name, direction, file = entry["name"], entry["dir"], entry["file"]
-        fmt = Format(entry["word"], entry["frac"], entry["signed"])
-        shape = tuple(entry["shape"])
-        entry["sha256"]
-    except KeyError as exc:
-        raise VectorError(f"{where}: port entry lacks {exc.args[0]!r}") from None
-    except FormatError as exc:
-        raise VectorError(f"{where}: port {entry.get('name')}: {exc}") from None
+#: a port name is an identifier: its file ``<name>.hex`` then cannot leave the set's directory
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}\Z")
+_SHA = re.compile(r"[0-9a-f]{64}\Z")
+#: a manifest is a small file; anything larger is not one (and is not read into memory)
+MAX_MANIFEST_BYTES = 16 << 20
+#: words per set that the reader accepts (about 4 GiB of .hex lines at 48 bits)
+MAX_WORDS = 1 << 28
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _port_from_manifest(entry, where: str, index: int) -> Port:
+    """One port entry of a manifest, every field checked for type and range."""
+    if not isinstance(entry, dict):
+        raise VectorError(f"{where}: ports[{index}] is a JSON {type(entry).__name__}, expected an object")
+    for key in ("name", "dir", "file", "signed", "word", "frac", "shape", "sha256"):
+        if key not in entry:
+            raise VectorError(f"{where}: ports[{index}] lacks {key!r}")
+    name = entry["name"]
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise VectorError(f"{where}: ports[{index}]: name {name!r} is not an identifier (letters, digits, _)")
+    direction, file = entry["dir"], entry["file"]
     if direction not in ("in", "out"):
         raise VectorError(f"{where}: port {name}: dir must be 'in' or 'out', got {direction!r}")
+    # containment: the file is the port's own name in the set's directory, nothing else
     if file != f"{name}.hex":
         raise VectorError(f"{where}: port {name}: file must be {name}.hex, got {file!r}")
-    if not shape or not all(isinstance(s, int) and s >= 0 for s in shape):
-        raise VectorError(f"{where}: port {name}: bad shape {list(shape)}")
+    if not _is_int(entry["word"]) or not _is_int(entry["frac"]) or not isinstance(entry["signed"], bool):
+        raise VectorError(f"{where}: port {name}: word and frac must be integers and signed true/false, got "
+                          f"{entry['word']!r}, {entry['frac']!r}, {entry['signed']!r}")
+    try:
+        fmt = Format(entry["word"], entry["frac"], entry["signed"])
+    except FormatError as exc:
+        raise VectorError(f"{where}: port {name}: {exc}") from None
+    shape = entry["shape"]
+    if (not isinstance(shape, list) or not 1 <= len(shape) <= 8
+            or not all(_is_int(x) and 0 <= x <= MAX_WORDS for x in shape)):
+        raise VectorError(f"{where}: port {name}: shape must be a list of 1..8 integers in 0..{MAX_WORDS}, "
+                          f"got {str(shape)[:80]}")
+    n = 1
+    for x in shape:
+        n *= x
+    if n > MAX_WORDS:
+        raise VectorError(f"{where}: port {name}: shape {shape} holds {n} words, more than the {MAX_WORDS} a set may")
+    if not isinstance(entry["sha256"], str) or not _SHA.match(entry["sha256"]):
+        raise VectorError(f"{where}: port {name}: sha256 must be 64 lowercase hex digits")
     if "format" in entry and entry["format"] != str(fmt):
-        raise VectorError(f"{where}: port {name}: format {entry['format']} disagrees with word/frac/signed {fmt}")
-    return Port(name, direction, fmt, shape)
+        raise VectorError(f"{where}: port {name}: format {str(entry['format'])[:40]} disagrees with "
+                          f"word/frac/signed {fmt}")
+    return Port(name, direction, fmt, tuple(shape))
 
 
-def read_vector_set(path: str | Path) -> VectorSet:
-    """Read and verify a vector set; raises :class:`VectorError` naming the defective file."""
+def _read_plain(path: Path, limit: int, what: str) -> bytes:
+    """The bytes of ``path`` if it is a plain file of at most ``limit`` bytes.
+
+    ``lstat`` first and ``O_NOFOLLOW | O_NONBLOCK`` on open: a symlink is refused, not followed; a
+    FIFO or device is refused, never opened for a blocking read; and the descriptor is checked
+    again (``fstat``) so that a file swapped in between is refused too.
+    """
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        raise VectorError(f"{path}: missing {what}") from None
+    except OSError as exc:
+        raise VectorError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = ("a symbolic link" if stat.S_ISLNK(st.st_mode) else "a directory" if stat.S_ISDIR(st.st_mode)
+                else "a FIFO" if stat.S_ISFIFO(st.st_mode) else "not a plain file")
+        raise VectorError(f"{path}: the {what} is {kind}; a vector set holds plain files only")
+    if st.st_size > limit:
+        raise VectorError(f"{path}: {st.st_size} bytes, more than the {limit} a {what} of this set can have")
+    flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError as exc:
+        raise VectorError(f"{path}: cannot open the {what}: {exc.strerror or exc}") from None
+    with os.fdopen(fd, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            raise VectorError(f"{path}: the {what} is not a plain file")
+        return fh.read(limit + 1)
+
+
+def _no_constant(name):
+    raise ValueError(f"{name} is not valid JSON")
+
+
+def read_manifest(path: str | Path) -> tuple[dict, list[Port]]:
+    """The validated ``manifest.json`` of the set at ``path``: (manifest, ports).
+
+    Checks the JSON types and ranges of every field, that ports are unique and agree on the
+    case count (at least one case), and that each port's file is its name in the set's directory.
+
+    Raises
+    ------
+    VectorError
+        naming the manifest and the defect.
+    """
     path = Path(path)
     mpath = path / "manifest.json"
-    if not path.is_dir():
-        raise VectorError(f"{path}: not a directory")
-    if not mpath.exists():
-        raise VectorError(f"{path}: no manifest.json (not a vector set, or an interrupted write)")
     try:
-        manifest = json.loads(mpath.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise VectorError(f"{mpath}: not valid JSON: {exc}") from None
+        if not path.is_dir():
+            raise VectorError(f"{path}: not a directory")
+    except OSError as exc:
+        raise VectorError(f"{path}: {exc.strerror or exc}") from None
+    if not os.path.lexists(mpath):
+        raise VectorError(f"{path}: no manifest.json (not a vector set, or an interrupted write)")
+    blob = _read_plain(mpath, MAX_MANIFEST_BYTES, "manifest")
+    try:
+        manifest = json.loads(blob.decode("utf-8"), parse_constant=_no_constant)
+    except UnicodeDecodeError as exc:
+        raise VectorError(f"{mpath}: not UTF-8 text (byte {exc.start})") from None
+    except RecursionError:
+        raise VectorError(f"{mpath}: nested too deeply to be a manifest") from None
+    except ValueError as exc:  # JSONDecodeError included
+        raise VectorError(f"{mpath}: not valid JSON: {str(exc).splitlines()[0][:120]}") from None
     if not isinstance(manifest, dict) or manifest.get("schema") != SCHEMA:
-        raise VectorError(f"{mpath}: schema is {manifest.get('schema') if isinstance(manifest, dict) else None!r}, expected {SCHEMA!r}")
+        got = manifest.get("schema") if isinstance(manifest, dict) else f"a JSON {type(manifest).__name__}"
+        raise VectorError(f"{mpath}: schema is {str(got)[:60]!r}, expected {SCHEMA!r}")
     for key in ("stage", "cases", "ports", "config"):
         if key not in manifest:
             raise VectorError(f"{mpath}: missing {key!r}")
+    if not isinstance(manifest["stage"], str):
+        raise VectorError(f"{mpath}: stage must be a string, got {type(manifest['stage']).__name__}")
+    cases = manifest["cases"]
+    if not _is_int(cases) or cases < 1:
+        raise VectorError(f"{mpath}: cases must be an integer >= 1 (an empty set checks nothing), got {cases!r}")
+    if not isinstance(manifest["config"], dict):
+        raise VectorError(f"{mpath}: config must be an object, got {type(manifest['config']).__name__}")
+    if not isinstance(manifest["ports"], list) or not manifest["ports"]:
+        raise VectorError(f"{mpath}: ports must be a non-empty list")
+    ports, seen = [], set()
+    for i, entry in enumerate(manifest["ports"]):
+        port = _port_from_manifest(entry, str(mpath), i)
+        if port.name in seen:
+            raise VectorError(f"{mpath}: port {port.name} is listed twice")
+        seen.add(port.name)
+        if port.shape[0] != cases:
+            raise VectorError(f"{mpath}: port {port.name} has {port.shape[0]} cases, manifest says {cases}")
+        ports.append(port)
+    return manifest, ports
+
+
+def read_vector_set(path: str | Path) -> VectorSet:
+    """Read and verify a vector set; raises :class:`VectorError` naming the defective file.
+
+    Only plain files inside the set's directory are opened (see :func:`read_manifest`), each
+    no larger than its port's shape allows, and each is verified against its sha256 first.
+    """
+    path = Path(path)
+    manifest, plist = read_manifest(path)
     ports, data = {}, {}
-    for entry in manifest["ports"]:
-        port = _port_from_manifest(entry, str(mpath))
-        if port.shape[0] != manifest["cases"]:
-            raise VectorError(f"{mpath}: port {port.name} has {port.shape[0]} cases, manifest says {manifest['cases']}")
+    sums = {e["name"]: e["sha256"] for e in manifest["ports"]}
+    for port in plist:
         fpath = path / port.file
-        if not fpath.exists():
-            raise VectorError(f"{fpath}: missing port file")
-        blob = fpath.read_bytes()
+        n = 1
+        for x in port.shape:
+            n *= x
+        expected = n * (port.fmt.hex_digits + 1)
+        # a little slack so that a file with a stray line is reported by line, not by size
+        blob = _read_plain(fpath, expected + 4096 + expected // 8, "port file")
         digest = hashlib.sha256(blob).hexdigest()
-        if digest != entry["sha256"]:
+        if digest != sums[port.name]:
             raise VectorError(f"{fpath}: sha256 {digest[:12]}... does not match the manifest's "
-                              f"{str(entry['sha256'])[:12]}... (file modified or corrupted)")
+                              f"{sums[port.name][:12]}... (file modified or corrupted)")
         ports[port.name] = port
         data[port.name] = decode_hex(blob, port.fmt, port.shape, str(fpath))
     return VectorSet(path, manifest, ports, data)

@@ -79,6 +79,21 @@ def _bilinear_bench(vs):
 BENCHES = {"requantize": _requantize_bench, "fft_butterfly": _butterfly_bench, "bilinear": _bilinear_bench}
 
 
+def _validate_for_replay(vs) -> None:
+    """The set's configuration and shapes as ``check`` would accept them: a testbench sized from a
+    manifest that its stage does not allow would compare some words and pass the rest unseen."""
+    from .stages import get_stage
+
+    stage = get_stage(vs.stage)
+    cfg = stage.config_from_dict(vs.manifest["config"])
+    for spec in stage.port_specs(cfg):
+        p = vs.ports.get(spec.name)
+        if p is None or p.fmt != spec.fmt or p.dir != spec.dir:
+            raise RtlError(f"{vs.path}: port {spec.name} is not {spec.dir} {spec.fmt} as stage {vs.stage} "
+                           f"has it under the set's configuration")
+    stage.validate_inputs(cfg, vs.inputs())
+
+
 def replayable() -> list[str]:
     return sorted(BENCHES)
 
@@ -90,6 +105,7 @@ def replay(path: str | Path, timeout: float = 300.0) -> ReplayResult:
     vs = read_vector_set(path)  # verifies sha256 and formats before any simulation
     if vs.stage not in BENCHES:
         raise RtlError(f"no RTL testbench for stage {vs.stage!r} (have: {', '.join(replayable())})")
+    _validate_for_replay(vs)
     top, files, params = BENCHES[vs.stage](vs)
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(tmp) / "sim.vvp"

@@ -45,10 +45,16 @@ def _emit(args):
     from vectors.emit import emit_vector_set, load_inputs_npz
     from vectors.format import VectorError
 
+    import sys
+
     design = load_design(args.config)
     inputs = load_inputs_npz(args.inputs) if args.inputs else None
     if inputs is None and (args.cases is None or args.seed is None):
         raise VectorError("emit needs --cases N and --seed S (or --inputs FILE.npz)")
+    if inputs is not None and args.seed is not None:
+        # the user's inputs are the cases: nothing is drawn, so a seed changes nothing
+        print(f"visinav: note: --seed {args.seed} is ignored with --inputs (the cases are the file's)",
+              file=sys.stderr)
     path, status = emit_vector_set(args.stage, args.out, cases=args.cases, seed=args.seed, design=design,
                                    inputs=inputs)
     ovf = status.get("overflow", {})

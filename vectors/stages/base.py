@@ -60,8 +60,15 @@ class Stage(ABC):
     def run(self, cfg, inputs: dict) -> tuple[dict, dict]:
         """Run the model on raw inputs; returns (outputs by port name, status)."""
 
+    def input_shapes(self, cfg) -> dict:
+        """The shape of each in port after the case axis, as its documentation gives it: a tuple
+        of ints (a fixed size) and names (any size >= 1, the same name the same size), e.g.
+        ``{"x": ("L",)}`` for ``[N, L]``. Ports not listed are checked by the stage itself."""
+        return {}
+
     def validate_inputs(self, cfg, inputs: dict) -> dict:
-        """Check user-supplied inputs (names, dtypes, ranges, case axis); returns int64 arrays."""
+        """Check user-supplied inputs (names, dtypes, ranges, case axis, the documented shapes);
+        returns int64 arrays."""
         from fixedpoint.errors import FixedPointError
         from fixedpoint.ops import as_raw
 
@@ -89,6 +96,20 @@ class Stage(ABC):
             cases.add(a.shape[0])
         if len(cases) != 1:
             raise VectorError(f"stage {self.name}: inputs disagree on the number of cases: {sorted(cases)}")
+        if cases == {0}:
+            raise VectorError(f"stage {self.name}: the inputs hold 0 cases (a set needs at least one)")
+        sizes = {}
+        for name, dims in self.input_shapes(cfg).items():
+            a = out[name]
+            doc = "[" + ", ".join(["N", *map(str, dims)]) + "]"
+            ok = a.ndim == 1 + len(dims)
+            for d, n in zip(dims, a.shape[1:] if ok else ()):
+                if isinstance(d, str):
+                    ok = ok and n >= 1 and sizes.setdefault(d, n) == n
+                else:
+                    ok = ok and n == d
+            if not ok:
+                raise VectorError(f"stage {self.name}: input {name} must be {doc}, got shape {list(a.shape)}")
         return out
 
     def ports(self, cfg, arrays: dict) -> list[tuple[Port, np.ndarray]]:

@@ -58,6 +58,9 @@ class FFT2Stage(Stage):
                 PortSpec("out_re", "out", o), PortSpec("out_im", "out", o),
                 PortSpec("exponent", "out", EXPONENT_FMT), PortSpec("overflow", "out", OVERFLOW_FMT)]
 
+    def input_shapes(self, cfg):
+        return {"in_re": (cfg.size, cfg.size), "in_im": (cfg.size, cfg.size)}
+
     def random_inputs(self, cfg, cases, rng):
         n = cfg.size
         lo, hi = cfg.input.min_raw, cfg.input.max_raw

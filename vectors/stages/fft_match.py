@@ -86,6 +86,9 @@ class FFTMatchStage(Stage):
                   PortSpec("overflow", "out", OVERFLOW_FMT)]
         return specs
 
+    def input_shapes(self, cfg):
+        return {"template": (cfg.template_size, cfg.template_size), "map": (cfg.map_size, cfg.map_size)}
+
     def random_inputs(self, cfg, cases, rng):
         import skimage.data as data
 

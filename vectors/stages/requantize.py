@@ -27,6 +27,9 @@ class RequantizeStage(Stage):
         return [PortSpec("x", "in", cfg.src), PortSpec("y", "out", cfg.dst),
                 PortSpec("overflow", "out", OVERFLOW_FMT)]
 
+    def input_shapes(self, cfg):
+        return {"x": ("L",)}
+
     def random_inputs(self, cfg, cases, rng):
         src, dst = cfg.src, cfg.dst
         n = cfg.length
