@@ -23,6 +23,8 @@ Array forms (``requant_array``, ``quant_array``) write into ``out`` and return t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
@@ -141,11 +143,17 @@ def requant(x, shift, word, signed, rounding, overflow):
 def quant(x, frac, word, signed, rounding, overflow):
     """Quantize finite float64 x into raw integers of format (word, frac); (value, overflowed).
 
-    x * 2**frac is exact in float64 (a power-of-two scaling), and ``y - floor(y)`` is exact, so
-    the rounding decision is exact; values beyond the int64 range are reduced with ``fmod``,
-    which is exact too, so that WRAP keeps the right low bits of any float.
+    x * 2**frac is exact in float64 (a power-of-two scaling) as long as the result is a normal
+    number, and ``y - floor(y)`` is exact, so the rounding decision is exact; values beyond the
+    int64 range are reduced with ``fmod``, which is exact too, so that WRAP keeps the right low
+    bits of any float. When the scaling would underflow into the subnormals (very negative
+    ``frac``: -0.5 at frac -1100 is 0 in float64, whose floor is not -1) or overflow to inf, the
+    value is taken apart into its integer significand and exponent and requantized exactly
+    (:func:`quant_exact`).
     """
     y = np.ldexp(x, frac)
+    if not (np.isfinite(y) and (np.abs(y) >= _TINY or x == 0.0)):
+        return quant_exact(x, frac, word, signed, rounding, overflow)
     fl = np.floor(y)
     r = y - fl
     up = False
@@ -164,6 +172,22 @@ def quant(x, frac, word, signed, rounding, overflow):
         m = np.fmod(fl, np.ldexp(1.0, word))  # exact; |m| < 2**word <= 2**48
         return wrap(np.int64(m), word, signed), True
     return np.int64(fl), False
+
+
+#: the smallest normal float64: a power-of-two scaling that lands at or above it is exact
+_TINY = 2.2250738585072014e-308
+
+
+@njit(cache=True)
+def quant_exact(x, frac, word, signed, rounding, overflow):
+    """:func:`quant` in integers: x = M * 2**E with M the 53-bit significand (exact, ``frexp``),
+    so x * 2**frac = M * 2**(E + frac), which :func:`requant` rounds and fits exactly for any
+    exponent. Returns (value, overflowed)."""
+    if x == 0.0:
+        return np.int64(0), False
+    m, e = math.frexp(x)
+    M = np.int64(math.ldexp(m, 53))  # |M| < 2**53, exact
+    return requant(M, 53 - e - frac, word, signed, rounding, overflow)
 
 
 @njit(cache=True, inline="always")
@@ -232,12 +256,13 @@ def quant_array(x, frac, word, signed, rounding, overflow, out):
                 fl += np.float64((r > 0.5) | ((r == 0.5) & (np.fmod(fl, 2.0) != 0.0)))
             elif rounding == HALF_AWAY:
                 fl += np.float64((r > 0.5) | ((r == 0.5) & (y > 0.0)))
-            if flo <= fl <= fhi:
+            # in range and exactly scaled (a normal result, or zero from zero): the fast path
+            if flo <= fl <= fhi and (np.abs(y) >= _TINY or x[i] == 0.0):
                 out[i] = np.int64(fl)
             else:
                 v, o = quant(x[i], frac, word, signed, rounding, overflow)
                 out[i] = v
-                count += 1
+                count += np.int64(o)
         return count
     for i in prange(n):
         v, o = quant(x[i], frac, word, signed, rounding, overflow)

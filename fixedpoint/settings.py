@@ -26,16 +26,47 @@ else:  # pragma: no cover
 from .errors import ConfigError
 
 
+#: a configuration file is small; a larger one is not read into memory
+MAX_TOML_BYTES = 4 << 20
+
+
 def load_toml(path: str | Path) -> dict:
-    """Read a TOML file into a dict; a missing or malformed file raises :class:`ConfigError`."""
+    """Read a TOML file into a dict, validated as a file: it must be a plain file (not a
+    directory or FIFO, which would hang the read) of at most :data:`MAX_TOML_BYTES`, UTF-8 text,
+    valid TOML.
+
+    Raises
+    ------
+    ConfigError
+        naming the file and the defect.
+    """
+    import os
+    import stat
+
     p = Path(path)
     try:
-        with open(p, "rb") as fh:
-            return tomllib.load(fh)
+        st = os.stat(p)
     except FileNotFoundError:
         raise ConfigError(f"configuration file not found: {p}") from None
-    except IsADirectoryError:
-        raise ConfigError(f"configuration path is a directory, not a TOML file: {p}") from None
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read the configuration file: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ConfigError(f"configuration path is a directory, not a TOML file: {p}")
+    if not stat.S_ISREG(st.st_mode):
+        raise ConfigError(f"{p}: not a plain file (a TOML configuration is one)")
+    if st.st_size > MAX_TOML_BYTES:
+        raise ConfigError(f"{p}: {st.st_size} bytes, too large for a configuration file")
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read(MAX_TOML_BYTES + 1)
+        text = data.decode("utf-8")
+        return tomllib.loads(text)
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{p}: not UTF-8 text (byte {exc.start}); a TOML file is UTF-8") from None
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read the configuration file: {exc.strerror or exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: nested too deeply to be a configuration") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
 

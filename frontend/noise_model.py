@@ -26,6 +26,45 @@ class NoiseModelError(WorkbenchError):
     """A noise model that is malformed or inconsistent."""
 
 
+#: the largest σ, bias or outlier spread a model may state (px): beyond it no match is a match
+MAX_PX = 1e4
+#: a noise model is a small file
+MAX_FILE_BYTES = 16 << 20
+
+
+def _real(v) -> bool:
+    """A finite real number (not a bool, not a string)."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and bool(np.isfinite(v))
+
+
+def _short(v) -> str:
+    t = str(v)
+    return t if len(t) <= 80 else t[:77] + "..."
+
+
+def _check_meta(meta, where: str) -> dict:
+    """The parts of ``meta`` the model reads (per-bin ``correlated_px``, ``sigma_filter_px``,
+    ``borrowed_from``) must have the right types; the rest is free-form provenance."""
+    if not isinstance(meta, dict):
+        raise NoiseModelError(f"{where}: meta must be an object")
+    for kind in KINDS:
+        bins = meta.get(f"{kind}_bins")
+        if bins is None:
+            continue
+        if not isinstance(bins, list) or not all(isinstance(b, dict) for b in bins):
+            raise NoiseModelError(f"{where}: meta.{kind}_bins must be a list of objects")
+        for i, b in enumerate(bins):
+            for k in ("correlated_px", "sigma_filter_px", "sigma_calibrated_px"):
+                v = b.get(k)
+                if v is not None and not (_real(v) and 0 <= v <= MAX_PX):
+                    raise NoiseModelError(f"{where}: meta.{kind}_bins[{i}].{k} must be a finite number in "
+                                          f"0..{MAX_PX:g}, got {_short(v)}")
+            v = b.get("borrowed_from")
+            if v is not None and (isinstance(v, bool) or not isinstance(v, int)):
+                raise NoiseModelError(f"{where}: meta.{kind}_bins[{i}].borrowed_from must be a bin index")
+    return meta
+
+
 @dataclass(frozen=True)
 class AltitudeTable:
     """Error statistics in altitude bins ``[edges[i], edges[i+1])`` (m), one row per bin.
@@ -40,17 +79,33 @@ class AltitudeTable:
     count: tuple = ()
 
     def __post_init__(self):
+        # every number is checked for type, finiteness and range: one NaN bias or a bin of zero
+        # width would silently make every measurement an outlier and the landing kilometres off
+        if not all(_real(e) for e in self.edges):
+            raise NoiseModelError(f"altitude edges must be finite numbers: {_short(self.edges)}")
         n = len(self.edges) - 1
-        if n < 1 or list(self.edges) != sorted(self.edges):
-            raise NoiseModelError(f"altitude edges must be increasing, at least two: {self.edges}")
+        if n < 1 or any(not b > a for a, b in zip(self.edges[:-1], self.edges[1:])):
+            raise NoiseModelError(f"altitude edges must be strictly increasing (no empty bin), at least two: "
+                                  f"{_short(self.edges)}")
+        if self.edges[0] < -1e4 or self.edges[-1] > 1e9:
+            raise NoiseModelError(f"altitude edges must lie in -1e4..1e9 m: {_short(self.edges)}")
         if len(self.sigma_px) != n:
             raise NoiseModelError(f"{n} bins but {len(self.sigma_px)} sigma values")
-        if not all(np.isfinite(s) and s > 0 for s in self.sigma_px):
-            raise NoiseModelError(f"sigma_px must be finite and > 0: {self.sigma_px}")
+        if not all(_real(s) and 0 < s <= MAX_PX for s in self.sigma_px):
+            raise NoiseModelError(f"sigma_px must be finite, > 0 and <= {MAX_PX:g} px: {_short(self.sigma_px)}")
         if self.bias_px and len(self.bias_px) != n:
             raise NoiseModelError(f"{n} bins but {len(self.bias_px)} bias rows")
-        if self.outlier_rate and (len(self.outlier_rate) != n or not all(0 <= r < 1 for r in self.outlier_rate)):
-            raise NoiseModelError(f"outlier_rate needs {n} values in [0, 1): {self.outlier_rate}")
+        for b in self.bias_px:
+            if (not isinstance(b, (tuple, list)) or len(b) != 2
+                    or not all(_real(v) and abs(v) <= MAX_PX for v in b)):
+                raise NoiseModelError(f"bias_px rows must be two finite numbers within +-{MAX_PX:g} px: "
+                                      f"{_short(self.bias_px)}")
+        if self.outlier_rate and (len(self.outlier_rate) != n
+                                  or not all(_real(r) and 0 <= r < 1 for r in self.outlier_rate)):
+            raise NoiseModelError(f"outlier_rate needs {n} values in [0, 1): {_short(self.outlier_rate)}")
+        if self.count and (len(self.count) != n or not all(isinstance(c, (int, np.integer)) and not
+                                                          isinstance(c, bool) and c >= 0 for c in self.count)):
+            raise NoiseModelError(f"count needs {n} integers >= 0: {_short(self.count)}")
 
     def _bin(self, alt: float) -> int:
         return int(np.clip(np.searchsorted(self.edges, alt, side="right") - 1, 0, len(self.sigma_px) - 1))
@@ -118,27 +173,65 @@ class NoiseModel:
     def from_dict(cls, d: dict, where: str = "noise model") -> "NoiseModel":
         if not isinstance(d, dict) or d.get("schema") != SCHEMA:
             raise NoiseModelError(f"{where}: schema must be {SCHEMA!r}")
-        try:
-            tabs = {}
-            for k in KINDS:
-                t = d[k]
-                tabs[k] = AltitudeTable(tuple(t["edges"]), tuple(t["sigma_px"]),
-                                        tuple(tuple(b) for b in t.get("bias_px", [])),
-                                        tuple(t.get("outlier_rate", [])), tuple(t.get("count", [])))
-            return cls(tabs["ml"], tabs["of"], float(d.get("outlier_px", 40.0)), str(d.get("source", "file")),
-                       dict(d.get("meta", {})))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise NoiseModelError(f"{where}: malformed: {exc}") from None
+
+        def seq(t, key, kind, required=False):
+            if key not in t and not required:
+                return ()
+            v = t.get(key)
+            if not isinstance(v, (list, tuple)):
+                raise NoiseModelError(f"{where}: {kind}.{key} must be a list, got {type(v).__name__}")
+            return tuple(tuple(b) if isinstance(b, (list, tuple)) else b for b in v)
+
+        tabs = {}
+        for k in KINDS:
+            t = d.get(k)
+            if not isinstance(t, dict):
+                raise NoiseModelError(f"{where}: {k} must be an object with edges and sigma_px")
+            try:
+                tabs[k] = AltitudeTable(seq(t, "edges", k, True), seq(t, "sigma_px", k, True), seq(t, "bias_px", k),
+                                        seq(t, "outlier_rate", k), seq(t, "count", k))
+            except NoiseModelError as exc:
+                raise NoiseModelError(f"{where}: {k}: {exc}") from None
+        opx = d.get("outlier_px", 40.0)
+        if not (_real(opx) and 0 < opx <= MAX_PX):
+            raise NoiseModelError(f"{where}: outlier_px must be a finite number in (0, {MAX_PX:g}], got {_short(opx)}")
+        meta = _check_meta(d.get("meta", {}), where)
+        return cls(tabs["ml"], tabs["of"], float(opx), str(d.get("source", "file")), dict(meta))
 
     @classmethod
     def load(cls, path: str | Path) -> "NoiseModel":
+        """The validated noise model in JSON file ``path`` (a plain UTF-8 file, schema
+        ``visinav-noise/1``, every number finite and in range); raises :class:`NoiseModelError`
+        naming the file."""
+        import os
+        import stat
+
         p = Path(path)
         try:
-            return cls.from_dict(json.loads(p.read_text()), str(p))
+            st = os.stat(p)
         except FileNotFoundError:
             raise NoiseModelError(f"noise model file not found: {p}") from None
-        except json.JSONDecodeError as exc:
-            raise NoiseModelError(f"{p}: not valid JSON: {exc}") from None
+        except OSError as exc:
+            raise NoiseModelError(f"{p}: cannot read the noise model: {exc.strerror or exc}") from None
+        if stat.S_ISDIR(st.st_mode):
+            raise NoiseModelError(f"{p}: a directory, expected a noise model file")
+        if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_FILE_BYTES:
+            raise NoiseModelError(f"{p}: not a plain file of at most {MAX_FILE_BYTES >> 20} MiB")
+
+        def no_constant(name):
+            raise ValueError(f"{name} is not a number a noise model may hold")
+
+        try:
+            data = json.loads(p.read_bytes().decode("utf-8"), parse_constant=no_constant)
+        except UnicodeDecodeError as exc:
+            raise NoiseModelError(f"{p}: not UTF-8 text (byte {exc.start})") from None
+        except RecursionError:
+            raise NoiseModelError(f"{p}: nested too deeply to be a noise model") from None
+        except ValueError as exc:  # JSONDecodeError included
+            raise NoiseModelError(f"{p}: not valid JSON: {str(exc).splitlines()[0][:120]}") from None
+        except OSError as exc:
+            raise NoiseModelError(f"{p}: cannot read the noise model: {exc.strerror or exc}") from None
+        return cls.from_dict(data, str(p))
 
 
 def measure(errors_px: np.ndarray, alt: np.ndarray, edges, outlier_px: float = 3.0) -> AltitudeTable:

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -131,9 +132,18 @@ def _num_list(v, name, positive=True, allow_zero=False):
     return tuple(out)
 
 
+#: a design's name: it names a folder and a file of the study, so no separator and no "..";
+#: at most 64 characters
+_DESIGN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}\Z")
+#: the most runs of one kind a study file may ask for (a mistyped 1e6 seeds is refused)
+_MAX_COUNT = {"seeds": 10_000, "sweep_seeds": 10_000, "closed_loop_seeds": 1_000, "stage_cases": 4_096,
+              "base_seed": 2 ** 31 - 1, "workers": 4_096}
+
+
 def _int(v, name, lo):
-    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-        raise StudyConfigError(f"study.{name} must be an integer >= {lo}, got {v!r}")
+    hi = _MAX_COUNT.get(name, 2 ** 31 - 1)
+    if isinstance(v, bool) or not isinstance(v, int) or v < lo or v > hi:
+        raise StudyConfigError(f"study.{name} must be an integer in {lo}..{hi}, got {v!r}")
     return v
 
 
@@ -145,8 +155,10 @@ def _design(d, i) -> DesignSpec:
     extra = set(d) - known
     if extra:
         raise StudyConfigError(f"{where}: unknown key(s) {', '.join(sorted(extra))} (known: {', '.join(sorted(known))})")
-    if not isinstance(d.get("name"), str) or not d["name"] or any(c in d["name"] for c in "/\\ \0"):
-        raise StudyConfigError(f"{where}.name must be a non-empty name without spaces or slashes, got {d.get('name')!r}")
+    # the name becomes a folder (loop/<name>/) and a file (noise/<name>.json): it must stay inside
+    if not isinstance(d.get("name"), str) or not _DESIGN_NAME.match(d["name"]):
+        raise StudyConfigError(f"{where}.name must be a name of letters, digits, '.', '_' and '-' that starts with a "
+                               f"letter or digit (it names a folder), got {d.get('name')!r}")
     fe = d.get("frontend", "fixed")
     if fe not in FRONTENDS:
         raise StudyConfigError(f"{where}.frontend must be one of {', '.join(FRONTENDS)}, got {fe!r}")
@@ -218,6 +230,10 @@ def study_from_dict(data: dict, *, quick: bool = False) -> StudyConfig:
         kw["rates_hz"] = _num_list(s["rates_hz"], "rates_hz")
     if "latencies_s" in s:
         kw["latencies_s"] = _num_list(s["latencies_s"], "latencies_s", allow_zero=True)
+        for lat in kw["latencies_s"]:
+            if lat > MAX_LATENCY_S:
+                raise StudyConfigError(f"study.latencies_s: {lat:g} s is beyond {MAX_LATENCY_S:g} s: an update that late "
+                                       f"comes after the phase its image belongs to (the paper's latency is 0.2 s)")
     if "sweep" in s:
         if s["sweep"] not in SWEEPS:
             raise StudyConfigError(f"study.sweep must be one of {', '.join(SWEEPS)}, got {s['sweep']!r}")
@@ -248,12 +264,21 @@ def study_from_dict(data: dict, *, quick: bool = False) -> StudyConfig:
 def check_rate(rate_hz: float) -> None:
     """A matching rate the camera can give (the camera clock is chosen as 60 Hz, see
     :func:`rate_overrides`)."""
+    if not MIN_RATE_HZ <= rate_hz:
+        raise StudyConfigError(f"study.rates_hz: {rate_hz:g} Hz is below {MIN_RATE_HZ:g} Hz: fewer than one image in "
+                               f"an ML phase of the shortest scenario, so the cell would measure nothing")
     ratio = CAMERA_HZ / rate_hz
     if rate_hz > CAMERA_HZ or abs(ratio - round(ratio)) > 1e-9:
         divs = [CAMERA_HZ / k for k in (60, 30, 20, 15, 12, 10, 6, 5, 4, 3, 2, 1)]
         raise StudyConfigError(f"study.rates_hz: {rate_hz:g} Hz is not a whole fraction of the {CAMERA_HZ:g} Hz camera "
                                f"(e.g. {', '.join(f'{x:g}' for x in divs)})")
 
+
+#: The slowest ML matching rate a cell may ask: one image per 20 s (the ``short`` landing's ML
+#: phase lasts about a minute); slower cells would hold no ML update at all.
+MIN_RATE_HZ = 0.05
+#: The longest image-to-update latency of a cell (s): longer, and updates fall after their phase.
+MAX_LATENCY_S = 10.0
 
 #: The camera clock of the rate sweep: 60 Hz, so that 1, 3, 5, 10 and 20 Hz are all whole divisions
 #: (the paper's camera ran at 30 Hz, which 20 Hz does not divide).

@@ -68,7 +68,7 @@ def test_default_study_is_the_issues_sweep():
     ({"study": {"rates_hz": [7]}}, "not a whole fraction of the 60 Hz camera"),
     ({"study": {"rates_hz": [5, 5]}}, "repeated"),
     ({"study": {"scenario": "moon"}}, "unknown scenario 'moon'"),
-    ({"study": {"seeds": 0}}, "seeds must be an integer >= 1"),
+    ({"study": {"seeds": 0}}, "seeds must be an integer in 1..10000"),
     ({"study": {"sweep": "random"}}, "sweep must be one of"),
     ({"study": {"reference": "nope"}}, "reference 'nope' is not one of the designs"),
     ({"design": [{"name": "a", "stages": {"fft": "fixed"}}]}, "unknown stage 'fft'"),

@@ -36,6 +36,10 @@ def run(args):
 
     if args.runs < 1:
         raise WorkbenchError(f"--runs must be >= 1, got {args.runs}")
+    if args.runs > 100_000:
+        raise WorkbenchError(f"--runs must be at most 100000, got {args.runs}")
+    if args.workers is not None and args.workers < 1:
+        raise WorkbenchError(f"--workers must be >= 1, got {args.workers}")
     if args.seed < 0:
         raise WorkbenchError(f"--seed must be >= 0, got {args.seed}")
     import sim

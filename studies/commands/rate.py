@@ -95,19 +95,48 @@ def format_report(rep, design, *, detail: bool = False) -> str:
     return "\n".join(out)
 
 
+def _non_finite(obj, where=""):
+    """The first number in ``obj`` (nested dicts/lists) that is NaN or infinite, as (path, value)."""
+    import math
+
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return where, obj
+    if isinstance(obj, dict):
+        items = obj.items()
+    elif isinstance(obj, (list, tuple)):
+        items = enumerate(obj)
+    else:
+        return None
+    for k, v in items:
+        hit = _non_finite(v, f"{where}.{k}" if where else str(k))
+        if hit:
+            return hit
+    return None
+
+
 def run(args):
+    import math
+
+    from fixedpoint.errors import WorkbenchError
     from hdl_models.config import load_design
     from hdl_models.timing import compare_published, frontend_timing
 
     design = load_design(args.config)
     rep = frontend_timing(design)
+    d = rep.as_dict()
+    # a budget with an infinite rate or a NaN time is no answer: "inf Hz, MEETS" would be a
+    # verdict from an arithmetic accident (e.g. a clock of 5e-324 MHz), so it is refused
+    hit = _non_finite(d) or next(((f"frame_{k}", v) for k, v in (("hz", rep.frame_hz), ("s", rep.frame_s))
+                                  if not math.isfinite(v) or v <= 0), None)
+    if hit:
+        raise WorkbenchError(f"rate: the design gives a non-finite or zero {hit[0]} ({hit[1]}) with platform.clock_mhz "
+                             f"= {design.platform.clock_mhz:g}; use a clock and sizes the models can time")
     pub = compare_published(design) if args.published else None
     if args.json:
-        d = rep.as_dict()
         d["config"] = args.config
         if pub is not None:
             d["published"] = pub
-        print(json.dumps(d, indent=2))
+        print(json.dumps(d, indent=2, allow_nan=False))
         return 0
     print(format_report(rep, design, detail=args.detail))
     if pub is not None:

@@ -49,13 +49,38 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (written atomically)")
 
 
+#: bytes held per IMU sample while the files are written (truth and IMU tables, ~30 columns of
+#: float64, with the copies that the CSV writer and the state evaluation make)
+_BYTES_PER_SAMPLE = 30 * 8 * 4
+#: bytes held per rendered frame beyond the image itself (its altitude, its row of frames.csv)
+_BYTES_PER_FRAME = 1024
+
+
 def run(args) -> int:
+    import os
+    from pathlib import Path
+
     import sim
+    from fixedpoint.limits import check_bytes
+    from studies.io import check_replaceable, staged_dir
 
     t0 = time.perf_counter()
+    check_replaceable(args.out)  # a directory of someone else's files is refused before any work
     overrides = {} if args.imu_rate is None else {"imu__rate_hz": args.imu_rate}
     world = sim.load_world(args.scenario, seed=args.seed, **overrides)
-    out = sim.write_simulation(world, args.out, noise=not args.no_noise, frames=args.frames)
+    # judged by what the request allocates, before anything is allocated
+    samples = (world.trajectory.t_end - world.trajectory.t0) * world.imu.rate_hz
+    check_bytes(samples * _BYTES_PER_SAMPLE, f"{samples:.3g} IMU samples ({world.imu.rate_hz:g} Hz)")
+    cam = world.camera
+    check_bytes(args.frames * (_BYTES_PER_FRAME + 4 * cam.width * cam.height), f"--frames {args.frames}")
+    out = Path(args.out)
+    # the output-directory helper owns the replacement and the cleanup on a signal; the
+    # simulator writes into the staging directory, whose content then moves up into place
+    with staged_dir(out) as stage:
+        sim.write_simulation(world, stage / "sim", noise=not args.no_noise, frames=args.frames)
+        for name in os.listdir(stage / "sim"):
+            os.rename(stage / "sim" / name, stage / name)
+        os.rmdir(stage / "sim")
     n = len(world.image_schedule)
     print(f"simulate: scenario {world.config.name}, seed {world.seed}, {world.trajectory.t_end - world.trajectory.t0:.0f} s "
           f"at {world.imu.rate_hz:g} Hz, {n} image events, {args.frames} frames -> {out} "
