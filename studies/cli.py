@@ -1,7 +1,8 @@
 """The ``visinav`` command line (contract 3 of DESIGN.md).
 
-Subcommands live in :mod:`studies.commands`, one module each, discovered at start-up. Bad input is
-answered with one line on stderr and exit code 2, never a traceback; an unexpected internal error
+Subcommands live in :mod:`studies.commands`, one module each, discovered at start-up. Bad input and faults
+the user can act on (a full disk, a file that cannot be read) are answered with one line on
+stderr and exit code 2, never a traceback; an unexpected internal error
 gives one line and exit code 1 (set ``VISINAV_DEBUG=1`` to see the traceback).
 """
 
@@ -81,6 +82,14 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:
+        # a fault the user can act on (full disk, permissions, a file vanished): the file and the
+        # reason in one line, exit 2, like bad input; never "internal error"
+        if os.environ.get("VISINAV_DEBUG"):
+            raise
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"{PROG}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except SystemExit as exc:  # --help / --version
         return int(exc.code or 0) if isinstance(exc.code, int) else 0
     except Exception as exc:  # noqa: BLE001 - the CLI never shows a traceback by default

@@ -89,14 +89,18 @@ def load_inputs_npz(path: str | Path) -> dict:
 
 def _check_size(stage, cfg, cases: int) -> None:
     """Refuse ``cases`` cases whose words would not fit in memory, before any is generated: one
-    case is generated and run to count its words (inputs, outputs and their ``.hex`` text)."""
-    from fixedpoint.limits import check_bytes
+    case is generated (and, for a request that is not small, run) to count its words: inputs,
+    outputs and their ``.hex`` text."""
+    from fixedpoint.limits import budget_bytes, check_bytes
 
+    per_word = 8 + 13 + 8  # int64 arrays of every port, the hex text (up to 13 bytes a word), a copy
     one = stage.validate_inputs(cfg, stage.random_inputs(cfg, 1, np.random.default_rng(0)))
-    outs, _ = stage.run(cfg, one)
-    words = sum(int(np.size(a)) for a in (*one.values(), *outs.values()))
-    # int64 arrays of every port, the hex text of each port (up to 13 bytes a word), a copy
-    check_bytes(cases * words * (8 + 13 + 8), f"--cases {cases} of {stage.name} ({words} words a case)")
+    words = sum(int(np.size(a)) for a in one.values())
+    if cases * words * per_word * 64 > budget_bytes():
+        # outputs can be many times the inputs (spectra, sums): count them on one case
+        outs, _ = stage.run(cfg, one)
+        words += sum(int(np.size(a)) for a in outs.values())
+    check_bytes(cases * words * per_word, f"--cases {cases} of {stage.name} ({words} words a case)")
 
 
 def emit_vector_set(stage_name: str, out: str | Path, *, cases: int | None = None, seed: int | None = None,
