@@ -218,11 +218,10 @@ class NoiseModel:
         if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_FILE_BYTES:
             raise NoiseModelError(f"{p}: not a plain file of at most {MAX_FILE_BYTES >> 20} MiB")
 
-        def no_constant(name):
-            raise ValueError(f"{name} is not a number a noise model may hold")
-
         try:
-            data = json.loads(p.read_bytes().decode("utf-8"), parse_constant=no_constant)
+            # NaN and Infinity are parsed (as Python's json writes them) so that the field that
+            # holds one is named by the checks of from_dict, which refuse every non-finite number
+            data = json.loads(p.read_bytes().decode("utf-8"))
         except UnicodeDecodeError as exc:
             raise NoiseModelError(f"{p}: not UTF-8 text (byte {exc.start})") from None
         except RecursionError:

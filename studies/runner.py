@@ -158,7 +158,9 @@ def claim_out(out, name: str, identity: dict, what: str) -> None:
             raise RunnerError(f"{p}: not a record of a {what}; cannot tell which configuration made {out}")
         if old != new:
             fo, fn = _flatten(old), _flatten(new)
-            diff = [k for k in sorted(set(fo) | set(fn)) if fo.get(k, "<absent>") != fn.get(k, "<absent>")]
+            diff = [k for k in set(fo) | set(fn) if fo.get(k, "<absent>") != fn.get(k, "<absent>")]
+            # the most telling first: values changed (not fields added), top-level before nested
+            diff.sort(key=lambda k: (k not in fo or k not in fn, k.count("."), k))
             shown = "; ".join(f"{k}: {fo.get(k, '<absent>')!r} -> {fn.get(k, '<absent>')!r}" for k in diff[:3])
             more = f" (and {len(diff) - 3} more)" if len(diff) > 3 else ""
             raise RunnerError(f"--out {out} holds a {what} of another configuration ({shown}{more}); "
