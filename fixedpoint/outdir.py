@@ -102,7 +102,16 @@ def owned_names(path) -> set | None:
         f = scen["files"]
         owned |= {"scenario.json", "frames.csv"} | _names([f.get(k) for k in ("truth", "imu", "map")])
         owned |= _names(f.get("frames"))
+    res = _json(path / "results.json")
+    if isinstance(res, dict) and {"scenario", "frontend", "seed", "phases"} <= set(res):
+        # a landing written before the marker existed: its results list its figures
+        found = True
+        owned |= set(DESCEND_FILES) | _names(res.get("figures"))
     return owned if found else None
+
+
+#: the files one ``visinav descend`` writes (beside the figures its results.json lists)
+DESCEND_FILES = ("results.json", "trajectory.csv", "images.csv", "frontend_images.csv", "frontend_errors.npz")
 
 
 def foreign_entries(path) -> list[str]:

@@ -241,14 +241,19 @@ def run_tasks(fn: Callable[[dict], dict], tasks: list[dict], out: str | Path | N
             if not rec["ok"]:
                 bar.write(f"{desc}: run {rec['key']} failed: {rec['error']}")
 
+    from fixedpoint.outdir import signals_as_exceptions
+
+    # SIGTERM stops in-process runs like Ctrl-C too (the results kept so far stay, the command
+    # resumes), and lets every atomic write remove its temporary file instead of leaving it
     try:
-        if scheduler is not None:
-            _run_dask(fn, todo, scheduler, keep, root)
-        elif (workers or os.cpu_count() or 1) <= 1 or len(todo) <= 1:
-            for t in todo:
-                keep(_call(fn, t, root))
-        else:
-            _run_local(fn, todo, min(workers or os.cpu_count() or 1, len(todo)), keep, root)
+        with signals_as_exceptions():
+            if scheduler is not None:
+                _run_dask(fn, todo, scheduler, keep, root)
+            elif (workers or os.cpu_count() or 1) <= 1 or len(todo) <= 1:
+                for t in todo:
+                    keep(_call(fn, t, root))
+            else:
+                _run_local(fn, todo, min(workers or os.cpu_count() or 1, len(todo)), keep, root)
     finally:
         if bar is not None:
             bar.close()
