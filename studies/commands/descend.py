@@ -227,11 +227,8 @@ def _single(args, cfg, image_frontend):
         with staged_dir(args.out, "descend") as tmp:
             res = write_descent(tmp, args.scenario, args.frontend, args.seed, cfg, image_frontend=image_frontend,
                                 progress=progress)
-            files = write_frontend_files(tmp, image_frontend) if image_frontend is not None else None
-            if files is not None and args.characterize:
-                # measured from the staged files, which become args.out's once in place
-                _write_characterization(args.characterize, [files[1]], args.frontend, args.scenario, [args.seed],
-                                        {"design": args.design, "pipeline": args.pipeline})
+            if image_frontend is not None:
+                write_frontend_files(tmp, image_frontend)
     finally:
         bar.close()
     td = next(p for p in res["phases"] if p["name"] == "touchdown")
@@ -244,6 +241,16 @@ def _single(args, cfg, image_frontend):
         print(f"front end: {f.get('ml_accepted', 0)} of {f.get('ml_corners', 0)} ML templates accepted, match error "
               f"σ {mle.get('std') or 0:.3f} px; {f.get('of_observations', 0)} OF observations, σ "
               f"{ofe.get('std') or 0:.3f} px; {1e3 * (fs.get('median') or 0):.1f} ms per frame (median)")
+    if image_frontend is not None and args.characterize:
+        from pathlib import Path
+
+        # from the files in place: the model may be asked for inside --out itself
+        _write_characterization(args.characterize, [Path(args.out) / "frontend_errors.npz"], args.frontend,
+                                args.scenario, [args.seed], {"design": args.design, "pipeline": args.pipeline})
+        if Path(args.characterize).resolve().parent == Path(args.out).resolve():
+            from fixedpoint.outdir import write_marker
+
+            write_marker(args.out, "descend")  # the model is the tool's file too: a re-run may replace it
     return 0
 
 
