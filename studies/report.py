@@ -188,8 +188,10 @@ def render_markdown(res: dict, figures: list[str]) -> str:
         L.append(f"![{f}]({f})\n")
     L.append("## Files\n")
     L.append("`results.json` (everything above, machine-readable), `study.json` (the configuration as run), "
-             "`runs/*.json` (one per run: resume skips the finished ones), `noise/<design>.json` (measured noise "
-             "models, `visinav descend --noise-model` loads them), `loop/<design>/seed*/` (closed-loop landings: "
+             "`identity.json` (what defines its runs: another configuration into this directory is refused), "
+             "`runs/<key>.json` (one per run, the key naming the run and a hash of its task: resume skips the "
+             "finished ones), `noise/<design>.json` (measured noise "
+             "models, `visinav descend --noise-model` loads them), `loop/<design>/<key>/` (closed-loop landings: "
              "results, trajectory, front-end statistics, Figs. 4–8).\n")
     return "\n".join(L)
 
