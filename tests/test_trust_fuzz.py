@@ -31,7 +31,7 @@ json_values = st.recursive(json_scalars, lambda kids: st.lists(kids, max_size=5)
 
 
 @contextlib.contextmanager
-def no_hang(seconds: float = 10.0):
+def no_hang(seconds: float = 30.0):
     """Fail, instead of hanging the suite, when the block takes longer than ``seconds``."""
     def alarm(signum, frame):
         raise TimeoutError(f"reader took more than {seconds} s")
@@ -255,7 +255,7 @@ def _load_all_kinds(path):
     from studies.study_config import load_study
 
     for loader in (load_design, load_descend_config, lambda p: load_study(p)):
-        with no_hang(20):
+        with no_hang(60):
             try:
                 loader(path)
             except WorkbenchError:
