@@ -276,12 +276,13 @@ def _run_local(fn, todo, workers, keep, root=None):
         for f in as_completed(futs):
             try:
                 rec = f.result()
-            except BrokenProcessPool as exc:
+            except BrokenProcessPool:
                 # a worker killed (OOM killer, kill -9): the run is recorded as failed with its
                 # task, the others' results stay; a broken pool fails the runs still pending too
                 t = futs[f]
                 rec = {"key": t["key"], "ok": False, "task": t,
-                       "error": f"worker process died ({exc or 'killed'})"}
+                       "error": "worker process died (killed, or out of memory) during this run or one beside "
+                                "it; the same command runs it again"}
             keep(rec)
     except BaseException:
         for proc in list((getattr(pool, "_processes", None) or {}).values()):
