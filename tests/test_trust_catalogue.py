@@ -143,6 +143,23 @@ def test_requantize_inputs_of_an_undocumented_shape_are_refused(tmp_path, capsys
     assert not (tmp_path / "o").exists()
 
 
+def test_replay_and_check_refuse_a_set_of_an_undocumented_shape(tmp_path, capsys):
+    """A set written with x of shape [2, 4, 4] (by another tool: emit refuses it) is refused by
+    check and replay alike, instead of a testbench comparing some of its words."""
+    from hdl_models.config import FrontendConfig
+    from vectors.format import write_vector_set
+    from vectors.stages import get_stage
+
+    stage = get_stage("requantize")
+    cfg = stage.config(FrontendConfig())
+    x = np.zeros((2, 4, 4), np.int64)
+    outs, _ = stage.run(cfg, {"x": x})
+    write_vector_set(tmp_path / "s", "requantize", stage.ports(cfg, {"x": x, **outs}), seed=None,
+                     config=stage.config_to_dict(cfg))
+    for action in ("check", "replay"):
+        refused(capsys, "vectors", action, tmp_path / "s", match="input x must be [N, L], got shape [2, 4, 4]")
+
+
 def test_seed_with_inputs_is_said_to_be_ignored(tmp_path, capsys):
     np.savez(tmp_path / "in.npz", x=np.arange(8, dtype=np.int64).reshape(2, 4))
     rc, _, err = cli(capsys, "vectors", "emit", "requantize", "--inputs", tmp_path / "in.npz", "--seed", 5,

@@ -100,12 +100,12 @@ def replayable() -> list[str]:
 
 def replay(path: str | Path, timeout: float = 300.0) -> ReplayResult:
     """Compile the stage's testbench with the set's parameters, run it, return the comparison."""
-    if not have_iverilog():
-        raise RtlError("iverilog/vvp not found on PATH (install the Debian package iverilog)")
     vs = read_vector_set(path)  # verifies sha256 and formats before any simulation
     if vs.stage not in BENCHES:
         raise RtlError(f"no RTL testbench for stage {vs.stage!r} (have: {', '.join(replayable())})")
-    _validate_for_replay(vs)
+    _validate_for_replay(vs)  # a set the stage does not allow is refused, simulator or not
+    if not have_iverilog():
+        raise RtlError("iverilog/vvp not found on PATH (install the Debian package iverilog)")
     top, files, params = BENCHES[vs.stage](vs)
     with tempfile.TemporaryDirectory() as tmp:
         exe = Path(tmp) / "sim.vvp"
