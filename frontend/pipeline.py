@@ -304,6 +304,8 @@ class ImageFrontend:
         self._by_t: dict = {}
         self.ml_errors: list = []   # rows (alt, e_u, e_v, u, v) of accepted ML measurements
         self.of_errors: list = []   # rows (alt, e_u, e_v, u, v) of OF observations after the first
+        self.ml_peaks: list = []    # rows (alt, NCC peak) of accepted ML measurements
+        self.ml_match_errors: list = []  # rows (alt, e_u, e_v): accepted MLs against what their map template shows
         self._images: dict = {}
         self._marginalized = 0
         self._coarse_failures: dict = {}  # consecutive failed coarse alignments per ML phase
@@ -429,22 +431,25 @@ class ImageFrontend:
             rej[k] += v
         stats.update(ml_level=mt.level, ml_scale=pred.scale, ml_search_px=mt.search_px, ml_window_px=mt.window_px,
                      ml_corners=mt.corners, ml_matched=len(mt.uv), ml_sigma_px=sigma)
-        uv, rc = mt.uv, mt.map_rc
+        uv, rc, score = mt.uv, mt.map_rc, mt.score
         p_L = m.pixel_to_G(rc[:, 0], rc[:, 1]) if len(rc) else z3
         if len(uv) and cfg.ml.consensus_px > 0:
             thr = max(cfg.ml.consensus_px, 4.0 * sigma)
             keep = consensus(uv, m.local.to_ned(p_L), K, thr, cfg.ml.min_consensus)
             rej["consensus"] += int((~keep).sum())
-            uv, p_L = uv[keep], p_L[keep]
+            uv, p_L, score = uv[keep], p_L[keep], score[keep]
         if coarse is not None and len(uv) < cfg.coarse.min_confirmed:
             # an alignment that too few landmarks confirm may be a false peak: nothing for the
             # filter from this image (its prior is too wide to gate them), retry on the next
             rej["coarse_unconfirmed"] += len(uv)
-            uv, p_L = uv[:0], p_L[:0]
+            uv, p_L, score = uv[:0], p_L[:0], score[:0]
             stats["coarse_confirmed"] = 0
         elif coarse is not None:
             stats["coarse_confirmed"] = 1
         stats["ml_accepted"] = len(uv)
+        if len(uv):
+            stats["ml_peak_median"] = float(np.median(score))
+            self.ml_peaks.extend(np.column_stack([np.full(len(score), event.alt), score]).tolist())
         # statistics against the truth: the matched landmark under the true pose
         uv_true = np.full_like(uv, np.nan)
         outlier = np.zeros(len(uv), bool)
@@ -456,6 +461,11 @@ class ImageFrontend:
             self.ml_errors.extend(np.column_stack([np.full(len(e), event.alt), e, uv]).tolist())
             es = _err_stats(e, sigma, cfg.noise.outlier_sigma)
             stats.update({f"ml_err_{k}": v for k, v in es.items() if k != "n"})
+            # the matching alone: against the true point the map's template shows (a map product
+            # puts it elsewhere than the landmark it gives; the difference is the map's error)
+            em = uv - tv.project(m.true_G_of(p_L))
+            self.ml_match_errors.extend(np.column_stack([np.full(len(em), event.alt), em]).tolist())
+            stats.update({f"ml_match_err_{k}": v for k, v in _err_stats(em).items() if k != "n"})
         return self._ml_done(row, stats, rej, t0, MlMeasurement(uv, p_L, uv_true, outlier, sigma), coarse)
 
     def _ml_done(self, row, stats, rej, t0, meas, coarse):
@@ -550,6 +560,21 @@ class ImageFrontend:
                 if sel.sum() >= 5:
                     bins.append({"alt_lo": lo, "alt_hi": hi, **_err_stats(a[sel, 1:3])})
             out[f"{kind}_errors_by_altitude"] = bins
+        # the accepted MLs' NCC peaks and matching errors (against what the map shows) per band
+        e = list(edges) if edges is not None else [0, 100, 230, 330, 600, 1000, 1600, 3000, 3500, 4000]
+        pk = np.asarray(self.ml_peaks, float).reshape(-1, 2)
+        me = np.asarray(self.ml_match_errors, float).reshape(-1, 3)
+        out["ml_match_errors"] = _err_stats(me[:, 1:3])
+        out["ml_peak_by_altitude"], out["ml_match_errors_by_altitude"] = [], []
+        for lo, hi in zip(e[:-1], e[1:]):
+            sel = (pk[:, 0] >= lo) & (pk[:, 0] < hi)
+            if sel.any():
+                q = np.percentile(pk[sel, 1], [25, 50, 75])
+                out["ml_peak_by_altitude"].append({"alt_lo": lo, "alt_hi": hi, "n": int(sel.sum()),
+                                                   "p25": float(q[0]), "median": float(q[1]), "p75": float(q[2])})
+            sel = (me[:, 0] >= lo) & (me[:, 0] < hi)
+            if sel.sum() >= 5:
+                out["ml_match_errors_by_altitude"].append({"alt_lo": lo, "alt_hi": hi, **_err_stats(me[sel, 1:3])})
         fe = np.array([r["fe_seconds"] for r in rows]) if rows else np.zeros(0)
         out["frame_seconds"] = {"mean": float(fe.mean()) if fe.size else 0.0,
                                 "median": float(np.median(fe)) if fe.size else 0.0,

@@ -241,6 +241,14 @@ def _single(args, cfg, image_frontend):
         print(f"front end: {f.get('ml_accepted', 0)} of {f.get('ml_corners', 0)} ML templates accepted, match error "
               f"σ {mle.get('std') or 0:.3f} px; {f.get('of_observations', 0)} OF observations, σ "
               f"{ofe.get('std') or 0:.3f} px; {1e3 * (fs.get('median') or 0):.1f} ms per frame (median)")
+        bands = f.get("ml_peak_by_altitude", [])
+        if bands:
+            print("ML NCC peak (median of accepted) by altitude: " + ", ".join(
+                f"{b['alt_lo']:.0f}-{b['alt_hi']:.0f} m {b['median']:.2f} (n {b['n']})" for b in reversed(bands)))
+        coarse = f.get("coarse", [])
+        if coarse:
+            ok = sum(int(c.get("coarse_ok", 0)) for c in coarse)
+            print(f"coarse FFT alignment: {ok} of {len(coarse)} images aligned")
     if image_frontend is not None and args.characterize:
         from pathlib import Path
 
