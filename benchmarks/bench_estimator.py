@@ -5,7 +5,7 @@ the projected time of a whole 376 s descent.
 ratio, target, note`` (``ratio = value / peer_value`` when there is a peer). ``python
 benchmarks/bench_estimator.py [--quick] [--json FILE]`` prints the table.
 
-Sizes from the paper (section V, Table II, DESIGN.md): window N = 20, IMU 50 Hz, up to 80 MLs
+Sizes from the paper (section V, Table II, docs/design.md): window N = 20, IMU 50 Hz, up to 80 MLs
 per image; ML phase 1 3 Hz for 60 s, ML phase 2 1 Hz for 134 s, OFs 3 Hz for the last 34 s.
 Target: the whole descent 100× faster than real time on one core (< 3.76 s).
 """

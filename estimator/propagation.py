@@ -13,7 +13,7 @@ interpolated in between:
   ``g(p) ≈ g(p_k) + G_g (p − p_k)``: the neglected second-order term is ~3g/r²·|Δp|² ≈ 1e-11 m/s²
   for a 2 m step near a planet, far below any IMU noise.
 - **Transition matrix (eq. 11)** ``Φ̇ = F_E Φ``, ``Φ(t_k) = I`` by RK4 with ``F_E`` (eq. 8,
-  ESTIMATOR_NOTES.md) evaluated along the propagated estimate at the stage times; the ṽ and p̃
+  docs/estimator.md) evaluated along the propagated estimate at the stage times; the ṽ and p̃
   rows by the same RK4 as the estimate, linearized, with the specific-force error interpolated
   in G like the specific force (so Φ is the derivative of the propagated estimate to ~1e-6).
 - **Covariance (eq. 10).** ``P_EE ← Φ P_EE Φᵀ + Q_d``, where ``Q_d`` is RK4 of the Lyapunov

@@ -1,7 +1,7 @@
 """JPL quaternion algebra (Trawny & Roumeliotis, "Indirect Kalman Filter for 3D Attitude
 Estimation", University of Minnesota tech. report 2005-002, 2005) as used by the paper.
 
-Conventions (DESIGN.md, ESTIMATOR_NOTES.md):
+Conventions (docs/design.md, docs/estimator.md):
 
 - ``q = [qx, qy, qz, qw]`` (vector part first, scalar last), unit norm.
 - Product (Trawny eq. 8): ``q ⊗ p = [qw·p_v + pw·q_v − q_v × p_v ; qw·pw − q_v·p_v]``,

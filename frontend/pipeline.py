@@ -13,7 +13,7 @@
     fe.noise                                               # the NoiseModel the σ come from
     fe.image_stats, fe.summary()                           # per-image and run statistics
 
-Per image (the closed loop of DESIGN.md, "How the closed loop runs"):
+Per image (docs/design.md, "The closed loop, one image"):
 
 1. Render the image at the event time (the simulator's camera; seeded per frame).
 2. ML images (:mod:`frontend.ml_matcher`): predict the homography from the estimate, FFT

@@ -24,7 +24,7 @@ the data sheet's 36-Kb block count.
 
 Frame workload
 --------------
-What one descent image asks of the front end (DESIGN.md, "How the closed loop runs"):
+What one descent image asks of the front end (docs/design.md, "The closed loop, one image"):
 ``fft_matches_per_frame`` FFT map matches (each preceded by the warp of its template, the
 ``fft_match.template_size`` square, to map scale), ``ml_templates_per_frame`` mapped-landmark
 templates and ``of_templates_per_frame`` feature-tracking templates, each warped

@@ -1,4 +1,4 @@
-"""The ``visinav`` command line (contract 3 of DESIGN.md).
+"""The ``visinav`` command line (contract 3 of docs/design.md).
 
 Subcommands live in :mod:`studies.commands`, one module each, discovered at start-up. Bad input and faults
 the user can act on (a full disk, a file that cannot be read) are answered with one line on

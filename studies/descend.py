@@ -33,7 +33,7 @@ FRONTENDS = ("none", "oracle", "float", "fixed")
 MAP_ERRORS = ("consider", "ignore")
 PHASE_ROWS = ("begin_ml1", "end_ml1", "begin_ml2", "end_ml2", "begin_of", "touchdown")
 
-#: trajectory.csv columns (DESIGN.md contract 3), local NED frame at the landing site
+#: trajectory.csv columns (docs/design.md, contract 3), local NED frame at the landing site
 TRAJECTORY_COLUMNS = (
     ["t", "alt"]
     + [f"true_p{a}" for a in "ned"] + [f"est_p{a}" for a in "ned"]
