@@ -40,36 +40,16 @@ def load_toml(path: str | Path) -> dict:
     ConfigError
         naming the file and the defect.
     """
-    import os
-    import stat
+    from .files import read_text
 
     p = Path(path)
+    text = read_text(p, "configuration file", ConfigError, MAX_TOML_BYTES)
     try:
-        st = os.stat(p)
-    except FileNotFoundError:
-        raise ConfigError(f"configuration file not found: {p}") from None
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read the configuration file: {exc.strerror or exc}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise ConfigError(f"configuration path is a directory, not a TOML file: {p}")
-    if not stat.S_ISREG(st.st_mode):
-        raise ConfigError(f"{p}: not a plain file (a TOML configuration is one)")
-    if st.st_size > MAX_TOML_BYTES:
-        raise ConfigError(f"{p}: {st.st_size} bytes, too large for a configuration file")
-    try:
-        with open(p, "rb") as fh:
-            data = fh.read(MAX_TOML_BYTES + 1)
-        text = data.decode("utf-8")
         return tomllib.loads(text)
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{p}: not UTF-8 text (byte {exc.start}); a TOML file is UTF-8") from None
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read the configuration file: {exc.strerror or exc}") from None
     except RecursionError:
         raise ConfigError(f"{p}: nested too deeply to be a configuration") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
-
 
 def _convert(value: Any, tp: Any, where: str) -> Any:
     origin = typing.get_origin(tp)

@@ -10,7 +10,6 @@ without rendering a single image. Files are JSON, schema ``visinav-noise/1``.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -203,33 +202,13 @@ class NoiseModel:
         """The validated noise model in JSON file ``path`` (a plain UTF-8 file, schema
         ``visinav-noise/1``, every number finite and in range); raises :class:`NoiseModelError`
         naming the file."""
-        import os
-        import stat
+        from fixedpoint.files import parse_json, read_text
 
         p = Path(path)
-        try:
-            st = os.stat(p)
-        except FileNotFoundError:
-            raise NoiseModelError(f"noise model file not found: {p}") from None
-        except OSError as exc:
-            raise NoiseModelError(f"{p}: cannot read the noise model: {exc.strerror or exc}") from None
-        if stat.S_ISDIR(st.st_mode):
-            raise NoiseModelError(f"{p}: a directory, expected a noise model file")
-        if not stat.S_ISREG(st.st_mode) or st.st_size > MAX_FILE_BYTES:
-            raise NoiseModelError(f"{p}: not a plain file of at most {MAX_FILE_BYTES >> 20} MiB")
-
-        try:
-            # NaN and Infinity are parsed (as Python's json writes them) so that the field that
-            # holds one is named by the checks of from_dict, which refuse every non-finite number
-            data = json.loads(p.read_bytes().decode("utf-8"))
-        except UnicodeDecodeError as exc:
-            raise NoiseModelError(f"{p}: not UTF-8 text (byte {exc.start})") from None
-        except RecursionError:
-            raise NoiseModelError(f"{p}: nested too deeply to be a noise model") from None
-        except ValueError as exc:  # JSONDecodeError included
-            raise NoiseModelError(f"{p}: not valid JSON: {str(exc).splitlines()[0][:120]}") from None
-        except OSError as exc:
-            raise NoiseModelError(f"{p}: cannot read the noise model: {exc.strerror or exc}") from None
+        # NaN and Infinity are parsed (as Python's json writes them) so that the field that holds
+        # one is named by the checks of from_dict, which refuse every non-finite number
+        data = parse_json(read_text(p, "noise model file", NoiseModelError, MAX_FILE_BYTES), p, "noise model",
+                          NoiseModelError)
         return cls.from_dict(data, str(p))
 
 

@@ -428,7 +428,7 @@ def test_a_directory_where_a_file_is_expected(tmp_path, capsys, opt):
 
 def test_inputs_directory(tmp_path, capsys):
     refused(capsys, "vectors", "emit", "requantize", "--inputs", tmp_path, "--out", tmp_path / "o",
-            match="a directory, expected an .npz file")
+            match="inputs file (.npz) is a directory")
 
 
 @pytest.mark.parametrize("content", [b"{not json", b"\xff\xfe", b"[]", b'{"key": "a", "ok": "yes"}',

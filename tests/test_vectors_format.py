@@ -71,7 +71,7 @@ def test_wrong_sha256_is_caught(vset):
 
 def test_missing_port_file(vset):
     (vset / "overflow.hex").unlink()
-    with pytest.raises(VectorError, match="overflow.hex: missing port file"):
+    with pytest.raises(VectorError, match="overflow.hex: port file not found"):
         check_vector_set(vset)
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -28,22 +27,14 @@ def load_inputs_npz(path: str | Path) -> dict:
     VectorError
         naming the file and the defect.
     """
-    import stat
     import zipfile
 
     from fixedpoint.limits import check_bytes
 
+    from fixedpoint.files import plain_file
+
     p = Path(path)
-    try:
-        st = os.stat(p)
-    except FileNotFoundError:
-        raise VectorError(f"inputs file not found: {p}") from None
-    except OSError as exc:
-        raise VectorError(f"{p}: cannot read the inputs: {exc.strerror or exc}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise VectorError(f"{p}: a directory, expected an .npz file")
-    if not stat.S_ISREG(st.st_mode):
-        raise VectorError(f"{p}: not a plain file (an .npz is one)")
+    st = plain_file(p, "inputs file (.npz)", VectorError)
     if st.st_size == 0:
         raise VectorError(f"{p}: empty file, not an .npz archive")
     with open(p, "rb") as fh:

@@ -16,7 +16,6 @@ import hashlib
 import json
 import os
 import re
-import stat
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +24,7 @@ import numpy as np
 
 from fixedpoint import Format
 from fixedpoint.errors import FormatError, WorkbenchError
+from fixedpoint.files import parse_json, read_plain, read_text
 from fixedpoint.ops import as_raw
 
 SCHEMA = "visinav-vectors/1"
@@ -270,33 +270,10 @@ def _port_from_manifest(entry, where: str, index: int) -> Port:
 
 
 def _read_plain(path: Path, limit: int, what: str) -> bytes:
-    """The bytes of ``path`` if it is a plain file of at most ``limit`` bytes.
-
-    ``lstat`` first and ``O_NOFOLLOW | O_NONBLOCK`` on open: a symlink is refused, not followed; a
-    FIFO or device is refused, never opened for a blocking read; and the descriptor is checked
-    again (``fstat``) so that a file swapped in between is refused too.
-    """
-    try:
-        st = os.lstat(path)
-    except FileNotFoundError:
-        raise VectorError(f"{path}: missing {what}") from None
-    except OSError as exc:
-        raise VectorError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from None
-    if not stat.S_ISREG(st.st_mode):
-        kind = ("a symbolic link" if stat.S_ISLNK(st.st_mode) else "a directory" if stat.S_ISDIR(st.st_mode)
-                else "a FIFO" if stat.S_ISFIFO(st.st_mode) else "not a plain file")
-        raise VectorError(f"{path}: the {what} is {kind}; a vector set holds plain files only")
-    if st.st_size > limit:
-        raise VectorError(f"{path}: {st.st_size} bytes, more than the {limit} a {what} of this set can have")
-    flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
-    try:
-        fd = os.open(path, flags)
-    except OSError as exc:
-        raise VectorError(f"{path}: cannot open the {what}: {exc.strerror or exc}") from None
-    with os.fdopen(fd, "rb") as fh:
-        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
-            raise VectorError(f"{path}: the {what} is not a plain file")
-        return fh.read(limit + 1)
+    """The bytes of ``path`` if it is a plain file of at most ``limit`` bytes: a symlink is
+    refused, not followed; a FIFO or device is never opened for a blocking read
+    (:func:`fixedpoint.files.read_plain`)."""
+    return read_plain(path, what, VectorError, limit, follow_links=False)
 
 
 def _no_constant(name):
@@ -323,15 +300,8 @@ def read_manifest(path: str | Path) -> tuple[dict, list[Port]]:
         raise VectorError(f"{path}: {exc.strerror or exc}") from None
     if not os.path.lexists(mpath):
         raise VectorError(f"{path}: no manifest.json (not a vector set, or an interrupted write)")
-    blob = _read_plain(mpath, MAX_MANIFEST_BYTES, "manifest")
-    try:
-        manifest = json.loads(blob.decode("utf-8"), parse_constant=_no_constant)
-    except UnicodeDecodeError as exc:
-        raise VectorError(f"{mpath}: not UTF-8 text (byte {exc.start})") from None
-    except RecursionError:
-        raise VectorError(f"{mpath}: nested too deeply to be a manifest") from None
-    except ValueError as exc:  # JSONDecodeError included
-        raise VectorError(f"{mpath}: not valid JSON: {str(exc).splitlines()[0][:120]}") from None
+    text = read_text(mpath, "manifest", VectorError, MAX_MANIFEST_BYTES, follow_links=False)
+    manifest = parse_json(text, mpath, "manifest", VectorError, parse_constant=_no_constant)
     if not isinstance(manifest, dict) or manifest.get("schema") != SCHEMA:
         got = manifest.get("schema") if isinstance(manifest, dict) else f"a JSON {type(manifest).__name__}"
         raise VectorError(f"{mpath}: schema is {str(got)[:60]!r}, expected {SCHEMA!r}")
