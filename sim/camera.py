@@ -3,9 +3,25 @@
 Camera frame C: z along the optical axis (toward the ground), x toward increasing columns, y toward
 increasing rows. Pixel centres are at integer coordinates, so the principal point of a W x H image
 is ``((W-1)/2, (H-1)/2)``; a point ``p_inC = [X, Y, Z]`` projects to ``x = fx X/Z + cx`` (column),
-``y = fy Y/Z + cy`` (row); the paper's normalized measurement is ``[X/Z, Y/Z]``. No distortion.
+``y = fy Y/Z + cy`` (row); the paper's normalized measurement is ``[X/Z, Y/Z]``.
 ``fx = (W/2) / tan(hfov/2)``, ``fy = (H/2) / tan(vfov/2)``: 768 x 484 over 38 x 24 deg gives
 fx = 1115.2, fy = 1138.5 (the pixels of the paper's analog camera are not square).
+
+Lens distortion (Brown-Conrady radial-tangential, OpenCV's convention and order
+``dist = (k1, k2, p1, p2, k3)``): an ideal normalized point ``(x, y) = (X/Z, Y/Z)`` appears at
+
+    r2 = x^2 + y^2,  a = 1 + k1 r2 + k2 r2^2 + k3 r2^3
+    x_d = a x + 2 p1 x y + p2 (r2 + 2 x^2),   y_d = a y + p1 (r2 + 2 y^2) + 2 p2 x y
+
+and the pixel is ``(fx x_d + cx, fy y_d + cy)`` (:func:`distort`; :func:`undistort` inverts it by
+Newton's method). A camera whose ``dist`` is all zero is the pinhole above, bit for bit (the
+distortion code is skipped, not evaluated with zeros).
+
+Calibration: the renderer draws with the *true* camera (``World.camera``); the filter and the
+front end read a *calibrated* one (``World.calibrated_camera``, :meth:`Camera.calibrated`) whose
+focal lengths, principal point and distortion differ by seeded errors, as a camera calibrated on a
+checkerboard does. The front end rectifies each image with the calibrated model
+(:func:`rectify_maps`): what it measures are pixels of the calibrated pinhole camera.
 
 Mounting: ``R_CtoB = Rz(yaw) Ry(pitch) Rx(roll)`` (active rotations, camera axes in body),
 ``q_BtoC`` its JPL quaternion (``C(q_BtoC) = R_BtoC``), ``p_CinB`` the camera origin in B.
@@ -23,7 +39,103 @@ import numpy as np
 from . import quaternion as Q
 from .errors import SimError
 
-__all__ = ["Camera", "rot_x", "rot_y", "rot_z"]
+__all__ = ["Camera", "rot_x", "rot_y", "rot_z", "distort", "undistort", "distortion_problem", "rectify_maps",
+           "measured_pixels", "ZERO_DISTORTION"]
+
+ZERO_DISTORTION = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def distort(xy, dist) -> np.ndarray:
+    """Ideal normalized coordinates (n, 2) -> distorted normalized coordinates (n, 2).
+
+    ``dist = (k1, k2, p1, p2, k3)`` (see the module docstring); dimensionless.
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    k1, k2, p1, p2, k3 = (float(v) for v in dist)
+    x, y = xy[..., 0], xy[..., 1]
+    r2 = x * x + y * y
+    a = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = a * x + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = a * y + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return np.stack([xd, yd], axis=-1)
+
+
+def _distort_jacobian(x, y, dist):
+    # d(x_d, y_d) / d(x, y), each (n,)
+    k1, k2, p1, p2, k3 = (float(v) for v in dist)
+    r2 = x * x + y * y
+    a = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    da = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)  # d a / d r2
+    j11 = a + 2.0 * x * x * da + 2.0 * p1 * y + 6.0 * p2 * x
+    j12 = 2.0 * x * y * da + 2.0 * p1 * x + 2.0 * p2 * y
+    j21 = 2.0 * x * y * da + 2.0 * p1 * x + 2.0 * p2 * y
+    j22 = a + 2.0 * y * y * da + 6.0 * p1 * y + 2.0 * p2 * x
+    return j11, j12, j21, j22
+
+
+def undistort(xy_d, dist, iterations: int = 20, tol: float = 1e-13) -> np.ndarray:
+    """Distorted normalized coordinates (n, 2) -> ideal normalized coordinates (n, 2).
+
+    Newton's method on :func:`distort` from ``x = x_d`` (quadratic convergence: a few steps reach
+    1e-13 in normalized units, ~1e-10 px, for any lens the config accepts, whose distortion map
+    is monotonic over the image, see :func:`distortion_problem`).
+    """
+    xy_d = np.asarray(xy_d, dtype=np.float64)
+    shape = xy_d.shape
+    xd = xy_d.reshape(-1, 2)
+    p = xd.copy()
+    for _ in range(iterations):
+        f = distort(p, dist) - xd
+        j11, j12, j21, j22 = _distort_jacobian(p[:, 0], p[:, 1], dist)
+        det = j11 * j22 - j12 * j21
+        dx = (j22 * f[:, 0] - j12 * f[:, 1]) / det
+        dy = (-j21 * f[:, 0] + j11 * f[:, 1]) / det
+        p[:, 0] -= dx
+        p[:, 1] -= dy
+        if np.max(np.abs(f)) < tol:
+            break
+    return p.reshape(shape)
+
+
+def distortion_problem(fx: float, fy: float, cx: float, cy: float, width: int, height: int, dist) -> str | None:
+    """Why ``dist`` cannot be a lens of this image (it folds the image inside the frame), or None.
+
+    The distortion map must be one-to-one over the frame: (1) the radial profile
+    ``r_d = r (1 + k1 r^2 + k2 r^4 + k3 r^6)`` must increase from the centre until it reaches the
+    frame's corner (a profile that turns back inside the frame maps two rings of the scene onto
+    one), and (2) the Jacobian of the full map must have a positive determinant, and
+    :func:`undistort` must converge, on a 33 x 33 grid of pixels over the frame.
+    """
+    d = tuple(float(v) for v in dist)
+    if not all(math.isfinite(v) for v in d):
+        return "is not finite"
+    if not any(d):
+        return None
+    k1, k2, _, _, k3 = d
+    corners = np.array([[(0.0 - cx) / fx, (0.0 - cy) / fy], [(width - 1.0 - cx) / fx, (0.0 - cy) / fy],
+                        [(0.0 - cx) / fx, (height - 1.0 - cy) / fy],
+                        [(width - 1.0 - cx) / fx, (height - 1.0 - cy) / fy]])
+    r_corner = float(np.max(np.hypot(corners[:, 0], corners[:, 1])))
+    r = np.linspace(0.0, 3.0 * r_corner, 3001)
+    r2 = r * r
+    rd = r * (1.0 + r2 * (k1 + r2 * (k2 + r2 * k3)))
+    drd = 1.0 + r2 * (3.0 * k1 + r2 * (5.0 * k2 + 7.0 * k3 * r2))
+    reach = np.nonzero(rd >= r_corner)[0]
+    end = int(reach[0]) if len(reach) else len(r)
+    if np.any(drd[:end + 1 if end < len(r) else end] <= 0.0):
+        return f"folds the image: the radial distortion turns back before the frame's corner (r = {r_corner:.3f})"
+    if not len(reach):
+        return "folds the image: the distorted radius never reaches the frame's corner"
+    gx, gy = np.meshgrid(np.linspace(0.0, width - 1.0, 33), np.linspace(0.0, height - 1.0, 33))
+    xd = np.stack([(gx.ravel() - cx) / fx, (gy.ravel() - cy) / fy], axis=1)
+    xu = undistort(xd, d)
+    back = distort(xu, d)
+    if not np.all(np.isfinite(xu)) or np.max(np.abs(back - xd) * max(fx, fy)) > 1e-6:
+        return "folds the image: it cannot be inverted over the frame"
+    j11, j12, j21, j22 = _distort_jacobian(xu[:, 0], xu[:, 1], d)
+    if np.any(j11 * j22 - j12 * j21 <= 0.0):
+        return "folds the image: its Jacobian changes sign inside the frame"
+    return None
 
 
 def rot_x(a: float) -> np.ndarray:
@@ -46,7 +158,8 @@ class Camera:
     """Intrinsics and extrinsics (see the module docstring).
 
     width, height : pixels; fx, fy, cx, cy : pixels; K : (3, 3);
-    q_BtoC : (4,) JPL; R_BtoC : (3, 3); p_CinB : (3,) m.
+    q_BtoC : (4,) JPL; R_BtoC : (3, 3); p_CinB : (3,) m;
+    dist : (5,) Brown-Conrady ``(k1, k2, p1, p2, k3)`` (all zero: a pinhole).
     """
 
     width: int
@@ -57,6 +170,12 @@ class Camera:
     cy: float
     q_BtoC: np.ndarray
     p_CinB: np.ndarray
+    dist: tuple = ZERO_DISTORTION
+
+    @property
+    def distorted(self) -> bool:
+        """True when the lens has distortion (some coefficient non-zero)."""
+        return any(v != 0.0 for v in self.dist)
 
     @classmethod
     def from_config(cls, cfg) -> "Camera":
@@ -70,7 +189,46 @@ class Camera:
         q.setflags(write=False)
         p.setflags(write=False)
         return cls(width=int(cfg.width), height=int(cfg.height), fx=fx, fy=fy, cx=0.5 * (cfg.width - 1),
-                   cy=0.5 * (cfg.height - 1), q_BtoC=q, p_CinB=p)
+                   cy=0.5 * (cfg.height - 1), q_BtoC=q, p_CinB=p,
+                   dist=tuple(float(v) for v in getattr(cfg, "distortion", ZERO_DISTORTION)))
+
+    def calibrated(self, rng: np.random.Generator, focal_sigma: float, principal_point_sigma_px: float,
+                   distortion_sigma) -> "Camera":
+        """The camera as a calibration estimated it: seeded errors on the intrinsics.
+
+        Draws, in this order from ``rng``: relative focal-length errors ``dfx, dfy ~ N(0,
+        focal_sigma^2)`` (``fx' = fx (1 + dfx)``; two draws: a calibration fits fx and fy apart),
+        principal-point errors ``dcx, dcy ~ N(0, principal_point_sigma_px^2)`` (px), and one error
+        per distortion coefficient ``N(0, distortion_sigma[i]^2)``. All sigmas zero: returns
+        ``self`` (the truth, the same object). The extrinsics are the truth's.
+        """
+        ds = tuple(float(v) for v in distortion_sigma)
+        if focal_sigma == 0.0 and principal_point_sigma_px == 0.0 and not any(ds):
+            return self
+        e_f = float(focal_sigma) * rng.standard_normal(2)
+        e_c = float(principal_point_sigma_px) * rng.standard_normal(2)
+        e_d = np.asarray(ds) * rng.standard_normal(5)
+        dist = tuple(float(a + b) for a, b in zip(self.dist, e_d))
+        cal = dataclasses.replace(self, fx=self.fx * (1.0 + e_f[0]), fy=self.fy * (1.0 + e_f[1]),
+                                  cx=self.cx + e_c[0], cy=self.cy + e_c[1], dist=dist)
+        why = distortion_problem(cal.fx, cal.fy, cal.cx, cal.cy, cal.width, cal.height, cal.dist)
+        if why:
+            raise SimError(f"the drawn calibration error of camera.distortion {why} (lower camera.calib_distortion_sigma)")
+        return cal
+
+    def pixel_to_normalized(self, x, y) -> np.ndarray:
+        """Image pixels (x = column, y = row) -> ideal normalized coordinates (n, 2), undistorted."""
+        x = np.atleast_1d(np.asarray(x, dtype=np.float64))
+        y = np.atleast_1d(np.asarray(y, dtype=np.float64))
+        xy = np.stack([(x - self.cx) / self.fx, (y - self.cy) / self.fy], axis=-1)
+        return undistort(xy, self.dist) if self.distorted else xy
+
+    def normalized_to_pixel(self, xy) -> np.ndarray:
+        """Ideal normalized coordinates (n, 2) -> image pixels (n, 2) (x = column, y = row), distorted."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+        if self.distorted:
+            xy = distort(xy, self.dist)
+        return np.stack([self.fx * xy[:, 0] + self.cx, self.fy * xy[:, 1] + self.cy], axis=-1)
 
     @property
     def K(self) -> np.ndarray:
@@ -81,13 +239,16 @@ class Camera:
         return Q.to_rotation(self.q_BtoC)
 
     def project(self, p_inC) -> np.ndarray:
-        """Points in C (n, 3) -> pixel coordinates (n, 2) as (x = column, y = row).
+        """Points in C (n, 3) -> pixel coordinates (n, 2) as (x = column, y = row), through the
+        lens distortion when the camera has one.
 
         Points with ``Z <= 0`` (behind the camera) raise :class:`SimError`.
         """
         p = np.atleast_2d(np.asarray(p_inC, dtype=np.float64))
         if np.any(p[:, 2] <= 0.0):
             raise SimError("cannot project a point at or behind the camera (Z <= 0)")
+        if self.distorted:
+            return self.normalized_to_pixel(p[:, :2] / p[:, 2:3])
         return np.stack([self.fx * p[:, 0] / p[:, 2] + self.cx, self.fy * p[:, 1] / p[:, 2] + self.cy], axis=-1)
 
     def normalized(self, p_inC) -> np.ndarray:
@@ -96,10 +257,19 @@ class Camera:
         return p[:, :2] / p[:, 2:3]
 
     def pixel_to_ray(self, x, y) -> np.ndarray:
-        """Pixels (x = column, y = row) -> ray directions in C with Z = 1 (n, 3)."""
+        """Pixels (x = column, y = row) -> ray directions in C with Z = 1 (n, 3), undistorted."""
         x = np.atleast_1d(np.asarray(x, dtype=np.float64))
         y = np.atleast_1d(np.asarray(y, dtype=np.float64))
+        if self.distorted:
+            xy = self.pixel_to_normalized(x, y)
+            return np.stack([xy[:, 0], xy[:, 1], np.ones_like(xy[:, 0])], axis=-1)
         return np.stack([(x - self.cx) / self.fx, (y - self.cy) / self.fy, np.ones_like(x)], axis=-1)
+
+    def ray_table(self) -> np.ndarray:
+        """Undistorted normalized coordinates of every pixel centre, (height, width, 2) float64
+        (the renderer's rays; computed once per camera)."""
+        gx, gy = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height, dtype=np.float64))
+        return np.ascontiguousarray(self.pixel_to_normalized(gx.ravel(), gy.ravel()).reshape(self.height, self.width, 2))
 
     def pose(self, q_GtoB, p_BinG) -> tuple[np.ndarray, np.ndarray]:
         """Camera pose from the body pose: ``(R_GtoC (3,3), p_CinG (3,))`` (eqs. 12-13)."""
@@ -128,5 +298,39 @@ class Camera:
             "q_BtoC": self.q_BtoC.tolist(),
             "R_BtoC": self.R_BtoC.tolist(),
             "p_CinB": self.p_CinB.tolist(),
-            "model": "pinhole, no distortion; x = fx X/Z + cx (column), y = fy Y/Z + cy (row); pixel centres at integers",
+            "model": ("pinhole, no distortion; x = fx X/Z + cx (column), y = fy Y/Z + cy (row); pixel centres at integers"
+                      if not self.distorted else
+                      "pinhole + Brown-Conrady (k1, k2, p1, p2, k3) on X/Z, Y/Z, then x = fx x_d + cx (column), "
+                      "y = fy y_d + cy (row); pixel centres at integers"),
+            **({"dist": list(self.dist)} if self.distorted else {}),
         }
+
+
+def rectify_maps(cal: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """``cv2.remap`` maps (height, width) float32 that resample an image of the distorted camera
+    ``cal`` into the pinhole camera of the same intrinsics: pixel (x, y) of the output reads the
+    input at ``cal``'s distorted pixel of the ray ``((x - cx)/fx, (y - cy)/fy, 1)``."""
+    gx, gy = np.meshgrid(np.arange(cal.width, dtype=np.float64), np.arange(cal.height, dtype=np.float64))
+    xy = np.stack([(gx.ravel() - cal.cx) / cal.fx, (gy.ravel() - cal.cy) / cal.fy], axis=-1)
+    uv = cal.normalized_to_pixel(xy)
+    return (np.ascontiguousarray(uv[:, 0].reshape(cal.height, cal.width), dtype=np.float32),
+            np.ascontiguousarray(uv[:, 1].reshape(cal.height, cal.width), dtype=np.float32))
+
+
+def measured_pixels(true_cam: Camera, cal: Camera, p_inC) -> np.ndarray:
+    """Where the front end, working in ``cal``'s rectified pinhole image, sees points ``p_inC``
+    (n, 3) of the true camera frame: the true lens maps the ray to a pixel of the raw image, the
+    calibrated model undistorts it, the calibrated intrinsics make it a pinhole pixel (n, 2).
+    ``cal is true_cam``: the plain pinhole projection. Points with Z <= 0 give NaN."""
+    p = np.atleast_2d(np.asarray(p_inC, dtype=np.float64))
+    out = np.full((len(p), 2), np.nan)
+    ok = p[:, 2] > 0.0
+    if cal is true_cam and not true_cam.distorted:
+        out[ok, 0] = true_cam.fx * p[ok, 0] / p[ok, 2] + true_cam.cx
+        out[ok, 1] = true_cam.fy * p[ok, 1] / p[ok, 2] + true_cam.cy
+        return out
+    raw = true_cam.normalized_to_pixel(p[ok, :2] / p[ok, 2:3])
+    xy = cal.pixel_to_normalized(raw[:, 0], raw[:, 1])
+    out[ok, 0] = cal.fx * xy[:, 0] + cal.cx
+    out[ok, 1] = cal.fy * xy[:, 1] + cal.cy
+    return out

@@ -30,6 +30,7 @@ __all__ = [
     "TrajectoryConfig",
     "ImuConfig",
     "CameraConfig",
+    "REALISTIC_CAMERA",
     "ScheduleConfig",
     "ScenarioConfig",
     "SCENARIOS",
@@ -241,9 +242,41 @@ class CameraConfig:
         90 deg yaw puts image right along body +y; the small pitch/roll are a known misalignment.
     p_CinB : camera origin in the body (IMU) frame (m).
     sun_elevation_deg, sun_azimuth_deg : the sun at the time of the descent (differs from the map's).
-    read_noise : sensor read noise (DN, 1 sigma); shot_noise : variance per DN of signal (DN).
+    read_noise : sensor read noise (DN, 1 sigma); shot_noise : variance per DN of signal (DN)
+        (the ``sensor_model = "dn"`` noise).
     offmap_fill : value of pixels that see no map.
-    exposure : gain, as the map's.
+    exposure : gain, as the map's: the noise-free DN is ``255 exposure albedo (ambient + ...)``
+        at the exposure time ``exposure_time``.
+
+    The descent camera's effects (:mod:`sim.render`, :mod:`sim.sensor`). Each is one field whose
+    default switches it off, so that the defaults render today's images bit for bit;
+    :data:`REALISTIC_CAMERA` holds sourced values that switch them on.
+
+    shadows : cast shadows of the terrain under the descent sun (bool; a shadow depth grid per
+        render raster and sun, looked up at the ray's hit).
+    exposure_time : s, > 0; the shutter time. Sets the motion-blur integration time and, with
+        auto-exposure, the reference at which the gain ``exposure`` holds.
+    motion_blur : integrate the image over the exposure along the trajectory's pose (bool).
+    motion_blur_max_samples : most sub-exposure poses per frame (>= 2); the renderer takes one
+        per half pixel of image motion up to this.
+    psf_sigma_px : standard deviation (px) of the optics' Gaussian point-spread function; 0: none.
+        The kernel (radius ``ceil(4 sigma)``) must fit the frame.
+    sensor_model : ``"dn"`` (today's additive noise of ``read_noise`` and ``shot_noise`` in DN)
+        or ``"electrons"``: the signal in electrons (255 DN = ``full_well_e``), Poisson shot
+        noise, read noise ``read_noise_e`` (e-, 1 sigma), clipped at the full well.
+    full_well_e : electrons at 255 DN (the ADC spans the full well), > 0.
+    read_noise_e : electrons, 1 sigma, >= 0.
+    prnu : photo-response non-uniformity, the relative gain spread between pixels (1 sigma,
+        >= 0): a fixed pattern seeded once per camera (the same in every frame).
+    auto_exposure : scale the exposure time per frame so that the mean noise-free level of the
+        pixels that see the map is ``auto_exposure_target_dn`` (bool), within
+        [``exposure_time_min``, ``exposure_time_max``] (s).
+    distortion : Brown-Conrady ``(k1, k2, p1, p2, k3)`` of the true lens (:mod:`sim.camera`);
+        must not fold the image inside the frame.
+    calib_focal_sigma : relative 1-sigma error of the calibrated fx and fy (e.g. 0.002 = 0.2 %).
+    calib_principal_point_sigma_px : 1-sigma error of the calibrated cx and cy (px).
+    calib_distortion_sigma : 1-sigma errors of the calibrated ``(k1, k2, p1, p2, k3)``.
+        All calibration sigmas zero: the filter and the front end get the true camera.
     """
 
     width: int = 768
@@ -260,6 +293,23 @@ class CameraConfig:
     shot_noise: float = 0.02
     offmap_fill: int = 0
     exposure: float = 1.0
+    shadows: bool = False
+    exposure_time: float = 1.0e-3
+    motion_blur: bool = False
+    motion_blur_max_samples: int = 32
+    psf_sigma_px: float = 0.0
+    sensor_model: str = "dn"
+    full_well_e: float = 68000.0
+    read_noise_e: float = 215.0
+    prnu: float = 0.0
+    auto_exposure: bool = False
+    auto_exposure_target_dn: float = 110.0
+    exposure_time_min: float = 1.0 / 16000.0
+    exposure_time_max: float = 1.0 / 60.0
+    distortion: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    calib_focal_sigma: float = 0.0
+    calib_principal_point_sigma_px: float = 0.0
+    calib_distortion_sigma: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
 
     def __post_init__(self):
         if self.width < 8 or self.height < 8:
@@ -275,6 +325,103 @@ class CameraConfig:
             raise ConfigError(f"camera.offmap_fill must be within 0..255, got {self.offmap_fill}")
         if not 0.0 < self.sun_elevation_deg <= 90.0:
             raise ConfigError(f"camera.sun_elevation_deg must be within (0, 90], got {self.sun_elevation_deg}")
+        self._check_effects()
+
+    def _check_effects(self):
+        # NaN fails every comparison: "not v > 0" / "not v >= 0" catch it with the sign
+        for n in ("exposure_time", "full_well_e", "exposure_time_min", "exposure_time_max",
+                  "auto_exposure_target_dn"):
+            _positive(f"camera.{n}", getattr(self, n))
+        for n in ("psf_sigma_px", "read_noise_e", "prnu", "calib_focal_sigma", "calib_principal_point_sigma_px"):
+            _nonneg(f"camera.{n}", getattr(self, n))
+        for n in ("shadows", "motion_blur", "auto_exposure"):
+            if not isinstance(getattr(self, n), bool):
+                raise ConfigError(f"camera.{n} must be true or false, got {getattr(self, n)!r}")
+        if not isinstance(self.motion_blur_max_samples, int) or self.motion_blur_max_samples < 2:
+            raise ConfigError(f"camera.motion_blur_max_samples must be an integer >= 2, got {self.motion_blur_max_samples!r}")
+        if self.sensor_model not in ("dn", "electrons"):
+            raise ConfigError(f"camera.sensor_model must be 'dn' or 'electrons', got {self.sensor_model!r}")
+        if self.exposure_time_min > self.exposure_time_max:
+            raise ConfigError("camera.exposure_time_min exceeds camera.exposure_time_max")
+        if self.auto_exposure_target_dn >= 255.0:
+            raise ConfigError(f"camera.auto_exposure_target_dn must be below 255, got {self.auto_exposure_target_dn}")
+        if self.prnu >= 0.5:
+            raise ConfigError(f"camera.prnu is a relative spread; must be below 0.5, got {self.prnu}")
+        r = math.ceil(4.0 * self.psf_sigma_px)
+        if 2 * r + 1 > min(self.width, self.height):
+            raise ConfigError(f"camera.psf_sigma_px = {self.psf_sigma_px} px: its kernel ({2 * r + 1} px) is larger "
+                              f"than the {self.width} x {self.height} frame")
+        for n in ("distortion", "calib_distortion_sigma"):
+            v = getattr(self, n)
+            if len(v) != 5 or not all(math.isfinite(float(x)) for x in v):
+                raise ConfigError(f"camera.{n} must be 5 finite numbers (k1, k2, p1, p2, k3), got {v!r}")
+        if any(float(x) < 0 for x in self.calib_distortion_sigma):
+            raise ConfigError(f"camera.calib_distortion_sigma must be >= 0, got {self.calib_distortion_sigma!r}")
+        if any(float(x) != 0.0 for x in self.distortion):
+            from .camera import distortion_problem
+
+            fx = 0.5 * self.width / math.tan(math.radians(self.hfov_deg) / 2.0)
+            fy = 0.5 * self.height / math.tan(math.radians(self.vfov_deg) / 2.0)
+            why = distortion_problem(fx, fy, 0.5 * (self.width - 1), 0.5 * (self.height - 1), self.width,
+                                     self.height, self.distortion)
+            if why:
+                raise ConfigError(f"camera.distortion {tuple(self.distortion)} {why}")
+
+
+REALISTIC_CAMERA: dict[str, Any] = {
+    "shadows": True,
+    "motion_blur": True,
+    "exposure_time": 1.0e-3,
+    "psf_sigma_px": 0.5,
+    "sensor_model": "electrons",
+    "full_well_e": 68000.0,
+    "read_noise_e": 215.0,
+    "prnu": 0.01,
+    "auto_exposure": True,
+    "auto_exposure_target_dn": 110.0,
+    "exposure_time_min": 1.0 / 16000.0,
+    "exposure_time_max": 1.0 / 60.0,
+    "distortion": (-0.061, 0.0, 0.0, 0.0, 0.0),
+    "calib_focal_sigma": 0.002,
+    "calib_principal_point_sigma_px": 1.0,
+    "calib_distortion_sigma": (0.0026, 0.0104, 0.00014, 0.00014, 0.0),
+}
+"""``[camera]`` overrides for the paper's descent camera with every effect on (a Pulnix TM-9701:
+2/3-inch progressive-scan interline CCD, 768 x 484, 8-bit digital output). Apply with
+``load_world("paper", camera=REALISTIC_CAMERA)`` or a TOML ``[camera]`` table. Where each value
+comes from (none is tuned to make a result come out):
+
+- ``exposure_time_min`` / ``exposure_time_max`` = 1/16000 s and 1/60 s: the electronic-shutter
+  range of the Pulnix TM-series progressive-scan cameras (TM-9701 data sheet; the same
+  "1/60 - 1/16000" manual-shutter steps are printed in the TM-1300 operation manual, Fig. 13).
+  ``exposure_time`` = 1 ms: a setting inside that range for a sunlit desert at f/8-class
+  apertures (not a published flight value; the paper does not give the shutter time); with
+  ``auto_exposure`` on it is only the starting point.
+- ``full_well_e`` = 68,000 e-: the TM-9701's 11.6 x 13.6 um cell (data sheet) scaled by area
+  from Sony's ICX285 interline CCD (6.45 um cell, ~18,000 e- full well as quoted on the data
+  sheets of the cameras that use it, e.g. Basler/Hamamatsu): 18,000 x (11.6 x 13.6) / 6.45^2.
+  An estimate, as the TM-9701's data sheet gives no electron count.
+- ``read_noise_e`` = 215 e-: the data sheet's S/N of 50 dB (full scale / rms noise = 316) at
+  that full well (68,000 / 316); the camera's analogue chain and 8-bit digitizer, not the CCD
+  alone (whose read noise is ~10 e-), set the noise floor: ~0.8 DN.
+- ``prnu`` = 1 %: the typical CCD photo-response non-uniformity (Janesick, *Photon Transfer*,
+  SPIE Press 2007, ch. 8; EMVA 1288 defines the measure); a flat-field-uncorrected camera.
+- ``psf_sigma_px`` = 0.5 px: the Gaussian equivalent of a lens MTF of ~0.6 at the sensor's
+  Nyquist frequency (MTF(f) = exp(-2 pi^2 sigma^2 f^2), f = 0.5 cycle/px gives 0.61 at
+  0.5 px), typical of machine-vision C-mount lenses at mid apertures; diffraction alone
+  (sigma = 0.42 lambda N, Zhang, Zerubia & Olivo-Marin, Appl. Opt. 46(10), 2007) is 0.08 px
+  at f/4 and 550 nm on the 11.6 um cell.
+- ``distortion`` k1 = -0.061: barrel distortion of -1 % at the frame corner (normalized corner
+  radius 0.405: -0.061 x 0.405^2 = -1.0 %), the order of the "TV distortion" of <= 1 % that
+  data sheets of 12-16 mm C-mount 2/3-inch lenses state; k2, p1, p2, k3 not published (0).
+- ``calib_focal_sigma`` = 0.2 %, ``calib_principal_point_sigma_px`` = 1 px: residual errors of
+  a checkerboard calibration (Zhang, IEEE PAMI 22(11), 2000; focal length 0.1-0.3 % and a
+  principal point to ~1 px in its real-data tables and in the Bouguet toolbox's examples).
+- ``calib_distortion_sigma`` = (0.0026, 0.0104, 0.00014, 0.00014, 0): the uncertainties the
+  Caltech Camera Calibration Toolbox (J.-Y. Bouguet) prints for its first example's ``kc``.
+- ``auto_exposure_target_dn`` = 110 DN: the mean level of today's images (43 % of full scale),
+  so auto-exposure changes brightness only where the scene departs from it.
+"""
 
 
 @dataclasses.dataclass(frozen=True)
