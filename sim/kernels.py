@@ -7,7 +7,8 @@ modules (:mod:`sim.noise`, :mod:`sim.surface`, :mod:`sim.shading`, :mod:`sim.ren
 
 Contents: integer hash and value noise, octave sums (:mod:`sim.noise` explains octaves and band
 limits), Catmull-Rom bicubic sampling of the real data, grid sampling of the true surface, the
-shading model (:mod:`sim.shading`), and the ray caster (:mod:`sim.render`).
+shading model (:mod:`sim.shading`), the ray caster (:mod:`sim.render`) and the camera's effects
+(:mod:`sim.sensor`: shadow depth, motion blur, PSF, sensor).
 """
 
 import math
@@ -322,27 +323,43 @@ def _gauss(seed, idx):
     return (u * (1.0 / 65536.0) + 4.0 * 0.5 / 65536.0 - 2.0) * 1.7320508075688772
 
 
-@numba.njit(cache=True, parallel=True)
-def render_kernel(img, offmap, R_CtoN, o, fx, fy, cx, cy, dem, gn, ge, la, n0, e0, res, h_top, slope,
-                  atab, asalt, raster_band, sun, ambient, exposure, f_mean, tol, noise_seed, read2, shot, fill,
-                  add_noise):
-    """Ray-cast every pixel onto the raster height field, shade the hit, add sensor noise and
-    quantize (sim.render).
+@numba.njit(cache=True, inline="always")
+def shade_lit(log_albedo, dh_dn, dh_de, sun_n, sun_e, sun_d, ambient, exposure, lit):
+    """:func:`shade` with the direct light scaled by ``lit`` (1 lit, 0 in a cast shadow)."""
+    inv = 1.0 / math.sqrt(dh_dn * dh_dn + dh_de * dh_de + 1.0)
+    cosi = (-dh_dn * sun_n - dh_de * sun_e - sun_d) * inv
+    if cosi < 0.0:
+        cosi = 0.0
+    return 255.0 * exposure * math.exp(log_albedo) * (ambient + (1.0 - ambient) * cosi * lit)
 
-    img (H, W) uint8 receives the image; offmap (H, W) uint8 is set to 1 where the ray leaves the
-    raster, looks above the horizon or finds no surface (those pixels get ``fill``). ``h_top`` is
-    an upper bound of the heights the frame can see (the marching starts there).
+
+@numba.njit(cache=True, parallel=True)
+def render_kernel(dnbuf, offmap, litbuf, R_CtoN, o, fx, fy, cx, cy, rays, use_rays, dem, gn, ge, la, n0, e0, res,
+                  h_top, slope, atab, asalt, raster_band, sun, ambient, exposure, f_mean, tol, shadow, use_shadow):
+    """Ray-cast every pixel onto the raster height field and shade the hit (sim.render).
+
+    dnbuf (H, W) float64 receives the noise-free brightness (DN, not clipped); offmap (H, W) uint8
+    is set to 1 where the ray leaves the raster, looks above the horizon or finds no surface.
+    ``h_top`` is an upper bound of the heights the frame can see (the marching starts there).
+    ``use_rays``: the pixel's ray is ``rays[y, x]`` (undistorted normalized coordinates, a lens
+    with distortion) instead of ``((x - cx)/fx, (y - cy)/fy)``. ``use_shadow``: the direct light
+    is scaled by the raster grid ``shadow`` (lit fraction, bilinear at the hit), written to
+    litbuf (H, W) float32 (1 where not shadowed or not used).
     """
     Hr = dem.shape[0]
     Wr = dem.shape[1]
-    H = img.shape[0]
-    W = img.shape[1]
+    H = dnbuf.shape[0]
+    W = dnbuf.shape[1]
     cam_h = -o[2]
     for y in numba.prange(H):
         s_prev = -1.0  # hit distance of the previous pixel of this row (rows are independent)
         for x in range(W):
-            dx = (x - cx) / fx
-            dy = (y - cy) / fy
+            if use_rays:
+                dx = rays[y, x, 0]
+                dy = rays[y, x, 1]
+            else:
+                dx = (x - cx) / fx
+                dy = (y - cy) / fy
             d0 = R_CtoN[0, 0] * dx + R_CtoN[0, 1] * dy + R_CtoN[0, 2]
             d1 = R_CtoN[1, 0] * dx + R_CtoN[1, 1] * dy + R_CtoN[1, 2]
             d2 = R_CtoN[2, 0] * dx + R_CtoN[2, 1] * dy + R_CtoN[2, 2]
@@ -351,7 +368,8 @@ def render_kernel(img, offmap, R_CtoN, o, fx, fy, cx, cy, dem, gn, ge, la, n0, e
             d1 *= inv
             d2 *= inv
             offmap[y, x] = 1
-            img[y, x] = fill
+            dnbuf[y, x] = 0.0
+            litbuf[y, x] = 1.0
             if d2 <= 1e-6:
                 s_prev = -1.0
                 continue
@@ -412,14 +430,268 @@ def render_kernel(img, offmap, R_CtoN, o, fx, fy, cx, cy, dem, gn, ge, la, n0, e
             a = _bilinear(la, rr, cc)
             footprint = s / f_mean / max(d2, 0.3)
             a += octave_sum_faded(n, e, atab, asalt, footprint, raster_band)
-            dn = shade(a, _bilinear(gn, rr, cc), _bilinear(ge, rr, cc), sun[0], sun[1], sun[2], ambient, exposure)
-            if add_noise:
-                var = read2 + shot * max(dn, 0.0)
-                dn += math.sqrt(var) * _gauss(noise_seed, y * W + x)
-            v = math.floor(dn + 0.5)
-            if v < 0.0:
-                v = 0.0
-            if v > 255.0:
-                v = 255.0
-            img[y, x] = np.uint8(v)
+            if use_shadow:
+                lit = _bilinear(shadow, rr, cc)
+                litbuf[y, x] = lit
+                dn = shade_lit(a, _bilinear(gn, rr, cc), _bilinear(ge, rr, cc), sun[0], sun[1], sun[2], ambient,
+                               exposure, lit)
+            else:
+                dn = shade(a, _bilinear(gn, rr, cc), _bilinear(ge, rr, cc), sun[0], sun[1], sun[2], ambient, exposure)
+            dnbuf[y, x] = dn
             offmap[y, x] = 0
+
+
+# ---------------------------------------------------------------------------------------------
+# camera effects (sim.sensor)
+# ---------------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _outer_depth(i, j, geo, outer):
+    # shadow depth of the enclosing raster at post (i, j) of this one (0 outside it)
+    n = geo[0] - i * geo[2]
+    e = geo[1] + j * geo[2]
+    r = (geo[3] - n) / geo[5]
+    c = (e - geo[4]) / geo[5]
+    if r < 0.0 or c < 0.0 or r > outer.shape[0] - 1.0 or c > outer.shape[1] - 1.0:
+        return 0.0
+    return _bilinear(outer, r, c)
+
+
+@numba.njit(cache=True)
+def shadow_depth_kernel(dem, geo, dr, dc, tan_el, outer, has_outer, depth):
+    """Depth (m) of every raster post below the shadow surface of the terrain, >= 0.
+
+    The shadow surface is ``S(p) = max(h(p), S(p + u) - |u| tan(el))`` with ``u`` one step
+    toward the sun along the dominant raster axis (``(dr, dc)`` in rows/cols, the dominant
+    component +-1, the other interpolated linearly in the upstream line): one sweep from the sun's
+    side, O(posts). A post is in a cast shadow where ``S > h``. Posts whose upstream step leaves
+    the raster take the enclosing raster's depth (``outer`` on the georeference ``geo = [n0, e0,
+    res, outer_n0, outer_e0, outer_res]``) when ``has_outer``, else 0 (lit from outside).
+    """
+    H = dem.shape[0]
+    W = dem.shape[1]
+    S = np.empty((H, W), dtype=np.float64)
+    res = geo[2]
+    if abs(dr) >= abs(dc):
+        t = dc / abs(dr)
+        drop = res * math.sqrt(1.0 + t * t) * tan_el
+        step = 1 if dr > 0 else -1
+        for k in range(H):
+            i = H - 1 - k if step > 0 else k
+            iu = i + step
+            for j in range(W):
+                h = float(dem[i, j])
+                ju = j + t
+                if iu < 0 or iu > H - 1 or ju < 0.0 or ju > W - 1.0:
+                    s = h + (_outer_depth(i, j, geo, outer) if has_outer else 0.0)
+                else:
+                    j0 = int(ju)
+                    if j0 > W - 2:
+                        j0 = W - 2
+                    f = ju - j0
+                    su = S[iu, j0] * (1.0 - f) + S[iu, j0 + 1] * f - drop
+                    s = su if su > h else h
+                S[i, j] = s
+    else:
+        t = dr / abs(dc)
+        drop = res * math.sqrt(1.0 + t * t) * tan_el
+        step = 1 if dc > 0 else -1
+        for k in range(W):
+            j = W - 1 - k if step > 0 else k
+            ju = j + step
+            for i in range(H):
+                h = float(dem[i, j])
+                iu = i + t
+                if ju < 0 or ju > W - 1 or iu < 0.0 or iu > H - 1.0:
+                    s = h + (_outer_depth(i, j, geo, outer) if has_outer else 0.0)
+                else:
+                    i0 = int(iu)
+                    if i0 > H - 2:
+                        i0 = H - 2
+                    f = iu - i0
+                    su = S[i0, ju] * (1.0 - f) + S[i0 + 1, ju] * f - drop
+                    s = su if su > h else h
+                S[i, j] = s
+    for i in range(H):
+        for j in range(W):
+            depth[i, j] = S[i, j] - dem[i, j]
+
+
+@numba.njit(cache=True, inline="always")
+def _sample_clamped(img, u, v):
+    # bilinear sample at (u = column, v = row), the border pixel repeated outside
+    H = img.shape[0]
+    W = img.shape[1]
+    if u < 0.0:
+        u = 0.0
+    if v < 0.0:
+        v = 0.0
+    if u > W - 1.0:
+        u = W - 1.0
+    if v > H - 1.0:
+        v = H - 1.0
+    return _bilinear(img, v, u)
+
+
+@numba.njit(cache=True, parallel=True)
+def motion_blur_kernel(out, src, M, c, nrm, dplane, fx, fy, cx, cy, rays, use_rays, dist, use_dist):
+    """The image integrated over the exposure, from the image ``src`` at the mid-exposure pose.
+
+    For sub-exposure pose k (K = M.shape[0]): ``M[k]`` rotates camera-k vectors into the
+    mid-exposure camera frame C0, ``c[k]`` is camera k's centre in C0 (m). Each output pixel's ray
+    in camera k meets the ground plane ``nrm . P = dplane`` of C0 (unit normal, m), whose point is
+    projected into C0 (through the lens ``dist`` when ``use_dist``) and sampled bilinearly; the
+    output is the mean over k (a box exposure). Rotation is exact for any depth; translation is
+    exact on that plane.
+    """
+    H = out.shape[0]
+    W = out.shape[1]
+    K = M.shape[0]
+    k1 = dist[0]
+    k2 = dist[1]
+    p1 = dist[2]
+    p2 = dist[3]
+    k3 = dist[4]
+    for y in numba.prange(H):
+        for x in range(W):
+            if use_rays:
+                rx = rays[y, x, 0]
+                ry = rays[y, x, 1]
+            else:
+                rx = (x - cx) / fx
+                ry = (y - cy) / fy
+            acc = 0.0
+            for k in range(K):
+                a0 = M[k, 0, 0] * rx + M[k, 0, 1] * ry + M[k, 0, 2]
+                a1 = M[k, 1, 0] * rx + M[k, 1, 1] * ry + M[k, 1, 2]
+                a2 = M[k, 2, 0] * rx + M[k, 2, 1] * ry + M[k, 2, 2]
+                nr = nrm[0] * a0 + nrm[1] * a1 + nrm[2] * a2
+                nc = nrm[0] * c[k, 0] + nrm[1] * c[k, 1] + nrm[2] * c[k, 2]
+                if nr > 1e-9 and dplane > nc:
+                    lam = (dplane - nc) / nr
+                    P0 = c[k, 0] + lam * a0
+                    P1 = c[k, 1] + lam * a1
+                    P2 = c[k, 2] + lam * a2
+                else:
+                    P0 = a0
+                    P1 = a1
+                    P2 = a2
+                if P2 <= 1e-9:
+                    acc += src[y, x]
+                    continue
+                xn = P0 / P2
+                yn = P1 / P2
+                if use_dist:
+                    r2 = xn * xn + yn * yn
+                    g = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+                    xd = g * xn + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn)
+                    yd = g * yn + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn
+                    xn = xd
+                    yn = yd
+                acc += _sample_clamped(src, fx * xn + cx, fy * yn + cy)
+            out[y, x] = acc / K
+
+
+@numba.njit(cache=True, parallel=True)
+def convolve_rows_kernel(out, src, w):
+    """``out[y, x] = sum_k w[k] src[y, x + k - R]`` (R = len(w) // 2), border repeated."""
+    H = src.shape[0]
+    W = src.shape[1]
+    R = w.shape[0] // 2
+    for y in numba.prange(H):
+        for x in range(W):
+            acc = 0.0
+            for k in range(w.shape[0]):
+                xx = x + k - R
+                if xx < 0:
+                    xx = 0
+                elif xx > W - 1:
+                    xx = W - 1
+                acc += w[k] * src[y, xx]
+            out[y, x] = acc
+
+
+@numba.njit(cache=True, parallel=True)
+def convolve_cols_kernel(out, src, w):
+    """``out[y, x] = sum_k w[k] src[y + k - R, x]`` (R = len(w) // 2), border repeated."""
+    H = src.shape[0]
+    W = src.shape[1]
+    R = w.shape[0] // 2
+    for y in numba.prange(H):
+        for x in range(W):
+            out[y, x] = 0.0
+        for k in range(w.shape[0]):
+            yy = y + k - R
+            if yy < 0:
+                yy = 0
+            elif yy > H - 1:
+                yy = H - 1
+            wk = w[k]
+            for x in range(W):
+                out[y, x] += wk * src[yy, x]
+
+
+@numba.njit(cache=True, inline="always")
+def _uniform(seed, idx):
+    # counter-based uniform in (0, 1)
+    h = _mix(seed ^ (np.uint64(idx) * _K1))
+    return (float(h >> _S11) + 0.5) * _INV53
+
+
+@numba.njit(cache=True, parallel=True)
+def sensor_kernel(img, dn, offmap, fill, add_noise, noise_seed, read2, shot, electrons, gain, full_well, read_e,
+                  prnu, prnu_seed):
+    """Sensor and quantization: noise-free DN (H, W) float64 -> uint8 image (H, W).
+
+    ``prnu > 0``: each pixel's response is scaled by ``1 + prnu g``, ``g`` a fixed standard normal
+    of (``prnu_seed``, pixel). Then, with ``add_noise``, either (``electrons`` false) additive noise
+    of variance ``read2 + shot DN`` (DN^2), or (``electrons``) the signal in electrons
+    ``DN gain`` (e-/DN) with Poisson shot noise (by inversion below 30 e-, its normal limit above)
+    clipped at ``full_well`` (e-), plus read noise ``read_e`` (e-, normal), back to DN. Rounded
+    half up to 0..255; off-map pixels get ``fill`` (no noise). The noise of a pixel is a function
+    of ``noise_seed`` and the pixel only (reproducible, independent of the thread schedule).
+    """
+    H = img.shape[0]
+    W = img.shape[1]
+    shot_seed = noise_seed ^ np.uint64(0x5D0751A3C2B1E4F7)
+    for y in numba.prange(H):
+        for x in range(W):
+            if offmap[y, x]:
+                img[y, x] = fill
+                continue
+            v = dn[y, x]
+            idx = y * W + x
+            if prnu > 0.0:
+                v = v * (1.0 + prnu * _gauss(prnu_seed, idx))
+            if electrons:
+                e = v * gain
+                if e < 0.0:
+                    e = 0.0
+                if add_noise:
+                    if e < 30.0:
+                        u = _uniform(shot_seed, idx)
+                        p = math.exp(-e)
+                        cdf = p
+                        k = 0
+                        while u > cdf and k < 200:
+                            k += 1
+                            p *= e / k
+                            cdf += p
+                        e = float(k)
+                    else:
+                        e += math.sqrt(e) * _gauss(shot_seed, idx)
+                if e > full_well:
+                    e = full_well
+                if add_noise:
+                    e += read_e * _gauss(noise_seed, idx)
+                v = e / gain
+            elif add_noise:
+                var = read2 + shot * max(v, 0.0)
+                v += math.sqrt(var) * _gauss(noise_seed, idx)
+            q = math.floor(v + 0.5)
+            if q < 0.0:
+                q = 0.0
+            if q > 255.0:
+                q = 255.0
+            img[y, x] = np.uint8(q)

@@ -13,15 +13,22 @@ generator (a hash of the seed and the pixel index: reproducible and independent 
 schedule; approximately normal, the sum of four uniforms), and rounding half up to uint8.
 Pixels whose ray leaves the raster or the horizon get ``offmap_fill`` and are counted.
 
+The camera's effects (:mod:`sim.sensor`, each switched by one :class:`sim.config.CameraConfig`
+field, all off by default): cast shadows (a shadow grid per raster and sun, looked up at the
+hit), lens distortion (the rays of the true lens's pixels), auto-exposure, motion blur over the
+exposure (given the pose over time: :meth:`sim.World.render` passes the trajectory's), the optics
+PSF, and the electron sensor with PRNU.
+
 Render rasters. A coarse raster covers the whole footprint (4 m by default), a fine one (1 m) the
 square around the fine map, and a touchdown one (0.25 m) the square around the touchdown point
 where the last ~250 m of the descent look. A frame uses the finest raster that holds its whole
 footprint (so the low frames evaluate fewer octaves per pixel); the marching starts at the highest raster height inside
 the frame's view (block maxima), not at the raster's maximum. A raster of spacing ``m`` holds the height octaves down to
 a lattice spacing of ``2m`` and the albedo octaves down to a band of ``4m``; the renderer adds
-the finer albedo octaves per pixel. No cast shadows, no motion blur, no lens distortion.
+the finer albedo octaves per pixel.
 
-The kernel is :func:`sim.kernels.render_kernel` (numba, ``cache=True``, parallel over rows).
+The kernels are :func:`sim.kernels.render_kernel` (numba, ``cache=True``, parallel over rows) and
+those of :mod:`sim.sensor`.
 """
 
 from __future__ import annotations
@@ -34,6 +41,7 @@ import numpy as np
 from .camera import Camera
 from .errors import OffMapError
 from .frames import LocalFrame
+from . import sensor as SN
 from .kernels import render_kernel
 from .shading import height_gradient, sun_vector
 from .surface import Surface
@@ -126,7 +134,10 @@ def build_level(surface: Surface, res: float, center_ne=(0.0, 0.0), size: float 
 class RenderInfo:
     """What a render did: ``offmap_pixels`` (count of pixels filled with ``offmap_fill``),
     the raster used (``level_m_per_px``), the camera's height above the terrain below (``alt``, m)
-    and the ground size of a nadir pixel (``gsd``, m)."""
+    and the ground size of a nadir pixel (``gsd``, m); the camera effects: on-map pixels in a cast
+    shadow (``shadowed_pixels``), the exposure time used (``exposure_time``, s), the motion-blur
+    sub-exposure poses (``blur_samples``, 1: no blur) and the largest image motion over the
+    exposure (``blur_px``, px)."""
 
     offmap_pixels: int
     offmap_fill: int
@@ -134,6 +145,10 @@ class RenderInfo:
     alt: float
     gsd: float
     seed: int | None
+    shadowed_pixels: int = 0
+    exposure_time: float = float("nan")
+    blur_samples: int = 1
+    blur_px: float = 0.0
 
 
 class RayCaster:
@@ -142,7 +157,10 @@ class RayCaster:
     LEVELS = ("touchdown", "fine", "coarse")  # finest first
 
     def __init__(self, surface: Surface, local: LocalFrame, camera: Camera, terrain_cfg, camera_cfg,
-                 fine_center_ne=(0.0, 0.0), touchdown_ne=(0.0, 0.0)):
+                 fine_center_ne=(0.0, 0.0), touchdown_ne=(0.0, 0.0), prnu_seed: int = 0):
+        self.prnu_seed = np.uint64(int(prnu_seed) % (2**64))
+        self._shadows: dict = {}
+        self._rays = None
         self.surface = surface
         self.local = local
         self.camera = camera
@@ -168,6 +186,38 @@ class RayCaster:
             res, center, size = self._spec(which)
             self._levels[which] = build_level(self.surface, res, center, size)
         return self._levels[which]
+
+    def _name_of(self, lv: RenderLevel) -> str:
+        return next(k for k, v in self._levels.items() if v is lv)
+
+    def shadow_grid(self, which: str, sun: np.ndarray) -> np.ndarray:
+        """Lit fraction (H, W) float32 of raster ``which`` under ``sun`` (NED unit vector), from
+        :func:`sim.sensor.shadow_depth` (cached per raster and sun). The fine and touchdown
+        rasters take the coarse raster's shadows at their borders."""
+        key = (which, tuple(float(v) for v in sun))
+        if key not in self._shadows:
+            lv = self.level(which)
+            outer, geo = None, [lv.north0, lv.east0, lv.res]
+            if which != "coarse":
+                co = self.level("coarse")
+                outer = self._shadow_depth("coarse", sun)
+                geo += [co.north0, co.east0, co.res]
+            self._shadows[key] = SN.shadow_lit(self._shadow_depth(which, sun, outer, geo), lv.res)
+        return self._shadows[key]
+
+    def _shadow_depth(self, which, sun, outer=None, geo=None):
+        key = ("depth", which, tuple(float(v) for v in sun))
+        if key not in self._shadows:
+            lv = self.level(which)
+            self._shadows[key] = SN.shadow_depth(lv.dem, geo or [lv.north0, lv.east0, lv.res], sun, outer)
+        return self._shadows[key]
+
+    @property
+    def rays(self) -> np.ndarray | None:
+        """The true lens's undistorted rays per pixel (:meth:`Camera.ray_table`), None for a pinhole."""
+        if self._rays is None and self.camera.distorted:
+            self._rays = self.camera.ray_table()
+        return self._rays
 
     def _level_box(self, which: str) -> tuple[float, float, float, float]:
         # the level's extent without building it (for choosing)
@@ -217,8 +267,13 @@ class RayCaster:
         return self.level("coarse")
 
     def render(self, R_GtoC, p_CinG, seed: int | None, noise: bool = True, sun_elevation_deg: float | None = None,
-               sun_azimuth_deg: float | None = None, level: str | None = None) -> tuple[np.ndarray, RenderInfo]:
-        """Render the camera pose ``(R_GtoC, p_CinG)``; see :func:`render_pose`."""
+               sun_azimuth_deg: float | None = None, level: str | None = None, motion=None) -> tuple[np.ndarray, RenderInfo]:
+        """Render the camera pose ``(R_GtoC, p_CinG)``; see :func:`render_pose`.
+
+        motion : with ``camera.motion_blur``, a callable ``motion(exposure_time, K) -> (R_GtoC_k
+            (K, 3, 3), p_CinG_k (K, 3))`` giving the camera pose at K equal steps over an exposure
+            centred on this pose (:meth:`sim.World.render` passes the trajectory's); None: no blur.
+        """
         cam, cc = self.camera, self.ccfg
         R_CtoN = self.local.R_GtoN @ np.asarray(R_GtoC, dtype=np.float64).T
         o = self.local.to_ned(np.asarray(p_CinG, dtype=np.float64))
@@ -234,22 +289,63 @@ class RayCaster:
         lv = self.choose_level(R_CtoN, o, h_below) if level is None else self.level(level)
         sun = sun_vector(cc.sun_elevation_deg if sun_elevation_deg is None else sun_elevation_deg,
                          cc.sun_azimuth_deg if sun_azimuth_deg is None else sun_azimuth_deg)
-        img = np.empty((cam.height, cam.width), dtype=np.uint8)
+        dn = np.empty((cam.height, cam.width), dtype=np.float64)
         off = np.empty((cam.height, cam.width), dtype=np.uint8)
+        lit = np.empty((cam.height, cam.width), dtype=np.float32)
         atab = self.surface.albedo_octaves
         h_top = self._slab_top(lv, R_CtoN, o)
         noise_seed = np.uint64(0 if seed is None else int(seed) % (2**64))
-        render_kernel(img, off, np.ascontiguousarray(R_CtoN), np.ascontiguousarray(o), cam.fx, cam.fy, cam.cx, cam.cy,
+        rays = self.rays
+        shadow = self.shadow_grid(self._name_of(lv), sun) if cc.shadows else np.ones((2, 2), dtype=np.float32)
+        render_kernel(dn, off, lit, np.ascontiguousarray(R_CtoN), np.ascontiguousarray(o), cam.fx, cam.fy, cam.cx,
+                      cam.cy, rays if rays is not None else np.zeros((1, 1, 2)), rays is not None,
                       lv.dem, lv.gn, lv.ge, lv.la, lv.north0, lv.east0, lv.res, h_top, lv.slope,
                       atab.table, atab.salt, lv.albedo_band, sun, float(self.tcfg.ambient), float(cc.exposure),
-                      0.5 * (cam.fx + cam.fy), 1e-4, noise_seed, float(cc.read_noise) ** 2, float(cc.shot_noise),
-                      np.uint8(cc.offmap_fill), bool(noise))
+                      0.5 * (cam.fx + cam.fy), 1e-4, shadow, bool(cc.shadows))
         n_off = int(off.sum())
         if n_off == off.size:
             raise OffMapError("no pixel of the image sees the map")
+        t_exp = float(cc.exposure_time)
+        if cc.auto_exposure:
+            t_exp, scale = SN.auto_exposure(dn, off, cc)
+            dn *= scale
+        blur_k, blur_px = 1, 0.0
+        if cc.motion_blur and motion is not None:
+            n_inC0 = R_CtoN[2, :].copy()  # NED down in C0: the ground plane's normal, away from the camera
+            R2, p2 = motion(t_exp, 2)
+            blur_px = self._image_motion(np.asarray(R_GtoC, dtype=np.float64), np.asarray(p_CinG, dtype=np.float64),
+                                         np.asarray(R2), np.asarray(p2), n_inC0, alt)
+            blur_k = SN.blur_sample_count(blur_px, cc.motion_blur_max_samples)
+            Rk, pk = motion(t_exp, blur_k)
+            dn = SN.motion_blur(dn, cam, R_GtoC, p_CinG, Rk, pk, n_inC0, alt, rays)
+        if cc.psf_sigma_px > 0.0:
+            dn = SN.gaussian_psf(dn, float(cc.psf_sigma_px))
+        img = SN.sensor(dn, off, cc, noise_seed, bool(noise), self.prnu_seed)
         gsd = alt / (0.5 * (cam.fx + cam.fy)) / max(R_CtoN[2, 2], 1e-3)
+        n_shadow = int(np.count_nonzero((lit < 0.5) & (off == 0))) if cc.shadows else 0
         return img, RenderInfo(offmap_pixels=n_off, offmap_fill=int(cc.offmap_fill), level_m_per_px=lv.res,
-                               alt=float(alt), gsd=float(gsd), seed=seed)
+                               alt=float(alt), gsd=float(gsd), seed=seed, shadowed_pixels=n_shadow,
+                               exposure_time=t_exp, blur_samples=blur_k, blur_px=float(blur_px))
+
+    def _image_motion(self, R0, p0, R2, p2, n_inC0, d_plane) -> float:
+        """Largest displacement (px) over the exposure of the frame's corner and edge-centre pixels
+        between the first and last sub-exposure poses ``R2, p2`` (2, 3, 3), (2, 3), on the plane."""
+        cam = self.camera
+        xs = np.array([0.0, cam.width - 1.0, 0.0, cam.width - 1.0, 0.5 * (cam.width - 1), 0.0, cam.width - 1.0,
+                       0.5 * (cam.width - 1)])
+        ys = np.array([0.0, 0.0, cam.height - 1.0, cam.height - 1.0, 0.0, 0.5 * (cam.height - 1),
+                       0.5 * (cam.height - 1), cam.height - 1.0])
+        r = cam.pixel_to_ray(xs, ys)
+        uv = []
+        for k in range(2):
+            # the ground point each pixel sees at pose k, in C0 (on the plane), projected into C0
+            M = R0 @ R2[k].T
+            c = R0 @ (p2[k] - p0)
+            a = r @ M.T
+            lam = (d_plane - n_inC0 @ c) / np.maximum(a @ n_inC0, 1e-9)
+            P = c[None, :] + lam[:, None] * a
+            uv.append(cam.project(P) if np.all(P[:, 2] > 0) else np.zeros((len(xs), 2)))
+        return float(np.max(np.linalg.norm(uv[1] - uv[0], axis=1)))
 
 
 def render_pose(caster: RayCaster, R_GtoC, p_CinG, seed: int | None = None, noise: bool = True, **kw):

@@ -1,8 +1,9 @@
 """The world: a scenario's planet, map, trajectory, IMU, camera and renderer, from one seed.
 
-Randomness: the seed feeds a ``numpy.random.SeedSequence`` whose four children draw, each in its
-own stream, the terrain detail, the trajectory, the IMU noise and the image noise. So changing the
-IMU settings does not move the terrain, and the "short" scenario (the last 120 s of "paper") has,
+Randomness: the seed feeds a ``numpy.random.SeedSequence`` whose five children draw, each in its
+own stream, the terrain detail, the trajectory, the IMU noise, the image noise and the camera
+itself (its PRNU pattern and its calibration error; the fifth child, so the first four are those
+of the four-child worlds before it). So changing the IMU settings does not move the terrain, and the "short" scenario (the last 120 s of "paper") has,
 for the same seed, the same terrain, trajectory and image times as "paper".
 """
 
@@ -40,7 +41,7 @@ class World:
         self.config = config
         self.seed = int(seed)
         ss = np.random.SeedSequence(self.seed)
-        s_terrain, s_traj, s_imu, s_img = ss.spawn(4)
+        s_terrain, s_traj, s_imu, s_img, s_cam = ss.spawn(5)
         self._imu_seed = s_imu
         self._img_entropy = int(s_img.generate_state(1, dtype=np.uint64)[0])
         self.planet: Planet = get_planet(config.site.planet)
@@ -52,6 +53,12 @@ class World:
                                                        np.random.default_rng(s_traj), t0=config.t0)
         self.imu = ImuParams.from_config(config.imu)
         self.camera = Camera.from_config(config.camera)
+        # the camera's own draws: the PRNU pattern's seed, then the calibration error
+        cam_rng = np.random.default_rng(s_cam)
+        self._prnu_seed = int(cam_rng.integers(0, 2**63 - 1, dtype=np.int64))
+        cc = config.camera
+        self.calibrated_camera = self.camera.calibrated(cam_rng, cc.calib_focal_sigma, cc.calib_principal_point_sigma_px,
+                                                        cc.calib_distortion_sigma)
         self.map_shading = MapShading(config.terrain.sun_elevation_deg, config.terrain.sun_azimuth_deg,
                                       config.terrain.ambient, config.terrain.exposure)
         # the fine (1 m/px) map and render raster: centred on the ground track of ML phase 2
@@ -61,7 +68,7 @@ class World:
         self.fine_center_ne = (float(ends[:, 0].mean()), float(ends[:, 1].mean()))
         self.touchdown_ne = (float(ends[1, 0]), float(ends[1, 1]))
         self.caster = RayCaster(self.surface, self.local, self.camera, config.terrain, config.camera,
-                                self.fine_center_ne, self.touchdown_ne)
+                                self.fine_center_ne, self.touchdown_ne, prnu_seed=self._prnu_seed)
 
     # -- maps --------------------------------------------------------------------------------------
     @functools.cached_property
@@ -116,11 +123,29 @@ class World:
         :class:`sim.errors.TimeRangeError`; a pose that sees no map, :class:`sim.errors.OffMapError`.
         """
         st = self.trajectory.state(float(t))
+        if self.config.camera.motion_blur and "motion" not in kw:
+            kw["motion"] = self.exposure_motion(float(t))
         return self.render_pose(st.q_GtoB, st.p_BinG, seed=self.frame_seed(t) if seed is None else seed,
                                 noise=noise, **kw)
 
+    def exposure_motion(self, t: float):
+        """The callable :meth:`sim.render.RayCaster.render` integrates motion blur with: for an
+        exposure time ``T`` (s) and ``K`` steps, the true camera poses ``(R_GtoC (K, 3, 3),
+        p_CinG (K, 3))`` at ``t + T ((k + 1/2)/K - 1/2)``, an exposure centred on the image time
+        ``t`` (clipped to the trajectory)."""
+        tr = self.trajectory
+
+        def motion(T: float, K: int):
+            ts = np.clip(t + T * ((np.arange(K) + 0.5) / K - 0.5), tr.t0, tr.t_end)
+            st = tr.state(ts)
+            poses = [self.camera.pose(st.q_GtoB[k], st.p_BinG[k]) for k in range(K)]
+            return np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses])
+
+        return motion
+
     def render_pose(self, q_GtoB, p_BinG, seed: int | None = None, noise: bool = True, **kw):
-        """Render an arbitrary body pose (``q_GtoB`` JPL (4,), ``p_BinG`` (3,) m)."""
+        """Render an arbitrary body pose (``q_GtoB`` JPL (4,), ``p_BinG`` (3,) m); no motion blur
+        unless ``motion=`` is given (:meth:`exposure_motion`)."""
         R_GtoC, p_CinG = self.camera.pose(q_GtoB, p_BinG)
         return self.caster.render(R_GtoC, p_CinG, seed, noise=noise, **kw)
 
@@ -151,6 +176,8 @@ class World:
                     "sigma_a": self.imu.sigma_a, "sigma_wa": self.imu.sigma_wa, "bias_g0": self.imu.bias_g0,
                     "bias_a0": self.imu.bias_a0, "sampling": "instantaneous values at t_k"},
             "camera": self.camera.as_dict(),
+            **({"calibrated_camera": self.calibrated_camera.as_dict()}
+               if self.calibrated_camera is not self.camera else {}),
             "images": [{"t": e.t, "alt": e.alt, "frame": e.frame, "ml": e.ml, "of": e.of, "phase": e.phase}
                        for e in self.image_schedule],
             "map": {"site": {"lat_deg": self.config.site.lat_deg, "lon_deg": self.config.site.lon_deg,

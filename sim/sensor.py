@@ -1,0 +1,148 @@
+"""The descent camera's effects between the ray caster and the 8-bit image.
+
+The ray caster (:mod:`sim.render`) gives the noise-free brightness of every pixel at the
+mid-exposure pose, in DN (float, not clipped; the model of :mod:`sim.shading` at the configured
+gain ``camera.exposure``). This module turns it into the image a real descent camera returns, in
+the order light meets it:
+
+1. **Cast shadows** (:func:`shadow_lit`; used *inside* the ray caster): a shadow depth grid per
+   render raster and sun, from one O(posts) sweep toward the sun
+   (:func:`sim.kernels.shadow_depth_kernel`), looked up bilinearly at the ray's hit, so a frame
+   pays one bilinear lookup per pixel. A finer raster inherits the enclosing raster's shadows at
+   its sun-side border (hills outside a small raster still cast into it).
+2. **Auto-exposure** (:func:`auto_exposure`): the exposure time that brings the mean noise-free
+   level of the map pixels to the target, within the shutter's range; the brightness scales
+   with it. The camera meters the frame it exposes (an ideal, converged loop: at 30 Hz the scene
+   changes by far less between frames than a real loop's one-frame lag matters).
+3. **Motion blur** (:func:`motion_blur`): the image integrated over the exposure time along the
+   trajectory's pose (a box shutter): the mid-exposure image resampled at each sub-exposure pose,
+   with the exact rotation and the translation on the ground plane below, one sample per half
+   pixel of image motion.
+4. **Optics PSF** (:func:`gaussian_psf`): a separable Gaussian of ``psf_sigma_px``.
+5. **Sensor** (:func:`sensor`): PRNU (fixed pattern, seeded once per camera), then either
+   today's additive noise in DN or electrons (255 DN = full well; Poisson shot noise, read
+   noise, full-well clipping), rounded half up to uint8.
+
+Every step is off by default (:class:`sim.config.CameraConfig`) and, when off, does not touch the
+values: the default image is today's bit for bit. All kernels are in :mod:`sim.kernels`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .kernels import (convolve_cols_kernel, convolve_rows_kernel, motion_blur_kernel, sensor_kernel,
+                      shadow_depth_kernel)
+
+__all__ = ["shadow_depth", "shadow_lit", "auto_exposure", "motion_blur", "gaussian_psf", "sensor",
+           "blur_sample_count", "SHADOW_TOL"]
+
+SHADOW_TOL = 0.02
+"""A post is shadowed where its depth below the shadow surface exceeds ``SHADOW_TOL * res`` (m):
+the linear interpolation of the sweep must not shadow a lit convex slope."""
+
+
+def shadow_depth(dem: np.ndarray, geo, sun: np.ndarray, outer: np.ndarray | None = None) -> np.ndarray:
+    """Depth (m) of each post of a north-up raster below the terrain's shadow surface, (H, W)
+    float32, >= 0 (0: lit by the sun unless the surface faces away from it).
+
+    dem : (H, W) heights (m), rows going south; geo : ``[n0, e0, res, outer_n0, outer_e0,
+    outer_res]`` (m; the last three only with ``outer``); sun : (3,) unit vector toward the sun in
+    NED; outer : the enclosing raster's depth grid or None.
+    """
+    sun = np.asarray(sun, dtype=np.float64)
+    horiz = math.hypot(sun[0], sun[1])
+    H, W = dem.shape
+    if horiz < 1e-9:  # the sun at the zenith casts no shadow
+        return np.zeros((H, W), dtype=np.float32)
+    tan_el = -sun[2] / horiz
+    # toward the sun in raster units: north is -row, east is +col
+    dr, dc = -sun[0] / horiz, sun[1] / horiz
+    m = max(abs(dr), abs(dc))
+    depth = np.empty((H, W), dtype=np.float64)
+    g = np.zeros(6)
+    g[:len(geo)] = np.asarray(geo, dtype=np.float64)
+    has = outer is not None
+    o = np.ascontiguousarray(outer, dtype=np.float32) if has else np.zeros((2, 2), dtype=np.float32)
+    shadow_depth_kernel(np.ascontiguousarray(dem, dtype=np.float32), g, dr / m, dc / m, tan_el, o, has, depth)
+    return depth.astype(np.float32)
+
+
+def shadow_lit(depth: np.ndarray, res: float) -> np.ndarray:
+    """Lit fraction per post (H, W) float32: 1 where the depth is within ``SHADOW_TOL * res``,
+    else 0 (the ray caster interpolates it bilinearly: a one-post penumbra)."""
+    return (depth <= SHADOW_TOL * res).astype(np.float32)
+
+
+def auto_exposure(dn: np.ndarray, offmap: np.ndarray, cfg) -> tuple[float, float]:
+    """``(exposure_time, scale)``: the exposure time (s) that brings the mean noise-free DN of the
+    on-map pixels of ``dn`` (taken at ``cfg.exposure_time``) to ``cfg.auto_exposure_target_dn``,
+    clipped to [``exposure_time_min``, ``exposure_time_max``], and the brightness scale it gives.
+    The mean is of the unclipped signal (the camera's metering sees the linear signal)."""
+    on = offmap == 0
+    mean = float(dn[on].mean()) if on.any() else 0.0
+    t = float(cfg.exposure_time)
+    if mean > 0.0:
+        t = t * float(cfg.auto_exposure_target_dn) / mean
+    t = min(max(t, float(cfg.exposure_time_min)), float(cfg.exposure_time_max))
+    return t, t / float(cfg.exposure_time)
+
+
+def blur_sample_count(motion_px: float, max_samples: int) -> int:
+    """Sub-exposure poses for an image motion of ``motion_px`` (px over the exposure): one per
+    half pixel (so that the samples leave no gaps at the bilinear interpolation's resolution),
+    at least 2, at most ``max_samples``."""
+    return int(min(max(math.ceil(2.0 * motion_px) + 1, 2), max_samples))
+
+
+def motion_blur(src: np.ndarray, cam, R_GtoC0, p_CinG0, R_GtoC_k, p_CinG_k, n_inC0, d_plane: float,
+                rays: np.ndarray | None = None) -> np.ndarray:
+    """The exposure-integrated image (H, W) float64 of the mid-exposure image ``src``.
+
+    cam : the true :class:`sim.camera.Camera` (its lens too); ``R_GtoC0`` (3, 3), ``p_CinG0``
+    (3,) m: the mid-exposure pose; ``R_GtoC_k`` (K, 3, 3), ``p_CinG_k`` (K, 3): the sub-exposure
+    poses at equal time steps over the exposure; ``n_inC0`` (3,): unit normal of the ground plane
+    in C0 pointing away from the camera, ``d_plane`` (m): the plane's distance from the camera;
+    rays : the camera's :meth:`~sim.camera.Camera.ray_table` when it has distortion.
+    """
+    R0 = np.asarray(R_GtoC0, dtype=np.float64)
+    Rk = np.asarray(R_GtoC_k, dtype=np.float64)
+    # M_k = R_GtoC0 R_GtoCk^T rotates camera-k vectors into C0; c_k = R_GtoC0 (p_Ck - p_C0)
+    M = np.ascontiguousarray(np.einsum("ij,kmj->kim", R0, Rk))
+    c = np.ascontiguousarray((np.asarray(p_CinG_k, dtype=np.float64) - np.asarray(p_CinG0, dtype=np.float64)) @ R0.T)
+    out = np.empty_like(src, dtype=np.float64)
+    use_rays = rays is not None
+    r = rays if use_rays else np.zeros((1, 1, 2))
+    motion_blur_kernel(out, np.ascontiguousarray(src, dtype=np.float64), M, c, np.asarray(n_inC0, dtype=np.float64),
+                       float(d_plane), cam.fx, cam.fy, cam.cx, cam.cy, r, use_rays,
+                       np.asarray(cam.dist, dtype=np.float64), bool(cam.distorted))
+    return out
+
+
+def gaussian_psf(img: np.ndarray, sigma_px: float) -> np.ndarray:
+    """``img`` (H, W) convolved with a normalized Gaussian of ``sigma_px`` (px), radius
+    ``ceil(4 sigma)``, border repeated; float64 (H, W)."""
+    R = int(math.ceil(4.0 * sigma_px))
+    k = np.arange(-R, R + 1, dtype=np.float64)
+    w = np.exp(-0.5 * (k / sigma_px) ** 2)
+    w /= w.sum()
+    tmp = np.empty_like(img, dtype=np.float64)
+    out = np.empty_like(img, dtype=np.float64)
+    convolve_rows_kernel(tmp, np.ascontiguousarray(img, dtype=np.float64), w)
+    convolve_cols_kernel(out, tmp, w)
+    return out
+
+
+def sensor(dn: np.ndarray, offmap: np.ndarray, cfg, noise_seed: np.uint64, add_noise: bool,
+           prnu_seed: np.uint64) -> np.ndarray:
+    """The 8-bit image (H, W) uint8 of the noise-free DN ``dn`` (:func:`sim.kernels.sensor_kernel`)
+    under the sensor of ``cfg`` (a :class:`sim.config.CameraConfig`)."""
+    img = np.empty(dn.shape, dtype=np.uint8)
+    electrons = cfg.sensor_model == "electrons"
+    gain = float(cfg.full_well_e) / 255.0  # e- per DN: the ADC's 255 DN span the full well
+    sensor_kernel(img, np.ascontiguousarray(dn, dtype=np.float64), offmap, np.uint8(cfg.offmap_fill), bool(add_noise),
+                  np.uint64(noise_seed), float(cfg.read_noise) ** 2, float(cfg.shot_noise), electrons, gain,
+                  float(cfg.full_well_e), float(cfg.read_noise_e), float(cfg.prnu), np.uint64(prnu_seed))
+    return img
