@@ -130,7 +130,9 @@ class OracleFrontend:
         self._rng_common = np.random.default_rng(np.random.SeedSequence([int(seed), 0xC0AA0]))
         self.tracks: list[_Track] = []
         self._tracked_keys: set = set()
-        self.cam = world.camera
+        self.cam = world.camera  # the true camera: poses, the field of view
+        # the filter's camera: measurements are pixels of its rectified pinhole image
+        self.cal = getattr(world, "calibrated_camera", world.camera)
         self._poses = None
         bias_rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xB1A5]))
         self._map_bias = {"coarse": self.cfg.map_bias_m * bias_rng.standard_normal(3),
@@ -170,8 +172,14 @@ class OracleFrontend:
         p_C = (p_inG - p_CinG) @ R_GtoC.T
         front = p_C[:, 2] > 1.0
         uv = np.full((len(p_C), 2), np.nan)
-        uv[front, 0] = cam.fx * p_C[front, 0] / p_C[front, 2] + cam.cx
-        uv[front, 1] = cam.fy * p_C[front, 1] / p_C[front, 2] + cam.cy
+        if self.cal is cam and not cam.distorted:
+            uv[front, 0] = cam.fx * p_C[front, 0] / p_C[front, 2] + cam.cx
+            uv[front, 1] = cam.fy * p_C[front, 1] / p_C[front, 2] + cam.cy
+        else:
+            # where a front end sees them: the true lens, then the calibrated model's undistortion
+            from sim.camera import measured_pixels
+
+            uv[front] = measured_pixels(cam, self.cal, p_C[front])
         with np.errstate(invalid="ignore"):
             inside = front & (uv[:, 0] >= b) & (uv[:, 0] <= cam.width - 1 - b) & (uv[:, 1] >= b) \
                 & (uv[:, 1] <= cam.height - 1 - b)

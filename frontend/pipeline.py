@@ -15,7 +15,9 @@
 
 Per image (the closed loop of DESIGN.md, "How the closed loop runs"):
 
-1. Render the image at the event time (the simulator's camera; seeded per frame).
+1. Render the image at the event time (the simulator's true camera; seeded per frame); rectify
+   it with the calibrated camera's distortion when it has one (``world.calibrated_camera``: the
+   front end and the filter never see the true intrinsics).
 2. ML images (:mod:`frontend.ml_matcher`): predict the homography from the estimate, FFT
    pre-alignment while the pose is very uncertain, Harris corners, warped templates, NCC in
    covariance-sized map windows, subpixel, rejection, DEM lookup. The coarse map (~7 m/px) in ML
@@ -167,12 +169,21 @@ def load_pipeline_config(path_or_dict) -> PipelineConfig:
 
 class TruthView:
     """True camera pose of one image: projection of points and back-projection onto the true
-    terrain (``world.surface``). Statistics only; never used for a measurement."""
+    terrain (``world.surface``). Statistics only; never used for a measurement.
+
+    Pixels are those of the image the front end works in: the rectified image of the calibrated
+    camera (``world.calibrated_camera``). :meth:`project` gives the pixel the filter's model
+    predicts under the true pose (calibrated intrinsics), so an error against it is the error the
+    filter sees, calibration error included; :meth:`backproject` follows a pixel's physical ray
+    (the calibrated model's distortion back to the raw image, the true lens to the ray). With
+    the true camera as the calibrated one both are the plain pinhole of ``world.camera``.
+    """
 
     def __init__(self, world, t: float):
         st = world.trajectory.state(float(t))
         self.R_GtoC, self.p_CinG = world.camera.pose(st.q_GtoB, st.p_BinG)
-        self.cam = world.camera
+        self.true_cam = world.camera
+        self.cam = getattr(world, "calibrated_camera", world.camera)
         self.local = world.local
         self.surface = world.surface
 
@@ -184,11 +195,19 @@ class TruthView:
         out[ok, 1] = self.cam.fy * p[ok, 1] / p[ok, 2] + self.cam.cy
         return out
 
+    def _rays(self, xy) -> np.ndarray:
+        # physical rays (Z = 1) in C of rectified pixels xy (n, 2)
+        cal, tru = self.cam, self.true_cam
+        if cal is tru and not tru.distorted:
+            return cal.pixel_to_ray(xy[:, 0], xy[:, 1])
+        raw = cal.normalized_to_pixel(np.stack([(xy[:, 0] - cal.cx) / cal.fx, (xy[:, 1] - cal.cy) / cal.fy], axis=1))
+        return tru.pixel_to_ray(raw[:, 0], raw[:, 1])
+
     def backproject(self, xy) -> np.ndarray:
         """Ground points (n, 3) in G seen at full-resolution pixels ``xy`` (n, 2): the ray meets
         the true surface (fixed-point iteration on the height: slopes are gentle)."""
         xy = np.atleast_2d(np.asarray(xy, float))
-        d_C = self.cam.pixel_to_ray(xy[:, 0], xy[:, 1])
+        d_C = self._rays(xy)
         d_N = self.local.vec_to_ned(d_C @ self.R_GtoC)
         o = self.local.to_ned(self.p_CinG)
         h = np.full(len(xy), float(self.surface.height(o[0], o[1])))
@@ -313,8 +332,17 @@ class ImageFrontend:
         """Begin a descent over ``world`` (called by :func:`studies.descend.run_descent`)."""
         self.world = world
         self.seed = int(seed)
-        self.K = np.asarray(world.camera.K, float)
-        self.shape = (int(world.camera.height), int(world.camera.width))
+        # the filter's and the front end's camera is the calibrated one, never the truth; an image
+        # of a lens with distortion is rectified with the calibrated model once per frame, so
+        # every projection and back-projection after it is the calibrated pinhole (self.K)
+        cam = getattr(world, "calibrated_camera", world.camera)
+        self.K = np.asarray(cam.K, float)
+        self.shape = (int(cam.height), int(cam.width))
+        self._rectify = None
+        if cam.distorted:
+            from sim.camera import rectify_maps
+
+            self._rectify = rectify_maps(cam)
         self.tracker.reset()
         self.aligner = CoarseAligner(self.stages, self.config.coarse)
         self._reset_stats()
@@ -333,6 +361,11 @@ class ImageFrontend:
         if key not in self._images:
             t0 = time.perf_counter()
             img, _ = self.world.render(event.t, seed=self._frame_seed(event), noise=self.config.render_noise)
+            if self._rectify is not None:
+                import cv2
+
+                img = cv2.remap(img, self._rectify[0], self._rectify[1], cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_REPLICATE)
             self._images = {k: v for k, v in self._images.items() if abs(k - key) < 1.0}
             self._images[key] = (Pyramid(img), time.perf_counter() - t0)
         return self._images[key]

@@ -534,25 +534,25 @@ def _sample_clamped(img, u, v):
     return _bilinear(img, v, u)
 
 
-@numba.njit(cache=True, parallel=True)
-def motion_blur_kernel(out, src, M, c, nrm, dplane, fx, fy, cx, cy, rays, use_rays, dist, use_dist):
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def motion_blur_kernel(out, src, G, fx, fy, cx, cy, rays, use_rays, dist, use_dist):
     """The image integrated over the exposure, from the image ``src`` at the mid-exposure pose.
 
-    For sub-exposure pose k (K = M.shape[0]): ``M[k]`` rotates camera-k vectors into the
-    mid-exposure camera frame C0, ``c[k]`` is camera k's centre in C0 (m). Each output pixel's ray
-    in camera k meets the ground plane ``nrm . P = dplane`` of C0 (unit normal, m), whose point is
-    projected into C0 (through the lens ``dist`` when ``use_dist``) and sampled bilinearly; the
-    output is the mean over k (a box exposure). Rotation is exact for any depth; translation is
-    exact on that plane.
+    ``G[k]`` (K, 3, 3) maps the ray ``r = (x_n, y_n, 1)`` of an output pixel in sub-exposure
+    camera k to the direction, in the mid-exposure camera C0, of the ground point it sees:
+    ``G r`` (see :func:`sim.sensor.motion_blur`). Its projection into C0 (through the lens
+    ``dist`` when ``use_dist``) is sampled bilinearly in ``src``; the output is the mean over k
+    (a box exposure). Samples behind C0 take the pixel itself.
     """
     H = out.shape[0]
     W = out.shape[1]
-    K = M.shape[0]
+    K = G.shape[0]
     k1 = dist[0]
     k2 = dist[1]
     p1 = dist[2]
     p2 = dist[3]
     k3 = dist[4]
+    inv_k = 1.0 / K
     for y in numba.prange(H):
         for x in range(W):
             if use_rays:
@@ -563,25 +563,13 @@ def motion_blur_kernel(out, src, M, c, nrm, dplane, fx, fy, cx, cy, rays, use_ra
                 ry = (y - cy) / fy
             acc = 0.0
             for k in range(K):
-                a0 = M[k, 0, 0] * rx + M[k, 0, 1] * ry + M[k, 0, 2]
-                a1 = M[k, 1, 0] * rx + M[k, 1, 1] * ry + M[k, 1, 2]
-                a2 = M[k, 2, 0] * rx + M[k, 2, 1] * ry + M[k, 2, 2]
-                nr = nrm[0] * a0 + nrm[1] * a1 + nrm[2] * a2
-                nc = nrm[0] * c[k, 0] + nrm[1] * c[k, 1] + nrm[2] * c[k, 2]
-                if nr > 1e-9 and dplane > nc:
-                    lam = (dplane - nc) / nr
-                    P0 = c[k, 0] + lam * a0
-                    P1 = c[k, 1] + lam * a1
-                    P2 = c[k, 2] + lam * a2
-                else:
-                    P0 = a0
-                    P1 = a1
-                    P2 = a2
-                if P2 <= 1e-9:
+                P2 = G[k, 2, 0] * rx + G[k, 2, 1] * ry + G[k, 2, 2]
+                if P2 <= 1e-12:
                     acc += src[y, x]
                     continue
-                xn = P0 / P2
-                yn = P1 / P2
+                iz = 1.0 / P2
+                xn = (G[k, 0, 0] * rx + G[k, 0, 1] * ry + G[k, 0, 2]) * iz
+                yn = (G[k, 1, 0] * rx + G[k, 1, 1] * ry + G[k, 1, 2]) * iz
                 if use_dist:
                     r2 = xn * xn + yn * yn
                     g = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
@@ -590,7 +578,7 @@ def motion_blur_kernel(out, src, M, c, nrm, dplane, fx, fy, cx, cy, rays, use_ra
                     xn = xd
                     yn = yd
                 acc += _sample_clamped(src, fx * xn + cx, fy * yn + cy)
-            out[y, x] = acc / K
+            out[y, x] = acc * inv_k
 
 
 @numba.njit(cache=True, parallel=True)

@@ -16,8 +16,8 @@ the order light meets it:
    changes by far less between frames than a real loop's one-frame lag matters).
 3. **Motion blur** (:func:`motion_blur`): the image integrated over the exposure time along the
    trajectory's pose (a box shutter): the mid-exposure image resampled at each sub-exposure pose,
-   with the exact rotation and the translation on the ground plane below, one sample per half
-   pixel of image motion.
+   with the exact rotation and the translation on the ground plane below, one sample per pixel
+   of image motion.
 4. **Optics PSF** (:func:`gaussian_psf`): a separable Gaussian of ``psf_sigma_px``.
 5. **Sensor** (:func:`sensor`): PRNU (fixed pattern, seeded once per camera), then either
    today's additive noise in DN or electrons (255 DN = full well; Poisson shot noise, read
@@ -92,9 +92,10 @@ def auto_exposure(dn: np.ndarray, offmap: np.ndarray, cfg) -> tuple[float, float
 
 def blur_sample_count(motion_px: float, max_samples: int) -> int:
     """Sub-exposure poses for an image motion of ``motion_px`` (px over the exposure): one per
-    half pixel (so that the samples leave no gaps at the bilinear interpolation's resolution),
-    at least 2, at most ``max_samples``."""
-    return int(min(max(math.ceil(2.0 * motion_px) + 1, 2), max_samples))
+    pixel of motion plus one, at least 2, at most ``max_samples``. Bilinear samples one pixel
+    apart along a line sum to a box (their tents are a partition of unity), so a 1-px spacing
+    integrates the motion without gaps."""
+    return int(min(max(math.ceil(motion_px) + 1, 2), max_samples))
 
 
 def motion_blur(src: np.ndarray, cam, R_GtoC0, p_CinG0, R_GtoC_k, p_CinG_k, n_inC0, d_plane: float,
@@ -109,15 +110,22 @@ def motion_blur(src: np.ndarray, cam, R_GtoC0, p_CinG0, R_GtoC_k, p_CinG_k, n_in
     """
     R0 = np.asarray(R_GtoC0, dtype=np.float64)
     Rk = np.asarray(R_GtoC_k, dtype=np.float64)
-    # M_k = R_GtoC0 R_GtoCk^T rotates camera-k vectors into C0; c_k = R_GtoC0 (p_Ck - p_C0)
-    M = np.ascontiguousarray(np.einsum("ij,kmj->kim", R0, Rk))
-    c = np.ascontiguousarray((np.asarray(p_CinG_k, dtype=np.float64) - np.asarray(p_CinG0, dtype=np.float64)) @ R0.T)
+    n = np.asarray(n_inC0, dtype=np.float64)
+    # M_k = R_GtoC0 R_GtoCk^T rotates camera-k vectors into C0; c_k = R_GtoC0 (p_Ck - p_C0) is
+    # camera k's centre in C0. The ray a = M_k r from c_k meets the plane n.P = d at
+    # P = c_k + a (d - n.c_k) / (n.a), proportional to ((d - n.c_k) I + c_k n^T) a: one 3x3
+    # matrix G_k = ((d - n.c_k) I + c_k n^T) M_k per sub-exposure pose (positive scale kept, so
+    # the sign of G r's third component still tells front from back).
+    M = np.einsum("ij,kmj->kim", R0, Rk)
+    c = (np.asarray(p_CinG_k, dtype=np.float64) - np.asarray(p_CinG0, dtype=np.float64)) @ R0.T
+    G = np.empty_like(M)
+    for k in range(len(M)):
+        G[k] = ((float(d_plane) - float(n @ c[k])) * np.eye(3) + np.outer(c[k], n)) @ M[k]
     out = np.empty_like(src, dtype=np.float64)
     use_rays = rays is not None
     r = rays if use_rays else np.zeros((1, 1, 2))
-    motion_blur_kernel(out, np.ascontiguousarray(src, dtype=np.float64), M, c, np.asarray(n_inC0, dtype=np.float64),
-                       float(d_plane), cam.fx, cam.fy, cam.cx, cam.cy, r, use_rays,
-                       np.asarray(cam.dist, dtype=np.float64), bool(cam.distorted))
+    motion_blur_kernel(out, np.ascontiguousarray(src, dtype=np.float64), np.ascontiguousarray(G), cam.fx, cam.fy,
+                       cam.cx, cam.cy, r, use_rays, np.asarray(cam.dist, dtype=np.float64), bool(cam.distorted))
     return out
 
 

@@ -124,22 +124,42 @@ class World:
         """
         st = self.trajectory.state(float(t))
         if self.config.camera.motion_blur and "motion" not in kw:
-            kw["motion"] = self.exposure_motion(float(t))
+            kw["motion"] = self.exposure_motion(st)
         return self.render_pose(st.q_GtoB, st.p_BinG, seed=self.frame_seed(t) if seed is None else seed,
                                 noise=noise, **kw)
 
-    def exposure_motion(self, t: float):
+    def exposure_motion(self, st):
         """The callable :meth:`sim.render.RayCaster.render` integrates motion blur with: for an
         exposure time ``T`` (s) and ``K`` steps, the true camera poses ``(R_GtoC (K, 3, 3),
-        p_CinG (K, 3))`` at ``t + T ((k + 1/2)/K - 1/2)``, an exposure centred on the image time
-        ``t`` (clipped to the trajectory)."""
-        tr = self.trajectory
+        p_CinG (K, 3))`` at ``tau_k = T ((k + 1/2)/K - 1/2)`` about the state ``st`` (a
+        :class:`sim.TrajectoryState` at the image time: the exposure is centred on it).
+
+        Over an exposure (<= 1/60 s) the trajectory's pose is its first-order expansion about
+        ``st``: ``C(q_GtoB(t + tau)) = exp(-[w_BinB tau]x) C(q_GtoB(t))``, ``p_BinG(t + tau) =
+        p_BinG + v_BinG tau``. The neglected terms are the angular acceleration and the
+        acceleration: the swing's (11 deg at 4.2 s: <= 1.5 rad/s^2) moves the image by
+        0.5 * 1.5 * (T/2)^2 * 1140 px <= 0.02 px at T = 1/60 s; evaluating the trajectory's jets
+        per sub-exposure would cost more than the blur itself.
+        """
+        from .quaternion import exp_rotvec, to_rotation
+
+        C = to_rotation(np.asarray(st.q_GtoB, dtype=np.float64))
+        w = np.asarray(st.w_BinB, dtype=np.float64)
+        v = np.asarray(st.v_BinG, dtype=np.float64)
+        p = np.asarray(st.p_BinG, dtype=np.float64)
+        cam = self.camera
+        R_BtoC = cam.R_BtoC
 
         def motion(T: float, K: int):
-            ts = np.clip(t + T * ((np.arange(K) + 0.5) / K - 0.5), tr.t0, tr.t_end)
-            st = tr.state(ts)
-            poses = [self.camera.pose(st.q_GtoB[k], st.p_BinG[k]) for k in range(K)]
-            return np.stack([p[0] for p in poses]), np.stack([p[1] for p in poses])
+            taus = T * ((np.arange(K) + 0.5) / K - 0.5)
+            R = np.empty((K, 3, 3))
+            P = np.empty((K, 3))
+            for k, tau in enumerate(taus):
+                # exp_rotvec is the JPL quaternion of a rotation by the vector; C(dq) = exp(-[w tau]x)
+                Ck = to_rotation(exp_rotvec(w * tau)) @ C
+                R[k] = R_BtoC @ Ck
+                P[k] = p + v * tau + Ck.T @ cam.p_CinB
+            return R, P
 
         return motion
 

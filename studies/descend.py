@@ -220,7 +220,9 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
                                      sigma_a=world.imu.sigma_a, sigma_wa=world.imu.sigma_wa)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x1417]))
     q0, bg0, v0, ba0, p0, P0 = initial_estimate(world, imu, cfg, params, rng)
-    ekf = Ekf(params, CameraModel.from_object(world.camera), Planet.from_object(world.planet),
+    # the filter's camera is the calibrated one (the truth only when calibration is perfect)
+    ekf = Ekf(params, CameraModel.from_object(getattr(world, "calibrated_camera", world.camera)),
+              Planet.from_object(world.planet),
               float(imu.t[0]), q0, p0, v0, b_g=bg0, b_a=ba0, P0=P0)
     fe = None
     if frontend == "oracle":
