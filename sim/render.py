@@ -312,8 +312,8 @@ class RayCaster:
         blur_k, blur_px = 1, 0.0
         if cc.motion_blur and motion is not None:
             n_inC0 = R_CtoN[2, :].copy()  # NED down in C0: the ground plane's normal, away from the camera
-            R2, p2 = motion(t_exp, 2)
-            blur_px = self._image_motion(np.asarray(R_GtoC, dtype=np.float64), np.asarray(p_CinG, dtype=np.float64),
+            R2, p2 = motion(t_exp, 2)  # at -T/4 and +T/4: half the exposure's motion
+            blur_px = 2.0 * self._image_motion(np.asarray(R_GtoC, dtype=np.float64), np.asarray(p_CinG, dtype=np.float64),
                                          np.asarray(R2), np.asarray(p2), n_inC0, alt)
             blur_k = SN.blur_sample_count(blur_px, cc.motion_blur_max_samples)
             Rk, pk = motion(t_exp, blur_k)
@@ -328,8 +328,8 @@ class RayCaster:
                                exposure_time=t_exp, blur_samples=blur_k, blur_px=float(blur_px))
 
     def _image_motion(self, R0, p0, R2, p2, n_inC0, d_plane) -> float:
-        """Largest displacement (px) over the exposure of the frame's corner and edge-centre pixels
-        between the first and last sub-exposure poses ``R2, p2`` (2, 3, 3), (2, 3), on the plane."""
+        """Largest displacement (px) of the frame's corner and edge-centre pixels between the two
+        poses ``R2, p2`` (2, 3, 3), (2, 3), on the ground plane ``n_inC0 . P = d_plane`` of C0."""
         cam = self.camera
         xs = np.array([0.0, cam.width - 1.0, 0.0, cam.width - 1.0, 0.5 * (cam.width - 1), 0.0, cam.width - 1.0,
                        0.5 * (cam.width - 1)])
