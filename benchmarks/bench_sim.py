@@ -6,6 +6,11 @@ the same pose into a 768x484 image (what a flat-world renderer would cost). The 
 50 ms per frame on the 2-core reference machine. The single-thread time and the CPU time are
 reported too: on a shared machine the wall time of the parallel kernel also counts other
 processes (with both cores free it is about half the single-thread time).
+
+Beside each render row, the same frame with every camera effect on (``sim.REALISTIC_CAMERA``:
+cast shadows, auto-exposure, motion blur over the exposure, optics PSF, electron sensor with
+PRNU, lens distortion), its peer the effects-off render of the same run; the target is the same
+50 ms. The shadow grids are built in the warm-up render (once per raster and sun).
 """
 
 from __future__ import annotations
@@ -58,6 +63,9 @@ def run(quick: bool = False) -> list[dict]:
     world.terrain  # noqa: B018 - builds the 7 m map
     t_build = time.perf_counter() - t_build
     rows = [row("build world + 7 m/px map (7x8 km)", t_build, "s", note="includes numba cache load")]
+    from sim.config import REALISTIC_CAMERA
+
+    real = sim.load_world("paper", seed=0, camera=REALISTIC_CAMERA)
     alts = (3500.0, 700.0) if quick else (3500.0, 1500.0, 700.0, 200.0, 50.0)
     for alt in alts:
         t = world.trajectory.time_at_altitude(alt)
@@ -77,6 +85,14 @@ def run(quick: bool = False) -> list[dict]:
                         "cv2.warpPerspective (flat ground)", peer, target="< 50 ms",
                         note=f"{threads} threads; 1 thread {one * 1e3:.0f} ms; CPU {cpu * 1e3:.0f} ms; "
                              f"{info.offmap_pixels} off-map px"))
+        _, rinfo = real.render(t)  # warm-up: the effect kernels, the shadow grid of this raster
+        eff = best_time(lambda: real.render(t), repeat=repeat)
+        ecpu = _cpu_best(lambda: real.render(t), repeat)
+        rows.append(row(f"render 768x484 at {alt:.0f} m, every camera effect on", eff, "s",
+                        "same frame, effects off", ours, target="< 50 ms",
+                        note=f"CPU {ecpu * 1e3:.0f} ms; {rinfo.blur_samples} blur samples "
+                             f"({rinfo.blur_px:.1f} px), {rinfo.shadowed_pixels} shadowed px, "
+                             f"exposure {rinfo.exposure_time * 1e3:.2f} ms"))
     ours = best_time(lambda: world.imu_samples(noise=True), repeat=repeat)
     n = len(world.imu_samples(noise=False).t)
     rows.append(row(f"IMU samples, whole descent ({n} at {world.imu.rate_hz:g} Hz, noisy)", ours, "s",

@@ -57,9 +57,11 @@ Public API
     densities, SI), ``bias_g0, bias_a0`` (initial bias sigmas);
     ``.imu_samples(noise: bool = True, seed: int | None = None) -> ImuSamples`` with ``t`` (K,),
     ``wm, am, bg, ba`` (K, 3) — instantaneous samples, see :mod:`sim.imu`;
-    ``.camera``: :class:`Camera` ``width, height, fx, fy, cx, cy, K, q_BtoC, R_BtoC, p_CinB``,
-    ``.project(p_inC) -> (n, 2)`` (x = col, y = row), ``.pose(q_GtoB, p_BinG) -> (R_GtoC,
-    p_CinG)``, ``.normalized(p_inC)``, ``.pixel_to_ray(x, y)``;
+    ``.camera``: the true :class:`Camera` ``width, height, fx, fy, cx, cy, K, q_BtoC, R_BtoC, p_CinB,
+    dist`` (Brown-Conrady k1 k2 p1 p2 k3), ``.project(p_inC) -> (n, 2)`` (x = col, y = row, through
+    the lens), ``.pose(q_GtoB, p_BinG) -> (R_GtoC, p_CinG)``, ``.normalized(p_inC)``,
+    ``.pixel_to_ray(x, y)``; ``.calibrated_camera``: the camera the filter and the front end use
+    (seeded calibration errors of ``camera.calib_*``; the same object as ``.camera`` at zero);
     ``.image_schedule`` (list of :class:`ImageEvent`: ``t, alt, frame, ml, of, phase``),
     ``.image_times`` (K,);
     ``.render(t, seed=None, noise=True, sun_elevation_deg=None, sun_azimuth_deg=None) ->
@@ -71,13 +73,18 @@ Errors (all :class:`fixedpoint.errors.WorkbenchError`): :class:`UnknownNameError
 planet, source), :class:`TimeRangeError` (a time outside the trajectory), :class:`OffMapError`
 (a pose or point off the map), :class:`ConfigError` (bad configuration values, e.g. negative rates).
 
+Camera effects (``CameraConfig``: cast shadows, motion blur, PSF, electron sensor with PRNU,
+auto-exposure, lens distortion, calibration error) are all off by default; ``REALISTIC_CAMERA``
+holds sourced values for the paper's camera that switch them on (``camera=REALISTIC_CAMERA``).
+
 Modules: config, planet, frames, quaternion, jet, noise, surface, shading, terrain, trajectory,
-imu, camera, render (kernels: every numba kernel), schedule, world, export.
+imu, camera, render, sensor (kernels: every numba kernel), schedule, world, export.
 """
 
 from . import quaternion
 from .camera import Camera
 from .config import (
+    REALISTIC_CAMERA,
     SCENARIOS,
     CameraConfig,
     ImuConfig,
@@ -104,6 +111,7 @@ __all__ = [
     "load_world",
     "World",
     "SCENARIOS",
+    "REALISTIC_CAMERA",
     "ScenarioConfig",
     "SiteConfig",
     "TerrainConfig",

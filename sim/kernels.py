@@ -628,21 +628,33 @@ def _uniform(seed, idx):
 
 
 @numba.njit(cache=True, parallel=True)
+def prnu_kernel(out, prnu, prnu_seed):
+    """PRNU gain map (H, W): ``1 + prnu g``, ``g`` a standard normal of (``prnu_seed``, pixel)."""
+    H = out.shape[0]
+    W = out.shape[1]
+    for y in numba.prange(H):
+        for x in range(W):
+            out[y, x] = 1.0 + prnu * _gauss(prnu_seed, y * W + x)
+
+
+@numba.njit(cache=True, parallel=True)
 def sensor_kernel(img, dn, offmap, fill, add_noise, noise_seed, read2, shot, electrons, gain, full_well, read_e,
-                  prnu, prnu_seed):
+                  prnu_map, use_prnu):
     """Sensor and quantization: noise-free DN (H, W) float64 -> uint8 image (H, W).
 
-    ``prnu > 0``: each pixel's response is scaled by ``1 + prnu g``, ``g`` a fixed standard normal
-    of (``prnu_seed``, pixel). Then, with ``add_noise``, either (``electrons`` false) additive noise
-    of variance ``read2 + shot DN`` (DN^2), or (``electrons``) the signal in electrons
-    ``DN gain`` (e-/DN) with Poisson shot noise (by inversion below 30 e-, its normal limit above)
-    clipped at ``full_well`` (e-), plus read noise ``read_e`` (e-, normal), back to DN. Rounded
-    half up to 0..255; off-map pixels get ``fill`` (no noise). The noise of a pixel is a function
-    of ``noise_seed`` and the pixel only (reproducible, independent of the thread schedule).
+    ``use_prnu``: each pixel's response is scaled by ``prnu_map`` (H, W) (:func:`prnu_kernel`, the
+    camera's fixed pattern). Then, with ``add_noise``, either (``electrons`` false) additive
+    noise of variance ``read2 + shot DN`` (DN^2), or (``electrons``) the signal in electrons
+    ``DN gain`` (e-/DN) with Poisson shot noise and normal read noise ``read_e`` (e-): below 30 e-
+    the Poisson count by inversion plus the read noise, above it their normal limit (one draw of
+    variance ``e + read_e^2``); clipped at ``full_well`` (e-), back to DN. Rounded half up to
+    0..255; off-map pixels get ``fill`` (no noise). The noise of a pixel is a function of
+    ``noise_seed`` and the pixel only (reproducible, independent of the thread schedule).
     """
     H = img.shape[0]
     W = img.shape[1]
     shot_seed = noise_seed ^ np.uint64(0x5D0751A3C2B1E4F7)
+    read_var = read_e * read_e
     for y in numba.prange(H):
         for x in range(W):
             if offmap[y, x]:
@@ -650,8 +662,8 @@ def sensor_kernel(img, dn, offmap, fill, add_noise, noise_seed, read2, shot, ele
                 continue
             v = dn[y, x]
             idx = y * W + x
-            if prnu > 0.0:
-                v = v * (1.0 + prnu * _gauss(prnu_seed, idx))
+            if use_prnu:
+                v = v * prnu_map[y, x]
             if electrons:
                 e = v * gain
                 if e < 0.0:
@@ -666,13 +678,11 @@ def sensor_kernel(img, dn, offmap, fill, add_noise, noise_seed, read2, shot, ele
                             k += 1
                             p *= e / k
                             cdf += p
-                        e = float(k)
+                        e = float(k) + read_e * _gauss(noise_seed, idx)
                     else:
-                        e += math.sqrt(e) * _gauss(shot_seed, idx)
+                        e += math.sqrt(e + read_var) * _gauss(noise_seed, idx)
                 if e > full_well:
-                    e = full_well
-                if add_noise:
-                    e += read_e * _gauss(noise_seed, idx)
+                    e = full_well  # the ADC's full scale is the full well (noise above it is clipped too)
                 v = e / gain
             elif add_noise:
                 var = read2 + shot * max(v, 0.0)

@@ -161,6 +161,7 @@ class RayCaster:
         self.prnu_seed = np.uint64(int(prnu_seed) % (2**64))
         self._shadows: dict = {}
         self._rays = None
+        self._prnu = None
         self.surface = surface
         self.local = local
         self.camera = camera
@@ -320,7 +321,9 @@ class RayCaster:
             dn = SN.motion_blur(dn, cam, R_GtoC, p_CinG, Rk, pk, n_inC0, alt, rays)
         if cc.psf_sigma_px > 0.0:
             dn = SN.gaussian_psf(dn, float(cc.psf_sigma_px))
-        img = SN.sensor(dn, off, cc, noise_seed, bool(noise), self.prnu_seed)
+        if cc.prnu > 0.0 and self._prnu is None:
+            self._prnu = SN.prnu_map(dn.shape, cc.prnu, self.prnu_seed)  # once per camera
+        img = SN.sensor(dn, off, cc, noise_seed, bool(noise), self.prnu_seed, self._prnu)
         gsd = alt / (0.5 * (cam.fx + cam.fy)) / max(R_CtoN[2, 2], 1e-3)
         n_shadow = int(np.count_nonzero((lit < 0.5) & (off == 0))) if cc.shadows else 0
         return img, RenderInfo(offmap_pixels=n_off, offmap_fill=int(cc.offmap_fill), level_m_per_px=lv.res,

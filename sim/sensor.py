@@ -17,7 +17,7 @@ the order light meets it:
 3. **Motion blur** (:func:`motion_blur`): the image integrated over the exposure time along the
    trajectory's pose (a box shutter): the mid-exposure image resampled at each sub-exposure pose,
    with the exact rotation and the translation on the ground plane below, one sample per pixel
-   of image motion.
+   of image motion (at least two).
 4. **Optics PSF** (:func:`gaussian_psf`): a separable Gaussian of ``psf_sigma_px``.
 5. **Sensor** (:func:`sensor`): PRNU (fixed pattern, seeded once per camera), then either
    today's additive noise in DN or electrons (255 DN = full well; Poisson shot noise, read
@@ -33,10 +33,10 @@ import math
 
 import numpy as np
 
-from .kernels import (convolve_cols_kernel, convolve_rows_kernel, motion_blur_kernel, sensor_kernel,
+from .kernels import (convolve_cols_kernel, convolve_rows_kernel, motion_blur_kernel, prnu_kernel, sensor_kernel,
                       shadow_depth_kernel)
 
-__all__ = ["shadow_depth", "shadow_lit", "auto_exposure", "motion_blur", "gaussian_psf", "sensor",
+__all__ = ["shadow_depth", "shadow_lit", "auto_exposure", "motion_blur", "gaussian_psf", "sensor", "prnu_map",
            "blur_sample_count", "SHADOW_TOL"]
 
 SHADOW_TOL = 0.02
@@ -92,10 +92,10 @@ def auto_exposure(dn: np.ndarray, offmap: np.ndarray, cfg) -> tuple[float, float
 
 def blur_sample_count(motion_px: float, max_samples: int) -> int:
     """Sub-exposure poses for an image motion of ``motion_px`` (px over the exposure): one per
-    pixel of motion plus one, at least 2, at most ``max_samples``. Bilinear samples one pixel
-    apart along a line sum to a box (their tents are a partition of unity), so a 1-px spacing
-    integrates the motion without gaps."""
-    return int(min(max(math.ceil(motion_px) + 1, 2), max_samples))
+    pixel of motion, at least 2, at most ``max_samples``. The K samples sit at the centres of K
+    equal parts of the exposure, ``motion_px / K <= 1`` px apart: bilinear samples at most one
+    pixel apart along a line sum to (nearly) a box, their tents overlapping without gaps."""
+    return int(min(max(math.ceil(motion_px - 1e-9), 2), max_samples))
 
 
 def motion_blur(src: np.ndarray, cam, R_GtoC0, p_CinG0, R_GtoC_k, p_CinG_k, n_inC0, d_plane: float,
@@ -143,14 +143,26 @@ def gaussian_psf(img: np.ndarray, sigma_px: float) -> np.ndarray:
     return out
 
 
+def prnu_map(shape, prnu: float, prnu_seed) -> np.ndarray:
+    """The camera's PRNU gain map (H, W) float64, ``1 + prnu g`` (:func:`sim.kernels.prnu_kernel`):
+    a function of the seed and the pixel, the same in every frame."""
+    out = np.empty(shape, dtype=np.float64)
+    prnu_kernel(out, float(prnu), np.uint64(prnu_seed))
+    return out
+
+
 def sensor(dn: np.ndarray, offmap: np.ndarray, cfg, noise_seed: np.uint64, add_noise: bool,
-           prnu_seed: np.uint64) -> np.ndarray:
+           prnu_seed: np.uint64, prnu: np.ndarray | None = None) -> np.ndarray:
     """The 8-bit image (H, W) uint8 of the noise-free DN ``dn`` (:func:`sim.kernels.sensor_kernel`)
-    under the sensor of ``cfg`` (a :class:`sim.config.CameraConfig`)."""
+    under the sensor of ``cfg`` (a :class:`sim.config.CameraConfig`); ``prnu``: the camera's
+    :func:`prnu_map` if already made (else made from ``prnu_seed`` when ``cfg.prnu > 0``)."""
     img = np.empty(dn.shape, dtype=np.uint8)
     electrons = cfg.sensor_model == "electrons"
     gain = float(cfg.full_well_e) / 255.0  # e- per DN: the ADC's 255 DN span the full well
+    use_prnu = float(cfg.prnu) > 0.0
+    if use_prnu and prnu is None:
+        prnu = prnu_map(dn.shape, cfg.prnu, prnu_seed)
     sensor_kernel(img, np.ascontiguousarray(dn, dtype=np.float64), offmap, np.uint8(cfg.offmap_fill), bool(add_noise),
                   np.uint64(noise_seed), float(cfg.read_noise) ** 2, float(cfg.shot_noise), electrons, gain,
-                  float(cfg.full_well_e), float(cfg.read_noise_e), float(cfg.prnu), np.uint64(prnu_seed))
+                  float(cfg.full_well_e), float(cfg.read_noise_e), prnu if use_prnu else np.ones((1, 1)), use_prnu)
     return img
