@@ -203,14 +203,20 @@ class RayCaster:
                 co = self.level("coarse")
                 outer = self._shadow_depth("coarse", sun)
                 geo += [co.north0, co.east0, co.res]
-            self._shadows[key] = SN.shadow_lit(self._shadow_depth(which, sun, outer, geo), lv.res)
+            if which == "coarse":
+                depth = self._shadow_depth("coarse", sun)
+            else:
+                # a finer raster's depth is needed only for its lit grid: not kept (tens of MB)
+                depth = SN.shadow_depth(lv.dem, geo, sun, outer)
+            self._shadows[key] = SN.shadow_lit(depth, lv.res)
         return self._shadows[key]
 
-    def _shadow_depth(self, which, sun, outer=None, geo=None):
+    def _shadow_depth(self, which, sun):
+        # the coarse raster's depth, kept: the finer rasters take their borders from it
         key = ("depth", which, tuple(float(v) for v in sun))
         if key not in self._shadows:
             lv = self.level(which)
-            self._shadows[key] = SN.shadow_depth(lv.dem, geo or [lv.north0, lv.east0, lv.res], sun, outer)
+            self._shadows[key] = SN.shadow_depth(lv.dem, [lv.north0, lv.east0, lv.res], sun)
         return self._shadows[key]
 
     @property
