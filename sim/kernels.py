@@ -8,7 +8,7 @@ modules (:mod:`sim.noise`, :mod:`sim.surface`, :mod:`sim.shading`, :mod:`sim.ren
 Contents: integer hash and value noise, octave sums (:mod:`sim.noise` explains octaves and band
 limits), Catmull-Rom bicubic sampling of the real data, grid sampling of the true surface, the
 shading model (:mod:`sim.shading`), the ray caster (:mod:`sim.render`) and the camera's effects
-(:mod:`sim.sensor`: shadow depth, motion blur, PSF, sensor).
+(:mod:`sim.sensor`: shadow depth, motion-blur maps, PRNU, sensor).
 """
 
 import math
@@ -334,7 +334,7 @@ def shade_lit(log_albedo, dh_dn, dh_de, sun_n, sun_e, sun_d, ambient, exposure, 
 
 
 @numba.njit(cache=True, parallel=True)
-def render_kernel(dnbuf, offmap, litbuf, R_CtoN, o, fx, fy, cx, cy, rays, use_rays, dem, gn, ge, la, n0, e0, res,
+def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays, use_rays, dem, gn, ge, la, n0, e0, res,
                   h_top, slope, atab, asalt, raster_band, sun, ambient, exposure, f_mean, tol, shadow, use_shadow):
     """Ray-cast every pixel onto the raster height field and shade the hit (sim.render).
 
@@ -344,7 +344,8 @@ def render_kernel(dnbuf, offmap, litbuf, R_CtoN, o, fx, fy, cx, cy, rays, use_ra
     ``use_rays``: the pixel's ray is ``rays[y, x]`` (undistorted normalized coordinates, a lens
     with distortion) instead of ``((x - cx)/fx, (y - cy)/fy)``. ``use_shadow``: the direct light
     is scaled by the raster grid ``shadow`` (lit fraction, bilinear at the hit), written to
-    litbuf (H, W) float32 (1 where not shadowed or not used).
+    litbuf (H, W) float32 (1 where not shadowed or not used). rowsum (H, 2) float64 receives
+    per row the sum of the on-map pixels' DN and their count (the auto-exposure's metering).
     """
     Hr = dem.shape[0]
     Wr = dem.shape[1]
@@ -353,6 +354,8 @@ def render_kernel(dnbuf, offmap, litbuf, R_CtoN, o, fx, fy, cx, cy, rays, use_ra
     cam_h = -o[2]
     for y in numba.prange(H):
         s_prev = -1.0  # hit distance of the previous pixel of this row (rows are independent)
+        row_sum = 0.0
+        row_n = 0.0
         for x in range(W):
             if use_rays:
                 dx = rays[y, x, 0]
@@ -439,6 +442,10 @@ def render_kernel(dnbuf, offmap, litbuf, R_CtoN, o, fx, fy, cx, cy, rays, use_ra
                 dn = shade(a, _bilinear(gn, rr, cc), _bilinear(ge, rr, cc), sun[0], sun[1], sun[2], ambient, exposure)
             dnbuf[y, x] = dn
             offmap[y, x] = 0
+            row_sum += dn
+            row_n += 1.0
+        rowsum[y, 0] = row_sum
+        rowsum[y, 1] = row_n
 
 
 # ---------------------------------------------------------------------------------------------
@@ -518,54 +525,37 @@ def shadow_depth_kernel(dem, geo, dr, dc, tan_el, outer, has_outer, depth):
             depth[i, j] = S[i, j] - dem[i, j]
 
 
-@numba.njit(cache=True, inline="always")
-def _sample_clamped(img, u, v):
-    # bilinear sample at (u = column, v = row), the border pixel repeated outside
-    H = img.shape[0]
-    W = img.shape[1]
-    if u < 0.0:
-        u = 0.0
-    if v < 0.0:
-        v = 0.0
-    if u > W - 1.0:
-        u = W - 1.0
-    if v > H - 1.0:
-        v = H - 1.0
-    return _bilinear(img, v, u)
-
-
 @numba.njit(cache=True, parallel=True, fastmath=True)
-def motion_blur_kernel(out, src, G, fx, fy, cx, cy, rays, use_rays, dist, use_dist):
-    """The image integrated over the exposure, from the image ``src`` at the mid-exposure pose.
+def blur_maps_kernel(mapx, mapy, G, fx, fy, cx, cy, rays, use_rays, dist, use_dist):
+    """Where each pixel of each sub-exposure image reads the mid-exposure image (motion blur).
 
     ``G[k]`` (K, 3, 3) maps the ray ``r = (x_n, y_n, 1)`` of an output pixel in sub-exposure
     camera k to the direction, in the mid-exposure camera C0, of the ground point it sees:
     ``G r`` (see :func:`sim.sensor.motion_blur`). Its projection into C0 (through the lens
-    ``dist`` when ``use_dist``) is sampled bilinearly in ``src``; the output is the mean over k
-    (a box exposure). Samples behind C0 take the pixel itself.
+    ``dist`` when ``use_dist``) goes to ``mapx[k], mapy[k]`` (K, H, W) float32 (column, row), for
+    ``cv2.remap``. A point behind C0 maps to the pixel itself.
     """
-    H = out.shape[0]
-    W = out.shape[1]
-    K = G.shape[0]
+    K = mapx.shape[0]
+    H = mapx.shape[1]
+    W = mapx.shape[2]
     k1 = dist[0]
     k2 = dist[1]
     p1 = dist[2]
     p2 = dist[3]
     k3 = dist[4]
-    inv_k = 1.0 / K
     for y in numba.prange(H):
-        for x in range(W):
-            if use_rays:
-                rx = rays[y, x, 0]
-                ry = rays[y, x, 1]
-            else:
-                rx = (x - cx) / fx
-                ry = (y - cy) / fy
-            acc = 0.0
-            for k in range(K):
+        for k in range(K):
+            for x in range(W):
+                if use_rays:
+                    rx = rays[y, x, 0]
+                    ry = rays[y, x, 1]
+                else:
+                    rx = (x - cx) / fx
+                    ry = (y - cy) / fy
                 P2 = G[k, 2, 0] * rx + G[k, 2, 1] * ry + G[k, 2, 2]
                 if P2 <= 1e-12:
-                    acc += src[y, x]
+                    mapx[k, y, x] = x
+                    mapy[k, y, x] = y
                     continue
                 iz = 1.0 / P2
                 xn = (G[k, 0, 0] * rx + G[k, 0, 1] * ry + G[k, 0, 2]) * iz
@@ -577,47 +567,8 @@ def motion_blur_kernel(out, src, G, fx, fy, cx, cy, rays, use_rays, dist, use_di
                     yd = g * yn + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn
                     xn = xd
                     yn = yd
-                acc += _sample_clamped(src, fx * xn + cx, fy * yn + cy)
-            out[y, x] = acc * inv_k
-
-
-@numba.njit(cache=True, parallel=True)
-def convolve_rows_kernel(out, src, w):
-    """``out[y, x] = sum_k w[k] src[y, x + k - R]`` (R = len(w) // 2), border repeated."""
-    H = src.shape[0]
-    W = src.shape[1]
-    R = w.shape[0] // 2
-    for y in numba.prange(H):
-        for x in range(W):
-            acc = 0.0
-            for k in range(w.shape[0]):
-                xx = x + k - R
-                if xx < 0:
-                    xx = 0
-                elif xx > W - 1:
-                    xx = W - 1
-                acc += w[k] * src[y, xx]
-            out[y, x] = acc
-
-
-@numba.njit(cache=True, parallel=True)
-def convolve_cols_kernel(out, src, w):
-    """``out[y, x] = sum_k w[k] src[y + k - R, x]`` (R = len(w) // 2), border repeated."""
-    H = src.shape[0]
-    W = src.shape[1]
-    R = w.shape[0] // 2
-    for y in numba.prange(H):
-        for x in range(W):
-            out[y, x] = 0.0
-        for k in range(w.shape[0]):
-            yy = y + k - R
-            if yy < 0:
-                yy = 0
-            elif yy > H - 1:
-                yy = H - 1
-            wk = w[k]
-            for x in range(W):
-                out[y, x] += wk * src[yy, x]
+                mapx[k, y, x] = fx * xn + cx
+                mapy[k, y, x] = fy * yn + cy
 
 
 @numba.njit(cache=True, inline="always")

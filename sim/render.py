@@ -299,12 +299,13 @@ class RayCaster:
         dn = np.empty((cam.height, cam.width), dtype=np.float64)
         off = np.empty((cam.height, cam.width), dtype=np.uint8)
         lit = np.empty((cam.height, cam.width), dtype=np.float32)
+        rowsum = np.empty((cam.height, 2), dtype=np.float64)
         atab = self.surface.albedo_octaves
         h_top = self._slab_top(lv, R_CtoN, o)
         noise_seed = np.uint64(0 if seed is None else int(seed) % (2**64))
         rays = self.rays
         shadow = self.shadow_grid(self._name_of(lv), sun) if cc.shadows else np.ones((2, 2), dtype=np.float32)
-        render_kernel(dn, off, lit, np.ascontiguousarray(R_CtoN), np.ascontiguousarray(o), cam.fx, cam.fy, cam.cx,
+        render_kernel(dn, off, lit, rowsum, np.ascontiguousarray(R_CtoN), np.ascontiguousarray(o), cam.fx, cam.fy, cam.cx,
                       cam.cy, rays if rays is not None else np.zeros((1, 1, 2)), rays is not None,
                       lv.dem, lv.gn, lv.ge, lv.la, lv.north0, lv.east0, lv.res, h_top, lv.slope,
                       atab.table, atab.salt, lv.albedo_band, sun, float(self.tcfg.ambient), float(cc.exposure),
@@ -314,7 +315,7 @@ class RayCaster:
             raise OffMapError("no pixel of the image sees the map")
         t_exp = float(cc.exposure_time)
         if cc.auto_exposure:
-            t_exp, scale = SN.auto_exposure(dn, off, cc)
+            t_exp, scale = SN.auto_exposure(dn, off, cc, rowsum)
             dn *= scale
         blur_k, blur_px = 1, 0.0
         if cc.motion_blur and motion is not None:
@@ -325,11 +326,10 @@ class RayCaster:
             blur_k = SN.blur_sample_count(blur_px, cc.motion_blur_max_samples)
             Rk, pk = motion(t_exp, blur_k)
             dn = SN.motion_blur(dn, cam, R_GtoC, p_CinG, Rk, pk, n_inC0, alt, rays)
-        if cc.psf_sigma_px > 0.0:
-            dn = SN.gaussian_psf(dn, float(cc.psf_sigma_px))
         if cc.prnu > 0.0 and self._prnu is None:
             self._prnu = SN.prnu_map(dn.shape, cc.prnu, self.prnu_seed)  # once per camera
-        img = SN.sensor(dn, off, cc, noise_seed, bool(noise), self.prnu_seed, self._prnu)
+        # the optics PSF (cc.psf_sigma_px) is applied inside the sensor pass
+        img = SN.sensor(dn, off, cc, noise_seed, bool(noise), self.prnu_seed, self._prnu, psf=True)
         gsd = alt / (0.5 * (cam.fx + cam.fy)) / max(R_CtoN[2, 2], 1e-3)
         n_shadow = int(np.count_nonzero((lit < 0.5) & (off == 0))) if cc.shadows else 0
         return img, RenderInfo(offmap_pixels=n_off, offmap_fill=int(cc.offmap_fill), level_m_per_px=lv.res,

@@ -24,7 +24,8 @@ the order light meets it:
    noise, full-well clipping), rounded half up to uint8.
 
 Every step is off by default (:class:`sim.config.CameraConfig`) and, when off, does not touch the
-values: the default image is today's bit for bit. All kernels are in :mod:`sim.kernels`.
+values: the default image is today's bit for bit. The numba kernels are in :mod:`sim.kernels`;
+the two standard image operations (bilinear remap, separable filter) are OpenCV's.
 """
 
 from __future__ import annotations
@@ -33,8 +34,9 @@ import math
 
 import numpy as np
 
-from .kernels import (convolve_cols_kernel, convolve_rows_kernel, motion_blur_kernel, prnu_kernel, sensor_kernel,
-                      shadow_depth_kernel)
+import cv2
+
+from .kernels import blur_maps_kernel, prnu_kernel, sensor_kernel, shadow_depth_kernel
 
 __all__ = ["shadow_depth", "shadow_lit", "auto_exposure", "motion_blur", "gaussian_psf", "sensor", "prnu_map",
            "blur_sample_count", "SHADOW_TOL"]
@@ -76,13 +78,18 @@ def shadow_lit(depth: np.ndarray, res: float) -> np.ndarray:
     return (depth <= SHADOW_TOL * res).astype(np.float32)
 
 
-def auto_exposure(dn: np.ndarray, offmap: np.ndarray, cfg) -> tuple[float, float]:
+def auto_exposure(dn: np.ndarray, offmap: np.ndarray, cfg, rowsum: np.ndarray | None = None) -> tuple[float, float]:
     """``(exposure_time, scale)``: the exposure time (s) that brings the mean noise-free DN of the
     on-map pixels of ``dn`` (taken at ``cfg.exposure_time``) to ``cfg.auto_exposure_target_dn``,
     clipped to [``exposure_time_min``, ``exposure_time_max``], and the brightness scale it gives.
-    The mean is of the unclipped signal (the camera's metering sees the linear signal)."""
-    on = offmap == 0
-    mean = float(dn[on].mean()) if on.any() else 0.0
+    The mean is of the unclipped signal (the camera's metering sees the linear signal);
+    ``rowsum`` (H, 2): the ray caster's per-row sums and counts of it, if at hand."""
+    if rowsum is not None:
+        tot = rowsum.sum(axis=0)
+        mean = float(tot[0] / tot[1]) if tot[1] > 0 else 0.0
+    else:
+        on = offmap == 0
+        mean = float(dn[on].mean()) if on.any() else 0.0
     t = float(cfg.exposure_time)
     if mean > 0.0:
         t = t * float(cfg.auto_exposure_target_dn) / mean
@@ -121,26 +128,30 @@ def motion_blur(src: np.ndarray, cam, R_GtoC0, p_CinG0, R_GtoC_k, p_CinG_k, n_in
     G = np.empty_like(M)
     for k in range(len(M)):
         G[k] = ((float(d_plane) - float(n @ c[k])) * np.eye(3) + np.outer(c[k], n)) @ M[k]
-    out = np.empty_like(src, dtype=np.float64)
+    K = len(G)
+    H, W = src.shape
+    mapx = np.empty((K, H, W), dtype=np.float32)
+    mapy = np.empty((K, H, W), dtype=np.float32)
     use_rays = rays is not None
-    r = rays if use_rays else np.zeros((1, 1, 2))
-    motion_blur_kernel(out, np.ascontiguousarray(src, dtype=np.float64), np.ascontiguousarray(G), cam.fx, cam.fy,
-                       cam.cx, cam.cy, r, use_rays, np.asarray(cam.dist, dtype=np.float64), bool(cam.distorted))
-    return out
+    blur_maps_kernel(mapx, mapy, np.ascontiguousarray(G), cam.fx, cam.fy, cam.cx, cam.cy,
+                     rays if use_rays else np.zeros((1, 1, 2)), use_rays, np.asarray(cam.dist, dtype=np.float64),
+                     bool(cam.distorted))
+    # the gather is OpenCV's bilinear remap (SIMD; 1/32-px interpolation steps, far below what a
+    # blur of >= 2 samples resolves); float32 holds DN to 1e-5
+    img = np.ascontiguousarray(src, dtype=np.float32)
+    acc = np.zeros((H, W), dtype=np.float32)
+    for k in range(K):
+        acc += cv2.remap(img, mapx[k], mapy[k], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return acc.astype(np.float64) * (1.0 / K)
 
 
 def gaussian_psf(img: np.ndarray, sigma_px: float) -> np.ndarray:
     """``img`` (H, W) convolved with a normalized Gaussian of ``sigma_px`` (px), radius
     ``ceil(4 sigma)``, border repeated; float64 (H, W)."""
-    R = int(math.ceil(4.0 * sigma_px))
-    k = np.arange(-R, R + 1, dtype=np.float64)
-    w = np.exp(-0.5 * (k / sigma_px) ** 2)
-    w /= w.sum()
-    tmp = np.empty_like(img, dtype=np.float64)
-    out = np.empty_like(img, dtype=np.float64)
-    convolve_rows_kernel(tmp, np.ascontiguousarray(img, dtype=np.float64), w)
-    convolve_cols_kernel(out, tmp, w)
-    return out
+    w = psf_weights(sigma_px)
+    # OpenCV's separable filter: SIMD, ~5x a plain numba loop (a standard operation, nothing to model)
+    return cv2.sepFilter2D(np.ascontiguousarray(img, dtype=np.float64), cv2.CV_64F, w, w,
+                           borderType=cv2.BORDER_REPLICATE)
 
 
 def prnu_map(shape, prnu: float, prnu_seed) -> np.ndarray:
@@ -151,18 +162,30 @@ def prnu_map(shape, prnu: float, prnu_seed) -> np.ndarray:
     return out
 
 
+def psf_weights(sigma_px: float) -> np.ndarray:
+    """Normalized 1-D Gaussian taps (2R + 1,) of ``sigma_px`` (px), R = ceil(4 sigma)."""
+    R = int(math.ceil(4.0 * sigma_px))
+    k = np.arange(-R, R + 1, dtype=np.float64)
+    w = np.exp(-0.5 * (k / sigma_px) ** 2)
+    return w / w.sum()
+
+
 def sensor(dn: np.ndarray, offmap: np.ndarray, cfg, noise_seed: np.uint64, add_noise: bool,
-           prnu_seed: np.uint64, prnu: np.ndarray | None = None) -> np.ndarray:
+           prnu_seed: np.uint64, prnu: np.ndarray | None = None, psf: bool = False) -> np.ndarray:
     """The 8-bit image (H, W) uint8 of the noise-free DN ``dn`` (:func:`sim.kernels.sensor_kernel`)
     under the sensor of ``cfg`` (a :class:`sim.config.CameraConfig`); ``prnu``: the camera's
-    :func:`prnu_map` if already made (else made from ``prnu_seed`` when ``cfg.prnu > 0``)."""
+    :func:`prnu_map` if already made (else made from ``prnu_seed`` when ``cfg.prnu > 0``).
+    ``psf``: apply the optics PSF of ``cfg.psf_sigma_px`` (:func:`gaussian_psf`) first."""
     img = np.empty(dn.shape, dtype=np.uint8)
     electrons = cfg.sensor_model == "electrons"
     gain = float(cfg.full_well_e) / 255.0  # e- per DN: the ADC's 255 DN span the full well
     use_prnu = float(cfg.prnu) > 0.0
     if use_prnu and prnu is None:
         prnu = prnu_map(dn.shape, cfg.prnu, prnu_seed)
-    sensor_kernel(img, np.ascontiguousarray(dn, dtype=np.float64), offmap, np.uint8(cfg.offmap_fill), bool(add_noise),
+    src = np.ascontiguousarray(dn, dtype=np.float64)
+    if psf and float(cfg.psf_sigma_px) > 0.0:
+        src = gaussian_psf(src, float(cfg.psf_sigma_px))
+    sensor_kernel(img, src, offmap, np.uint8(cfg.offmap_fill), bool(add_noise),
                   np.uint64(noise_seed), float(cfg.read_noise) ** 2, float(cfg.shot_noise), electrons, gain,
                   float(cfg.full_well_e), float(cfg.read_noise_e), prnu if use_prnu else np.ones((1, 1)), use_prnu)
     return img
