@@ -312,6 +312,28 @@ def _bilinear(g, r, c):
 
 
 @numba.njit(cache=True, inline="always")
+def _bilinear_u8(g, r, c):
+    # _bilinear of a uint8 grid, in float (uint8 differences would wrap around)
+    H = g.shape[0]
+    W = g.shape[1]
+    r0 = int(r)
+    c0 = int(c)
+    if r0 > H - 2:
+        r0 = H - 2
+    if c0 > W - 2:
+        c0 = W - 2
+    tr = r - r0
+    tc = c - c0
+    a = float(g[r0, c0])
+    b = float(g[r0, c0 + 1])
+    d = float(g[r0 + 1, c0])
+    e = float(g[r0 + 1, c0 + 1])
+    top = a + (b - a) * tc
+    bot = d + (e - d) * tc
+    return top + (bot - top) * tr
+
+
+@numba.njit(cache=True, inline="always")
 def _gauss(seed, idx):
     # counter-based, approximately standard normal: the sum of four uniforms (the 16-bit fields of
     # one hash of (seed, idx)), centred and scaled to unit variance; tails end at +-3.46 sigma.
@@ -343,8 +365,8 @@ def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays
     ``h_top`` is an upper bound of the heights the frame can see (the marching starts there).
     ``use_rays``: the pixel's ray is ``rays[y, x]`` (undistorted normalized coordinates, a lens
     with distortion) instead of ``((x - cx)/fx, (y - cy)/fy)``. ``use_shadow``: the direct light
-    is scaled by the raster grid ``shadow`` (lit fraction, bilinear at the hit), written to
-    litbuf (H, W) float32 (1 where not shadowed or not used). rowsum (H, 2) float64 receives
+    is scaled by the raster grid ``shadow`` (lit fraction in 1/255, uint8, bilinear at the hit),
+    written to litbuf (H, W) float32 (1 where not shadowed or not used). rowsum (H, 2) float64 receives
     per row the sum of the on-map pixels' DN and their count (the auto-exposure's metering).
     """
     Hr = dem.shape[0]
@@ -434,7 +456,7 @@ def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays
             footprint = s / f_mean / max(d2, 0.3)
             a += octave_sum_faded(n, e, atab, asalt, footprint, raster_band)
             if use_shadow:
-                lit = _bilinear(shadow, rr, cc)
+                lit = _bilinear_u8(shadow, rr, cc) / 255.0
                 litbuf[y, x] = lit
                 dn = shade_lit(a, _bilinear(gn, rr, cc), _bilinear(ge, rr, cc), sun[0], sun[1], sun[2], ambient,
                                exposure, lit)

@@ -192,7 +192,7 @@ class RayCaster:
         return next(k for k, v in self._levels.items() if v is lv)
 
     def shadow_grid(self, which: str, sun: np.ndarray) -> np.ndarray:
-        """Lit fraction (H, W) float32 of raster ``which`` under ``sun`` (NED unit vector), from
+        """Lit fraction (H, W) uint8 in 1/255 of raster ``which`` under ``sun`` (NED unit vector), from
         :func:`sim.sensor.shadow_depth` (cached per raster and sun). The fine and touchdown
         rasters take the coarse raster's shadows at their borders."""
         key = (which, tuple(float(v) for v in sun))
@@ -304,7 +304,7 @@ class RayCaster:
         h_top = self._slab_top(lv, R_CtoN, o)
         noise_seed = np.uint64(0 if seed is None else int(seed) % (2**64))
         rays = self.rays
-        shadow = self.shadow_grid(self._name_of(lv), sun) if cc.shadows else np.ones((2, 2), dtype=np.float32)
+        shadow = self.shadow_grid(self._name_of(lv), sun) if cc.shadows else np.full((2, 2), 255, dtype=np.uint8)
         render_kernel(dn, off, lit, rowsum, np.ascontiguousarray(R_CtoN), np.ascontiguousarray(o), cam.fx, cam.fy, cam.cx,
                       cam.cy, rays if rays is not None else np.zeros((1, 1, 2)), rays is not None,
                       lv.dem, lv.gn, lv.ge, lv.la, lv.north0, lv.east0, lv.res, h_top, lv.slope,

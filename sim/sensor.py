@@ -73,9 +73,10 @@ def shadow_depth(dem: np.ndarray, geo, sun: np.ndarray, outer: np.ndarray | None
 
 
 def shadow_lit(depth: np.ndarray, res: float) -> np.ndarray:
-    """Lit fraction per post (H, W) float32: 1 where the depth is within ``SHADOW_TOL * res``,
-    else 0 (the ray caster interpolates it bilinearly: a one-post penumbra)."""
-    return (depth <= SHADOW_TOL * res).astype(np.float32)
+    """Lit fraction per post (H, W) uint8 in 1/255: 255 where the depth is within
+    ``SHADOW_TOL * res``, else 0 (the ray caster interpolates it bilinearly: a one-post penumbra;
+    one byte a post keeps the lookup's memory traffic a quarter of a float grid's)."""
+    return np.where(depth <= SHADOW_TOL * res, np.uint8(255), np.uint8(0))
 
 
 def auto_exposure(dn: np.ndarray, offmap: np.ndarray, cfg, rowsum: np.ndarray | None = None) -> tuple[float, float]:
@@ -107,7 +108,7 @@ def blur_sample_count(motion_px: float, max_samples: int) -> int:
 
 def motion_blur(src: np.ndarray, cam, R_GtoC0, p_CinG0, R_GtoC_k, p_CinG_k, n_inC0, d_plane: float,
                 rays: np.ndarray | None = None) -> np.ndarray:
-    """The exposure-integrated image (H, W) float64 of the mid-exposure image ``src``.
+    """The exposure-integrated image (H, W) float32 of the mid-exposure image ``src``.
 
     cam : the true :class:`sim.camera.Camera` (its lens too); ``R_GtoC0`` (3, 3), ``p_CinG0``
     (3,) m: the mid-exposure pose; ``R_GtoC_k`` (K, 3, 3), ``p_CinG_k`` (K, 3): the sub-exposure
@@ -139,25 +140,26 @@ def motion_blur(src: np.ndarray, cam, R_GtoC0, p_CinG0, R_GtoC_k, p_CinG_k, n_in
     # the gather is OpenCV's bilinear remap (SIMD; 1/32-px interpolation steps, far below what a
     # blur of >= 2 samples resolves); float32 holds DN to 1e-5
     img = np.ascontiguousarray(src, dtype=np.float32)
-    acc = np.zeros((H, W), dtype=np.float32)
-    for k in range(K):
+    acc = cv2.remap(img, mapx[0], mapy[0], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    for k in range(1, K):
         acc += cv2.remap(img, mapx[k], mapy[k], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return acc.astype(np.float64) * (1.0 / K)
+    acc *= np.float32(1.0 / K)
+    return acc
 
 
 def gaussian_psf(img: np.ndarray, sigma_px: float) -> np.ndarray:
     """``img`` (H, W) convolved with a normalized Gaussian of ``sigma_px`` (px), radius
-    ``ceil(4 sigma)``, border repeated; float64 (H, W)."""
-    w = psf_weights(sigma_px)
+    ``ceil(4 sigma)``, border repeated; float32 (H, W) (DN to 1e-5: far below the noise)."""
+    w = psf_weights(sigma_px).astype(np.float32)
     # OpenCV's separable filter: SIMD, ~5x a plain numba loop (a standard operation, nothing to model)
-    return cv2.sepFilter2D(np.ascontiguousarray(img, dtype=np.float64), cv2.CV_64F, w, w,
+    return cv2.sepFilter2D(np.ascontiguousarray(img, dtype=np.float32), cv2.CV_32F, w, w,
                            borderType=cv2.BORDER_REPLICATE)
 
 
 def prnu_map(shape, prnu: float, prnu_seed) -> np.ndarray:
-    """The camera's PRNU gain map (H, W) float64, ``1 + prnu g`` (:func:`sim.kernels.prnu_kernel`):
+    """The camera's PRNU gain map (H, W) float32, ``1 + prnu g`` (:func:`sim.kernels.prnu_kernel`):
     a function of the seed and the pixel, the same in every frame."""
-    out = np.empty(shape, dtype=np.float64)
+    out = np.empty(shape, dtype=np.float32)
     prnu_kernel(out, float(prnu), np.uint64(prnu_seed))
     return out
 
@@ -182,10 +184,12 @@ def sensor(dn: np.ndarray, offmap: np.ndarray, cfg, noise_seed: np.uint64, add_n
     use_prnu = float(cfg.prnu) > 0.0
     if use_prnu and prnu is None:
         prnu = prnu_map(dn.shape, cfg.prnu, prnu_seed)
-    src = np.ascontiguousarray(dn, dtype=np.float64)
+    # float64 (the ray caster's) or float32 (after blur or PSF) as it comes: no conversion pass
+    src = dn if dn.dtype in (np.float32, np.float64) and dn.flags.c_contiguous else np.ascontiguousarray(dn, np.float64)
     if psf and float(cfg.psf_sigma_px) > 0.0:
         src = gaussian_psf(src, float(cfg.psf_sigma_px))
     sensor_kernel(img, src, offmap, np.uint8(cfg.offmap_fill), bool(add_noise),
                   np.uint64(noise_seed), float(cfg.read_noise) ** 2, float(cfg.shot_noise), electrons, gain,
-                  float(cfg.full_well_e), float(cfg.read_noise_e), prnu if use_prnu else np.ones((1, 1)), use_prnu)
+                  float(cfg.full_well_e), float(cfg.read_noise_e), prnu if use_prnu else np.ones((1, 1), np.float32),
+                  use_prnu)
     return img

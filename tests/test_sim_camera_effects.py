@@ -65,8 +65,8 @@ def test_shadow_sweep_against_a_ridge():
     lit = SN.shadow_lit(depth, res)
     shadowed = np.nonzero(lit[H // 2] == 0.0)[0]
     assert shadowed.min() == 51 and shadowed.max() == 50 + int(10.0 / math.tan(math.radians(30.0)))
-    assert np.all(lit[:, :50] == 1.0)
-    assert not SN.shadow_lit(SN.shadow_depth(dem, [0.0, 0.0, res], sim.shading.sun_vector(90.0, 0.0)), res).min() < 1
+    assert np.all(lit[:, :50] == 255)
+    assert not SN.shadow_lit(SN.shadow_depth(dem, [0.0, 0.0, res], sim.shading.sun_vector(90.0, 0.0)), res).min() < 255
 
 
 def test_motion_blur_length_is_image_speed_times_exposure():
