@@ -4,11 +4,14 @@
 
 ``albedo = exp(log_albedo)``, ``n`` the upward unit normal of the height field ``h(n, e)``
 (``(-dh/dn, -dh/de, -1)`` normalized, in NED), ``s`` the unit vector toward the sun (NED):
-``(cos el cos az, cos el sin az, -sin el)``, azimuth from north toward east. Lambertian, no cast
-shadows. The height gradient is taken by central differences of the raster being shaded
+``(cos el cos az, cos el sin az, -sin el)``, azimuth from north toward east. Lambertian. The
+orthoimage has no cast shadows; the descent renderer adds them with ``camera.shadows``
+(:func:`shade_lit`, :mod:`sim.sensor`: the direct term scaled by the lit fraction at the point).
+The height gradient is taken by central differences of the raster being shaded
 (``numpy.gradient``), for the map and for the renderer's rasters alike, so a template cut from a
-rendered image and one cut from the orthoimage differ only by the sun and the sensor, never by the
-model: the image matcher's correlation sees the same surface.
+rendered image and one cut from the orthoimage differ only by the sun and the sensor (and, when
+switched on, the camera's effects), never by the model: the image matcher's correlation sees the
+same surface.
 """
 
 from __future__ import annotations
@@ -17,9 +20,9 @@ import math
 
 import numpy as np
 
-from .kernels import _shade_grid, shade
+from .kernels import _shade_grid, shade, shade_lit
 
-__all__ = ["sun_vector", "shade", "shade_grid", "height_gradient"]
+__all__ = ["sun_vector", "shade", "shade_lit", "shade_grid", "height_gradient"]
 
 
 def sun_vector(elevation_deg: float, azimuth_deg: float) -> np.ndarray:
