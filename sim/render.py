@@ -277,6 +277,9 @@ class RayCaster:
                sun_azimuth_deg: float | None = None, level: str | None = None, motion=None) -> tuple[np.ndarray, RenderInfo]:
         """Render the camera pose ``(R_GtoC, p_CinG)``; see :func:`render_pose`.
 
+        ``noise=False`` drops the temporal noise (shot and read noise); the PRNU pattern
+        (``camera.prnu``), a property of the camera, stays.
+
         motion : with ``camera.motion_blur``, a callable ``motion(exposure_time, K) -> (R_GtoC_k
             (K, 3, 3), p_CinG_k (K, 3))`` giving the camera pose at K equal steps over an exposure
             centred on this pose (:meth:`sim.World.render` passes the trajectory's); None: no blur.
