@@ -378,6 +378,7 @@ def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays
         s_prev = -1.0  # hit distance of the previous pixel of this row (rows are independent)
         row_sum = 0.0
         row_n = 0.0
+        row_shadow = 0.0
         for x in range(W):
             if use_rays:
                 dx = rays[y, x, 0]
@@ -458,6 +459,8 @@ def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays
             if use_shadow:
                 lit = _bilinear_u8(shadow, rr, cc) / 255.0
                 litbuf[y, x] = lit
+                if lit < 0.5:
+                    row_shadow += 1.0
                 dn = shade_lit(a, _bilinear(gn, rr, cc), _bilinear(ge, rr, cc), sun[0], sun[1], sun[2], ambient,
                                exposure, lit)
             else:
@@ -468,6 +471,7 @@ def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays
             row_n += 1.0
         rowsum[y, 0] = row_sum
         rowsum[y, 1] = row_n
+        rowsum[y, 2] = row_shadow
 
 
 # ---------------------------------------------------------------------------------------------

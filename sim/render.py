@@ -223,7 +223,8 @@ class RayCaster:
     def rays(self) -> np.ndarray | None:
         """The true lens's undistorted rays per pixel (:meth:`Camera.ray_table`), None for a pinhole."""
         if self._rays is None and self.camera.distorted:
-            self._rays = self.camera.ray_table()
+            # float32: 3e-5 px of precision, half the memory traffic of the per-pixel lookup
+            self._rays = np.ascontiguousarray(self.camera.ray_table(), dtype=np.float32)
         return self._rays
 
     def _level_box(self, which: str) -> tuple[float, float, float, float]:
@@ -302,14 +303,14 @@ class RayCaster:
         dn = np.empty((cam.height, cam.width), dtype=np.float64)
         off = np.empty((cam.height, cam.width), dtype=np.uint8)
         lit = np.empty((cam.height, cam.width), dtype=np.float32)
-        rowsum = np.empty((cam.height, 2), dtype=np.float64)
+        rowsum = np.empty((cam.height, 3), dtype=np.float64)
         atab = self.surface.albedo_octaves
         h_top = self._slab_top(lv, R_CtoN, o)
         noise_seed = np.uint64(0 if seed is None else int(seed) % (2**64))
         rays = self.rays
         shadow = self.shadow_grid(self._name_of(lv), sun) if cc.shadows else np.full((2, 2), 255, dtype=np.uint8)
         render_kernel(dn, off, lit, rowsum, np.ascontiguousarray(R_CtoN), np.ascontiguousarray(o), cam.fx, cam.fy, cam.cx,
-                      cam.cy, rays if rays is not None else np.zeros((1, 1, 2)), rays is not None,
+                      cam.cy, rays if rays is not None else np.zeros((1, 1, 2), np.float32), rays is not None,
                       lv.dem, lv.gn, lv.ge, lv.la, lv.north0, lv.east0, lv.res, h_top, lv.slope,
                       atab.table, atab.salt, lv.albedo_band, sun, float(self.tcfg.ambient), float(cc.exposure),
                       0.5 * (cam.fx + cam.fy), 1e-4, shadow, bool(cc.shadows))
@@ -334,7 +335,7 @@ class RayCaster:
         # the optics PSF (cc.psf_sigma_px) is applied inside the sensor pass
         img = SN.sensor(dn, off, cc, noise_seed, bool(noise), self.prnu_seed, self._prnu, psf=True)
         gsd = alt / (0.5 * (cam.fx + cam.fy)) / max(R_CtoN[2, 2], 1e-3)
-        n_shadow = int(np.count_nonzero((lit < 0.5) & (off == 0))) if cc.shadows else 0
+        n_shadow = int(round(rowsum[:, 2].sum())) if cc.shadows else 0
         return img, RenderInfo(offmap_pixels=n_off, offmap_fill=int(cc.offmap_fill), level_m_per_px=lv.res,
                                alt=float(alt), gsd=float(gsd), seed=seed, shadowed_pixels=n_shadow,
                                exposure_time=t_exp, blur_samples=blur_k, blur_px=float(blur_px))

@@ -84,9 +84,9 @@ def auto_exposure(dn: np.ndarray, offmap: np.ndarray, cfg, rowsum: np.ndarray | 
     on-map pixels of ``dn`` (taken at ``cfg.exposure_time``) to ``cfg.auto_exposure_target_dn``,
     clipped to [``exposure_time_min``, ``exposure_time_max``], and the brightness scale it gives.
     The mean is of the unclipped signal (the camera's metering sees the linear signal);
-    ``rowsum`` (H, 2): the ray caster's per-row sums and counts of it, if at hand."""
+    ``rowsum`` (H, >= 2): the ray caster's per-row sums and counts of it, if at hand."""
     if rowsum is not None:
-        tot = rowsum.sum(axis=0)
+        tot = rowsum[:, :2].sum(axis=0)
         mean = float(tot[0] / tot[1]) if tot[1] > 0 else 0.0
     else:
         on = offmap == 0
@@ -135,7 +135,7 @@ def motion_blur(src: np.ndarray, cam, R_GtoC0, p_CinG0, R_GtoC_k, p_CinG_k, n_in
     mapy = np.empty((K, H, W), dtype=np.float32)
     use_rays = rays is not None
     blur_maps_kernel(mapx, mapy, np.ascontiguousarray(G), cam.fx, cam.fy, cam.cx, cam.cy,
-                     rays if use_rays else np.zeros((1, 1, 2)), use_rays, np.asarray(cam.dist, dtype=np.float64),
+                     rays if use_rays else np.zeros((1, 1, 2), np.float32), use_rays, np.asarray(cam.dist, dtype=np.float64),
                      bool(cam.distorted))
     # the gather is OpenCV's bilinear remap (SIMD; 1/32-px interpolation steps, far below what a
     # blur of >= 2 samples resolves); float32 holds DN to 1e-5
