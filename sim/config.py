@@ -406,11 +406,12 @@ comes from (none is tuned to make a result come out):
   alone (whose read noise is ~10 e-), set the noise floor: ~0.8 DN.
 - ``prnu`` = 1 %: the typical CCD photo-response non-uniformity (Janesick, *Photon Transfer*,
   SPIE Press 2007, ch. 8; EMVA 1288 defines the measure); a flat-field-uncorrected camera.
-- ``psf_sigma_px`` = 0.5 px: the Gaussian equivalent of a lens MTF of ~0.6 at the sensor's
-  Nyquist frequency (MTF(f) = exp(-2 pi^2 sigma^2 f^2), f = 0.5 cycle/px gives 0.61 at
-  0.5 px), typical of machine-vision C-mount lenses at mid apertures; diffraction alone
-  (sigma = 0.42 lambda N, Zhang, Zerubia & Olivo-Marin, Appl. Opt. 46(10), 2007) is 0.08 px
-  at f/4 and 550 nm on the 11.6 um cell.
+- ``psf_sigma_px`` = 0.5 px: the pixel's own aperture (the renderer samples the scene at pixel
+  centres; a 1-px box has sigma = 1/sqrt(12) = 0.29 px) combined in quadrature with a lens blur of
+  sigma ~0.4 px; system MTF at Nyquist exp(-2 pi^2 sigma^2 f^2) = 0.29 at f = 0.5 cycle/px. The
+  lens part is an engineering assumption (no MTF is published for the flight lens); diffraction
+  alone (sigma = 0.42 lambda N, Zhang, Zerubia & Olivo-Marin, Appl. Opt. 46(10), 2007) is only
+  0.08 px at f/4 and 550 nm on the 11.6 um cell.
 - ``distortion`` k1 = -0.061: barrel distortion of -1 % at the frame corner (normalized corner
   radius 0.405: -0.061 x 0.405^2 = -1.0 %), the order of the "TV distortion" of <= 1 % that
   data sheets of 12-16 mm C-mount 2/3-inch lenses state; k2, p1, p2, k3 not published (0).
@@ -421,6 +422,11 @@ comes from (none is tuned to make a result come out):
   Caltech Camera Calibration Toolbox (J.-Y. Bouguet) prints for its first example's ``kc``.
 - ``auto_exposure_target_dn`` = 110 DN: the mean level of today's images (43 % of full scale),
   so auto-exposure changes brightness only where the scene departs from it.
+
+Status: the data-sheet figures above (cell size, S/N, shutter range, lens distortion class, the
+toolbox's printed uncertainties) were written down from the documents' commonly quoted values
+and not re-read against the PDFs when this table was made; check them before a study relies
+on them.
 """
 
 
