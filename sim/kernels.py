@@ -7,7 +7,8 @@ modules (:mod:`sim.noise`, :mod:`sim.surface`, :mod:`sim.shading`, :mod:`sim.ren
 
 Contents: integer hash and value noise, octave sums (:mod:`sim.noise` explains octaves and band
 limits), Catmull-Rom bicubic sampling of the real data, grid sampling of the true surface, the
-shading model (:mod:`sim.shading`), and the ray caster (:mod:`sim.render`).
+shading model (:mod:`sim.shading`), the ray caster (:mod:`sim.render`) and the camera's effects
+(:mod:`sim.sensor`: shadow depth, motion-blur maps, PRNU, sensor).
 """
 
 import math
@@ -311,6 +312,28 @@ def _bilinear(g, r, c):
 
 
 @numba.njit(cache=True, inline="always")
+def _bilinear_u8(g, r, c):
+    # _bilinear of a uint8 grid, in float (uint8 differences would wrap around)
+    H = g.shape[0]
+    W = g.shape[1]
+    r0 = int(r)
+    c0 = int(c)
+    if r0 > H - 2:
+        r0 = H - 2
+    if c0 > W - 2:
+        c0 = W - 2
+    tr = r - r0
+    tc = c - c0
+    a = float(g[r0, c0])
+    b = float(g[r0, c0 + 1])
+    d = float(g[r0 + 1, c0])
+    e = float(g[r0 + 1, c0 + 1])
+    top = a + (b - a) * tc
+    bot = d + (e - d) * tc
+    return top + (bot - top) * tr
+
+
+@numba.njit(cache=True, inline="always")
 def _gauss(seed, idx):
     # counter-based, approximately standard normal: the sum of four uniforms (the 16-bit fields of
     # one hash of (seed, idx)), centred and scaled to unit variance; tails end at +-3.46 sigma.
@@ -322,27 +345,47 @@ def _gauss(seed, idx):
     return (u * (1.0 / 65536.0) + 4.0 * 0.5 / 65536.0 - 2.0) * 1.7320508075688772
 
 
-@numba.njit(cache=True, parallel=True)
-def render_kernel(img, offmap, R_CtoN, o, fx, fy, cx, cy, dem, gn, ge, la, n0, e0, res, h_top, slope,
-                  atab, asalt, raster_band, sun, ambient, exposure, f_mean, tol, noise_seed, read2, shot, fill,
-                  add_noise):
-    """Ray-cast every pixel onto the raster height field, shade the hit, add sensor noise and
-    quantize (sim.render).
+@numba.njit(cache=True, inline="always")
+def shade_lit(log_albedo, dh_dn, dh_de, sun_n, sun_e, sun_d, ambient, exposure, lit):
+    """:func:`shade` with the direct light scaled by ``lit`` (1 lit, 0 in a cast shadow)."""
+    inv = 1.0 / math.sqrt(dh_dn * dh_dn + dh_de * dh_de + 1.0)
+    cosi = (-dh_dn * sun_n - dh_de * sun_e - sun_d) * inv
+    if cosi < 0.0:
+        cosi = 0.0
+    return 255.0 * exposure * math.exp(log_albedo) * (ambient + (1.0 - ambient) * cosi * lit)
 
-    img (H, W) uint8 receives the image; offmap (H, W) uint8 is set to 1 where the ray leaves the
-    raster, looks above the horizon or finds no surface (those pixels get ``fill``). ``h_top`` is
-    an upper bound of the heights the frame can see (the marching starts there).
+
+@numba.njit(cache=True, parallel=True)
+def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays, use_rays, dem, gn, ge, la, n0, e0, res,
+                  h_top, slope, atab, asalt, raster_band, sun, ambient, exposure, f_mean, tol, shadow, use_shadow):
+    """Ray-cast every pixel onto the raster height field and shade the hit (sim.render).
+
+    dnbuf (H, W) float64 receives the noise-free brightness (DN, not clipped); offmap (H, W) uint8
+    is set to 1 where the ray leaves the raster, looks above the horizon or finds no surface.
+    ``h_top`` is an upper bound of the heights the frame can see (the marching starts there).
+    ``use_rays``: the pixel's ray is ``rays[y, x]`` (undistorted normalized coordinates, a lens
+    with distortion) instead of ``((x - cx)/fx, (y - cy)/fy)``. ``use_shadow``: the direct light
+    is scaled by the raster grid ``shadow`` (lit fraction in 1/255, uint8, bilinear at the hit),
+    written to litbuf (H, W) float32 (1 where not shadowed or not used). rowsum (H, 2) float64 receives
+    per row the sum of the on-map pixels' DN and their count (the auto-exposure's metering).
     """
     Hr = dem.shape[0]
     Wr = dem.shape[1]
-    H = img.shape[0]
-    W = img.shape[1]
+    H = dnbuf.shape[0]
+    W = dnbuf.shape[1]
     cam_h = -o[2]
     for y in numba.prange(H):
         s_prev = -1.0  # hit distance of the previous pixel of this row (rows are independent)
+        row_sum = 0.0
+        row_n = 0.0
+        row_shadow = 0.0
         for x in range(W):
-            dx = (x - cx) / fx
-            dy = (y - cy) / fy
+            if use_rays:
+                dx = rays[y, x, 0]
+                dy = rays[y, x, 1]
+            else:
+                dx = (x - cx) / fx
+                dy = (y - cy) / fy
             d0 = R_CtoN[0, 0] * dx + R_CtoN[0, 1] * dy + R_CtoN[0, 2]
             d1 = R_CtoN[1, 0] * dx + R_CtoN[1, 1] * dy + R_CtoN[1, 2]
             d2 = R_CtoN[2, 0] * dx + R_CtoN[2, 1] * dy + R_CtoN[2, 2]
@@ -351,7 +394,8 @@ def render_kernel(img, offmap, R_CtoN, o, fx, fy, cx, cy, dem, gn, ge, la, n0, e
             d1 *= inv
             d2 *= inv
             offmap[y, x] = 1
-            img[y, x] = fill
+            dnbuf[y, x] = 0.0
+            litbuf[y, x] = 1.0
             if d2 <= 1e-6:
                 s_prev = -1.0
                 continue
@@ -412,17 +456,220 @@ def render_kernel(img, offmap, R_CtoN, o, fx, fy, cx, cy, dem, gn, ge, la, n0, e
             a = _bilinear(la, rr, cc)
             footprint = s / f_mean / max(d2, 0.3)
             a += octave_sum_faded(n, e, atab, asalt, footprint, raster_band)
-            dn = shade(a, _bilinear(gn, rr, cc), _bilinear(ge, rr, cc), sun[0], sun[1], sun[2], ambient, exposure)
-            if add_noise:
-                var = read2 + shot * max(dn, 0.0)
-                dn += math.sqrt(var) * _gauss(noise_seed, y * W + x)
-            v = math.floor(dn + 0.5)
-            if v < 0.0:
-                v = 0.0
-            if v > 255.0:
-                v = 255.0
-            img[y, x] = np.uint8(v)
+            if use_shadow:
+                lit = _bilinear_u8(shadow, rr, cc) / 255.0
+                litbuf[y, x] = lit
+                if lit < 0.5:
+                    row_shadow += 1.0
+                dn = shade_lit(a, _bilinear(gn, rr, cc), _bilinear(ge, rr, cc), sun[0], sun[1], sun[2], ambient,
+                               exposure, lit)
+            else:
+                dn = shade(a, _bilinear(gn, rr, cc), _bilinear(ge, rr, cc), sun[0], sun[1], sun[2], ambient, exposure)
+            dnbuf[y, x] = dn
             offmap[y, x] = 0
+            row_sum += dn
+            row_n += 1.0
+        rowsum[y, 0] = row_sum
+        rowsum[y, 1] = row_n
+        rowsum[y, 2] = row_shadow
+
+
+# ---------------------------------------------------------------------------------------------
+# camera effects (sim.sensor)
+# ---------------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _outer_depth(i, j, geo, outer):
+    # shadow depth of the enclosing raster at post (i, j) of this one (0 outside it)
+    n = geo[0] - i * geo[2]
+    e = geo[1] + j * geo[2]
+    r = (geo[3] - n) / geo[5]
+    c = (e - geo[4]) / geo[5]
+    if r < 0.0 or c < 0.0 or r > outer.shape[0] - 1.0 or c > outer.shape[1] - 1.0:
+        return 0.0
+    return _bilinear(outer, r, c)
+
+
+@numba.njit(cache=True)
+def shadow_depth_kernel(dem, geo, dr, dc, tan_el, outer, has_outer, depth):
+    """Depth (m) of every raster post below the shadow surface of the terrain, >= 0.
+
+    The shadow surface is ``S(p) = max(h(p), S(p + u) - |u| tan(el))`` with ``u`` one step
+    toward the sun along the dominant raster axis (``(dr, dc)`` in rows/cols, the dominant
+    component +-1, the other interpolated linearly in the upstream line): one sweep from the sun's
+    side, O(posts). A post is in a cast shadow where ``S > h``. Posts whose upstream step leaves
+    the raster take the enclosing raster's depth (``outer`` on the georeference ``geo = [n0, e0,
+    res, outer_n0, outer_e0, outer_res]``) when ``has_outer``, else 0 (lit from outside).
+    """
+    H = dem.shape[0]
+    W = dem.shape[1]
+    S = np.empty((H, W), dtype=np.float64)
+    res = geo[2]
+    if abs(dr) >= abs(dc):
+        t = dc / abs(dr)
+        drop = res * math.sqrt(1.0 + t * t) * tan_el
+        step = 1 if dr > 0 else -1
+        for k in range(H):
+            i = H - 1 - k if step > 0 else k
+            iu = i + step
+            for j in range(W):
+                h = float(dem[i, j])
+                ju = j + t
+                if iu < 0 or iu > H - 1 or ju < 0.0 or ju > W - 1.0:
+                    s = h + (_outer_depth(i, j, geo, outer) if has_outer else 0.0)
+                else:
+                    j0 = int(ju)
+                    if j0 > W - 2:
+                        j0 = W - 2
+                    f = ju - j0
+                    su = S[iu, j0] * (1.0 - f) + S[iu, j0 + 1] * f - drop
+                    s = su if su > h else h
+                S[i, j] = s
+    else:
+        t = dr / abs(dc)
+        drop = res * math.sqrt(1.0 + t * t) * tan_el
+        step = 1 if dc > 0 else -1
+        for k in range(W):
+            j = W - 1 - k if step > 0 else k
+            ju = j + step
+            for i in range(H):
+                h = float(dem[i, j])
+                iu = i + t
+                if ju < 0 or ju > W - 1 or iu < 0.0 or iu > H - 1.0:
+                    s = h + (_outer_depth(i, j, geo, outer) if has_outer else 0.0)
+                else:
+                    i0 = int(iu)
+                    if i0 > H - 2:
+                        i0 = H - 2
+                    f = iu - i0
+                    su = S[i0, ju] * (1.0 - f) + S[i0 + 1, ju] * f - drop
+                    s = su if su > h else h
+                S[i, j] = s
+    for i in range(H):
+        for j in range(W):
+            depth[i, j] = S[i, j] - dem[i, j]
+
+
+@numba.njit(cache=True, parallel=True, fastmath=True)
+def blur_maps_kernel(mapx, mapy, G, fx, fy, cx, cy, rays, use_rays, dist, use_dist):
+    """Where each pixel of each sub-exposure image reads the mid-exposure image (motion blur).
+
+    ``G[k]`` (K, 3, 3) maps the ray ``r = (x_n, y_n, 1)`` of an output pixel in sub-exposure
+    camera k to the direction, in the mid-exposure camera C0, of the ground point it sees:
+    ``G r`` (see :func:`sim.sensor.motion_blur`). Its projection into C0 (through the lens
+    ``dist`` when ``use_dist``) goes to ``mapx[k], mapy[k]`` (K, H, W) float32 (column, row), for
+    ``cv2.remap``. A point behind C0 maps to the pixel itself.
+    """
+    K = mapx.shape[0]
+    H = mapx.shape[1]
+    W = mapx.shape[2]
+    k1 = dist[0]
+    k2 = dist[1]
+    p1 = dist[2]
+    p2 = dist[3]
+    k3 = dist[4]
+    for y in numba.prange(H):
+        for k in range(K):
+            for x in range(W):
+                if use_rays:
+                    rx = rays[y, x, 0]
+                    ry = rays[y, x, 1]
+                else:
+                    rx = (x - cx) / fx
+                    ry = (y - cy) / fy
+                P2 = G[k, 2, 0] * rx + G[k, 2, 1] * ry + G[k, 2, 2]
+                if P2 <= 1e-12:
+                    mapx[k, y, x] = x
+                    mapy[k, y, x] = y
+                    continue
+                iz = 1.0 / P2
+                xn = (G[k, 0, 0] * rx + G[k, 0, 1] * ry + G[k, 0, 2]) * iz
+                yn = (G[k, 1, 0] * rx + G[k, 1, 1] * ry + G[k, 1, 2]) * iz
+                if use_dist:
+                    r2 = xn * xn + yn * yn
+                    g = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+                    xd = g * xn + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn)
+                    yd = g * yn + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn
+                    xn = xd
+                    yn = yd
+                mapx[k, y, x] = fx * xn + cx
+                mapy[k, y, x] = fy * yn + cy
+
+
+@numba.njit(cache=True, inline="always")
+def _uniform(seed, idx):
+    # counter-based uniform in (0, 1)
+    h = _mix(seed ^ (np.uint64(idx) * _K1))
+    return (float(h >> _S11) + 0.5) * _INV53
+
+
+@numba.njit(cache=True, parallel=True)
+def prnu_kernel(out, prnu, prnu_seed):
+    """PRNU gain map (H, W): ``1 + prnu g``, ``g`` a standard normal of (``prnu_seed``, pixel)."""
+    H = out.shape[0]
+    W = out.shape[1]
+    for y in numba.prange(H):
+        for x in range(W):
+            out[y, x] = 1.0 + prnu * _gauss(prnu_seed, y * W + x)
+
+
+@numba.njit(cache=True, parallel=True)
+def sensor_kernel(img, dn, offmap, fill, add_noise, noise_seed, read2, shot, electrons, gain, full_well, read_e,
+                  prnu_map, use_prnu):
+    """Sensor and quantization: noise-free DN (H, W) float64 -> uint8 image (H, W).
+
+    ``use_prnu``: each pixel's response is scaled by ``prnu_map`` (H, W) (:func:`prnu_kernel`, the
+    camera's fixed pattern). Then, with ``add_noise``, either (``electrons`` false) additive
+    noise of variance ``read2 + shot DN`` (DN^2), or (``electrons``) the signal in electrons
+    ``DN gain`` (e-/DN) with Poisson shot noise and normal read noise ``read_e`` (e-): below 30 e-
+    the Poisson count by inversion plus the read noise, above it their normal limit (one draw of
+    variance ``e + read_e^2``); clipped at ``full_well`` (e-), back to DN. Rounded half up to
+    0..255; off-map pixels get ``fill`` (no noise). The noise of a pixel is a function of
+    ``noise_seed`` and the pixel only (reproducible, independent of the thread schedule).
+    """
+    H = img.shape[0]
+    W = img.shape[1]
+    shot_seed = noise_seed ^ np.uint64(0x5D0751A3C2B1E4F7)
+    read_var = read_e * read_e
+    for y in numba.prange(H):
+        for x in range(W):
+            if offmap[y, x]:
+                img[y, x] = fill
+                continue
+            v = dn[y, x]
+            idx = y * W + x
+            if use_prnu:
+                v = v * prnu_map[y, x]
+            if electrons:
+                e = v * gain
+                if e < 0.0:
+                    e = 0.0
+                if add_noise:
+                    if e < 30.0:
+                        u = _uniform(shot_seed, idx)
+                        p = math.exp(-e)
+                        cdf = p
+                        k = 0
+                        while u > cdf and k < 200:
+                            k += 1
+                            p *= e / k
+                            cdf += p
+                        e = float(k) + read_e * _gauss(noise_seed, idx)
+                    else:
+                        e += math.sqrt(e + read_var) * _gauss(noise_seed, idx)
+                if e > full_well:
+                    e = full_well  # the ADC's full scale is the full well (noise above it is clipped too)
+                v = e / gain
+            elif add_noise:
+                var = read2 + shot * max(v, 0.0)
+                v += math.sqrt(var) * _gauss(noise_seed, idx)
+            q = math.floor(v + 0.5)
+            if q < 0.0:
+                q = 0.0
+            if q > 255.0:
+                q = 255.0
+            img[y, x] = np.uint8(q)
 
 
 @numba.njit(cache=True, parallel=True)

@@ -1,9 +1,12 @@
 """The world: a scenario's planet, map, trajectory, IMU, camera and renderer, from one seed.
 
-Randomness: the seed feeds a ``numpy.random.SeedSequence`` whose four children draw, each in its
-own stream, the terrain detail, the trajectory, the IMU noise and the image noise. So changing the
-IMU settings does not move the terrain, and the "short" scenario (the last 120 s of "paper") has,
-for the same seed, the same terrain, trajectory and image times as "paper".
+Randomness: the seed feeds a ``numpy.random.SeedSequence`` whose six children draw, each in its
+own stream, the terrain detail, the trajectory, the IMU noise, the image noise, the map product's
+errors (:mod:`sim.mapping`) and the camera itself (its PRNU pattern and its calibration error).
+The first four are those of the four-child worlds before them, so a pristine world with the camera
+effects off renders the same bytes. Changing the IMU settings does not move the terrain, and the
+"short" scenario (the last 120 s of "paper") has, for the same seed, the same terrain, trajectory
+and image times as "paper".
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ class World:
         self.config = config
         self.seed = int(seed)
         ss = np.random.SeedSequence(self.seed)
-        s_terrain, s_traj, s_imu, s_img = ss.spawn(4)
+        s_terrain, s_traj, s_imu, s_img, s_map, s_cam = ss.spawn(6)
         self._imu_seed = s_imu
         self._img_entropy = int(s_img.generate_state(1, dtype=np.uint64)[0])
         self.planet: Planet = get_planet(config.site.planet)
@@ -53,6 +56,12 @@ class World:
                                                        np.random.default_rng(s_traj), t0=config.t0)
         self.imu = ImuParams.from_config(config.imu)
         self.camera = Camera.from_config(config.camera)
+        # the camera's own draws: the PRNU pattern's seed, then the calibration error
+        cam_rng = np.random.default_rng(s_cam)
+        self._prnu_seed = int(cam_rng.integers(0, 2**63 - 1, dtype=np.int64))
+        cc = config.camera
+        self.calibrated_camera = self.camera.calibrated(cam_rng, cc.calib_focal_sigma, cc.calib_principal_point_sigma_px,
+                                                        cc.calib_distortion_sigma)
         self.map_shading = MapShading(config.terrain.sun_elevation_deg, config.terrain.sun_azimuth_deg,
                                       config.terrain.ambient, config.terrain.exposure)
         # the fine (1 m/px) map and render raster: centred on the ground track of ML phase 2
@@ -61,14 +70,12 @@ class World:
         ends = tr._eval(np.array([t_a, tr.t_end])).p_N  # noqa: SLF001
         self.fine_center_ne = (float(ends[:, 0].mean()), float(ends[:, 1].mean()))
         self.touchdown_ne = (float(ends[1, 0]), float(ends[1, 1]))
-        # the map product's errors: a fifth seed stream (spawned after the other four, so a
-        # pristine world's terrain, trajectory, IMU and images are unchanged by it)
-        s_map = ss.spawn(1)[0]
+        # the map product's errors: their own seed stream
         mp = config.map_product
         self.map_product: MapProduct | None = (
             MapProduct(mp, self.surface, self.local, np.random.default_rng(s_map)) if mp.scale > 0 else None)
         self.caster = RayCaster(self.surface, self.local, self.camera, config.terrain, config.camera,
-                                self.fine_center_ne, self.touchdown_ne)
+                                self.fine_center_ne, self.touchdown_ne, prnu_seed=self._prnu_seed)
 
     # -- maps --------------------------------------------------------------------------------------
     @functools.cached_property
@@ -133,11 +140,49 @@ class World:
         :class:`sim.errors.TimeRangeError`; a pose that sees no map, :class:`sim.errors.OffMapError`.
         """
         st = self.trajectory.state(float(t))
+        if self.config.camera.motion_blur and "motion" not in kw:
+            kw["motion"] = self.exposure_motion(st)
         return self.render_pose(st.q_GtoB, st.p_BinG, seed=self.frame_seed(t) if seed is None else seed,
                                 noise=noise, **kw)
 
+    def exposure_motion(self, st):
+        """The callable :meth:`sim.render.RayCaster.render` integrates motion blur with: for an
+        exposure time ``T`` (s) and ``K`` steps, the true camera poses ``(R_GtoC (K, 3, 3),
+        p_CinG (K, 3))`` at ``tau_k = T ((k + 1/2)/K - 1/2)`` about the state ``st`` (a
+        :class:`sim.TrajectoryState` at the image time: the exposure is centred on it).
+
+        Over an exposure (<= 1/60 s) the trajectory's pose is its first-order expansion about
+        ``st``: ``C(q_GtoB(t + tau)) = exp(-[w_BinB tau]x) C(q_GtoB(t))``, ``p_BinG(t + tau) =
+        p_BinG + v_BinG tau``. The neglected terms are the angular acceleration and the
+        acceleration: the swing's (11 deg at 4.2 s: <= 1.5 rad/s^2) moves the image by
+        0.5 * 1.5 * (T/2)^2 * 1140 px <= 0.02 px at T = 1/60 s; evaluating the trajectory's jets
+        per sub-exposure would cost more than the blur itself.
+        """
+        from .quaternion import exp_rotvec, to_rotation
+
+        C = to_rotation(np.asarray(st.q_GtoB, dtype=np.float64))
+        w = np.asarray(st.w_BinB, dtype=np.float64)
+        v = np.asarray(st.v_BinG, dtype=np.float64)
+        p = np.asarray(st.p_BinG, dtype=np.float64)
+        cam = self.camera
+        R_BtoC = cam.R_BtoC
+
+        def motion(T: float, K: int):
+            taus = T * ((np.arange(K) + 0.5) / K - 0.5)
+            R = np.empty((K, 3, 3))
+            P = np.empty((K, 3))
+            for k, tau in enumerate(taus):
+                # exp_rotvec is the JPL quaternion of a rotation by the vector; C(dq) = exp(-[w tau]x)
+                Ck = to_rotation(exp_rotvec(w * tau)) @ C
+                R[k] = R_BtoC @ Ck
+                P[k] = p + v * tau + Ck.T @ cam.p_CinB
+            return R, P
+
+        return motion
+
     def render_pose(self, q_GtoB, p_BinG, seed: int | None = None, noise: bool = True, **kw):
-        """Render an arbitrary body pose (``q_GtoB`` JPL (4,), ``p_BinG`` (3,) m)."""
+        """Render an arbitrary body pose (``q_GtoB`` JPL (4,), ``p_BinG`` (3,) m); no motion blur
+        unless ``motion=`` is given (:meth:`exposure_motion`)."""
         R_GtoC, p_CinG = self.camera.pose(q_GtoB, p_BinG)
         return self.caster.render(R_GtoC, p_CinG, seed, noise=noise, **kw)
 
@@ -168,6 +213,8 @@ class World:
                     "sigma_a": self.imu.sigma_a, "sigma_wa": self.imu.sigma_wa, "bias_g0": self.imu.bias_g0,
                     "bias_a0": self.imu.bias_a0, "sampling": "instantaneous values at t_k"},
             "camera": self.camera.as_dict(),
+            **({"calibrated_camera": self.calibrated_camera.as_dict()}
+               if self.calibrated_camera is not self.camera else {}),
             "images": [{"t": e.t, "alt": e.alt, "frame": e.frame, "ml": e.ml, "of": e.of, "phase": e.phase}
                        for e in self.image_schedule],
             "map": {"site": {"lat_deg": self.config.site.lat_deg, "lon_deg": self.config.site.lon_deg,

@@ -43,7 +43,7 @@ def test_scale_zero_is_the_pristine_map_bit_for_bit():
     b = sim.World(scenario_config("pristine"), 3)
     assert a.map_product is None and b.map_product is None
     assert np.array_equal(a.fine_map.ortho, b.fine_map.ortho) and np.array_equal(a.fine_map.dem, b.fine_map.dem)
-    # the map product's seed stream is a fifth child: the other four are unchanged
+    # the map product's seed stream is a child of its own: the first four are unchanged
     c = sim.World(scenario_config("realistic"), 3)
     assert np.array_equal(a.image_times, c.image_times)
     assert np.array_equal(a.trajectory.state(a.image_times[5]).p_BinG, c.trajectory.state(a.image_times[5]).p_BinG)
