@@ -492,6 +492,34 @@ def _outer_depth(i, j, geo, outer):
 
 
 @numba.njit(cache=True)
+def _shadow_sweep(dem, S, t, step, geo, tan_el, outer, has_outer, transposed):
+    """One sweep of :func:`shadow_depth_kernel` down the rows of ``dem`` (a view: the raster or
+    its transpose), ``step`` the row step toward the sun, ``t`` its column slope."""
+    H = dem.shape[0]
+    W = dem.shape[1]
+    drop = geo[2] * math.sqrt(1.0 + t * t) * tan_el
+    for k in range(H):
+        i = H - 1 - k if step > 0 else k
+        iu = i + step
+        for j in range(W):
+            h = float(dem[i, j])
+            ju = j + t
+            if iu < 0 or iu > H - 1 or ju < 0.0 or ju > W - 1.0:
+                o = 0.0
+                if has_outer:
+                    o = _outer_depth(j, i, geo, outer) if transposed else _outer_depth(i, j, geo, outer)
+                s = h + o
+            else:
+                j0 = int(ju)
+                if j0 > W - 2:
+                    j0 = W - 2
+                f = ju - j0
+                su = S[iu, j0] * (1.0 - f) + S[iu, j0 + 1] * f - drop
+                s = su if su > h else h
+            S[i, j] = s
+
+
+@numba.njit(cache=True)
 def shadow_depth_kernel(dem, geo, dr, dc, tan_el, outer, has_outer, depth):
     """Depth (m) of every raster post below the shadow surface of the terrain, >= 0.
 
@@ -505,47 +533,11 @@ def shadow_depth_kernel(dem, geo, dr, dc, tan_el, outer, has_outer, depth):
     H = dem.shape[0]
     W = dem.shape[1]
     S = np.empty((H, W), dtype=np.float64)
-    res = geo[2]
+    # sweep along the dominant axis: rows as they are, or columns through the transposed views
     if abs(dr) >= abs(dc):
-        t = dc / abs(dr)
-        drop = res * math.sqrt(1.0 + t * t) * tan_el
-        step = 1 if dr > 0 else -1
-        for k in range(H):
-            i = H - 1 - k if step > 0 else k
-            iu = i + step
-            for j in range(W):
-                h = float(dem[i, j])
-                ju = j + t
-                if iu < 0 or iu > H - 1 or ju < 0.0 or ju > W - 1.0:
-                    s = h + (_outer_depth(i, j, geo, outer) if has_outer else 0.0)
-                else:
-                    j0 = int(ju)
-                    if j0 > W - 2:
-                        j0 = W - 2
-                    f = ju - j0
-                    su = S[iu, j0] * (1.0 - f) + S[iu, j0 + 1] * f - drop
-                    s = su if su > h else h
-                S[i, j] = s
+        _shadow_sweep(dem, S, dc / abs(dr), 1 if dr > 0 else -1, geo, tan_el, outer, has_outer, False)
     else:
-        t = dr / abs(dc)
-        drop = res * math.sqrt(1.0 + t * t) * tan_el
-        step = 1 if dc > 0 else -1
-        for k in range(W):
-            j = W - 1 - k if step > 0 else k
-            ju = j + step
-            for i in range(H):
-                h = float(dem[i, j])
-                iu = i + t
-                if ju < 0 or ju > W - 1 or iu < 0.0 or iu > H - 1.0:
-                    s = h + (_outer_depth(i, j, geo, outer) if has_outer else 0.0)
-                else:
-                    i0 = int(iu)
-                    if i0 > H - 2:
-                        i0 = H - 2
-                    f = iu - i0
-                    su = S[i0, ju] * (1.0 - f) + S[i0 + 1, ju] * f - drop
-                    s = su if su > h else h
-                S[i, j] = s
+        _shadow_sweep(dem.T, S.T, dr / abs(dc), 1 if dc > 0 else -1, geo, tan_el, outer, has_outer, True)
     for i in range(H):
         for j in range(W):
             depth[i, j] = S[i, j] - dem[i, j]
