@@ -96,9 +96,6 @@ class State:
         """Error-state dimension 15 + C + 6N."""
         return IMU_DIM + self.consider_dim + CLONE_DIM * len(self.clones)
 
-    def consider_indices(self) -> np.ndarray:
-        """Error-state indices of every consider block (C,)."""
-        return np.arange(IMU_DIM, IMU_DIM + self.consider_dim)
 
     @property
     def clone_ids(self) -> list[int]:

@@ -159,11 +159,6 @@ class Map:
         return self.local.from_ned(self._true_ned_ne(ned[:, 0], ned[:, 1]))
 
     # -- what the map's specification says of its errors (a lander knows these) ------------------
-    @property
-    def has_errors(self) -> bool:
-        """True for a map product with errors (:mod:`sim.mapping`), False for the pristine map."""
-        return self.product is not None
-
     def landmark_errors_G(self, p_inG, dem_field: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """The specification's error model at landmarks ``p_inG`` (K, 3) as this map gives them:
         ``(J (K, 3, 5), cov (K, 3, 3))`` in G: the Jacobian of the true point with respect to the
