@@ -82,6 +82,9 @@ def _same_task(a: dict, b: dict) -> bool:
     return canonical(json.loads(canonical(strip(a)))) == canonical(json.loads(canonical(strip(b))))
 
 
+MAX_RECORD_BYTES = 64 << 20  # a run record holds one landing's results, far below this
+
+
 def read_run_record(path) -> dict:
     """A ``runs/<key>.json`` record, validated: a dict with ``key`` (str), ``ok`` (bool),
     ``task`` (dict) and ``result`` (dict, when ok) or ``error`` (str).
@@ -91,20 +94,14 @@ def read_run_record(path) -> dict:
     RunnerError
         naming the file, for a file that is not such a record (corrupt, truncated, edited).
     """
+    from fixedpoint.files import parse_json, read_text
+
     p = Path(path)
     try:
-        st = os.lstat(p)
-    except OSError as exc:
-        raise RunnerError(f"{p}: cannot read the run record: {exc.strerror or exc}") from None
-    import stat
-
-    if not stat.S_ISREG(st.st_mode):
-        raise RunnerError(f"{p}: not a plain file (a run record is one); remove it to run that task again")
-    try:
-        rec = json.loads(p.read_bytes().decode("utf-8"), parse_constant=_no_constant)
-    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError, ValueError) as exc:
-        msg = "nested too deeply" if isinstance(exc, RecursionError) else str(exc).splitlines()[0][:120]
-        raise RunnerError(f"{p}: corrupt run record ({msg}); remove it to run that task again") from None
+        rec = parse_json(read_text(p, "run record", RunnerError, MAX_RECORD_BYTES, follow_links=False), p,
+                         "run record", RunnerError, parse_constant=_no_constant)
+    except RunnerError as exc:
+        raise RunnerError(f"{exc}; remove it to run that task again") from None
     bad = None
     if not isinstance(rec, dict):
         bad = f"a JSON {type(rec).__name__}, expected an object"

@@ -440,7 +440,7 @@ def test_corrupt_run_record(tmp_path, content):
 
     (tmp_path / "runs").mkdir()
     (tmp_path / "runs" / "a.json").write_bytes(content)
-    with pytest.raises(RunnerError, match=r"runs/a.json: (corrupt run record|not a run record)"):
+    with pytest.raises(RunnerError, match=r"runs/a.json: (not valid JSON|not UTF-8|nested too deeply|not a run record|the run record is)"):
         run_tasks(square, [{"key": "a", "x": 1}], tmp_path, workers=1, progress=False)
 
 
