@@ -134,14 +134,26 @@ class _MlBlock:
     sigma: float
     maps: tuple = ()                   # ((consider block name, (K, 3, d) Jacobian or None), ...)
     p_cov: np.ndarray | None = None    # (K, 3, 3) or None
+    pix: tuple = ()                    # ((camera consider block name, (K, 2, d) pixel Jacobian), ...)
+
+    def consider_names(self) -> list:
+        return [name for name, _ in self.maps] + [name for name, _ in self.pix]
 
     def blocks(self) -> list:
-        return [self.clone_id] + [name for name, _ in self.maps]
+        return [self.clone_id] + self.consider_names()
 
     def subset(self, keep: np.ndarray) -> "_MlBlock":
         return _MlBlock(self.clone_id, self.uv[keep], self.p_LinG[keep], self.sigma,
                         tuple((n, None if J is None else J[keep]) for n, J in self.maps),
-                        None if self.p_cov is None else self.p_cov[keep])
+                        None if self.p_cov is None else self.p_cov[keep],
+                        tuple((n, J[keep]) for n, J in self.pix))
+
+    def corrected_uv(self, d_consider: dict) -> np.ndarray:
+        """The measurements less what camera-block corrections ``{name: (d,)}`` explain."""
+        uv = self.uv
+        for n, J in self.pix:
+            uv = uv - J @ d_consider[n]
+        return uv
 
     def shifted(self, d_consider: dict) -> np.ndarray:
         """The landmarks moved by consider-block corrections ``{name: (d,)}``."""
@@ -159,6 +171,7 @@ class _OfBlock:
     clone_ids: list
     H: np.ndarray  # (2M−3, 6M)
     r: np.ndarray  # (2M−3,)
+    consider: tuple = ()  # ((camera consider block name, (2M−3, d) rows), ...)
 
 
 class Ekf:
@@ -234,6 +247,7 @@ class Ekf:
         self._Qd = np.empty((15, 15))
         self._fallback_diag = np.diag(params.initial_covariance())
         self._cache: dict | None = None      # clone rotations for the update in progress
+        self._pixel_consider: list = []       # [(block name, uv (n, 2) -> (n, 2, d) Jacobian)]
         self._Gg: np.ndarray | None = None   # cached gravity gradient and its age in steps
         self._gg_age = 0
 
@@ -506,6 +520,37 @@ class Ekf:
         except ValueError as exc:
             raise EstimatorError(str(exc)) from None
 
+    def add_camera_consider(self, name: str, P_cam, jacobian) -> None:
+        """Carry the camera calibration's error as a Schmidt consider block ``name``.
+
+        ``P_cam`` (d, d) is the covariance of the calibration's error parameters (e.g. focal
+        lengths, principal point, distortion: :func:`sim.camera.calibration_covariance`), from
+        the calibration's stated accuracy; ``jacobian(uv)`` maps measured pixels (n, 2) to
+        ``∂uv_measured/∂e`` (n, 2, d) (:func:`sim.camera.calibration_jacobian`). Every ML and
+        OF measurement from then on gets these columns: one calibration error is shared by all
+        of them, which independent pixel noise cannot describe (80 landmarks per image would
+        average a 1-px principal-point error away and hold the attitude to a fraction of it).
+        Never estimated, for the reason :meth:`add_map_consider` gives; the alternative, an
+        online-calibration state (OpenVINS ``calib_cam_intrinsics``), is weakly observable in a
+        nadir descent without the calibration's own targets.
+        """
+        if not callable(jacobian):
+            raise EstimatorError("add_camera_consider: jacobian must be callable uv (n, 2) -> (n, 2, d)")
+        self.add_map_consider(name, P_cam)
+        self._pixel_consider.append((name, jacobian))
+
+    def _pixel_jacobians(self, uv: np.ndarray) -> tuple:
+        """((name, (n, 2, d)), ...) of the camera consider blocks at measured pixels ``uv`` (n, 2)."""
+        out = []
+        for name, fn in self._pixel_consider:
+            sl = self.state.block_slice(name)
+            J = np.asarray(fn(uv), dtype=np.float64)
+            if J.shape != (uv.shape[0], 2, sl.stop - sl.start) or not np.all(np.isfinite(J)):
+                raise EstimatorError(f"camera consider {name!r}: its jacobian gave shape {J.shape}, "
+                                     f"expected a finite ({uv.shape[0]}, 2, {sl.stop - sl.start}) array")
+            out.append((name, J))
+        return tuple(out)
+
     def extend_consider(self, name: str, B, P_cond) -> None:
         """Append entries ``new = B old + w`` to consider block ``name``
         (:func:`estimator.state_helper.extend_consider`): new nodes of a map error field."""
@@ -640,11 +685,12 @@ class Ekf:
         return rep
 
     # --- ML (eqs. 14–17)
-    def _ml_rows(self, q_GtoC, p_CinG, uv, p_LinG, sigma, maps=(), p_cov=None):
+    def _ml_rows(self, q_GtoC, p_CinG, uv, p_LinG, sigma, maps=(), p_cov=None, pix=()):
         """Whitened residuals (K, 2) and Jacobians (K, 2, 6) over [δθ_C, p̃_C] — (K, 2, 6 + Σd) with
         consider blocks ``maps`` ((name, J), ...), whose errors move the landmarks:
         ``∂h/∂b = ∂h/∂p_L ∂p_L/∂b`` with ``∂h/∂p_L = −∂h/∂p_C`` and ``∂p_L/∂b = J`` (identity
-        when None) —; depths (K,); predicted pixels (K, 2).
+        when None), then camera blocks ``pix`` ((name, (K, 2, d)), ...), whose errors move the
+        measured pixels directly —; depths (K,); predicted pixels (K, 2).
 
         Whitening: by σ, or with ``p_cov`` by the Cholesky factor of each landmark's
         ``σ² I + Hp Σ_L Hpᵀ`` (the landmark's own map error seen in the image).
@@ -652,7 +698,7 @@ class Ekf:
         cam = self.camera
         R = _quat_to_rot(q_GtoC)
         uv_hat, Hth, Hp, pc = project_jacobians(R, p_CinG, p_LinG, cam.fx, cam.fy, cam.cx, cam.cy)
-        parts = [Hth, Hp] + [-Hp if J is None else -Hp @ J for _, J in maps]
+        parts = [Hth, Hp] + [-Hp if J is None else -Hp @ J for _, J in maps] + [J for _, J in pix]
         H = np.concatenate(parts, axis=2)
         r = uv - uv_hat
         if p_cov is None:
@@ -721,7 +767,8 @@ class Ekf:
         uv, pl = blk.uv, blk.p_LinG
         if uv.shape[0] == 0:
             return None
-        r, H, Z, uv_hat = self._ml_rows(clone.q_GtoC, clone.p_CinG, uv, pl, sigma, blk.maps, blk.p_cov)
+        blk.pix = self._pixel_jacobians(uv)
+        r, H, Z, uv_hat = self._ml_rows(clone.q_GtoC, clone.p_CinG, uv, pl, sigma, blk.maps, blk.p_cov, blk.pix)
         front = Z > prm.min_depth_m
         _bump(rep.ml_rejected, "behind", int((~front).sum()))
         inside = np.ones(front.shape, dtype=bool)
@@ -811,9 +858,17 @@ class Ekf:
         Hx4[ar, :, ar, 3:6] = Hp / sigma
         Hx = Hx4.reshape(2 * M, CLONE_DIM * M)
         Hf = (-Hp / sigma).reshape(-1, 3)
+        pix = self._pixel_jacobians(uv)
+        if pix:
+            # the calibration's error moves every observation: its columns are projected with the rest
+            Hx = np.concatenate([Hx] + [J.reshape(2 * M, -1) / sigma for _, J in pix], axis=1)
         Ho, ro = nullspace_project(Hf, Hx, r)          # eq. 19 by Givens rotations
+        consider, at = [], CLONE_DIM * M
+        for name, J in pix:
+            consider.append((name, Ho[:, at:at + J.shape[2]]))
+            at += J.shape[2]
         if prm.gate_confidence > 0:
-            idx = st.indices(ids)
+            idx = st.indices(ids + [name for name, _ in pix])
             S = Ho @ st.P[np.ix_(idx, idx)] @ Ho.T
             S[np.diag_indices_from(S)] += 1.0
             try:
@@ -825,7 +880,7 @@ class Ekf:
                 return None
             rep.of_chi2.append(g)
         rep.of_used += 1
-        return _OfBlock(ids, Ho, ro)
+        return _OfBlock(ids, Ho[:, :CLONE_DIM * M], ro, tuple(consider))
 
     # --- stacking, compression, (iterated) update
     def _apply(self, ml_blocks, of_blocks, iterate: bool, rep: UpdateReport) -> None:
@@ -843,8 +898,9 @@ class Ekf:
         touched.sort(key=order.__getitem__)           # window order: tidy columns
         col = {c: CLONE_DIM * i for i, c in enumerate(touched)}
         k = CLONE_DIM * len(touched)
-        # consider blocks that ML rows touch: their columns after the clones'
-        consider = sorted({n for b in ml_blocks for n, _ in b.maps})
+        # consider blocks that the rows touch: their columns after the clones'
+        consider = sorted({n for b in ml_blocks for n in b.consider_names()}
+                          | {n for b in of_blocks for n, _ in b.consider})
         for name in consider:
             col[name] = k
             k += st.block_slice(name).stop - st.block_slice(name).start
@@ -865,6 +921,8 @@ class Ekf:
                 m = b.r.shape[0]
                 for j, c in enumerate(b.clone_ids):
                     H_of[row:row + m, col[c]:col[c] + 6] = b.H[:, 6 * j:6 * j + 6]
+                for name, Hn in b.consider:
+                    H_of[row:row + m, col[name]:col[name] + Hn.shape[1]] = Hn
                 r_of[row:row + m] = b.r
                 row += m
 
@@ -879,12 +937,12 @@ class Ekf:
                     j = col[b.clone_id]
                     q = _qnormalize(_qmul(_small_angle_quat(delta_c[j:j + 3]), c.q_GtoC))
                     pC = c.p_CinG + delta_c[j + 3:j + 6]
-                    rb, Hb, Z, _ = self._ml_rows(q, pC, b.uv, b.p_LinG, b.sigma, b.maps, b.p_cov)
+                    rb, Hb, Z, _ = self._ml_rows(q, pC, b.uv, b.p_LinG, b.sigma, b.maps, b.p_cov, b.pix)
                     ok &= bool(np.all(Z > prm.min_depth_m))
                     K = rb.shape[0]
                     H[row:row + 2 * K, j:j + 6] = Hb[:, :, 0:6].reshape(2 * K, 6)
                     at = 6
-                    for name, _ in b.maps:
+                    for name in b.consider_names():
                         sl = st.block_slice(name)
                         d = sl.stop - sl.start
                         H[row:row + 2 * K, col[name]:col[name] + d] = Hb[:, :, at:at + d].reshape(2 * K, d)
@@ -935,8 +993,8 @@ class Ekf:
                 c = st.clones[b.clone_id]
                 j = col[b.clone_id]
                 q = _qnormalize(_qmul(_small_angle_quat(delta_c[j:j + 3]), c.q_GtoC))
-                rb, _, _, _ = self._ml_rows(q, c.p_CinG + delta_c[j + 3:j + 6], b.uv, b.shifted(result[3]),
-                                            b.sigma, b.maps, b.p_cov)
+                rb, _, _, _ = self._ml_rows(q, c.p_CinG + delta_c[j + 3:j + 6], b.corrected_uv(result[3]),
+                                            b.shifted(result[3]), b.sigma, b.maps, b.p_cov, b.pix)
                 ok = np.sum(rb ** 2, axis=1) <= thr
                 dropped += int((~ok).sum())
                 if ok.any():

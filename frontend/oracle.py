@@ -281,8 +281,14 @@ class OracleFrontend:
             p_C = R_GtoC @ (tr.p_FinG - p_CinG)
             ok = p_C[2] > 1.0
             if ok:
-                u = cam.fx * p_C[0] / p_C[2] + cam.cx
-                v = cam.fy * p_C[1] / p_C[2] + cam.cy
+                if self.cal is cam and not cam.distorted:
+                    u = cam.fx * p_C[0] / p_C[2] + cam.cx
+                    v = cam.fy * p_C[1] / p_C[2] + cam.cy
+                else:
+                    # as the MLs: the true lens, then the calibrated model (sim.camera.measured_pixels)
+                    from sim.camera import measured_pixels
+
+                    u, v = measured_pixels(cam, self.cal, p_C[None, :])[0]
                 ok = b <= u <= cam.width - 1 - b and b <= v <= cam.height - 1 - b
             if ok:
                 uv, _, _ = self._noisy(np.array([[u, v]]), "of", alt, outliers=False)

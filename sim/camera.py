@@ -40,7 +40,12 @@ from . import quaternion as Q
 from .errors import SimError
 
 __all__ = ["Camera", "rot_x", "rot_y", "rot_z", "distort", "undistort", "distortion_problem", "rectify_maps",
-           "measured_pixels", "ZERO_DISTORTION"]
+           "measured_pixels", "calibration_errors", "calibration_jacobian", "ZERO_DISTORTION",
+           "CALIBRATION_PARAMETERS"]
+
+#: The calibration error parameters, in the order :meth:`Camera.calibrated` draws them:
+#: relative focal-length errors, principal-point errors (px), distortion-coefficient errors.
+CALIBRATION_PARAMETERS = ("fx_rel", "fy_rel", "cx", "cy", "k1", "k2", "p1", "p2", "k3")
 
 ZERO_DISTORTION = (0.0, 0.0, 0.0, 0.0, 0.0)
 
@@ -304,6 +309,53 @@ class Camera:
                       "y = fy y_d + cy (row); pixel centres at integers"),
             **({"dist": list(self.dist)} if self.distorted else {}),
         }
+
+
+def calibration_errors(focal_sigma: float, principal_point_sigma_px: float, distortion_sigma):
+    """The calibration errors a filter is told of: ``(indices, sigmas)`` of the parameters of
+    :data:`CALIBRATION_PARAMETERS` with a non-zero 1-sigma (the others are exact), as the
+    calibration states them (the same sigmas :meth:`Camera.calibrated` draws with)."""
+    s = np.array([focal_sigma, focal_sigma, principal_point_sigma_px, principal_point_sigma_px,
+                  *(float(v) for v in distortion_sigma)], dtype=np.float64)
+    idx = np.flatnonzero(s > 0.0)
+    return idx, s[idx]
+
+
+def calibration_jacobian(cal: Camera, uv, which=None) -> np.ndarray:
+    """``∂uv_measured / ∂e`` (n, 2, d): how a calibration error ``e = c_calibrated − c_true`` of
+    the parameters :data:`CALIBRATION_PARAMETERS` (``which``: their indices, default all nine)
+    moves the pixels the front end measures in ``cal``'s rectified pinhole image (:func:`measured_pixels`).
+
+    At ``uv`` (n, 2) of that image, x = ``((u − cx)/fx, (v − cy)/fy)`` is the ray. The raw pixel
+    is ``K_t d_t(x)``; the front end undistorts it with ``cal``, so to first order
+    ``δuv = −K D⁻¹ K⁻¹ ∂(K_t d_t(x))/∂c_t · e`` with ``D = ∂d/∂x`` of ``cal``'s lens and the
+    true camera's parameters taken at ``cal``'s (the error is small). Per parameter,
+    ``∂raw/∂c_t``: ``fx_rel`` → (fx x_d, 0), ``fy_rel`` → (0, fy y_d), ``cx`` → (1, 0), ``cy`` → (0, 1),
+    a distortion coefficient → ``(fx ∂x_d/∂k, fy ∂y_d/∂k)`` (module docstring's d).
+    """
+    uv = np.atleast_2d(np.asarray(uv, dtype=np.float64))
+    x = (uv[:, 0] - cal.cx) / cal.fx
+    y = (uv[:, 1] - cal.cy) / cal.fy
+    r2 = x * x + y * y
+    xd, yd = (distort(np.stack([x, y], axis=-1), cal.dist).T if cal.distorted else (x, y))
+    one, zero = np.ones_like(x), np.zeros_like(x)
+    # d(x_d, y_d)/d(k1, k2, p1, p2, k3)
+    dxd = [x * r2, x * r2 * r2, 2.0 * x * y, r2 + 2.0 * x * x, x * r2 ** 3]
+    dyd = [y * r2, y * r2 * r2, r2 + 2.0 * y * y, 2.0 * x * y, y * r2 ** 3]
+    draw = np.stack([np.stack([cal.fx * xd, zero], -1), np.stack([zero, cal.fy * yd], -1),
+                     np.stack([one, zero], -1), np.stack([zero, one], -1),
+                     *(np.stack([cal.fx * a, cal.fy * b], -1) for a, b in zip(dxd, dyd))], axis=-1)  # (n, 2, 9)
+    if which is not None:
+        draw = draw[:, :, np.asarray(which, dtype=np.int64)]
+    # K⁻¹, then D⁻¹ (the calibrated lens' undistortion), then K
+    a = draw / np.array([cal.fx, cal.fy])[None, :, None]
+    if cal.distorted:
+        j11, j12, j21, j22 = _distort_jacobian(x, y, cal.dist)
+        det = j11 * j22 - j12 * j21
+        a0 = (j22[:, None] * a[:, 0] - j12[:, None] * a[:, 1]) / det[:, None]
+        a1 = (-j21[:, None] * a[:, 0] + j11[:, None] * a[:, 1]) / det[:, None]
+        a = np.stack([a0, a1], axis=1)
+    return -a * np.array([cal.fx, cal.fy])[None, :, None]
 
 
 def rectify_maps(cal: Camera) -> tuple[np.ndarray, np.ndarray]:

@@ -616,8 +616,16 @@ class ScenarioConfig:
         return self.trajectory.start_time + self.trajectory.duration
 
 
+#: The calibration-error keys of :data:`REALISTIC_CAMERA` (the rest are the camera's effects).
+CALIBRATION_KEYS = ("calib_focal_sigma", "calib_principal_point_sigma_px", "calib_distortion_sigma")
+
+
 def _paper() -> dict:
-    return {"name": "paper"}
+    # the paper's descent in the world a real lander sees: the map is a product with the published
+    # DOQ/SRTM errors (sim.mapping) and the descent camera has every effect of REALISTIC_CAMERA
+    # except the calibration error (preset ``realistic`` adds it; see docs/world.md for why)
+    return {"name": "paper", "map_product": {"scale": 1.0},
+            "camera": {k: v for k, v in REALISTIC_CAMERA.items() if k not in CALIBRATION_KEYS}}
 
 
 def _short() -> dict:
@@ -646,22 +654,27 @@ def _mars() -> dict:
 
 
 def _pristine() -> dict:
-    # the world of the first versions: the matcher's map is the truth, exactly georeferenced
+    # the world of the first versions: the matcher's map is the truth, exactly georeferenced, and
+    # the descent camera an ideal pinhole with a mild sensor noise (the regression world)
     return {"name": "pristine", "map_product": {"scale": 0.0}}
 
 
 def _realistic() -> dict:
-    # the paper's descent against a map product with its published errors (sim.mapping)
-    return {"name": "realistic", "map_product": {"scale": 1.0}}
+    # ``paper`` plus the camera calibration's seeded errors (the filter is told their sigmas)
+    return {"name": "realistic", "map_product": {"scale": 1.0}, "camera": dict(REALISTIC_CAMERA)}
 
 
 SCENARIOS: dict[str, Any] = {"paper": _paper, "short": _short, "mars": _mars, "pristine": _pristine,
                              "realistic": _realistic}
-"""Scenario presets by name: ``paper`` (the sounding-rocket descent at White Sands, Earth),
-``short`` (its final 120 s), ``mars`` (Table I's Mars dynamics at Jezero), ``pristine`` (the
-paper's descent with the map equal to the truth, the regression world) and ``realistic`` (the
-paper's descent with a map product of the published DOQ/SRTM accuracy, :mod:`sim.mapping`).
-Values are functions returning the override dict applied to the defaults."""
+"""Scenario presets by name: ``paper`` (the sounding-rocket descent at White Sands, Earth, against
+a map product of the published DOQ/SRTM accuracy, :mod:`sim.mapping`, seen by the descent camera
+with its effects: shadows, motion blur, PSF, shot/read noise, PRNU, auto-exposure, distortion),
+``realistic`` (``paper`` with the camera calibration's seeded errors too), ``pristine`` (the
+paper's descent with the map equal to the truth and an ideal camera: the world of the first
+versions, the regression world), ``short`` (the final 120 s of ``pristine``: the closed-loop
+baseline and the quick study) and ``mars`` (Table I's Mars dynamics at Jezero, pristine).
+The dataclass defaults are the pristine world. Values are functions returning the override
+dict applied to the defaults."""
 
 
 def _merge(base: dict, over: dict) -> dict:

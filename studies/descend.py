@@ -31,6 +31,7 @@ from frontend.oracle import OracleConfig, OracleFrontend
 
 FRONTENDS = ("none", "oracle", "float", "fixed")
 MAP_ERRORS = ("consider", "ignore")
+CAMERA_ERRORS = ("consider", "ignore")
 PHASE_ROWS = ("begin_ml1", "end_ml1", "begin_ml2", "end_ml2", "begin_of", "touchdown")
 
 #: trajectory.csv columns (docs/design.md, contract 3), local NED frame at the landing site
@@ -97,6 +98,12 @@ class DescendConfig:
         and each landmark's own map covariance in its measurement noise (``MlBatch.p_cov``);
         ``"ignore"`` tells it nothing (the landmarks are taken as exact: the filter of the
         pristine world, overconfident against a real map).
+    camera_errors : str
+        What the filter is told of its camera calibration's errors when the camera is calibrated
+        with errors (``camera.calib_*`` sigmas > 0): ``"consider"`` (default) carries the
+        calibration's stated sigmas as a Schmidt consider block over the intrinsics
+        (``Ekf.add_camera_consider``, :func:`sim.camera.calibration_jacobian`), ``"ignore"``
+        takes the calibrated camera as exact.
     """
 
     delay_steps: int = 0
@@ -108,8 +115,11 @@ class DescendConfig:
     filter: FilterParams = field(default_factory=FilterParams)
     keep_filter_imu_noise: bool = False
     map_errors: str = "consider"
+    camera_errors: str = "consider"
 
     def __post_init__(self):
+        if self.camera_errors not in CAMERA_ERRORS:
+            raise ConfigError(f"camera_errors must be one of {', '.join(CAMERA_ERRORS)}, got {self.camera_errors!r}")
         if self.map_errors not in MAP_ERRORS:
             raise ConfigError(f"map_errors must be one of {', '.join(MAP_ERRORS)}, got {self.map_errors!r}")
         if self.delay_steps < 0:
@@ -309,6 +319,14 @@ class _MapErrorModel:
         return cov + resid[:, None, None] * np.outer(self.down_G, self.down_G)[None], Jf
 
 
+def _add_camera_consider(ekf, cal, cc) -> None:
+    """The calibration's stated errors as the consider block ``"camera"`` (see ``DescendConfig``)."""
+    from sim.camera import calibration_errors, calibration_jacobian
+
+    idx, sig = calibration_errors(cc.calib_focal_sigma, cc.calib_principal_point_sigma_px, cc.calib_distortion_sigma)
+    ekf.add_camera_consider("camera", np.diag(sig ** 2), lambda uv: calibration_jacobian(cal, uv, idx))
+
+
 def _phase_row(name, t, alt, e):
     return {"name": name, "t": float(t), "altitude": float(alt), "pos_err": float(np.linalg.norm(e["p"])),
             "vel_err": float(np.linalg.norm(e["v"])),
@@ -356,12 +374,17 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x1417]))
     q0, bg0, v0, ba0, p0, P0 = initial_estimate(world, imu, cfg, params, rng)
     # the filter's camera is the calibrated one (the truth only when calibration is perfect)
-    ekf = Ekf(params, CameraModel.from_object(getattr(world, "calibrated_camera", world.camera)),
+    cal = getattr(world, "calibrated_camera", world.camera)
+    ekf = Ekf(params, CameraModel.from_object(cal),
               Planet.from_object(world.planet),
               float(imu.t[0]), q0, p0, v0, b_g=bg0, b_a=ba0, P0=P0)
     # the filter knows its maps have errors (from their specification, not the drawn ones)
     map_consider = frontend != "none" and cfg.map_errors == "consider" and world.map_product is not None
     map_model = _MapErrorModel(world, ekf) if map_consider else None
+    # ... and that its camera's calibration has errors (from the calibration's sigmas)
+    cam_consider = frontend != "none" and cfg.camera_errors == "consider" and cal is not world.camera
+    if cam_consider:
+        _add_camera_consider(ekf, cal, world.config.camera)
     fe = None
     if frontend == "oracle":
         fe = OracleFrontend(world, cfg.oracle, seed=int(seed))
@@ -483,7 +506,8 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
                "wall_time_s": time.perf_counter() - t_wall,
                "flight_time_s": float(imu.t[-1] - imu.t[0]),
                "config": {"delay_steps": cfg.delay_steps, "filter": params.to_dict(),
-                          "oracle": _plain(cfg.oracle), "map_errors": cfg.map_errors if map_consider else "none"}}
+                          "oracle": _plain(cfg.oracle), "map_errors": cfg.map_errors if map_consider else "none",
+                          "camera_errors": cfg.camera_errors if cam_consider else "none"}}
     out = {"results": results, "trajectory": traj, "images": images}
     if fe is not None and hasattr(fe, "summary"):
         # an image front end: its statistics against the truth (counts, rejections, match errors,

@@ -7,7 +7,7 @@ error within the tolerances of ``studies/baselines/closed_loop_short.json``
 (:data:`studies.baselines.closed_loop.TOLERANCES`). Regenerate the baseline on purpose with
 ``python -m studies.baselines.closed_loop --regenerate``.
 
-The slow test flies the paper scenario with both front ends on ``VISINAV_CLOSED_LOOP_SEEDS``
+The slow test flies the pristine paper scenario with both front ends on ``VISINAV_CLOSED_LOOP_SEEDS``
 seeds (default 1; the issue's figures use 3-10).
 """
 
@@ -51,12 +51,12 @@ def test_compare_fails_on_degradations():
 
 
 @pytest.mark.slow
-def test_paper_descents_float_and_fixed():
+def test_pristine_descents_float_and_fixed():
     seeds = range(int(os.environ.get("VISINAV_CLOSED_LOOP_SEEDS", "1")))
     pos = {"float": [], "fixed": []}
     for kind in pos:
         for s in seeds:
-            m = measure(kind, "paper", s)
+            m = measure(kind, "pristine", s)   # the regression world (the map is the truth)
             assert m["coarse_ok"], (kind, s)
             pos[kind].append((m["touchdown_pos_m"], m["touchdown_vel_mps"]))
     for kind, v in pos.items():

@@ -117,15 +117,16 @@ def test_monte_carlo_writes_table_band_and_figure(tmp_path):
 
 
 @pytest.mark.slow
-def test_paper_monte_carlo_meets_table_ii(tmp_path):
-    """Issue 7's acceptance run: R seeds of the paper's descent with the oracle front end.
+def test_pristine_monte_carlo_meets_table_ii(tmp_path):
+    """Issue 7's acceptance run: R seeds of the paper's descent with the oracle front end, in the
+    pristine world (the map is the truth: the regression world; ``paper`` has map errors).
 
     CI runs R = 6 (VISINAV_MC_RUNS sets R; the full check is R = 20)."""
     from studies.montecarlo import descend_task, summarize
     from studies.runner import run_tasks
 
     R = int(os.environ.get("VISINAV_MC_RUNS", "6"))
-    tasks = [{"key": f"s{s}", "scenario": "paper", "frontend": "oracle", "seed": s, "config": None,
+    tasks = [{"key": f"s{s}", "scenario": "pristine", "frontend": "oracle", "seed": s, "config": None,
               "out": str(tmp_path / f"s{s}")} for s in range(R)]
     mc = summarize(run_tasks(descend_task, tasks, tmp_path, workers=2, progress=False))
     s = mc["summary"]

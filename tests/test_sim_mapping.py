@@ -39,7 +39,9 @@ def _map(world, product, size=300, m=1.0, center=None):
 
 
 def test_scale_zero_is_the_pristine_map_bit_for_bit():
-    a = sim.World(scenario_config("paper"), 3)
+    from sim.config import ScenarioConfig
+
+    a = sim.World(ScenarioConfig(), 3)               # the dataclass defaults: scale 0
     b = sim.World(scenario_config("pristine"), 3)
     assert a.map_product is None and b.map_product is None
     assert np.array_equal(a.fine_map.ortho, b.fine_map.ortho) and np.array_equal(a.fine_map.dem, b.fine_map.dem)
