@@ -43,6 +43,10 @@ ML_REASONS = ("off_map", "template_border", "weak", "ambiguous", "edge", "consen
               "coarse_unconfirmed", "no_plane")
 
 
+#: Pre-filters of the coarse alignment (:attr:`CoarseConfig.prefilter`).
+PREFILTERS = ("none", "dog", "log_dog")
+
+
 class MatchError(WorkbenchError):
     """An image or estimate the matcher cannot work with."""
 
@@ -199,6 +203,26 @@ class CoarseConfig:
         align (e.g. an FFT whose scaling leaves no SQNR) would otherwise spend up to
         ``max_hypotheses`` FFT matches on every image - far beyond the design's
         ``platform.fft_matches_per_frame`` - to no avail; its MLs count as ``coarse_failed``.
+    prefilter : str
+        What template and map window are correlated as (:func:`coarse_prefilter`): ``"none"``
+        (default: the grey levels, as before), ``"dog"`` (a difference of Gaussians of the grey
+        levels) or ``"log_dog"`` (a difference of Gaussians of their logarithm). Both sides get the
+        same filter, in the pixels they are matched in (map pixels of the map level): the map once
+        per map level (offline, as a lander stores it), the warped template per hypothesis (a
+        per-pixel stage between ``warp`` and ``fft_match`` on the FPGA). Same code for the float
+        and the bit-accurate stages (the filter itself is float here: no bit-accurate model yet).
+    prefilter_inner_sigma_px : float
+        σ (map pixels) of the inner Gaussian (default 1.0): removes what lies at the pixel scale,
+        where the map (its camera's MTF, JPEG, block-averaged levels) and the warped image (PSF,
+        motion blur, bilinear resampling, noise) differ most.
+    prefilter_outer_sigma_px : float
+        σ (map pixels) of the outer Gaussian, whose blur is subtracted (default 4.0): removes
+        brightness that varies over more than a few pixels (shading of the large relief under the
+        other sun, exposure), keeping the texture within a 128-px template's main lobe.
+    prefilter_clip_sigma : float
+        The filtered values are scaled to 8 bits as ``128 + (127 / clip) * v / std(v)`` and
+        saturated (default 3.0): values beyond ``clip`` standard deviations (shadow edges, the
+        map's and the image's own outliers) are limited instead of dominating the correlation.
     """
 
     enabled: bool = True
@@ -217,10 +241,24 @@ class CoarseConfig:
     height_sigma_tolerance: float = 0.05
     min_confirmed: int = 12
     max_failed_images: int = 6
+    prefilter: str = "none"
+    prefilter_inner_sigma_px: float = 1.0
+    prefilter_outer_sigma_px: float = 4.0
+    prefilter_clip_sigma: float = 3.0
 
     def __post_init__(self):
         def bad(name, msg):
             raise ConfigError(f"coarse.{name}: {msg}")
+
+        if self.prefilter not in PREFILTERS:
+            bad("prefilter", f"must be one of {', '.join(PREFILTERS)}, got {self.prefilter!r}")
+        for n in ("prefilter_inner_sigma_px", "prefilter_outer_sigma_px", "prefilter_clip_sigma"):
+            v = getattr(self, n)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+                bad(n, f"must be a number > 0, got {v!r}")
+        if not self.prefilter_outer_sigma_px > self.prefilter_inner_sigma_px:
+            bad("prefilter_outer_sigma_px", f"must exceed prefilter_inner_sigma_px, got "
+                                            f"{self.prefilter_outer_sigma_px} <= {self.prefilter_inner_sigma_px}")
 
         if not 8 <= self.min_template_px <= self.template_px <= 2048:
             bad("template_px", f"need 8 <= min_template_px <= template_px <= 2048, got "
@@ -257,6 +295,31 @@ class CoarseConfig:
         if isinstance(self.max_failed_images, bool) or not isinstance(self.max_failed_images, int) \
                 or self.max_failed_images < 0:
             bad("max_failed_images", f"must be an integer >= 0, got {self.max_failed_images!r}")
+
+
+# ----------------------------------------------------------------------------------------------
+# the coarse alignment's pre-filter
+
+
+def coarse_prefilter(img: np.ndarray, cfg: CoarseConfig) -> np.ndarray:
+    """``img`` (uint8, 2-D) as the coarse step correlates it (:attr:`CoarseConfig.prefilter`):
+    ``img`` itself for ``"none"``; else the difference of two Gaussian blurs (σ
+    ``prefilter_inner_sigma_px`` minus σ ``prefilter_outer_sigma_px``, mirrored borders) of the grey
+    levels (``"dog"``) or of ``ln(1 + grey)`` (``"log_dog"``: a multiplicative shading or shadow
+    factor becomes an additive one, which the outer blur removes where it varies slowly), scaled
+    to ``128 ± 127`` at ``prefilter_clip_sigma`` standard deviations of the array and saturated."""
+    if cfg.prefilter == "none":
+        return img
+    x = np.asarray(img, np.float32)
+    if cfg.prefilter == "log_dog":
+        x = np.log1p(x)
+    b = cv2.BORDER_REFLECT_101
+    v = cv2.GaussianBlur(x, (0, 0), cfg.prefilter_inner_sigma_px, borderType=b) \
+        - cv2.GaussianBlur(x, (0, 0), cfg.prefilter_outer_sigma_px, borderType=b)
+    sd = float(v.std())
+    if not sd > 0:
+        return np.full(x.shape, 128, np.uint8)
+    return np.clip(np.rint(128.0 + (127.0 / (cfg.prefilter_clip_sigma * sd)) * v), 0, 255).astype(np.uint8)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -485,6 +548,17 @@ class CoarseAligner:
         self._order: list = []
         self.cache_size = cache_size
         self._levels: dict = {}
+        self._filtered: dict = {}
+
+    def ortho(self, m) -> np.ndarray:
+        """The orthoimage the step correlates against: ``m.ortho`` pre-filtered once per map
+        level (:func:`coarse_prefilter`), ``m.ortho`` itself without a pre-filter."""
+        if self.cfg.prefilter == "none":
+            return m.ortho
+        key = id(m)
+        if key not in self._filtered:
+            self._filtered[key] = (m, coarse_prefilter(m.ortho, self.cfg))  # (m kept: its id stays unique)
+        return self._filtered[key][1]
 
     def candidates(self, maps: list) -> list:
         """``maps`` ((name, Map), finest first) with their decimated levels, finest first, as
@@ -505,7 +579,7 @@ class CoarseAligner:
         fcfg = self.stages.fft_config(T, M)
         key = (name, id(m), r0, c0, M, T, self.stages.selection.kind("fft_match"))
         if key not in self._cache:
-            ms = self.stages.map_spectrum(_window(m.ortho, r0, c0, M), fcfg)
+            ms = self.stages.map_spectrum(_window(self.ortho(m), r0, c0, M), fcfg)
             self._cache[key] = ms
             self._order.append(key)
             if len(self._order) > self.cache_size:
@@ -592,6 +666,7 @@ class CoarseAligner:
             tpl = wres.image_u8()
             if int(tpl.max()) == int(tpl.min()):
                 continue
+            tpl = coarse_prefilter(tpl, cfg)
             fcfg, spec = self._spectrum(m, name, wr0, wc0, M, T)
             res = self.stages.fft_match(tpl, fcfg, spec)
             tried += 1

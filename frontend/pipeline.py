@@ -502,6 +502,7 @@ class ImageFrontend:
         return self._ml_done(row, stats, rej, t0, MlMeasurement(uv, p_L, uv_true, outlier, sigma), coarse)
 
     def _ml_done(self, row, stats, rej, t0, meas, coarse):
+        self.last_coarse = coarse  # the image's CoarseResult (None: no coarse step), for harnesses
         row.update(stats)
         row.update({f"ml_rejected_{k}": int(v) for k, v in rej.items()})
         if coarse is not None:
