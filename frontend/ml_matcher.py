@@ -219,6 +219,14 @@ class CoarseConfig:
         σ (map pixels) of the outer Gaussian, whose blur is subtracted (default 4.0): removes
         brightness that varies over more than a few pixels (shading of the large relief under the
         other sun, exposure), keeping the texture within a 128-px template's main lobe.
+    hypothesis_score : str
+        How the height hypotheses' matches are compared (the best one is the alignment):
+        ``"peak"`` (default: the NCC peak, as before) or ``"significance"``: ``atanh(peak) * T``,
+        the Fisher z of the peak times the square root of the template's sample count up to a
+        constant (``T`` its side). Hypotheses low above the terrain see less of the map and take a
+        smaller template (down to ``min_template_px``); over the same window the chance maximum of
+        a 32-px template's NCC surface is about that of the true peak of a 128-px one (measured
+        0.50 against 0.49 at 3800 m under a 25° sun), so comparing raw peaks lets noise win.
     prefilter_clip_sigma : float
         The filtered values are scaled to 8 bits as ``128 + (127 / clip) * v / std(v)`` and
         saturated (default 3.0): values beyond ``clip`` standard deviations (shadow edges, the
@@ -245,11 +253,14 @@ class CoarseConfig:
     prefilter_inner_sigma_px: float = 1.0
     prefilter_outer_sigma_px: float = 4.0
     prefilter_clip_sigma: float = 3.0
+    hypothesis_score: str = "peak"
 
     def __post_init__(self):
         def bad(name, msg):
             raise ConfigError(f"coarse.{name}: {msg}")
 
+        if self.hypothesis_score not in ("peak", "significance"):
+            bad("hypothesis_score", f"must be peak or significance, got {self.hypothesis_score!r}")
         if self.prefilter not in PREFILTERS:
             bad("prefilter", f"must be one of {', '.join(PREFILTERS)}, got {self.prefilter!r}")
         for n in ("prefilter_inner_sigma_px", "prefilter_outer_sigma_px", "prefilter_clip_sigma"):
@@ -527,6 +538,13 @@ def height_hypotheses(h_est: float, sigma_h: float, cfg: CoarseConfig) -> np.nda
     return hs
 
 
+def hypothesis_rank(peak: float, T: int, cfg: CoarseConfig) -> float:
+    """What the height hypotheses are compared by (:attr:`CoarseConfig.hypothesis_score`)."""
+    if cfg.hypothesis_score == "peak":
+        return float(peak)
+    return float(math.atanh(min(max(float(peak), -0.999999), 0.999999)) * T)
+
+
 def template_sides(cfg: CoarseConfig) -> list[int]:
     """Template sides to try, largest first: ``template_px``, then steps of 3/4 and 2/3 (128, 96,
     64, 48, 32, ...) down to ``min_template_px``. Every side needs its own stored map spectrum
@@ -633,7 +651,7 @@ class CoarseAligner:
         h_est = G.camera_depth_to_plane(pred.plane, p_CinG)   # may be below the floor (lifted)
         hyps = height_hypotheses(h_est, sigma_h, cfg)
         sides = template_sides(cfg)
-        best = None
+        best, best_rank = None, -math.inf
         tried = 0
         for h in hyps:
             p_h = p_lift + (h - pred.height) * up_G
@@ -673,8 +691,9 @@ class CoarseAligner:
             d_row = res.offset[0] + wr0 - r0
             d_col = res.offset[1] + wc0 - c0
             cand_res = (res.peak_value, res.ambiguity, h, p_h, d_row, d_col, T, M)
-            if best is None or cand_res[0] > best[0]:
-                best = cand_res
+            rank = hypothesis_rank(res.peak_value, T, cfg)
+            if best is None or rank > best_rank:
+                best, best_rank = cand_res, rank
         if best is None:
             return CoarseResult(False, map_name=name, hypotheses=tried, reason="no_template",
                                 seconds=time.perf_counter() - t0)

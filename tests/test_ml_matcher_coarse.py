@@ -6,7 +6,7 @@ import pytest
 
 import sim
 from fixedpoint.errors import ConfigError
-from frontend.ml_matcher import CoarseAligner, CoarseConfig, coarse_prefilter
+from frontend.ml_matcher import CoarseAligner, CoarseConfig, coarse_prefilter, hypothesis_rank
 from studies.coarse_probe import drawn_priors, probe_coarse, scenario_dict, summarize
 
 
@@ -36,6 +36,18 @@ def test_prefilter_is_off_by_default_and_then_the_identity():
                      ({"prefilter_clip_sigma": float("nan")}, "prefilter_clip_sigma")):
         with pytest.raises(ConfigError, match=msg):
             CoarseConfig(**bad)
+
+
+def test_hypothesis_rank_is_the_peak_by_default_and_weighs_the_template_size_when_asked():
+    cfg = CoarseConfig()
+    assert cfg.hypothesis_score == "peak"
+    assert hypothesis_rank(0.498, 32, cfg) == 0.498 > hypothesis_rank(0.494, 128, cfg)
+    sig = CoarseConfig(hypothesis_score="significance")
+    # 3800 m, 25 deg sun: a 32-px template's chance peak against the true 128-px one
+    assert hypothesis_rank(0.494, 128, sig) > 3 * hypothesis_rank(0.498, 32, sig)
+    assert np.isfinite(hypothesis_rank(1.0, 128, sig)) and hypothesis_rank(-0.2, 64, sig) < 0
+    with pytest.raises(ConfigError, match="hypothesis_score"):
+        CoarseConfig(hypothesis_score="z")
 
 
 def test_log_dog_removes_a_slow_multiplicative_shading_that_the_grey_levels_keep():
@@ -70,14 +82,15 @@ def low_sun_world():
 
 def test_coarse_harness_at_a_low_sun_and_the_log_dog_prefilter(low_sun_world):
     """The harness on four ML phase 2 images with the prior a filter has at that phase's start
-    (30 m per axis, 0.02 deg): the log-DoG pre-filter aligns at least as many as the grey
-    levels, and at least three of the four."""
+    (30 m per axis, 0.02 deg): the log-DoG pre-filter with the size-fair ranking of the height
+    hypotheses aligns at least as many as the grey levels, and at least three of the four."""
     w = low_sun_world
     evs = [e for e in w.image_schedule if e.ml][:16:4]
     frames = drawn_priors(w, evs, sigma_p_m=30.0, sigma_theta_deg=0.02, seed=3)
     rates = {}
-    for pf in ("none", "log_dog"):
-        rows = probe_coarse(w, frames, "float", config={"coarse": {"prefilter": pf}}, seed=1)
+    for pf, rank in (("none", "peak"), ("log_dog", "significance")):
+        rows = probe_coarse(w, frames, "float", config={"coarse": {"prefilter": pf, "hypothesis_score": rank}},
+                            seed=1)
         assert all(r["coarse_used"] for r in rows) and len(rows) == 4
         s = summarize(rows)["all"]
         assert s["images"] == 4
