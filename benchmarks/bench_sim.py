@@ -10,7 +10,10 @@ processes (with both cores free it is about half the single-thread time).
 Beside each render row, the same frame with every camera effect on (``sim.REALISTIC_CAMERA``:
 cast shadows, auto-exposure, motion blur over the exposure, optics PSF, electron sensor with
 PRNU, lens distortion), its peer the effects-off render of the same run; the target is the same
-50 ms. The shadow grids are built in the warm-up render (once per raster and sun).
+50 ms. The shadow grids are built in the warm-up render (once per raster and sun). Its note
+splits the frame into its stages (best of the runs each): the ray cast (with the shadow lookup
+and the lens's rays), the motion blur, the PSF, the sensor, and the rest (the pose from the
+trajectory, the frame's level and slab, auto-exposure, Python).
 """
 
 from __future__ import annotations
@@ -32,6 +35,44 @@ def _cpu_best(fn, repeat: int) -> float:
         fn()
         best = min(best, time.process_time() - c)
     return best
+
+
+_STAGES = (("ray cast", "render", "render_kernel"), ("blur", "sensor", "motion_blur"),
+           ("PSF", "sensor", "gaussian_psf"), ("sensor", "sensor", "sensor_kernel"))
+
+
+def _stage_times(world, t, repeat: int) -> dict:
+    """Best wall time (s) of each stage of ``world.render(t)`` (the functions of :data:`_STAGES`
+    wrapped by a timer for the runs, then restored) and of the whole frame (``"total"``)."""
+    import importlib
+
+    best = {label: float("inf") for label, _, _ in _STAGES}
+    saved = []
+
+    def timed(label, f):
+        def g(*a, **k):
+            t0 = time.perf_counter()
+            r = f(*a, **k)
+            best[label] = min(best[label], time.perf_counter() - t0)
+            return r
+        return g
+
+    try:
+        for label, mod, name in _STAGES:
+            m = importlib.import_module(f"sim.{mod}")
+            saved.append((m, name, getattr(m, name)))
+            setattr(m, name, timed(label, getattr(m, name)))
+        best["total"] = best_time(lambda: world.render(t), repeat=repeat)
+    finally:
+        for m, name, f in saved:
+            setattr(m, name, f)
+    return {k: v for k, v in best.items() if v != float("inf")}
+
+
+def _stage_note(st: dict) -> str:
+    parts = [f"{k} {v * 1e3:.1f}" for k, v in st.items() if k != "total"]
+    rest = st["total"] - sum(v for k, v in st.items() if k != "total")
+    return "stages (ms): " + ", ".join(parts) + f", rest {rest * 1e3:.1f}"
 
 
 def _homography(world, t):
@@ -81,18 +122,20 @@ def run(quick: bool = False) -> list[dict]:
         H = _homography(world, t)
         ortho = np.ascontiguousarray(world.terrain.ortho)
         peer = best_time(lambda: cv2.warpPerspective(ortho, H, (768, 484), flags=cv2.INTER_LINEAR), repeat=repeat)
+        st = _stage_times(world, t, repeat)
         rows.append(row(f"render 768x484 at {alt:.0f} m ({info.level_m_per_px:g} m raster)", ours, "s",
                         "cv2.warpPerspective (flat ground)", peer, target="< 50 ms",
                         note=f"{threads} threads; 1 thread {one * 1e3:.0f} ms; CPU {cpu * 1e3:.0f} ms; "
-                             f"{info.offmap_pixels} off-map px"))
+                             f"{info.offmap_pixels} off-map px; {_stage_note(st)}"))
         _, rinfo = real.render(t)  # warm-up: the effect kernels, the shadow grid of this raster
         eff = best_time(lambda: real.render(t), repeat=repeat)
         ecpu = _cpu_best(lambda: real.render(t), repeat)
+        est = _stage_times(real, t, repeat)
         rows.append(row(f"render 768x484 at {alt:.0f} m, every camera effect on", eff, "s",
                         "same frame, effects off", ours, target="< 50 ms",
-                        note=f"CPU {ecpu * 1e3:.0f} ms; {rinfo.blur_samples} blur samples "
+                        note=f"{threads} threads; CPU {ecpu * 1e3:.0f} ms; {rinfo.blur_samples} blur samples "
                              f"({rinfo.blur_px:.1f} px), {rinfo.shadowed_pixels} shadowed px, "
-                             f"exposure {rinfo.exposure_time * 1e3:.2f} ms"))
+                             f"exposure {rinfo.exposure_time * 1e3:.2f} ms; {_stage_note(est)}"))
     ours = best_time(lambda: world.imu_samples(noise=True), repeat=repeat)
     n = len(world.imu_samples(noise=False).t)
     rows.append(row(f"IMU samples, whole descent ({n} at {world.imu.rate_hz:g} Hz, noisy)", ours, "s",

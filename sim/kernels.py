@@ -65,15 +65,28 @@ _NOISE_SCALE = 1.6  # maps the gradient noise's range (about +-0.62) to about +-
 # an integer hash per lattice corner. Period 4096 cells per octave (>= 120 m even for the 3 cm
 # octave); each octave's salt picks its own offsets into the table.
 _PERM_N = 4096
-_PERM = np.random.default_rng(20070401).permutation(_PERM_N).astype(np.int64)
+# int16: the same values in 8 KB instead of 32 KB (the table stays in L1 beside the rasters)
+_PERM = np.random.default_rng(20070401).permutation(_PERM_N).astype(np.int16)
+
+
+@numba.njit(cache=True, inline="always")
+def _salt_offsets(salt):
+    # the offsets into the permutation table that an octave's salt picks
+    a = np.int64(salt & np.uint64(_PERM_N - 1))
+    b = np.int64((salt >> np.uint64(12)) & np.uint64(_PERM_N - 1))
+    return a, b
+
+
+@numba.njit(cache=True, inline="always")
+def _grad_dot_ab(ix, iy, a, b, du, dv):
+    k = np.int64(_PERM[(np.int64(_PERM[(ix + a) & (_PERM_N - 1)]) + iy + b) & (_PERM_N - 1)]) & 15
+    return _GRAD[k, 0] * du + _GRAD[k, 1] * dv
 
 
 @numba.njit(cache=True, inline="always")
 def _grad_dot(ix, iy, salt, du, dv):
-    a = np.int64(salt & np.uint64(_PERM_N - 1))
-    b = np.int64((salt >> np.uint64(12)) & np.uint64(_PERM_N - 1))
-    k = _PERM[(_PERM[(ix + a) & (_PERM_N - 1)] + iy + b) & (_PERM_N - 1)] & 15
-    return _GRAD[k, 0] * du + _GRAD[k, 1] * dv
+    a, b = _salt_offsets(salt)
+    return _grad_dot_ab(ix, iy, a, b, du, dv)
 
 
 @numba.njit(cache=True)
@@ -83,6 +96,13 @@ def value_noise(u, v, salt):
     Gradient noise rather than value noise: thresholded (the cover octaves) it gives round blobs
     instead of the lattice's diamonds.
     """
+    a, b = _salt_offsets(salt)
+    return _value_noise_ab(u, v, a, b)
+
+
+@numba.njit(cache=True, inline="always")
+def _value_noise_ab(u, v, pa, pb):
+    # value_noise with the salt's permutation offsets (pa, pb) given (taken once per octave)
     fu = np.floor(u)
     fv = np.floor(v)
     iu = np.int64(fu)
@@ -91,10 +111,10 @@ def value_noise(u, v, salt):
     dv = v - fv
     tu = _fade(du)
     tv = _fade(dv)
-    a = _grad_dot(iu, iv, salt, du, dv)
-    b = _grad_dot(iu + 1, iv, salt, du - 1.0, dv)
-    c = _grad_dot(iu, iv + 1, salt, du, dv - 1.0)
-    d = _grad_dot(iu + 1, iv + 1, salt, du - 1.0, dv - 1.0)
+    a = _grad_dot_ab(iu, iv, pa, pb, du, dv)
+    b = _grad_dot_ab(iu + 1, iv, pa, pb, du - 1.0, dv)
+    c = _grad_dot_ab(iu, iv + 1, pa, pb, du, dv - 1.0)
+    d = _grad_dot_ab(iu + 1, iv + 1, pa, pb, du - 1.0, dv - 1.0)
     ab = a + (b - a) * tu
     cd = c + (d - c) * tu
     return _NOISE_SCALE * (ab + (cd - ab) * tv)
@@ -165,6 +185,55 @@ def octave_sum_faded(n, e, tab, salt, footprint, max_spacing):
         if w > 1.0:
             w = 1.0
         s += w * _octave(n, e, tab, k, salt)
+    return s
+
+
+@numba.njit(cache=True)
+def octave_consts(tab, salt, max_spacing):
+    """The octaves of ``tab`` finer than ``max_spacing`` with their per-octave constants, for
+    :func:`_octave_sum_faded_c` (what :func:`octave_sum_faded` recomputes at every point): float
+    (K, 9) ``[1/lattice, amplitude, cos, sin, u0, v0, cover, cover_mean, band]`` and int64
+    (K, 2) the permutation offsets of the octave's salt. Same values, same order."""
+    n = 0
+    for k in range(tab.shape[0]):
+        if tab[k, 8] < max_spacing:
+            n += 1
+    fc = np.empty((n, 9), dtype=np.float64)
+    ic = np.empty((n, 2), dtype=np.int64)
+    m = 0
+    for k in range(tab.shape[0]):
+        if tab[k, 8] >= max_spacing:
+            continue
+        fc[m, 0] = 1.0 / tab[k, 0]
+        for j in range(1, 9):
+            fc[m, j] = tab[k, j]
+        a, b = _salt_offsets(_mix(salt + np.uint64(k)))
+        ic[m, 0] = a
+        ic[m, 1] = b
+        m += 1
+    return fc, ic
+
+
+@numba.njit(cache=True, inline="always")
+def _octave_sum_faded_c(n, e, fc, ic, footprint):
+    # octave_sum_faded over the table of octave_consts (bit for bit the same sum)
+    s = 0.0
+    for k in range(fc.shape[0]):
+        sp = fc[k, 8]
+        w = sp / footprint - 1.0
+        if w <= 0.0:
+            break
+        if w > 1.0:
+            w = 1.0
+        inv = fc[k, 0]
+        u = (fc[k, 2] * n - fc[k, 3] * e) * inv + fc[k, 4]
+        v = (fc[k, 3] * n + fc[k, 2] * e) * inv + fc[k, 5]
+        x = _value_noise_ab(u, v, ic[k, 0], ic[k, 1])
+        if fc[k, 6] == 1.0:
+            o = -fc[k, 1] * (_cover(x) - fc[k, 7])
+        else:
+            o = fc[k, 1] * x
+        s += w * o
     return s
 
 
@@ -357,7 +426,7 @@ def shade_lit(log_albedo, dh_dn, dh_de, sun_n, sun_e, sun_d, ambient, exposure, 
 
 @numba.njit(cache=True, parallel=True)
 def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays, use_rays, dem, gn, ge, la, n0, e0, res,
-                  h_top, slope, atab, asalt, raster_band, sun, ambient, exposure, f_mean, tol, shadow, use_shadow):
+                  h_top, slope, ofc, oic, sun, ambient, exposure, f_mean, tol, shadow, use_shadow):
     """Ray-cast every pixel onto the raster height field and shade the hit (sim.render).
 
     dnbuf (H, W) float64 receives the noise-free brightness (DN, not clipped); offmap (H, W) uint8
@@ -366,10 +435,19 @@ def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays
     ``use_rays``: the pixel's ray is ``rays[y, x]`` (undistorted normalized coordinates, a lens
     with distortion) instead of ``((x - cx)/fx, (y - cy)/fy)``. ``use_shadow``: the direct light
     is scaled by the raster grid ``shadow`` (lit fraction in 1/255, uint8, bilinear at the hit),
-    written to litbuf (H, W) float32 (1 where not shadowed or not used). rowsum (H, 2) float64 receives
-    per row the sum of the on-map pixels' DN and their count (the auto-exposure's metering).
+    written to litbuf (H, W) float32 (1 where not shadowed or not used). rowsum (H, 3) float64 receives
+    per row the sum of the on-map pixels' DN, their count and the count of shadowed ones (the
+    auto-exposure's metering). ``ofc, oic``: the albedo octaves finer than the raster's band with
+    their constants (:func:`octave_consts`), added per pixel faded by its footprint.
+
+    A raster spacing ``res`` that is a power of two (4, 1, 0.25 m) is divided by as a multiply
+    by its exact inverse (the same result, bit for bit, without a division in the marching's
+    dependency chain); any other spacing is divided by.
     """
     Hr = dem.shape[0]
+    m, _ = math.frexp(res)
+    pow2 = m == 0.5
+    inv_res = 1.0 / res
     Wr = dem.shape[1]
     H = dnbuf.shape[0]
     W = dnbuf.shape[1]
@@ -419,8 +497,12 @@ def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays
             for _ in range(80):
                 n = o[0] + s * d0
                 e = o[1] + s * d1
-                rr = (n0 - n) / res
-                cc = (e - e0) / res
+                if pow2:
+                    rr = (n0 - n) * inv_res
+                    cc = (e - e0) * inv_res
+                else:
+                    rr = (n0 - n) / res
+                    cc = (e - e0) / res
                 if rr < 0.0 or cc < 0.0 or rr > Hr - 1.0 or cc > Wr - 1.0:
                     if s > s_lo and s_hi == 1e300 and monotone:
                         # a guess beyond the raster: retreat toward the bracket's low end
@@ -434,7 +516,10 @@ def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays
                     hit = True
                     break
                 # df/ds = -d2 - dh/dn d0 - dh/de d1, with dh/dn = -hr/res, dh/de = hc/res
-                fp = -d2 + (hr * d0 - hc * d1) / res
+                if pow2:
+                    fp = -d2 + (hr * d0 - hc * d1) * inv_res
+                else:
+                    fp = -d2 + (hr * d0 - hc * d1) / res
                 if f > 0.0:
                     s_lo = s
                     if not monotone and s_hi == 1e300 and (f > 2.0 * res or fp >= -0.05 * d2):
@@ -455,7 +540,7 @@ def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays
             e = o[1] + s * d1
             a = _bilinear(la, rr, cc)
             footprint = s / f_mean / max(d2, 0.3)
-            a += octave_sum_faded(n, e, atab, asalt, footprint, raster_band)
+            a += _octave_sum_faded_c(n, e, ofc, oic, footprint)
             if use_shadow:
                 lit = _bilinear_u8(shadow, rr, cc) / 255.0
                 litbuf[y, x] = lit

@@ -42,7 +42,7 @@ from .camera import Camera
 from .errors import OffMapError
 from .frames import LocalFrame
 from . import sensor as SN
-from .kernels import render_kernel
+from .kernels import octave_consts, render_kernel
 from .shading import height_gradient, sun_vector
 from .surface import Surface
 
@@ -160,6 +160,7 @@ class RayCaster:
                  fine_center_ne=(0.0, 0.0), touchdown_ne=(0.0, 0.0), prnu_seed: int = 0):
         self.prnu_seed = np.uint64(int(prnu_seed) % (2**64))
         self._shadows: dict = {}
+        self._tables: dict = {}  # per-raster tables of the ray caster (octave constants)
         self._rays = None
         self._prnu = None
         self.surface = surface
@@ -187,6 +188,15 @@ class RayCaster:
             res, center, size = self._spec(which)
             self._levels[which] = build_level(self.surface, res, center, size)
         return self._levels[which]
+
+    def _octave_consts(self, lv: RenderLevel):
+        """The albedo octaves finer than the raster's band with their constants
+        (:func:`sim.kernels.octave_consts`), once per raster."""
+        key = ("octaves", self._name_of(lv))
+        if key not in self._tables:
+            atab = self.surface.albedo_octaves
+            self._tables[key] = octave_consts(atab.table, atab.salt, lv.albedo_band)
+        return self._tables[key]
 
     def _name_of(self, lv: RenderLevel) -> str:
         return next(k for k, v in self._levels.items() if v is lv)
@@ -304,7 +314,6 @@ class RayCaster:
         off = np.empty((cam.height, cam.width), dtype=np.uint8)
         lit = np.empty((cam.height, cam.width), dtype=np.float32)
         rowsum = np.empty((cam.height, 3), dtype=np.float64)
-        atab = self.surface.albedo_octaves
         h_top = self._slab_top(lv, R_CtoN, o)
         noise_seed = np.uint64(0 if seed is None else int(seed) % (2**64))
         rays = self.rays
@@ -312,7 +321,7 @@ class RayCaster:
         render_kernel(dn, off, lit, rowsum, np.ascontiguousarray(R_CtoN), np.ascontiguousarray(o), cam.fx, cam.fy, cam.cx,
                       cam.cy, rays if rays is not None else np.zeros((1, 1, 2), np.float32), rays is not None,
                       lv.dem, lv.gn, lv.ge, lv.la, lv.north0, lv.east0, lv.res, h_top, lv.slope,
-                      atab.table, atab.salt, lv.albedo_band, sun, float(self.tcfg.ambient), float(cc.exposure),
+                      *self._octave_consts(lv), sun, float(self.tcfg.ambient), float(cc.exposure),
                       0.5 * (cam.fx + cam.fy), 1e-4, shadow, bool(cc.shadows))
         n_off = int(off.sum())
         if n_off == off.size:
