@@ -426,7 +426,8 @@ def shade_lit(log_albedo, dh_dn, dh_de, sun_n, sun_e, sun_d, ambient, exposure, 
 
 @numba.njit(cache=True, parallel=True)
 def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays, use_rays, dem, gn, ge, la, n0, e0, res,
-                  h_top, slope, ofc, oic, sun, ambient, exposure, f_mean, tol, shadow, use_shadow):
+                  h_top, slope, ofc, oic, sun, ambient, exposure, f_mean, tol, shadow, use_shadow, shadow_lit_blocks,
+                  shadow_block):
     """Ray-cast every pixel onto the raster height field and shade the hit (sim.render).
 
     dnbuf (H, W) float64 receives the noise-free brightness (DN, not clipped); offmap (H, W) uint8
@@ -435,7 +436,10 @@ def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays
     ``use_rays``: the pixel's ray is ``rays[y, x]`` (undistorted normalized coordinates, a lens
     with distortion) instead of ``((x - cx)/fx, (y - cy)/fy)``. ``use_shadow``: the direct light
     is scaled by the raster grid ``shadow`` (lit fraction in 1/255, uint8, bilinear at the hit),
-    written to litbuf (H, W) float32 (1 where not shadowed or not used). rowsum (H, 3) float64 receives
+    written to litbuf (H, W) float32 (1 where not shadowed or not used); ``shadow_lit_blocks``
+    (:func:`shadow_lit_blocks_kernel` of block size ``shadow_block``) marks the blocks of the grid
+    that are lit throughout, where the lookup is 1 without reading the grid (a few kB instead of
+    MB: the grid is mostly lit). rowsum (H, 3) float64 receives
     per row the sum of the on-map pixels' DN, their count and the count of shadowed ones (the
     auto-exposure's metering). ``ofc, oic``: the albedo octaves finer than the raster's band with
     their constants (:func:`octave_consts`), added per pixel faded by its footprint.
@@ -542,7 +546,16 @@ def render_kernel(dnbuf, offmap, litbuf, rowsum, R_CtoN, o, fx, fy, cx, cy, rays
             footprint = s / f_mean / max(d2, 0.3)
             a += _octave_sum_faded_c(n, e, ofc, oic, footprint)
             if use_shadow:
-                lit = _bilinear_u8(shadow, rr, cc) / 255.0
+                rb = int(rr)
+                cb = int(cc)
+                if rb > Hr - 2:
+                    rb = Hr - 2
+                if cb > Wr - 2:
+                    cb = Wr - 2
+                if shadow_lit_blocks[rb // shadow_block, cb // shadow_block]:
+                    lit = 1.0  # the bilinear of four 255s, exactly; the grid is not read
+                else:
+                    lit = _bilinear_u8(shadow, rr, cc) / 255.0
                 litbuf[y, x] = lit
                 if lit < 0.5:
                     row_shadow += 1.0
@@ -602,6 +615,32 @@ def _shadow_sweep(dem, S, t, step, geo, tan_el, outer, has_outer, transposed):
                 su = S[iu, j0] * (1.0 - f) + S[iu, j0 + 1] * f - drop
                 s = su if su > h else h
             S[i, j] = s
+
+
+@numba.njit(cache=True)
+def shadow_lit_blocks_kernel(lit, B):
+    """1 where block (i, j) of the lit grid (H, W) uint8 is 255 at every post of rows
+    ``i B .. (i + 1) B`` and columns ``j B .. (j + 1) B`` (blocks overlap their neighbours by one
+    post, so the four posts of a bilinear lookup at a cell of the block are inside it), else 0."""
+    H = lit.shape[0]
+    W = lit.shape[1]
+    nb_r = -(-H // B)
+    nb_c = -(-W // B)
+    out = np.ones((nb_r, nb_c), dtype=np.uint8)
+    for i in range(H):
+        for j in range(W):
+            if lit[i, j] != 255:
+                bi = i // B
+                bj = j // B
+                out[bi, bj] = 0
+                # the post is also the last row/column of the block above/left of it
+                if bi > 0 and i == bi * B:
+                    out[bi - 1, bj] = 0
+                if bj > 0 and j == bj * B:
+                    out[bi, bj - 1] = 0
+                if bi > 0 and bj > 0 and i == bi * B and j == bj * B:
+                    out[bi - 1, bj - 1] = 0
+    return out
 
 
 @numba.njit(cache=True)

@@ -42,7 +42,7 @@ from .camera import Camera
 from .errors import OffMapError
 from .frames import LocalFrame
 from . import sensor as SN
-from .kernels import octave_consts, render_kernel
+from .kernels import octave_consts, render_kernel, shadow_lit_blocks_kernel
 from .shading import height_gradient, sun_vector
 from .surface import Surface
 
@@ -221,6 +221,15 @@ class RayCaster:
             self._shadows[key] = SN.shadow_lit(depth, lv.res)
         return self._shadows[key]
 
+    SHADOW_BLOCK = 16  # posts a side of the lit grid's blocks (sim.kernels.shadow_lit_blocks_kernel)
+
+    def _shadow_blocks(self, which: str, sun: np.ndarray) -> np.ndarray:
+        """The blocks of :meth:`shadow_grid` lit throughout (uint8 flags), cached beside it."""
+        key = ("blocks", which, tuple(float(v) for v in sun))
+        if key not in self._shadows:
+            self._shadows[key] = shadow_lit_blocks_kernel(self.shadow_grid(which, sun), self.SHADOW_BLOCK)
+        return self._shadows[key]
+
     def _shadow_depth(self, which, sun):
         # the coarse raster's depth, kept: the finer rasters take their borders from it
         key = ("depth", which, tuple(float(v) for v in sun))
@@ -237,6 +246,25 @@ class RayCaster:
             self._rays = np.ascontiguousarray(self.camera.ray_table(), dtype=np.float32)
         return self._rays
 
+    def _fixed_rays(self, which: str) -> np.ndarray:
+        """The rays (n, 3) of the pixels the frame's bookkeeping looks at, once per camera (through
+        the lens's inverse, Newton's method, when it has distortion): ``"footprint"`` the four
+        corners and the centre, ``"motion"`` the corners and the edge centres."""
+        key = ("rays", which)
+        if key not in self._tables:
+            cam = self.camera
+            w1, h1 = cam.width - 1.0, cam.height - 1.0
+            if which == "footprint":
+                xs = np.array([0.0, w1, 0.0, w1, 0.5 * (cam.width - 1)])
+                ys = np.array([0.0, 0.0, h1, h1, 0.5 * (cam.height - 1)])
+            else:
+                xs = np.array([0.0, w1, 0.0, w1, 0.5 * (cam.width - 1), 0.0, w1, 0.5 * (cam.width - 1)])
+                ys = np.array([0.0, 0.0, h1, h1, 0.0, 0.5 * (cam.height - 1), 0.5 * (cam.height - 1), h1])
+            r = cam.pixel_to_ray(xs, ys)
+            r.setflags(write=False)
+            self._tables[key] = r
+        return self._tables[key]
+
     def _level_box(self, which: str) -> tuple[float, float, float, float]:
         # the level's extent without building it (for choosing)
         res, center, size = self._spec(which)
@@ -249,10 +277,7 @@ class RayCaster:
 
     def _footprint(self, R_CtoN: np.ndarray, o: np.ndarray, h_ref: float) -> np.ndarray:
         # ground points of the four corner rays and the centre ray on the plane at height h_ref
-        cam = self.camera
-        xs = np.array([0.0, cam.width - 1.0, 0.0, cam.width - 1.0, 0.5 * (cam.width - 1)])
-        ys = np.array([0.0, 0.0, cam.height - 1.0, cam.height - 1.0, 0.5 * (cam.height - 1)])
-        d = cam.pixel_to_ray(xs, ys) @ R_CtoN.T
+        d = self._fixed_rays("footprint") @ R_CtoN.T
         if np.any(d[:, 2] <= 1e-3):
             return None
         s = np.maximum((-o[2] - h_ref) / d[:, 2], 0.0)
@@ -317,12 +342,17 @@ class RayCaster:
         h_top = self._slab_top(lv, R_CtoN, o)
         noise_seed = np.uint64(0 if seed is None else int(seed) % (2**64))
         rays = self.rays
-        shadow = self.shadow_grid(self._name_of(lv), sun) if cc.shadows else np.full((2, 2), 255, dtype=np.uint8)
+        if cc.shadows:
+            shadow = self.shadow_grid(self._name_of(lv), sun)
+            blocks = self._shadow_blocks(self._name_of(lv), sun)
+        else:
+            shadow = np.full((2, 2), 255, dtype=np.uint8)
+            blocks = np.ones((1, 1), dtype=np.uint8)
         render_kernel(dn, off, lit, rowsum, np.ascontiguousarray(R_CtoN), np.ascontiguousarray(o), cam.fx, cam.fy, cam.cx,
                       cam.cy, rays if rays is not None else np.zeros((1, 1, 2), np.float32), rays is not None,
                       lv.dem, lv.gn, lv.ge, lv.la, lv.north0, lv.east0, lv.res, h_top, lv.slope,
                       *self._octave_consts(lv), sun, float(self.tcfg.ambient), float(cc.exposure),
-                      0.5 * (cam.fx + cam.fy), 1e-4, shadow, bool(cc.shadows))
+                      0.5 * (cam.fx + cam.fy), 1e-4, shadow, bool(cc.shadows), blocks, self.SHADOW_BLOCK)
         n_off = int(off.sum())
         if n_off == off.size:
             raise OffMapError("no pixel of the image sees the map")
@@ -353,11 +383,7 @@ class RayCaster:
         """Largest displacement (px) of the frame's corner and edge-centre pixels between the two
         poses ``R2, p2`` (2, 3, 3), (2, 3), on the ground plane ``n_inC0 . P = d_plane`` of C0."""
         cam = self.camera
-        xs = np.array([0.0, cam.width - 1.0, 0.0, cam.width - 1.0, 0.5 * (cam.width - 1), 0.0, cam.width - 1.0,
-                       0.5 * (cam.width - 1)])
-        ys = np.array([0.0, 0.0, cam.height - 1.0, cam.height - 1.0, 0.0, 0.5 * (cam.height - 1),
-                       0.5 * (cam.height - 1), cam.height - 1.0])
-        r = cam.pixel_to_ray(xs, ys)
+        r = self._fixed_rays("motion")
         uv = []
         for k in range(2):
             # the ground point each pixel sees at pose k, in C0 (on the plane), projected into C0
