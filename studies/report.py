@@ -8,7 +8,9 @@ Figures (PNG, beside the report):
   design's hardware cannot reach drawn hollow;
 * ``pareto.png``: accuracy against DSP slices and against BRAM18, Pareto front joined;
 * ``stage_stats.png``: FFT SQNR, warp error and subpixel σ per design;
-* ``nees.png``: average NEES over the descent of the reference design with its 95 % band.
+* ``nees.png``: average NEES over the descent of the reference design with its 95 % band;
+* ``conditions.png``: per statistic, each design's value with its bootstrap CI across the
+  conditions (easy to hard), the conditions where it departs from the reference ringed.
 """
 
 from __future__ import annotations
@@ -23,8 +25,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .io import savefig_atomic, write_bytes_atomic  # noqa: E402
+from .stats import fmt_ci  # noqa: E402
 
-FIGURES = ("landing_error_vs_wordlength.png", "error_vs_rate.png", "pareto.png", "stage_stats.png", "nees.png")
+FIGURES = ("landing_error_vs_wordlength.png", "error_vs_rate.png", "pareto.png", "stage_stats.png", "nees.png",
+           "conditions.png")
 
 
 def _f(v, fmt="{:.2f}", none="–"):
@@ -48,7 +52,7 @@ def write_report(res: dict, out) -> list[Path]:
     """Write ``report.md`` and every figure into ``out``; returns the paths."""
     out = Path(out)
     paths = [_fig_wordlength(res, out), _fig_rate(res, out), _fig_pareto(res, out), _fig_stages(res, out),
-             _fig_nees(res, out)]
+             _fig_nees(res, out), _fig_conditions(res, out)]
     paths = [p for p in paths if p is not None]
     md = render_markdown(res, [p.name for p in paths])
     paths.insert(0, write_bytes_atomic(out / "report.md", md.encode()))
@@ -81,6 +85,8 @@ def render_markdown(res: dict, figures: list[str]) -> str:
     else:
         L.append(f"No fixed design keeps the median touchdown error within {100 * v['tolerance']:.0f} % of "
                  f"`{v['reference']}` ({_f(ref, '{:.3f}')} m) in the cell {ref_cell}.\n")
+    L.extend(_answer_uncertainty(v))
+    L.extend(_answer_conditions(res))
     L.append(f"Pareto front of the fixed designs (touchdown error vs DSP): {', '.join(f'`{n}`' for n in res['pareto_dsp'])}; "
              f"vs BRAM18: {', '.join(f'`{n}`' for n in res['pareto_bram'])}.\n")
     if res.get("failed"):
@@ -94,6 +100,7 @@ def render_markdown(res: dict, figures: list[str]) -> str:
              f"within {100 * v['tolerance']:.0f} % | touchdown vel (m/s) | NEES p / v / att |")
     L.append("|---|---|---|---|---|---|---|---|---|---|---|")
     vrow = {r["name"]: r for r in v["rows"]}
+    seen = {"within": "yes, shown", "beyond": "no, shown", "cannot tell": "seeds cannot tell"}
     for d in designs:
         c = d["cells"].get(ref_cell, {})
         r = vrow[d["name"]]
@@ -102,11 +109,17 @@ def render_markdown(res: dict, figures: list[str]) -> str:
             td = f"lost ({d['closed_loop']['touchdown_pos_m']:.0f} m in the closed loop)"
         L.append(f"| `{d['name']}` | {_bits(d) or 'float64'} | {_scaling(d)} | {d['hardware']['dsp']} | "
                  f"{d['hardware']['bram18']} | {d['hardware']['frame_hz']:.1f} | {td} | "
-                 f"{_f(r['ratio'], '{:.3f}')} | {'yes' if r['within'] else 'no'} | {_f(c.get('touchdown_vel_mps'), '{:.4f}')} | "
+                 f"{fmt_ci(r.get('ratio_ci')) if r.get('ratio_ci') else _f(r['ratio'], '{:.3f}')} | "
+                 f"{'yes' if r['within'] else 'no'}"
+                 f"{' (' + seen[r['paired']['verdict']] + ')' if r.get('paired') and r['ratio'] is not None else ''} | "
+                 f"{_f(c.get('touchdown_vel_mps'), '{:.4f}')} | "
                  f"{_f(c.get('nees_position'))} / {_f(c.get('nees_velocity'))} / {_f(c.get('nees_attitude'))} |")
     L.append(f"\nTouchdown errors are medians over the Monte Carlo seeds in the cell *{ref_cell}*, with the oracle "
-             "drawing each design's measured noise; DSP/BRAM and frame rate from `hdl_models.timing` "
-             "(`visinav rate`). The float design is costed as the default hardware.\n")
+             "drawing each design's measured noise; ×ref is the ratio of medians with its 95 % bootstrap CI over the "
+             "common seeds (resampled jointly); *shown* means the CI of the median paired difference design − "
+             "reference lies inside (or beyond) the tolerance, *seeds cannot tell* that it holds both. DSP/BRAM and "
+             "frame rate from `hdl_models.timing` (`visinav rate`). The float design is costed as the default "
+             "hardware.\n")
     for d in designs:
         if d.get("noise_error"):
             L.append(f"- `{d['name']}`: no noise model could be measured from its closed loop ({d['noise_error']}); "
@@ -114,6 +127,7 @@ def render_markdown(res: dict, figures: list[str]) -> str:
     if any(d.get("noise_error") for d in designs):
         L.append("")
 
+    L.extend(_conditions_section(res))
     L.append("## Stage statistics (bit-accurate vs float reference)\n")
     L.append("| design | FFT 1024² SQNR (dB) | FFT overflows | fft_match peak = float | warp ≤ 1 grey level | "
              "warp max err | NCC score max err | NCC peak = float | subpixel σ fixed / float (px) |")
@@ -341,3 +355,161 @@ def _fig_nees(res, out):
     fig.suptitle(f"Average NEES, design {ref['name']} with its measured noise ({res['reference_cell']})", fontsize=10)
     fig.tight_layout()
     return _save(fig, out / "nees.png")
+
+
+# -- uncertainty and the conditions axis -------------------------------------------------------------
+def _answer_uncertainty(v: dict) -> list[str]:
+    """What the common seeds can say of the verdict (``studies.stats``)."""
+    rows = {r["name"]: r for r in v["rows"]}
+    if not v.get("reference_ci") or v.get("note"):
+        return []
+    tol = 100 * v["tolerance"]
+    L = [f"Uncertainty ({v['reference_ci']['n']} common seeds, 95 % bootstrap CIs): `{v['reference']}` lands at "
+         f"{fmt_ci(v['reference_ci'])} m (median)."]
+    best = v.get("cheapest_within")
+    if best and rows[best].get("paired"):
+        p = rows[best]["paired"]
+        d = p["diff"]
+        txt = {"within": f"the seeds show it within {tol:.0f} %",
+               "beyond": f"the seeds show it beyond {tol:.0f} %",
+               "cannot tell": f"the seeds cannot tell whether it is within {tol:.0f} %"}[p["verdict"]]
+        L.append(f"`{best}`: ×{fmt_ci(rows[best].get('ratio_ci'))} of the reference's median; the median paired "
+                 f"difference is {_f(100 * d['est'] if d['est'] is not None else None, '{:+.1f}')} % "
+                 f"[{_f(100 * d['lo'] if d['lo'] is not None else None, '{:+.1f}')}, "
+                 f"{_f(100 * d['hi'] if d['hi'] is not None else None, '{:+.1f}')}] % of it: {txt}.")
+    res_best = v.get("cheapest_within_resolved")
+    if res_best and res_best != best:
+        L.append(f"The cheapest design that the seeds *show* within {tol:.0f} % is `{res_best}`.")
+    elif not res_best:
+        L.append(f"No fixed design is *shown* within {tol:.0f} % by these seeds (more seeds narrow the CIs).")
+    return [" ".join(L) + "\n"]
+
+
+_STAT_LABEL = {"lost": "lost (coarse alignment never held in a phase)", "ml_accept": "ML acceptance",
+               "ml_outlier_rate": "ML outlier rate", "coarse_success": "coarse-alignment success",
+               "ml_sigma_px": "ML σ", "ml_common_px": "ML common error", "touchdown_pos_m": "touchdown error",
+               "touchdown_vel_mps": "touchdown velocity error", "nees_position": "position NEES",
+               "nees_velocity": "velocity NEES", "nees_attitude": "attitude NEES"}
+
+
+def _answer_conditions(res: dict) -> list[str]:
+    cd = res.get("conditions")
+    if not cd or not cd.get("departures"):
+        return []
+    L = [f"**Across conditions** ({', '.join(cd['labels'][c] for c in cd['order'])}; easy to hard), the first "
+         f"condition at which each design departs from `{cd['reference']}`:"]
+    for name, d in cd["departures"].items():
+        f = d["first"]
+        if f is None:
+            L.append(f"- `{name}`: none; it stays inside `{cd['reference']}`'s seed-noise band in every condition.")
+        else:
+            L.append(f"- `{name}`: **{f['label']}**, by " + ", ".join(_STAT_LABEL.get(s, s) for s in f["statistics"]) + ".")
+    return ["\n".join(L) + "\n"]
+
+
+def _conditions_section(res: dict) -> list[str]:
+    cd = res.get("conditions")
+    if not cd or not cd.get("designs"):
+        return []
+    tol = cd["tolerance"]
+    L = ["## Across conditions: where each design departs from the reference\n"]
+    plan = ", ".join(f"{n} {k}" for k, n in sorted(cd["plan"].items()))
+    L.append(f"Conditions: descent sun elevation × map-error scale (`map_product.scale`: 0 pristine, 1 the published "
+             f"DOQ/SRTM specifications), the descent sun's azimuth the map's + {cd['sun_azimuth_offset_deg']:g}°, at "
+             f"the paper schedule, ordered easy to hard (map scale ascending, then sun descending). In each condition "
+             f"every design's front end matched the same rendered frames from the same drawn prior errors ({plan}: "
+             f"*coarse* frames carry the first, wide prior of their phase and measure the coarse FFT alignment; "
+             f"*track* frames carry the prior a reference landing had there), and {len(cd['seeds'])} oracle "
+             f"landing(s) per design and condition (seeds {', '.join(str(s) for s in cd['seeds'])}, the same for "
+             f"all) drew the noise measured on its frames (`studies/conditions.py`). Values: rates are means over "
+             f"units, the rest medians, each with its 95 % bootstrap CI. A design *departs* where the CI of the "
+             f"paired difference with `{cd['reference']}` lies wholly on the worse side of 0 and its estimate is "
+             f"beyond {100 * tol:.0f} % (fraction points for rates).\n")
+    L.append("| design | condition | ML accepted | ML outliers | coarse success | ML σ (px) | ML common (px) | "
+             "touchdown (m) | NEES p / v / att | departs by |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|")
+    deps = cd.get("departures", {})
+    for name, byc in cd["designs"].items():
+        for cn in cd["order"]:
+            e = byc.get(cn)
+            if e is None:
+                continue
+            st = e["stats"]
+            dep = deps.get(name, {}).get("by_condition", {}).get(cn, {})
+            why = ", ".join(_STAT_LABEL.get(s, s) for s in dep.get("departs", [])) or ("–" if name != cd["reference"] else "reference")
+            td = fmt_ci(st["touchdown_pos_m"])
+            if e["lost"]:
+                td = "**lost**"
+            nees = " / ".join(_f(st[k]["est"]) for k in ("nees_position", "nees_velocity", "nees_attitude"))
+            L.append(f"| `{name}` | {cd['labels'][cn]} | {fmt_ci(st['ml_accept'], '{:.2f}')} | "
+                     f"{fmt_ci(st['ml_outlier_rate'], '{:.3f}')} | {fmt_ci(st['coarse_success'], '{:.2f}')} | "
+                     f"{fmt_ci(st['ml_sigma_px'])} | {fmt_ci(st['ml_common_px'])} | {td} | {nees} | {why} |")
+    L.append("")
+    notes = [f"- `{n}`, {cd['labels'][cn]}: {e['error']}" + (f" ({', '.join(e['coarse_reasons'])})" if e.get("coarse_reasons") else "")
+             for n, byc in cd["designs"].items() for cn, e in byc.items() if e.get("error")]
+    if notes:
+        L.append("Where a design has no landings:\n")
+        L.extend(notes)
+        L.append("")
+    L.append("What the pass does not see: errors that grow through the loop (a worse match, a worse prior for the "
+             "next frame); the closed-loop landings above measure that, in one condition.\n")
+    return L
+
+
+#: the panels of conditions.png: (statistic, axis label)
+_COND_PANELS = (("ml_accept", "ML acceptance"), ("coarse_success", "coarse-alignment success"),
+                ("ml_sigma_px", "ML σ (px)"), ("ml_common_px", "ML common error (px)"),
+                ("ml_outlier_rate", "ML outlier rate"), ("touchdown_pos_m", "touchdown error (m)"))
+
+
+def _fig_conditions(res, out):
+    cd = res.get("conditions")
+    if not cd or not cd.get("designs"):
+        return None
+    order = cd["order"]
+    x = np.arange(len(order))
+    names = list(cd["designs"])
+    fig, axs = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
+    width = 0.6 / max(len(names), 1)
+    for ax, (key, label) in zip(axs.ravel(), _COND_PANELS):
+        for j, n in enumerate(names):
+            off = (j - 0.5 * (len(names) - 1)) * width
+            ys, lo, hi, lost, dep = [], [], [], [], []
+            for cn in order:
+                e = cd["designs"][n].get(cn)
+                ci = (e or {}).get("stats", {}).get(key) or {}
+                y = ci.get("est")
+                ys.append(np.nan if y is None else y)
+                lo.append(np.nan if ci.get("lo") is None else y - ci["lo"])
+                hi.append(np.nan if ci.get("hi") is None else ci["hi"] - y)
+                lost.append(bool(e and e.get("lost")))
+                d = cd["departures"].get(n, {}).get("by_condition", {}).get(cn, {})
+                dep.append(key in d.get("departs", []) or (key == "touchdown_pos_m" and "lost" in d.get("departs", [])))
+            ys = np.array(ys)
+            style = "o-" if n == cd["reference"] else "o--"
+            (line,) = ax.plot(x + off, ys, style, ms=4, lw=1.2 if n == cd["reference"] else 0.8,
+                              color="k" if n == cd["reference"] else None, label=n)
+            yerr = np.array([np.nan_to_num(lo), np.nan_to_num(hi)])
+            ax.errorbar(x + off, ys, yerr=yerr, fmt="none", ecolor=line.get_color(), elinewidth=0.8, capsize=2)
+            dx = [x[i] + off for i in range(len(order)) if dep[i] and np.isfinite(ys[i])]
+            dy = [ys[i] for i in range(len(order)) if dep[i] and np.isfinite(ys[i])]
+            if dx:
+                ax.plot(dx, dy, "o", mfc="none", mec="C3", ms=10, mew=1.5)
+            if key == "touchdown_pos_m":
+                # a lost landing: at the top edge, as in the other figures
+                lx = [x[i] + off for i in range(len(order)) if lost[i]]
+                if lx:
+                    ax.plot(lx, [1.0] * len(lx), "x", color=line.get_color(), ms=8, mew=1.5,
+                            transform=ax.get_xaxis_transform(), clip_on=False)
+        ax.set_ylabel(label, fontsize=9)
+        ax.grid(True, alpha=0.3)
+        if key == "touchdown_pos_m":
+            ax.set_yscale("log")
+    for ax in axs[-1]:
+        ax.set_xticks(x)
+        ax.set_xticklabels([cd["labels"][c] for c in order], rotation=30, ha="right", fontsize=8)
+    axs[0, 0].legend(fontsize=7, ncol=2)
+    fig.suptitle(f"Across conditions (easy → hard): median or mean with 95 % bootstrap CI; red rings: departs from "
+                 f"{cd['reference']}; ×: landing lost", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, out / "conditions.png")

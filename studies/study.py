@@ -123,8 +123,9 @@ def oracle_task(task: dict) -> dict:
     cfg = dataclasses.replace(base, delay_steps=int(task["delay_steps"]), record_every=25,
                               oracle=dataclasses.replace(base.oracle, noise_model=nm))
     rate = task["rate"]
-    run = run_descent(task["scenario"], "oracle", int(task["seed"]), cfg,
-                      scenario_overrides=rate_overrides(None if rate == PAPER_RATE else float(rate)))
+    ov = rate_overrides(None if rate == PAPER_RATE else float(rate))
+    ov.update(task.get("overrides") or {})  # a condition's sun and map (studies.conditions)
+    run = run_descent(task["scenario"], "oracle", int(task["seed"]), cfg, scenario_overrides=ov)
     from .descend import TRAJECTORY_COLUMNS
 
     col = {c: i for i, c in enumerate(TRAJECTORY_COLUMNS)}
@@ -199,6 +200,9 @@ def summarize_runs(results: list[dict]) -> dict:
     for k in ("position", "velocity", "attitude"):
         out[f"nees_{k}"] = float(np.mean([r["nees"][k] for r in results]))
     out["touchdown_pos_each"] = [_phase(r, "touchdown", "pos_err") for r in results]
+    # per seed, for the paired comparisons over common random numbers (studies.stats)
+    out["seeds"] = [int(r["seed"]) for r in results]
+    out["touchdown_vel_each"] = [_phase(r, "touchdown", "vel_err") for r in results]
     out["ml_used"] = _median([r["counts"]["ml_used"] for r in results])
     return out
 
@@ -239,8 +243,43 @@ def verdict(designs: list[dict], reference: str, tolerance: float, cell: str) ->
                      "frame_hz": d["hardware"]["frame_hz"], "fixed": d["frontend"] == "fixed"})
     ok = [r for r in rows if r["within"] and r["fixed"]]
     best = min(ok, key=lambda r: (r["dsp"], r["bram18"], r["touchdown_pos_m"])) if ok else None
-    return {"cell": cell, "reference": reference, "reference_touchdown_pos_m": ref, "tolerance": tolerance,
-            "rows": rows, "cheapest_within": best["name"] if best else None}
+    out = {"cell": cell, "reference": reference, "reference_touchdown_pos_m": ref, "tolerance": tolerance,
+           "rows": rows, "cheapest_within": best["name"] if best else None}
+    _verdict_uncertainty(out, by, reference, tolerance, cell)
+    return out
+
+
+def _by_seed(c: dict, key: str = "touchdown_pos_each") -> dict:
+    return {s: v for s, v in zip(c.get("seeds") or [], c.get(key) or [])}
+
+
+def _verdict_uncertainty(v: dict, by: dict, reference: str, tolerance: float, cell: str) -> None:
+    """Each row's paired comparison with the reference over the cell's common seeds
+    (:func:`studies.stats.compare`: the median paired difference as a fraction of the reference's
+    median, its bootstrap CI, and within / beyond / cannot tell), the reference's own median with
+    its CI, and the cheapest fixed design that the seeds *show* within the tolerance. Nothing is
+    added when the cells hold no per-seed values."""
+    from .stats import WITHIN, bootstrap_ci, compare, paired_ratio_ci
+
+    refc = by[reference]["cells"].get(cell, {})
+    rs = _by_seed(refc)
+    if not rs:
+        return
+    v["reference_ci"] = bootstrap_ci(list(rs.values()))
+    for r in v["rows"]:
+        ds = _by_seed(by[r["name"]]["cells"].get(cell, {}))
+        seeds = sorted(set(rs) & set(ds))
+        if not seeds:
+            continue
+        a, b = [ds[s] for s in seeds], [rs[s] for s in seeds]
+        a = [x if x is not None else math.nan for x in a]
+        b = [x if x is not None else math.nan for x in b]
+        r["paired"] = compare(a, b, tolerance)
+        r["ratio_ci"] = paired_ratio_ci(a, b)
+        r["touchdown_ci"] = bootstrap_ci(a)
+    ok = [r for r in v["rows"] if r["fixed"] and (r.get("paired") or {}).get("verdict") == WITHIN]
+    best = min(ok, key=lambda r: (r["dsp"], r["bram18"], r["touchdown_pos_m"])) if ok else None
+    v["cheapest_within_resolved"] = best["name"] if best else None
 
 
 def cell_name(rate, latency: float) -> str:
@@ -290,6 +329,11 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
                                              "seed": seed, "scenario": cfg.loop_scenario, "figures": k == 0})
             t["dir"] = f"loop/{n}/{t['key']}"  # the run's files under its key: never another run's
             tasks.append(t)
+    # the conditions pass's reference landings (oracle, no images) need nothing of the above: they
+    # run beside the closed loop (studies.conditions)
+    from . import conditions as C
+
+    tasks += C.reference_tasks(cfg, add)
     recs1 = run_tasks(_dispatch, tasks, out, workers=workers, scheduler=scheduler, desc="stages + closed loop",
                       progress=progress) if tasks else []
     label_of = {k: label for label, k in keys.items()}
@@ -342,11 +386,25 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
                     "kind": "oracle", "design": n, "rate": rate, "latency_s": lat,
                     "delay_steps": int(round(lat * imu_hz)), "seed": seed, "scenario": cfg.scenario,
                     "noise_model": noise[n], "noise_sha256": file_digest(out / noise[n]) if noise[n] else None}))
-    recs2 = run_tasks(_dispatch, tasks, out, workers=workers, scheduler=scheduler, desc="Monte Carlo",
+    # the conditions pass's frames (every design's front end on the same frames) beside the Monte Carlo
+    tasks += C.frame_tasks(cfg, specs, base_sha, by_key, add)
+    recs2 = run_tasks(_dispatch, tasks, out, workers=workers, scheduler=scheduler, desc="Monte Carlo + condition frames",
                       progress=progress)
     failed += [_failure(r) for r in recs2 if not r["ok"]]
     label_of = {k: label for label, k in keys.items()}
     by2 = {label_of[r["key"]]: r for r in recs2}
+
+    # the conditions pass's landings: each design's noise measured in each condition, oracle-drawn
+    loop_files = {n: [result_path(out, by_key[f"loop-{n}-s{cfg.base_seed + k:04d}"]["result"]["errors"])
+                      for k in range(cfg.closed_loop_seeds) if by_key.get(f"loop-{n}-s{cfg.base_seed + k:04d}", {}).get("ok")]
+                  for n in specs}
+    cnoise = C.condition_noise_models(cfg, specs, by2, loop_files, out, log)
+    tasks3 = C.landing_tasks(cfg, specs, cnoise, out, imu_hz, add)
+    recs3 = run_tasks(_dispatch, tasks3, out, workers=workers, scheduler=scheduler, desc="condition landings",
+                      progress=progress) if tasks3 else []
+    failed += [_failure(r) for r in recs3 if not r["ok"]]
+    label_of = {k: label for label, k in keys.items()}
+    by3 = {label_of[r["key"]]: r for r in recs3}
 
     designs = []
     for n, s in specs.items():
@@ -378,6 +436,7 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
                                     for d in designs if d["frontend"] == "fixed"]),
               "pareto_bram": pareto([(d["name"], d["hardware"]["bram18"], d["cells"][ref_cell].get("touchdown_pos_m"))
                                      for d in designs if d["frontend"] == "fixed"]),
+              "conditions": C.aggregate(cfg, specs, by_key, by2, by3, cnoise),
               "failed": failed, "wall_time_s": time.perf_counter() - t0}
     if cfg.closed_loop_seeds == 0:
         # without closed-loop landings no design's noise is measured: every design draws the same
@@ -401,7 +460,10 @@ def study_identity(cfg: StudyConfig) -> dict:
 
 
 def _dispatch(task: dict) -> dict:
-    return {"stage": stage_task, "loop": loop_task, "oracle": oracle_task}[task["kind"]](task)
+    from .conditions import frames_task, reference_task
+
+    return {"stage": stage_task, "loop": loop_task, "oracle": oracle_task, "cond_ref": reference_task,
+            "cond_frames": frames_task}[task["kind"]](task)
 
 
 def _failure(rec) -> dict:

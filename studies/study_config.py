@@ -13,6 +13,13 @@ A study file has one ``[study]`` table and one ``[[design]]`` table per front-en
                                   # "grid": every rate x every latency
     reference = "float"           # the design the others are compared with
     tolerance = 0.05              # "as accurate": median touchdown error within 5 % of the reference
+    # the conditions axis (studies.conditions): descent sun elevation (deg) x map-error scale
+    # (map_product.scale: 0 pristine, 1 the published specs); default: 55/30/15 x 0/1
+    conditions = [{ sun_elevation_deg = 55, map_scale = 0 }, { sun_elevation_deg = 15, map_scale = 1 }]
+    sun_azimuth_offset_deg = 60   # descent sun azimuth = the map's sun azimuth + this
+    condition_frames = 8          # ML frames per ML phase with the prior of a reference landing
+    condition_coarse_frames = 3   # frames per ML phase with the phase's first (wide) prior: coarse trials
+    condition_seeds = 2           # oracle landings per design x condition (its measured noise)
 
     [[design]]
     name = "fixed-12-scaled"
@@ -24,7 +31,8 @@ A study file has one ``[study]`` table and one ``[[design]]`` table per front-en
     set = { "ncc.positions_per_clock" = 2, "platform.clock_mhz" = 200.0 }   # optional fields
 
 Everything is validated when the file is loaded, before any run starts: unknown keys, an
-unknown stage, an empty sweep, duplicate names, and every design is built and judged by the
+unknown stage, an empty sweep, duplicate names, a condition whose sun is not in (0, 90] deg or
+whose map scale is negative, NaN or makes no world, an empty or repeated condition, and every design is built and judged by the
 hardware models (:func:`hdl_models.timing.frontend_timing` refuses a design that does not fit
 its device).
 """
@@ -78,6 +86,11 @@ class DesignSpec:
         return d
 
 
+#: The default conditions axis: descent sun elevation (deg) x map-error scale
+#: (``map_product.scale``: 0 the pristine map, 1 the published DOQ/SRTM specifications).
+DEFAULT_CONDITIONS = tuple((float(e), float(s)) for s in (0.0, 1.0) for e in (55.0, 30.0, 15.0))
+
+
 @dataclass(frozen=True)
 class StudyConfig:
     """A whole study: the sweep and its designs."""
@@ -96,6 +109,11 @@ class StudyConfig:
     tolerance: float = 0.05
     stage_cases: int = 24
     workers: int | None = None
+    conditions: tuple = DEFAULT_CONDITIONS
+    sun_azimuth_offset_deg: float = 60.0
+    condition_frames: int = 8
+    condition_coarse_frames: int = 3
+    condition_seeds: int = 2
 
     @property
     def loop_scenario(self) -> str:
@@ -111,7 +129,9 @@ DEFAULT_DESIGNS = (
 
 #: ``--quick``: three designs, three rates, one latency, the 120-s ``short`` landing.
 QUICK = dict(scenario="short", seeds=4, sweep_seeds=2, closed_loop_seeds=1, rates_hz=(1.0, 5.0, 20.0), latencies_s=(0.0,),
-             stage_cases=8)
+             stage_cases=8, conditions=[{"sun_elevation_deg": 55.0, "map_scale": 0.0},
+                                        {"sun_elevation_deg": 15.0, "map_scale": 1.0}],
+             condition_frames=4, condition_coarse_frames=2, condition_seeds=1)
 QUICK_DESIGNS = ("float", "fixed-16-bfp", "fixed-12-bfp")
 
 
@@ -137,7 +157,8 @@ def _num_list(v, name, positive=True, allow_zero=False):
 _DESIGN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}\Z")
 #: the most runs of one kind a study file may ask for (a mistyped 1e6 seeds is refused)
 _MAX_COUNT = {"seeds": 10_000, "sweep_seeds": 10_000, "closed_loop_seeds": 1_000, "stage_cases": 4_096,
-              "base_seed": 2 ** 31 - 1, "workers": 4_096}
+              "base_seed": 2 ** 31 - 1, "workers": 4_096, "condition_frames": 1_000, "condition_coarse_frames": 100,
+              "condition_seeds": 1_000}
 
 
 def _int(v, name, lo):
@@ -221,7 +242,8 @@ def study_from_dict(data: dict, *, quick: bool = False) -> StudyConfig:
             if not isinstance(v, str) or (v and v not in sim.SCENARIOS):
                 raise StudyConfigError(f"study.{name}: unknown scenario {v!r} (known: {', '.join(sim.SCENARIOS)})")
             kw[name] = v
-    for name, lo in (("seeds", 1), ("sweep_seeds", 1), ("base_seed", 0), ("closed_loop_seeds", 0), ("stage_cases", 1)):
+    for name, lo in (("seeds", 1), ("sweep_seeds", 1), ("base_seed", 0), ("closed_loop_seeds", 0), ("stage_cases", 1),
+                     ("condition_frames", 0), ("condition_coarse_frames", 0), ("condition_seeds", 0)):
         if name in s:
             kw[name] = _int(s[name], name, lo)
     if "workers" in s:
@@ -243,8 +265,19 @@ def study_from_dict(data: dict, *, quick: bool = False) -> StudyConfig:
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not 0 <= t < 10:
             raise StudyConfigError(f"study.tolerance must be a fraction in [0, 10), got {t!r}")
         kw["tolerance"] = float(t)
+    if "conditions" in s:
+        kw["conditions"] = _conditions(s["conditions"])
+    if "sun_azimuth_offset_deg" in s:
+        a = s["sun_azimuth_offset_deg"]
+        if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a) or not -360 <= a <= 360:
+            raise StudyConfigError(f"study.sun_azimuth_offset_deg must be a finite angle in [-360, 360] deg, got {a!r}")
+        kw["sun_azimuth_offset_deg"] = float(a)
+    if kw.get("condition_frames", 1) + kw.get("condition_coarse_frames", 1) == 0:
+        raise StudyConfigError("study.condition_frames and study.condition_coarse_frames are both 0: the conditions "
+                               "pass would measure no frame")
     kw["reference"] = s.get("reference", "float")
     cfg = StudyConfig(designs=designs, **kw)
+    _check_condition_worlds(cfg)
     for r in cfg.rates_hz:
         check_rate(r)
     from hdl_models.timing import frontend_timing
@@ -259,6 +292,62 @@ def study_from_dict(data: dict, *, quick: bool = False) -> StudyConfig:
     if cfg.reference not in names:
         raise StudyConfigError(f"study.reference {cfg.reference!r} is not one of the designs ({', '.join(names)})")
     return cfg
+
+
+#: the keys of one condition table
+CONDITION_KEYS = ("sun_elevation_deg", "map_scale")
+
+
+def _conditions(v) -> tuple:
+    """``[{sun_elevation_deg, map_scale}, ...]`` -> ((elevation, scale), ...), validated."""
+    where = "study.conditions"
+    if not isinstance(v, (list, tuple)):
+        raise StudyConfigError(f"{where} must be a list of tables {{ sun_elevation_deg = ..., map_scale = ... }}, "
+                               f"got {v!r}")
+    if not v:
+        raise StudyConfigError(f"{where} is empty: the conditions axis needs at least one condition")
+    out = []
+    for i, c in enumerate(v):
+        w = f"{where}[{i}]"
+        if not isinstance(c, dict):
+            raise StudyConfigError(f"{w} must be a table {{ sun_elevation_deg = ..., map_scale = ... }}, got {c!r}")
+        extra, missing = set(c) - set(CONDITION_KEYS), set(CONDITION_KEYS) - set(c)
+        if extra or missing:
+            raise StudyConfigError(f"{w}: " + "; ".join(
+                ([f"unknown key(s) {', '.join(sorted(extra))}"] if extra else [])
+                + ([f"missing {', '.join(sorted(missing))}"] if missing else [])) + f" (keys: {', '.join(CONDITION_KEYS)})")
+        e, s = c["sun_elevation_deg"], c["map_scale"]
+        for name, x in (("sun_elevation_deg", e), ("map_scale", s)):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                raise StudyConfigError(f"{w}.{name} must be a finite number, got {x!r}")
+        if not 0.0 < e <= 90.0:
+            raise StudyConfigError(f"{w}.sun_elevation_deg must be within (0, 90] deg (a sun at or below the horizon "
+                                   f"lights nothing), got {e!r}")
+        if s < 0:
+            raise StudyConfigError(f"{w}.map_scale must be >= 0 (0: the pristine map, 1: the published map "
+                                   f"specifications), got {s!r}")
+        out.append((float(e), float(s)))
+    if len(set(out)) != len(out):
+        dup = next(c for c in out if out.count(c) > 1)
+        raise StudyConfigError(f"{where} has a repeated condition: sun_elevation_deg = {dup[0]:g}, map_scale = {dup[1]:g}")
+    return tuple(out)
+
+
+def _check_condition_worlds(cfg) -> None:
+    """Every condition makes a world of the study's scenario (a map scale that would move the map
+    off the world is refused here, before any run, not in the middle of the study)."""
+    from fixedpoint.errors import ConfigError as _CE
+    from sim.config import apply_overrides, scenario_config
+
+    from .conditions import condition_overrides
+
+    base = scenario_config(cfg.scenario)
+    for i, c in enumerate(cfg.conditions):
+        try:
+            apply_overrides(base, condition_overrides(base, c, cfg.sun_azimuth_offset_deg))
+        except _CE as exc:
+            raise StudyConfigError(f"study.conditions[{i}] (sun_elevation_deg = {c[0]:g}, map_scale = {c[1]:g}): "
+                                   f"{exc}") from None
 
 
 def check_rate(rate_hz: float) -> None:
