@@ -17,8 +17,8 @@ A study file has one ``[study]`` table and one ``[[design]]`` table per front-en
     # (map_product.scale: 0 pristine, 1 the published specs); default: 55/30/15 x 0/1
     conditions = [{ sun_elevation_deg = 55, map_scale = 0 }, { sun_elevation_deg = 15, map_scale = 1 }]
     sun_azimuth_offset_deg = 60   # descent sun azimuth = the map's sun azimuth + this
-    condition_frames = 8          # ML frames per ML phase with the prior of a reference landing
-    condition_coarse_frames = 3   # frames per ML phase with the phase's first (wide) prior: coarse trials
+    condition_frames = 6          # ML frames per ML phase with the prior of a reference landing
+    condition_coarse_frames = 2   # frames per ML phase with the phase's first (wide) prior: coarse trials
     condition_seeds = 2           # oracle landings per design x condition (its measured noise)
 
     [[design]]
@@ -111,8 +111,8 @@ class StudyConfig:
     workers: int | None = None
     conditions: tuple = DEFAULT_CONDITIONS
     sun_azimuth_offset_deg: float = 60.0
-    condition_frames: int = 8
-    condition_coarse_frames: int = 3
+    condition_frames: int = 6
+    condition_coarse_frames: int = 2
     condition_seeds: int = 2
 
     @property

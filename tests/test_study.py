@@ -136,12 +136,41 @@ def test_verdict_picks_the_cheapest_fixed_design_within_tolerance():
     assert verdict(ds, "float", 0.0, "c")["cheapest_within"] is None
 
 
+def test_verdict_carries_paired_uncertainty_over_common_seeds():
+    rng = np.random.default_rng(0)
+    base = rng.lognormal(0.0, 0.4, 10)   # the seeds' own spread, shared by every design
+
+    def d(name, fe, dsp, td):
+        return {"name": name, "frontend": fe, "hardware": {"dsp": dsp, "bram18": 400, "frame_hz": 26.0},
+                "cells": {"c": {"touchdown_pos_m": float(np.median(td)), "seeds": list(range(10)),
+                                "touchdown_pos_each": list(td)}}}
+
+    ds = [d("float", "float", 554, base), d("same", "fixed", 531, base * (1 + rng.normal(0, 0.003, 10))),
+          d("noisy", "fixed", 500, base * (1 + rng.normal(0.0, 0.3, 10))), d("worse", "fixed", 400, base * 1.5)]
+    v = verdict(ds, "float", 0.05, "c")
+    rows = {r["name"]: r for r in v["rows"]}
+    assert rows["same"]["paired"]["verdict"] == "within"
+    assert rows["worse"]["paired"]["verdict"] == "beyond" and rows["worse"]["ratio_ci"]["lo"] > 1.3
+    assert rows["noisy"]["paired"]["verdict"] == "cannot tell"
+    assert v["cheapest_within_resolved"] == "same" and v["reference_ci"]["n"] == 10
+
+
 # -- end to end -----------------------------------------------------------------------------------------
+def _toml(v):
+    if isinstance(v, dict):  # an inline table (json.dumps would write "k": v)
+        return "{ " + ", ".join(f"{k} = {_toml(x)}" for k, x in v.items()) + " }"
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    return json.dumps(v)
+
+
 def _tiny(tmp_path, **study):
+    # one pristine condition, a frame per kind and one landing each: the conditions pass at its smallest
     s = {"scenario": "short", "seeds": 1, "sweep_seeds": 1, "closed_loop_seeds": 0, "rates_hz": [5], "latencies_s": [0.0],
-         "stage_cases": 2, **study}
+         "stage_cases": 2, "conditions": [{"sun_elevation_deg": 55.0, "map_scale": 0.0}], "condition_frames": 1,
+         "condition_coarse_frames": 1, "condition_seeds": 1, **study}
     f = tmp_path / "study.toml"
-    lines = ["[study]"] + [f"{k} = {json.dumps(v)}" for k, v in s.items()]
+    lines = ["[study]"] + [f"{k} = {_toml(v)}" for k, v in s.items()]
     lines += ['[[design]]', 'name = "float"', 'frontend = "float"',
               '[[design]]', 'name = "fixed-12-bfp"', 'frontend = "fixed"', 'datapath_bits = 12',
               'fft_scaling = "BLOCK_FLOATING_POINT"']
@@ -197,10 +226,26 @@ def test_study_on_a_dask_local_cluster(tmp_path):
 def test_study_end_to_end_with_closed_loop_report_and_figures(tmp_path):
     """A reduced study through the CLI: closed-loop landings measure each design's noise, the
     Monte Carlo draws it, and the report names the cheapest design within tolerance."""
-    f = _tiny(tmp_path, closed_loop_seeds=1)
+    f = _tiny(tmp_path, closed_loop_seeds=1, conditions=[{"sun_elevation_deg": 55.0, "map_scale": 0.0},
+                                                         {"sun_elevation_deg": 15.0, "map_scale": 0.0}],
+              condition_frames=2, condition_seeds=2)
     out = tmp_path / "out"
     assert main(["study", "--config", str(f), "--out", str(out), "--workers", "2"]) == 0
     res = json.loads((out / "results.json").read_text())
+    # the conditions pass: both designs on the same frames of both conditions, easy (high sun) first
+    cd = res["conditions"]
+    assert cd["order"] == ["sun55-map0", "sun15-map0"] and cd["seeds"] == [0, 1]
+    for name in ("float", "fixed-12-bfp"):
+        for cn in cd["order"]:
+            e = cd["designs"][name][cn]
+            assert e["frames"] == 3 and not e["lost"], (name, cn, e)
+            assert e["landings"] == 2 and e["stats"]["touchdown_pos_m"]["est"] < 5.0
+            assert 0 < e["stats"]["ml_accept"]["est"] <= 1 and e["stats"]["ml_sigma_px"]["est"] > 0
+            assert (out / e["noise_model"]).is_file()
+    dep = cd["departures"]["fixed-12-bfp"]
+    assert set(dep["by_condition"]) == set(cd["order"])
+    st = dep["by_condition"]["sun55-map0"]["stats"]["touchdown_pos_m"]
+    assert st["diff"]["n"] == 2 and st["verdict"] in ("within", "beyond", "cannot tell")
     for name in ("float", "fixed-12-bfp"):
         model = json.loads((out / "noise" / f"{name}.json").read_text())
         assert model["schema"] == "visinav-noise/1" and model["meta"]["design"] == name
@@ -213,7 +258,9 @@ def test_study_end_to_end_with_closed_loop_report_and_figures(tmp_path):
     assert a != b
     md = (out / "report.md").read_text()
     assert "## Answer" in md and "Pareto front" in md and "| `fixed-12-bfp` |" in md
-    for png in ("landing_error_vs_wordlength.png", "error_vs_rate.png", "pareto.png", "stage_stats.png", "nees.png"):
+    assert "## Across conditions" in md and "| `fixed-12-bfp` | sun 15°, map ×0 |" in md
+    for png in ("landing_error_vs_wordlength.png", "error_vs_rate.png", "pareto.png", "stage_stats.png", "nees.png",
+                "conditions.png"):
         assert (out / png).stat().st_size > 10_000, png
         assert f"({png})" in md
     v = res["verdict"]
@@ -221,7 +268,11 @@ def test_study_end_to_end_with_closed_loop_report_and_figures(tmp_path):
     # the 12-bit BFP front end matches like float on the same images (a noise model within a few %):
     # with common random numbers its landing stays within the 5 % tolerance
     assert v["cheapest_within"] == "fixed-12-bfp"
-    assert 0.8 < next(r for r in v["rows"] if r["name"] == "fixed-12-bfp")["ratio"] <= 1.05
+    row = next(r for r in v["rows"] if r["name"] == "fixed-12-bfp")
+    assert 0.8 < row["ratio"] <= 1.05
+    # one seed: the paired comparison has one pair, and the report says what the seeds can tell
+    assert row["paired"]["diff"]["n"] == 1 and v["reference_ci"]["n"] == 1
+    assert "Uncertainty (1 common seeds" in md
 
 
 # -- common random numbers and shared worlds (what makes design comparisons cheap and fair) ----------
