@@ -100,7 +100,7 @@ def render_markdown(res: dict, figures: list[str]) -> str:
              f"within {100 * v['tolerance']:.0f} % | touchdown vel (m/s) | NEES p / v / att |")
     L.append("|---|---|---|---|---|---|---|---|---|---|---|")
     vrow = {r["name"]: r for r in v["rows"]}
-    seen = {"within": "yes, shown", "beyond": "no, shown", "cannot tell": "seeds cannot tell"}
+    seen = {"within": "shown", "beyond": "shown beyond", "cannot tell": "seeds cannot tell"}
     for d in designs:
         c = d["cells"].get(ref_cell, {})
         r = vrow[d["name"]]
@@ -111,7 +111,7 @@ def render_markdown(res: dict, figures: list[str]) -> str:
                  f"{d['hardware']['bram18']} | {d['hardware']['frame_hz']:.1f} | {td} | "
                  f"{fmt_ci(r.get('ratio_ci')) if r.get('ratio_ci') else _f(r['ratio'], '{:.3f}')} | "
                  f"{'yes' if r['within'] else 'no'}"
-                 f"{' (' + seen[r['paired']['verdict']] + ')' if r.get('paired') and r['ratio'] is not None else ''} | "
+                 f"{' (' + seen[r['paired']['verdict']] + ')' if r.get('paired') and r['ratio'] is not None and d['name'] != v['reference'] else ''} | "
                  f"{_f(c.get('touchdown_vel_mps'), '{:.4f}')} | "
                  f"{_f(c.get('nees_position'))} / {_f(c.get('nees_velocity'))} / {_f(c.get('nees_attitude'))} |")
     L.append(f"\nTouchdown errors are medians over the Monte Carlo seeds in the cell *{ref_cell}*, with the oracle "
@@ -401,7 +401,8 @@ def _answer_conditions(res: dict) -> list[str]:
     for name, d in cd["departures"].items():
         f = d["first"]
         if f is None:
-            L.append(f"- `{name}`: none; it stays inside `{cd['reference']}`'s seed-noise band in every condition.")
+            L.append(f"- `{name}`: none shown; in no condition does a statistic leave `{cd['reference']}`'s seed-noise "
+                     f"band beyond the tolerance (see the CIs below for what the seeds can resolve).")
         else:
             L.append(f"- `{name}`: **{f['label']}**, by " + ", ".join(_STAT_LABEL.get(s, s) for s in f["statistics"]) + ".")
     return ["\n".join(L) + "\n"]

@@ -462,8 +462,12 @@ def study_identity(cfg: StudyConfig) -> dict:
 def _dispatch(task: dict) -> dict:
     from .conditions import frames_task, reference_task
 
-    return {"stage": stage_task, "loop": loop_task, "oracle": oracle_task, "cond_ref": reference_task,
-            "cond_frames": frames_task}[task["kind"]](task)
+    c0 = time.process_time()
+    out = {"stage": stage_task, "loop": loop_task, "oracle": oracle_task, "cond_ref": reference_task,
+           "cond_frames": frames_task}[task["kind"]](task)
+    # the worker's own CPU time: what the run costs whatever else loads the machine
+    out["cpu_s"] = time.process_time() - c0
+    return out
 
 
 def _failure(rec) -> dict:
