@@ -36,7 +36,9 @@ inputs for every design (common random numbers):
    map does not enter), with the same seeds for every design and condition: touchdown error and
    NEES. A design whose coarse alignment failed on every trial of a phase is **lost** in that
    condition (its landing would never acquire the map in that phase): no landing is drawn for it,
-   and its touchdown is reported as lost.
+   and its touchdown is reported as lost. A design that the study's closed loop already lost
+   flies the easiest condition's frames only (lost there, that is its first departure; the
+   harder conditions are reported as not run).
 
 What this does not measure: errors that grow *through* the loop (a design's worse matches make a
 worse prior for its next frame); the frames use the reference landing's prior for every design.
@@ -480,18 +482,22 @@ def _frames_label(cn: str, design: str) -> str:
     return f"cframes-{cn}-{design}"
 
 
-def frame_tasks(cfg, specs: dict, base_sha: dict, by_key: dict, add) -> list[dict]:
+def frame_tasks(cfg, specs: dict, base_sha: dict, by_key: dict, add, easiest_only=()) -> list[dict]:
     """Every design on every condition's frames (condition-major: a worker's consecutive tasks
-    share the condition's world in its cache)."""
+    share the condition's world in its cache). Designs in ``easiest_only`` (those the study's
+    closed loop already lost) get the easiest condition's frames only: where a design is lost in
+    the easiest condition, that is its first departure, and the harder ones cannot change it."""
     from fixedpoint.settings import to_dict
 
     tasks = []
-    for c in difficulty_order(cfg.conditions):
+    for k, c in enumerate(difficulty_order(cfg.conditions)):
         ref = by_key.get(_ref_label(cfg, c[1]))
         if not ref or not ref.get("ok"):
             continue  # its failure is reported; the condition has no frames
         cn = condition_name(c)
         for n, s in specs.items():
+            if k > 0 and n in easiest_only:
+                continue
             t = add(_frames_label(cn, n), {
                 "kind": "cond_frames", "spec": to_dict(s), "base_sha256": base_sha[n], "seed": cfg.base_seed,
                 "scenario": cfg.scenario, "condition": cn,
@@ -502,7 +508,7 @@ def frame_tasks(cfg, specs: dict, base_sha: dict, by_key: dict, add) -> list[dic
     return tasks
 
 
-def condition_noise_models(cfg, specs: dict, by2: dict, loop_files: dict, out, log) -> dict:
+def condition_noise_models(cfg, specs: dict, by2: dict, loop_files: dict, out, log, easiest_only=()) -> dict:
     """Per design and condition: the measured noise model (``noise/cond/<condition>/<design>.json``)
     or why there is none (lost: a phase's coarse alignment never held; too few MLs; a failed run).
 
@@ -519,11 +525,16 @@ def condition_noise_models(cfg, specs: dict, by2: dict, loop_files: dict, out, l
     for n, s in specs.items():
         of_rows = load_error_tables(loop_files[n])["of"] if loop_files.get(n) else np.zeros((0, 5))
         res[n] = {}
-        for c in difficulty_order(cfg.conditions):
+        for k, c in enumerate(difficulty_order(cfg.conditions)):
             cn = condition_name(c)
             rec = by2.get(_frames_label(cn, n))
-            e = {"noise_model": None, "lost": False, "lost_phases": [], "error": None, "frames": None}
+            e = {"noise_model": None, "lost": False, "lost_phases": [], "error": None, "frames": None,
+                 "not_run": False}
             res[n][cn] = e
+            if k > 0 and n in easiest_only:
+                e["not_run"] = True
+                e["error"] = "not run: the study's closed loop lost this design, so it flies the easiest condition only"
+                continue
             if rec is None:
                 e["error"] = "no frames (its reference landing failed)"
                 continue
@@ -602,6 +613,10 @@ def aggregate(cfg, specs: dict, by_key: dict, by2: dict, by3: dict, cnoise: dict
                 continue
             plan = plan or ref["result"]["plan"]
             e = cnoise[n][cn]
+            if e.get("not_run"):
+                table[n][cn] = {"stats": None, "lost": False, "not_run": True, "lost_phases": [], "error": e["error"],
+                                "noise_model": None, "landings": 0, "frames": 0, "coarse_reasons": []}
+                continue
             frames = e["frames"] or []
             arrays = frame_arrays(frames, len(ref["result"]["plan"]))
             lr = {}

@@ -435,6 +435,9 @@ def _conditions_section(res: dict) -> list[str]:
             e = byc.get(cn)
             if e is None:
                 continue
+            if e.get("not_run"):
+                L.append(f"| `{name}` | {cd['labels'][cn]} | not run | | | | | | | lost in the closed loop |")
+                continue
             st = e["stats"]
             dep = deps.get(name, {}).get("by_condition", {}).get(cn, {})
             why = ", ".join(_STAT_LABEL.get(s, s) for s in dep.get("departs", [])) or ("–" if name != cd["reference"] else "reference")
@@ -447,7 +450,7 @@ def _conditions_section(res: dict) -> list[str]:
                      f"{fmt_ci(st['ml_sigma_px'])} | {fmt_ci(st['ml_common_px'])} | {td} | {nees} | {why} |")
     L.append("")
     notes = [f"- `{n}`, {cd['labels'][cn]}: {e['error']}" + (f" ({', '.join(e['coarse_reasons'])})" if e.get("coarse_reasons") else "")
-             for n, byc in cd["designs"].items() for cn, e in byc.items() if e.get("error")]
+             for n, byc in cd["designs"].items() for cn, e in byc.items() if e.get("error") and not e.get("not_run")]
     if notes:
         L.append("Where a design has no landings:\n")
         L.extend(notes)
@@ -478,7 +481,7 @@ def _fig_conditions(res, out):
             ys, lo, hi, lost, dep = [], [], [], [], []
             for cn in order:
                 e = cd["designs"][n].get(cn)
-                ci = (e or {}).get("stats", {}).get(key) or {}
+                ci = ((e or {}).get("stats") or {}).get(key) or {}
                 y = ci.get("est")
                 ys.append(np.nan if y is None else y)
                 lo.append(np.nan if ci.get("lo") is None else y - ci["lo"])

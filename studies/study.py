@@ -387,7 +387,9 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
                     "delay_steps": int(round(lat * imu_hz)), "seed": seed, "scenario": cfg.scenario,
                     "noise_model": noise[n], "noise_sha256": file_digest(out / noise[n]) if noise[n] else None}))
     # the conditions pass's frames (every design's front end on the same frames) beside the Monte Carlo
-    tasks += C.frame_tasks(cfg, specs, base_sha, by_key, add)
+    # a design the closed loop lost (no noise measured) flies the easiest condition only
+    lost_in_loop = {n for n in specs if cfg.closed_loop_seeds and noise[n] is None}
+    tasks += C.frame_tasks(cfg, specs, base_sha, by_key, add, easiest_only=lost_in_loop)
     recs2 = run_tasks(_dispatch, tasks, out, workers=workers, scheduler=scheduler, desc="Monte Carlo + condition frames",
                       progress=progress)
     failed += [_failure(r) for r in recs2 if not r["ok"]]
@@ -398,7 +400,7 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
     loop_files = {n: [result_path(out, by_key[f"loop-{n}-s{cfg.base_seed + k:04d}"]["result"]["errors"])
                       for k in range(cfg.closed_loop_seeds) if by_key.get(f"loop-{n}-s{cfg.base_seed + k:04d}", {}).get("ok")]
                   for n in specs}
-    cnoise = C.condition_noise_models(cfg, specs, by2, loop_files, out, log)
+    cnoise = C.condition_noise_models(cfg, specs, by2, loop_files, out, log, easiest_only=lost_in_loop)
     tasks3 = C.landing_tasks(cfg, specs, cnoise, out, imu_hz, add)
     recs3 = run_tasks(_dispatch, tasks3, out, workers=workers, scheduler=scheduler, desc="condition landings",
                       progress=progress) if tasks3 else []

@@ -193,6 +193,10 @@ def test_conditions_report_section_and_figure(tmp_path):
     from studies.report import _answer_conditions, _conditions_section, _fig_conditions
 
     cd = _cond_results()
+    # a design the closed loop lost flies the easiest condition only: the harder ones are "not run"
+    cd["designs"]["fixed-10-scaled"][cd["order"][1]] = {"stats": None, "lost": False, "not_run": True,
+                                                         "lost_phases": [], "error": "not run", "noise_model": None,
+                                                         "landings": 0, "frames": 0, "coarse_reasons": []}
     res = {"conditions": cd}
     assert cd["departures"]["fixed-12"]["first"]["label"] == "sun 15°, map ×1"
     assert cd["departures"]["fixed-10-scaled"]["first"]["label"] == "sun 55°, map ×0"
@@ -200,6 +204,7 @@ def test_conditions_report_section_and_figure(tmp_path):
     assert "`fixed-12`: **sun 15°, map ×1**, by ML σ" in md
     assert "`fixed-10-scaled`: **sun 55°, map ×0**, by lost" in md
     assert "| `fixed-10-scaled` | sun 55°, map ×0 |" in md and "**lost**" in md
+    assert "| `fixed-10-scaled` | sun 15°, map ×1 | not run |" in md
     assert "nan" not in md.lower()
     assert "[" in md  # values carry their CIs
     p = _fig_conditions(res, tmp_path)
