@@ -36,7 +36,9 @@ inputs for every design (common random numbers):
    map does not enter), with the same seeds for every design and condition: touchdown error and
    NEES. A design whose coarse alignment failed on every trial of a phase is **lost** in that
    condition (its landing would never acquire the map in that phase): no landing is drawn for it,
-   and its touchdown is reported as lost. A design that the study's closed loop already lost
+   and its touchdown is reported as lost (with n trials a phase whose alignment holds with
+   probability p per image is called lost with probability (1 - p)^n, while a closed loop tries
+   up to ``coarse.max_failed_images`` images: "lost" reads "none of the n alignments held"). A design that the study's closed loop already lost
    flies the easiest condition's frames only (lost there, that is its first departure; the
    harder conditions are reported as not run).
 

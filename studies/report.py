@@ -455,7 +455,9 @@ def _conditions_section(res: dict) -> list[str]:
         L.append("Where a design has no landings:\n")
         L.extend(notes)
         L.append("")
-    L.append("What the pass does not see: errors that grow through the loop (a worse match, a worse prior for the "
+    L.append("*Lost* means that no coarse trial of a phase held (a closed loop tries up to "
+             "`coarse.max_failed_images` images, so with few trials a marginal condition reads lost more readily). "
+             "What the pass does not see: errors that grow through the loop (a worse match, a worse prior for the "
              "next frame); the closed-loop landings above measure that, in one condition.\n")
     return L
 
