@@ -58,7 +58,6 @@ each design departs, and by which statistic.
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 
@@ -453,9 +452,6 @@ def departures(per_design: dict, reference: str, conds: list, tolerance: float, 
         out[name] = {"by_condition": byc, "first": first}
     return out
 
-
-def _finite_or_none(x):
-    return float(x) if x is not None and math.isfinite(x) else None
 
 
 # -- the pass inside run_study --------------------------------------------------------------------------

@@ -444,6 +444,7 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
         # without closed-loop landings no design's noise is measured: every design draws the same
         # stated noise, so accuracy cannot tell them apart and no design may be called "as good"
         result["verdict"]["cheapest_within"] = None
+        result["verdict"]["cheapest_within_resolved"] = None
         result["verdict"]["note"] = ("closed_loop_seeds = 0: every design drew the oracle's stated noise, so the "
                                      "designs differ in cost and rate only; no accuracy verdict")
     write_json_atomic(out / "results.json", result)
