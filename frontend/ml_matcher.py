@@ -205,8 +205,12 @@ class CoarseConfig:
         ``platform.fft_matches_per_frame`` - to no avail; its MLs count as ``coarse_failed``.
     prefilter : str
         What template and map window are correlated as (:func:`coarse_prefilter`): ``"none"``
-        (default: the grey levels, as before), ``"dog"`` (a difference of Gaussians of the grey
-        levels) or ``"log_dog"`` (a difference of Gaussians of their logarithm). Both sides get the
+        (the grey levels, as in earlier versions), ``"dog"`` (a difference of Gaussians of the
+        grey levels) or ``"log_dog"`` (default: a difference of Gaussians of their logarithm;
+        shading and shadow multiply the albedo, so the log makes them additive and the band-pass
+        removes them: with it and ``hypothesis_score = "significance"`` the coarse alignment held
+        on 16 of 16 images at every sun from 15 to 55 deg, against 75 % at 25 deg without,
+        ``docs/world.md``). Both sides get the
         same filter, in the pixels they are matched in (map pixels of the map level): the map once
         per map level (offline, as a lander stores it), the warped template per hypothesis (a
         per-pixel stage between ``warp`` and ``fft_match`` on the FPGA). Same code for the float
@@ -221,7 +225,8 @@ class CoarseConfig:
         other sun, exposure), keeping the texture within a 128-px template's main lobe.
     hypothesis_score : str
         How the height hypotheses' matches are compared (the best one is the alignment):
-        ``"peak"`` (default: the NCC peak, as before) or ``"significance"``: ``atanh(peak) * T``,
+        ``"peak"`` (the NCC peak, as in earlier versions) or ``"significance"`` (default):
+        ``atanh(peak) * T``,
         the Fisher z of the peak times the square root of the template's sample count up to a
         constant (``T`` its side). Hypotheses low above the terrain see less of the map and take a
         smaller template (down to ``min_template_px``); over the same window the chance maximum of
@@ -249,11 +254,11 @@ class CoarseConfig:
     height_sigma_tolerance: float = 0.05
     min_confirmed: int = 12
     max_failed_images: int = 6
-    prefilter: str = "none"
+    prefilter: str = "log_dog"
     prefilter_inner_sigma_px: float = 1.0
     prefilter_outer_sigma_px: float = 4.0
     prefilter_clip_sigma: float = 3.0
-    hypothesis_score: str = "peak"
+    hypothesis_score: str = "significance"
 
     def __post_init__(self):
         def bad(name, msg):

@@ -18,9 +18,9 @@ def _texture(shape=(160, 160), seed=0):
     return np.exp(0.25 * a / a.std())       # an albedo-like multiplicative texture around 1
 
 
-def test_prefilter_is_off_by_default_and_then_the_identity():
-    cfg = CoarseConfig()
-    assert cfg.prefilter == "none"
+def test_prefilter_none_is_the_identity():
+    assert CoarseConfig().prefilter == "log_dog" and CoarseConfig().hypothesis_score == "significance"
+    cfg = CoarseConfig(prefilter="none")
     img = np.random.default_rng(1).integers(0, 256, (40, 50)).astype(np.uint8)
     assert coarse_prefilter(img, cfg) is img
 
@@ -38,9 +38,8 @@ def test_prefilter_is_off_by_default_and_then_the_identity():
             CoarseConfig(**bad)
 
 
-def test_hypothesis_rank_is_the_peak_by_default_and_weighs_the_template_size_when_asked():
-    cfg = CoarseConfig()
-    assert cfg.hypothesis_score == "peak"
+def test_hypothesis_rank_peak_and_significance_weighs_the_template_size():
+    cfg = CoarseConfig(hypothesis_score="peak")
     assert hypothesis_rank(0.498, 32, cfg) == 0.498 > hypothesis_rank(0.494, 128, cfg)
     sig = CoarseConfig(hypothesis_score="significance")
     # 3800 m, 25 deg sun: a 32-px template's chance peak against the true 128-px one
