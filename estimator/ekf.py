@@ -152,7 +152,8 @@ class _MlBlock:
         """The measurements less what camera-block corrections ``{name: (d,)}`` explain."""
         uv = self.uv
         for n, J in self.pix:
-            uv = uv - J @ d_consider[n]
+            if n in d_consider:
+                uv = uv - J @ d_consider[n]
         return uv
 
     def shifted(self, d_consider: dict) -> np.ndarray:
@@ -492,7 +493,7 @@ class Ekf:
         self.counts["clones_marginalized"] += 1
         return clone_id
 
-    def add_map_consider(self, name: str, P_map) -> None:
+    def add_map_consider(self, name: str, P_map, estimate: bool = False) -> None:
         """Carry a map's registration error as a Schmidt consider block ``name``.
 
         ``P_map`` (d, d) is the covariance of the error common to every landmark of that map, from
@@ -513,14 +514,17 @@ class Ekf:
             P_map = np.zeros((0, 0))
         if P_map.ndim != 2 or P_map.shape[0] != P_map.shape[1] or not np.all(np.isfinite(P_map)):
             raise EstimatorError(f"add_map_consider: P_map must be a finite square matrix, got shape {P_map.shape}")
-        if P_map.size and np.min(np.linalg.eigvalsh(0.5 * (P_map + P_map.T))) < 0:
-            raise EstimatorError("add_map_consider: P_map is not positive semi-definite")
+        if P_map.size:
+            ev = np.linalg.eigvalsh(0.5 * (P_map + P_map.T))
+            # a covariance assembled from parts (a split of the map's error) is PSD only to rounding
+            if ev[0] < -1e-9 * max(float(ev[-1]), 1e-300):
+                raise EstimatorError("add_map_consider: P_map is not positive semi-definite")
         try:
-            add_consider(self.state, name, P_map)
+            add_consider(self.state, name, P_map, estimate=estimate)
         except ValueError as exc:
             raise EstimatorError(str(exc)) from None
 
-    def add_camera_consider(self, name: str, P_cam, jacobian) -> None:
+    def add_camera_consider(self, name: str, P_cam, jacobian, estimate: bool = False) -> None:
         """Carry the camera calibration's error as a Schmidt consider block ``name``.
 
         ``P_cam`` (d, d) is the covariance of the calibration's error parameters (e.g. focal
@@ -530,14 +534,37 @@ class Ekf:
         OF measurement from then on gets these columns: one calibration error is shared by all
         of them, which independent pixel noise cannot describe (80 landmarks per image would
         average a 1-px principal-point error away and hold the attitude to a fraction of it).
-        Never estimated, for the reason :meth:`add_map_consider` gives; the alternative, an
-        online-calibration state (OpenVINS ``calib_cam_intrinsics``), is weakly observable in a
-        nadir descent without the calibration's own targets.
+        Two ways to carry it, ``estimate``:
+
+        - False, a Schmidt consider block (never corrected, its covariance stays the prior):
+          right for an error the flight cannot observe. Here it is observable: 80 mapped
+          landmarks per image seen from poses the IMU ties together fix the intrinsics as a
+          resection does, and a Schmidt filter, which must discount every fix by the whole prior
+          and learn the cross-covariance that lets successive fixes difference it away, ends up
+          with a velocity estimate far worse than an estimator's and a covariance that stops
+          following it (measured in ``docs/estimator.md``).
+        - True, an online-calibration state (OpenVINS ``calib_cam_intrinsics``; Li & Mourikis,
+          IJRR 2014): the gain's rows are kept, the correction accumulates in
+          ``state.estimated[name]``, and every measured pixel is corrected by it,
+          ``uv − J(uv) ê``, before it is used (the pixel model is linear in the small error).
         """
         if not callable(jacobian):
             raise EstimatorError("add_camera_consider: jacobian must be callable uv (n, 2) -> (n, 2, d)")
-        self.add_map_consider(name, P_cam)
+        self.add_map_consider(name, P_cam, estimate=estimate)
         self._pixel_consider.append((name, jacobian))
+
+    def calibration(self, name: str) -> np.ndarray:
+        """The current estimate (d,) of an estimated camera block (zeros for a Schmidt block)."""
+        sl = self.state.block_slice(name)
+        return self.state.estimated.get(name, np.zeros(sl.stop - sl.start)).copy()
+
+    def _calibrated(self, uv: np.ndarray) -> np.ndarray:
+        """Measured pixels ``uv`` (n, 2) corrected by the estimated camera blocks: ``uv − J ê``."""
+        for name, fn in self._pixel_consider:
+            est = self.state.estimated.get(name)
+            if est is not None and len(uv) and np.any(est):
+                uv = uv - np.asarray(fn(uv), dtype=np.float64) @ est
+        return uv
 
     def _pixel_jacobians(self, uv: np.ndarray) -> tuple:
         """((name, (n, 2, d)), ...) of the camera consider blocks at measured pixels ``uv`` (n, 2)."""
@@ -592,6 +619,8 @@ class Ekf:
         P[sl, :] *= c
         P[:, sl] *= c
         P[sl, sl] += (1.0 - c * c) * 0.5 * (Ps + Ps.T)
+        if name in self.state.estimated:
+            self.state.estimated[name] *= c          # the Gauss–Markov step's mean
 
     # ------------------------------------------------------------------ updates
     def update_ml(self, clone_id: int | None, uv, p_LinG, sigma_px: float | None = None,
@@ -767,6 +796,8 @@ class Ekf:
         uv, pl = blk.uv, blk.p_LinG
         if uv.shape[0] == 0:
             return None
+        if self.state.estimated:
+            blk.uv = uv = self._calibrated(uv)
         blk.pix = self._pixel_jacobians(uv)
         r, H, Z, uv_hat = self._ml_rows(clone.q_GtoC, clone.p_CinG, uv, pl, sigma, blk.maps, blk.p_cov, blk.pix)
         front = Z > prm.min_depth_m
@@ -839,6 +870,8 @@ class Ekf:
             _bump(rep.of_rejected, "too_short")
             return None
         uv = np.array(uvs)
+        if self.state.estimated:
+            uv = self._calibrated(uv)
         R = np.array([cache[c][1] for c in ids])
         pC = np.array([cache[c][2] for c in ids])
         xy = np.empty((M, 2))
@@ -937,7 +970,10 @@ class Ekf:
                     j = col[b.clone_id]
                     q = _qnormalize(_qmul(_small_angle_quat(delta_c[j:j + 3]), c.q_GtoC))
                     pC = c.p_CinG + delta_c[j + 3:j + 6]
-                    rb, Hb, Z, _ = self._ml_rows(q, pC, b.uv, b.p_LinG, b.sigma, b.maps, b.p_cov, b.pix)
+                    # estimated camera blocks: the pixels as the iterate's calibration corrects them
+                    uv = b.corrected_uv({n: delta_c[col[n]:col[n] + J.shape[2]] for n, J in b.pix
+                                         if n in st.estimated}) if st.estimated else b.uv
+                    rb, Hb, Z, _ = self._ml_rows(q, pC, uv, b.p_LinG, b.sigma, b.maps, b.p_cov, b.pix)
                     ok &= bool(np.all(Z > prm.min_depth_m))
                     K = rb.shape[0]
                     H[row:row + 2 * K, j:j + 6] = Hb[:, :, 0:6].reshape(2 * K, 6)
@@ -961,8 +997,11 @@ class Ekf:
                 H, r, ok = stack(delta[idx])
                 if not ok and result is not None:
                     break                                  # an iterate went behind the camera: keep the last good one
-                # IEKF (Gauss–Newton on the MAP cost): δ_{i+1} = K_i (r_i + H_i δ_i); δ_0 = 0 is the EKF
-                r_eff = r + H @ delta[idx]
+                # IEKF (Gauss–Newton on the MAP cost): δ_{i+1} = K_i (r_i + H_i δ_i); δ_0 = 0 is the EKF.
+                # The OF rows stay linearized at the prior, where r_i = r_0 − H δ_i: their r_i + H δ_i
+                # is r_0 itself, so only the relinearized ML rows take the H δ_i term.
+                r_eff = r.copy()
+                r_eff[:n_ml] += H[:n_ml] @ delta[idx]
                 if prm.qr_compress:
                     Hc, rc = qr_compress(H, r_eff)
                 else:

@@ -15,6 +15,11 @@ Consider blocks (Schmidt–Kalman "consider" states) are parameters whose uncert
 carries and whose cross-covariances it tracks, but which it never corrects: their estimate stays
 at zero (the value the map gives) and updates zero their rows of the gain
 (:func:`estimator.state_helper.schmidt_gain`). They are constant in time (no process noise).
+
+A consider block may instead be *estimated* (``State.estimated`` holds its estimate): its gain rows
+are kept and its correction accumulates in the estimate, like a calibration state of OpenVINS
+(``calib_cam_intrinsics``). The block keeps its place and its covariance rules; only the
+Schmidt zeroing is skipped for it.
 """
 
 from __future__ import annotations
@@ -64,6 +69,7 @@ class State:
     P: np.ndarray
     clones: dict = field(default_factory=dict)
     consider: dict = field(default_factory=dict)  # name -> dim, in error-state order after the IMU block
+    estimated: dict = field(default_factory=dict)  # name -> (dim,) estimate, for consider blocks that are estimated
 
     # --- views of the evolving state
     @property
@@ -138,4 +144,4 @@ class State:
     def copy(self) -> "State":
         return State(self.t, self.x.copy(), self.P.copy(),
                      {k: Clone(c.id, c.t, c.q_GtoC.copy(), c.p_CinG.copy()) for k, c in self.clones.items()},
-                     dict(self.consider))
+                     dict(self.consider), {k: v.copy() for k, v in self.estimated.items()})

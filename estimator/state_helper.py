@@ -146,17 +146,21 @@ def inject_correction(state: State, dx: np.ndarray) -> None:
     x[7:10] += dx[6:9]
     x[10:13] += dx[9:12]
     x[13:16] += dx[12:15]
-    base = IMU_DIM + state.consider_dim  # consider blocks are never corrected (schmidt_gain)
+    for name, est in state.estimated.items():   # estimated blocks take their correction (Schmidt blocks get 0)
+        sl = state.block_slice(name)
+        est += dx[sl]
+    base = IMU_DIM + state.consider_dim
     for i, c in enumerate(state.clones.values()):
         s = base + CLONE_DIM * i
         c.q_GtoC = _qnormalize(_qmul(_small_angle_quat(dx[s:s + 3]), c.q_GtoC))
         c.p_CinG = c.p_CinG + dx[s + 3:s + 6]
 
 
-def add_consider(state: State, name: str, P_block: np.ndarray) -> None:
+def add_consider(state: State, name: str, P_block: np.ndarray, estimate: bool = False) -> None:
     """Insert a consider block ``name`` of covariance ``P_block`` (d, d), uncorrelated with the
     rest, after the IMU block and any earlier consider blocks (before the clones). In place.
-    ``d`` may be 0: a block that :func:`extend_consider` fills later.
+    ``d`` may be 0: a block that :func:`extend_consider` fills later. With ``estimate`` the block
+    is estimated instead (its estimate starts at zero in ``state.estimated``; fixed size).
 
     A consider parameter (Schmidt 1966; the "consider" or Schmidt–Kalman filter) is an error the
     filter cannot observe well enough to estimate but must not ignore: a map's registration error
@@ -178,6 +182,8 @@ def add_consider(state: State, name: str, P_block: np.ndarray) -> None:
     Pn[at:at + d, at:at + d] = 0.5 * (Pb + Pb.T)
     state.P = Pn
     state.consider[name] = d
+    if estimate:
+        state.estimated[name] = np.zeros(d)
 
 
 def extend_consider(state: State, name: str, B: np.ndarray, P_cond: np.ndarray) -> None:
@@ -189,6 +195,8 @@ def extend_consider(state: State, name: str, B: np.ndarray, P_cond: np.ndarray) 
     new nodes given the nodes already carried (``B = C_no C_oo⁻¹``, ``P_cond`` the conditional
     prior), so what the filter learnt through the old nodes carries over to their neighbours.
     """
+    if name in state.estimated:
+        raise ValueError(f"extend_consider {name!r}: an estimated block has a fixed size")
     sl = state.block_slice(name)
     d = sl.stop - sl.start
     Pc = np.asarray(P_cond, dtype=np.float64)
@@ -215,6 +223,8 @@ def extend_consider(state: State, name: str, B: np.ndarray, P_cond: np.ndarray) 
 def shrink_consider(state: State, name: str, keep: np.ndarray) -> None:
     """Drop the entries of consider block ``name`` where ``keep`` (d,) is False: marginalize them
     (delete their rows and columns; exact for a Gaussian)."""
+    if name in state.estimated:
+        raise ValueError(f"shrink_consider {name!r}: an estimated block has a fixed size")
     sl = state.block_slice(name)
     keep = np.asarray(keep, dtype=bool).reshape(-1)
     if keep.shape != (sl.stop - sl.start,):
@@ -229,9 +239,15 @@ def shrink_consider(state: State, name: str, keep: np.ndarray) -> None:
 def schmidt_gain(state: State, K: np.ndarray) -> np.ndarray:
     """The Schmidt–Kalman gain: ``K`` (n, m) with the consider blocks' rows set to zero (in place,
     returned). With the Joseph form (:func:`joseph_update`, valid for any gain) the covariance
-    stays the true one of the suboptimal, never-correcting estimator."""
+    stays the true one of the suboptimal, never-correcting estimator. Estimated blocks
+    (``state.estimated``) keep their rows."""
     if state.consider:
-        K[IMU_DIM:IMU_DIM + state.consider_dim, :] = 0.0
+        if not state.estimated:
+            K[IMU_DIM:IMU_DIM + state.consider_dim, :] = 0.0
+        else:
+            for name in state.consider:
+                if name not in state.estimated:
+                    K[state.block_slice(name), :] = 0.0
     return K
 
 

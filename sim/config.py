@@ -616,16 +616,11 @@ class ScenarioConfig:
         return self.trajectory.start_time + self.trajectory.duration
 
 
-#: The calibration-error keys of :data:`REALISTIC_CAMERA` (the rest are the camera's effects).
-CALIBRATION_KEYS = ("calib_focal_sigma", "calib_principal_point_sigma_px", "calib_distortion_sigma")
-
-
 def _paper() -> dict:
     # the paper's descent in the world a real lander sees: the map is a product with the published
-    # DOQ/SRTM errors (sim.mapping) and the descent camera has every effect of REALISTIC_CAMERA
-    # except the calibration error (preset ``realistic`` adds it; see docs/world.md for why)
-    return {"name": "paper", "map_product": {"scale": 1.0},
-            "camera": {k: v for k, v in REALISTIC_CAMERA.items() if k not in CALIBRATION_KEYS}}
+    # DOQ/SRTM errors (sim.mapping) and the descent camera has every effect of REALISTIC_CAMERA,
+    # its calibration's seeded error included (the filter estimates it: DescendConfig.camera_errors)
+    return {"name": "paper", "map_product": {"scale": 1.0}, "camera": dict(REALISTIC_CAMERA)}
 
 
 def _short() -> dict:
@@ -660,16 +655,17 @@ def _pristine() -> dict:
 
 
 def _realistic() -> dict:
-    # ``paper`` plus the camera calibration's seeded errors (the filter is told their sigmas)
-    return {"name": "realistic", "map_product": {"scale": 1.0}, "camera": dict(REALISTIC_CAMERA)}
+    # the same world as ``paper`` (the name of the realistic world when ``paper`` lacked the
+    # calibration error, kept so that scripts naming it still run it)
+    return {**_paper(), "name": "realistic"}
 
 
 SCENARIOS: dict[str, Any] = {"paper": _paper, "short": _short, "mars": _mars, "pristine": _pristine,
                              "realistic": _realistic}
 """Scenario presets by name: ``paper`` (the sounding-rocket descent at White Sands, Earth, against
 a map product of the published DOQ/SRTM accuracy, :mod:`sim.mapping`, seen by the descent camera
-with its effects: shadows, motion blur, PSF, shot/read noise, PRNU, auto-exposure, distortion),
-``realistic`` (``paper`` with the camera calibration's seeded errors too), ``pristine`` (the
+with its effects: shadows, motion blur, PSF, shot/read noise, PRNU, auto-exposure, distortion,
+and a calibration of seeded error), ``realistic`` (the same world under its former name), ``pristine`` (the
 paper's descent with the map equal to the truth and an ideal camera: the world of the first
 versions, the regression world), ``short`` (the final 120 s of ``pristine``: the closed-loop
 baseline and the quick study) and ``mars`` (Table I's Mars dynamics at Jezero, pristine).

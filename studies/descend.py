@@ -31,7 +31,7 @@ from frontend.oracle import OracleConfig, OracleFrontend
 
 FRONTENDS = ("none", "oracle", "float", "fixed")
 MAP_ERRORS = ("consider", "ignore")
-CAMERA_ERRORS = ("consider", "ignore")
+CAMERA_ERRORS = ("estimate", "consider", "ignore")
 PHASE_ROWS = ("begin_ml1", "end_ml1", "begin_ml2", "end_ml2", "begin_of", "touchdown")
 
 #: trajectory.csv columns (docs/design.md, contract 3), local NED frame at the landing site
@@ -100,10 +100,11 @@ class DescendConfig:
         pristine world, overconfident against a real map).
     camera_errors : str
         What the filter is told of its camera calibration's errors when the camera is calibrated
-        with errors (``camera.calib_*`` sigmas > 0): ``"consider"`` (default) carries the
-        calibration's stated sigmas as a Schmidt consider block over the intrinsics
-        (``Ekf.add_camera_consider``, :func:`sim.camera.calibration_jacobian`), ``"ignore"``
-        takes the calibrated camera as exact.
+        with errors (``camera.calib_*`` sigmas > 0): ``"estimate"`` (default) makes the
+        calibration's error a state with the calibration's stated sigmas as its prior, estimated
+        online (``Ekf.add_camera_consider(..., estimate=True)``,
+        :func:`sim.camera.calibration_jacobian`); ``"consider"`` carries it as a Schmidt consider
+        block, never corrected; ``"ignore"`` takes the calibrated camera as exact.
     """
 
     delay_steps: int = 0
@@ -115,7 +116,7 @@ class DescendConfig:
     filter: FilterParams = field(default_factory=FilterParams)
     keep_filter_imu_noise: bool = False
     map_errors: str = "consider"
-    camera_errors: str = "consider"
+    camera_errors: str = "estimate"
 
     def __post_init__(self):
         if self.camera_errors not in CAMERA_ERRORS:
@@ -221,7 +222,7 @@ class _MapErrorModel:
     The obvious alternative, every landmark's map error as independent measurement noise, lets
     80 landmarks in hundreds of images average away errors they share: measured here, the filter
     then holds its attitude to a fifth of its error after ML phase 1, and the velocity drifts
-    from there (``docs/map_errors.md``).
+    from there (``docs/estimator.md``).
     """
 
     def __init__(self, world, ekf):
@@ -319,12 +320,13 @@ class _MapErrorModel:
         return cov + resid[:, None, None] * np.outer(self.down_G, self.down_G)[None], Jf
 
 
-def _add_camera_consider(ekf, cal, cc) -> None:
-    """The calibration's stated errors as the consider block ``"camera"`` (see ``DescendConfig``)."""
+def _add_camera_consider(ekf, cal, cc, estimate: bool) -> None:
+    """The calibration's stated errors as the block ``"camera"``, estimated or considered
+    (``DescendConfig.camera_errors``)."""
     from sim.camera import calibration_errors, calibration_jacobian
 
     idx, sig = calibration_errors(cc.calib_focal_sigma, cc.calib_principal_point_sigma_px, cc.calib_distortion_sigma)
-    ekf.add_camera_consider("camera", np.diag(sig ** 2), lambda uv: calibration_jacobian(cal, uv, idx))
+    ekf.add_camera_consider("camera", np.diag(sig ** 2), lambda uv: calibration_jacobian(cal, uv, idx), estimate=estimate)
 
 
 def _phase_row(name, t, alt, e):
@@ -382,9 +384,9 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
     map_consider = frontend != "none" and cfg.map_errors == "consider" and world.map_product is not None
     map_model = _MapErrorModel(world, ekf) if map_consider else None
     # ... and that its camera's calibration has errors (from the calibration's sigmas)
-    cam_consider = frontend != "none" and cfg.camera_errors == "consider" and cal is not world.camera
+    cam_consider = frontend != "none" and cfg.camera_errors != "ignore" and cal is not world.camera
     if cam_consider:
-        _add_camera_consider(ekf, cal, world.config.camera)
+        _add_camera_consider(ekf, cal, world.config.camera, estimate=cfg.camera_errors == "estimate")
     fe = None
     if frontend == "oracle":
         fe = OracleFrontend(world, cfg.oracle, seed=int(seed))

@@ -153,3 +153,71 @@ def test_bad_camera_consider_input_is_refused():
     uv, vis = world.project(0.0, L)
     with pytest.raises(EstimatorError, match="expected a finite"):
         ekf.update(ml=[MlBatch(cid, uv[vis][:5], L[vis][:5])])
+
+
+def _descent(seed, mode, draw=True, seconds=8.0):
+    """A short synthetic descent (ML images at 1 Hz, OF tracks at 5 Hz) whose pixels carry a
+    calibration error (drawn from diag(SIG²), or zero); mode "none" | "consider" | "estimate".
+    Returns (NEES p, v, attitude), the drawn error and the filter."""
+    from estimator import attitude_error
+    world = SynthWorld()
+    rng = np.random.default_rng(seed)
+    ekf = make_filter(world, FilterParams(), P0=P0)
+    ekf.state.x[13:16] += rng.multivariate_normal(np.zeros(3), P0[12:15, 12:15])
+    J = _synth_jacobian(world)
+    if mode != "none":
+        ekf.add_camera_consider("camera", np.diag(SIG ** 2), J, estimate=mode == "estimate")
+    e = SIG * rng.standard_normal(4) if draw else np.zeros(4)
+    L = world.landmarks(rng, 2000, t_span=(0.0, seconds), spread=80)
+    tracks, t, k = {}, 0.0, 0
+    while t <= seconds + 1e-9:
+        w, a = world.imu_exact(t)
+        ekf.propagate(t, w, a)
+        if k % 10 == 0 and k:
+            cid = ekf.augment()
+            uv, vis = world.project(t, L, rng, 0.3)
+            uv = uv + np.einsum("kij,j->ki", J(uv), e)
+            idx = np.flatnonzero(vis)
+            ml = [MlBatch(cid, uv[idx[:40]], L[idx[:40]])] if k % 50 == 0 else []
+            of_ids, ended = set(idx[40:100].tolist()), []
+            for i in of_ids:
+                tracks.setdefault(i, []).append((cid, tuple(uv[i])))
+            for i in list(tracks):
+                if i not in of_ids or len(tracks[i]) >= 5:
+                    if len(tracks[i]) >= 3:
+                        ended.append(OfTrack(tracks[i]))
+                    del tracks[i]
+            ekf.update(ml=ml, of=ended, sigma_px=0.3)
+        t, k = round(t + DT_IMU, 10), k + 1
+    xt = true_state(world, ekf.t)
+    errs = (ekf.p_BinG - xt[13:16], ekf.v_BinG - xt[7:10], attitude_error(ekf.q_GtoB, xt[0:4]))
+    return [float(x @ np.linalg.solve(ekf.covariance(b), x)) for x, b in zip(errs, ("p", "v", "theta"))], e, ekf
+
+
+@pytest.mark.parametrize("draw", [True, False])
+def test_an_estimated_calibration_keeps_the_filter_consistent_over_a_descent(draw):
+    from scipy.stats import chi2
+
+    runs = 12
+    n = np.array([_descent(s, "estimate", draw)[0] for s in range(runs)])
+    hi = chi2.ppf(0.995, 3 * runs) / runs          # 99 % upper band of a 3-dof mean NEES
+    assert np.all(n.mean(axis=0) < hi), n.mean(axis=0)
+
+
+def test_the_estimated_calibration_moves_toward_the_drawn_error_and_its_covariance_shrinks():
+    nees, e, ekf = _descent(3, "estimate")
+    est = ekf.calibration("camera")
+    sl = ekf.state.block_slice("camera")
+    sd = np.sqrt(np.diag(ekf.state.P[sl, sl]))
+    assert np.all(sd < SIG)                                      # it learnt something of every parameter
+    assert np.all(np.abs(est - e) < 3 * sd)                      # and what it learnt is right, to its 3σ
+    assert np.linalg.norm((est - e) / SIG) < np.linalg.norm(e / SIG)   # closer than the calibration's zero
+
+
+def test_estimate_and_consider_differ_only_in_the_gain_rows_of_the_block():
+    _, _, ekf_c = _descent(1, "consider", seconds=2.0)
+    sl = ekf_c.state.block_slice("camera")
+    np.testing.assert_array_equal(ekf_c.state.P[sl, sl], np.diag(SIG ** 2))   # Schmidt: prior kept
+    np.testing.assert_array_equal(ekf_c.calibration("camera"), np.zeros(4))
+    _, _, ekf_e = _descent(1, "estimate", seconds=2.0)
+    assert np.trace(ekf_e.state.P[sl, sl]) < np.trace(np.diag(SIG ** 2))

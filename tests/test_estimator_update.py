@@ -195,3 +195,44 @@ def test_unknown_clone_in_ml_is_an_error_and_a_workbench_error():
     with pytest.raises(UnknownCloneError) as ei:
         ekf.update_ml(42, np.zeros((1, 2)), np.zeros((1, 3)))
     assert isinstance(ei.value, WorkbenchError) and "42" in str(ei.value)
+
+
+def test_an_iterated_update_with_of_rows_converges_to_the_ekf_solution_in_the_linear_regime():
+    """OF rows stay linearized at the prior, so an iteration must not add their ``H δ`` again:
+    with a prior small enough for the models to be linear, IEKF and EKF agree."""
+    import copy
+
+    from estimator import FilterParams, MlBatch, OfTrack
+    from tests.test_estimator_synth import DT_IMU, SynthWorld, make_filter
+
+    world = SynthWorld()
+    rng = np.random.default_rng(7)
+    P0 = np.diag(np.repeat([np.radians(0.01), 1e-6, 0.01, 1e-4, 0.5], 3) ** 2)
+    ekf = make_filter(world, FilterParams(marginalize_after_update=False), P0=P0)
+    ekf.state.x[13:16] += rng.multivariate_normal(np.zeros(3), P0[12:15, 12:15])
+    L = world.landmarks(rng, 400, t_span=(0.0, 0.6), spread=40)
+    obs = {i: [] for i in range(len(L))}
+    t, cid = 0.0, None
+    for k in range(31):
+        w, a = world.imu_exact(t)
+        ekf.propagate(t, w, a)
+        if k % 10 == 0 and k:
+            cid = ekf.augment()
+            uv, vis = world.project(t, L, rng, 0.3)
+            for i in np.flatnonzero(vis)[:30]:
+                obs[i].append((cid, tuple(uv[i])))
+        t = round(t + DT_IMU, 10)
+    tracks = [OfTrack(o) for o in obs.values() if len(o) == 3]
+    uv, vis = world.project(round(t - DT_IMU, 10), L, rng, 0.3)
+    ml = MlBatch(cid, uv[vis][100:140], L[vis][100:140])
+    assert len(tracks) >= 10
+    a, b = ekf, copy.deepcopy(ekf)
+    x0 = ekf.state.x.copy()
+    ra = a.update(ml=[ml], of=tracks, sigma_px=0.3, iterate=False)
+    rb = b.update(ml=[ml], of=tracks, sigma_px=0.3, iterate=True)
+    assert ra.applied and rb.applied and rb.iterations > 1 and rb.of_used == ra.of_used > 0
+    for sl in (slice(13, 16), slice(7, 10)):                     # position, and velocity (the OF rows' part)
+        step = np.linalg.norm(a.state.x[sl] - x0[sl])
+        assert step > 0
+        # 1.6e-4 of the step measured; adding the OF rows' H δ again gave 4.6e-2 (velocity)
+        assert np.linalg.norm(b.state.x[sl] - a.state.x[sl]) < 1e-2 * step
