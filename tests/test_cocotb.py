@@ -1,0 +1,150 @@
+"""The three RTL primitives under cocotb 2 (Icarus Verilog), started by cocotb's Python runner.
+
+For every parameter set of ``hdl_models/rtl/fp_requant.v``, ``fp_butterfly.v`` and
+``fp_bilinear.v`` - each golden set's, plus emitted sets for the rounding/overflow modes no golden
+set has - one build and one simulation (tests/cocotb/bench_*.py) replays the set word for word and
+then drives ``RANDOM`` seeded random inputs, comparing every step against the bit-accurate model
+called live. A corrupted golden word and a DUT built for another set must fail, naming the case.
+``verilator --lint-only -Wall`` must be clean on every RTL file.
+
+Skipped (one reason) where Icarus Verilog or cocotb is missing; under CI that is a failure, as in
+tests/test_rtl.py (.ci/run installs iverilog and verilator, the test extras cocotb).
+"""
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from vectors.emit import emit_vector_set
+from vectors.golden import GOLDEN_DIR, GoldenSpec, golden_specs
+from vectors.testbench import RTL_DIR, cocotb_missing, dut_for, load_vectors, run_cocotb
+
+BENCH_DIR = Path(__file__).resolve().parent / "cocotb"
+BENCH = {"requantize": "bench_requant", "fft_butterfly": "bench_butterfly", "bilinear": "bench_bilinear"}
+RANDOM = 1024  # seeded random inputs per parameter set, each compared with the model live
+MISSING = cocotb_missing()
+
+#: parameter sets that no golden set has, so that every rounding and overflow mode the RTL takes
+#: is simulated: the butterfly's TRUNCATE/SATURATE and HALF_EVEN/WRAP (SCALED: the mode that
+#: overflows), the bilinear's weight roundings HALF_EVEN and HALF_AWAY (coef_bits < 2 coord_frac:
+#: the only case the weights are rounded) and output rounding HALF_AWAY
+EXTRA = [
+    GoldenSpec("fft_butterfly_scaled_saturate_truncate", "fft_butterfly", 32, 711,
+               {"fft": {"scaling": "SCALED", "rounding": "TRUNCATE", "overflow": "SATURATE"}}),
+    GoldenSpec("fft_butterfly_scaled_wrap_half_even", "fft_butterfly", 32, 712,
+               {"fft": {"scaling": "SCALED", "rounding": "HALF_EVEN", "overflow": "WRAP"}}),
+    GoldenSpec("bilinear_weights_half_even_out_half_away", "bilinear", 32, 721,
+               {"warp": {"coef_bits": 12, "weight_rounding": "HALF_EVEN", "out_rounding": "HALF_AWAY"}}),
+    GoldenSpec("bilinear_weights_half_away_out_half_up", "bilinear", 32, 722,
+               {"warp": {"coord_frac": 6, "coef_bits": 10, "weight_rounding": "HALF_AWAY", "out_rounding": "HALF_UP"}}),
+]
+SPECS = [s for s in golden_specs() if s.stage in BENCH] + EXTRA
+
+if MISSING and os.environ.get("CI"):
+    pytest.fail(f"cocotb bench cannot run on this CI machine: {MISSING}", pytrace=False)
+needs_cocotb = pytest.mark.skipif(MISSING is not None, reason=MISSING or "")
+pytestmark = pytest.mark.rtl
+
+
+@pytest.fixture(scope="module")
+def sets(tmp_path_factory):
+    """name -> vector-set path: the golden sets as committed, the extra ones emitted now."""
+    root = tmp_path_factory.mktemp("cocotb_sets")
+    out = {}
+    for s in SPECS:
+        if s in EXTRA:
+            out[s.name], _ = emit_vector_set(s.stage, root / s.name, cases=s.cases, seed=s.seed, design=s.design())
+        else:
+            out[s.name] = GOLDEN_DIR / s.name
+    return out
+
+
+def test_parameter_sets_cover_every_mode(sets):
+    """Every value of every rounding/overflow parameter of the three RTL blocks is simulated."""
+    params = {s.name: (s.stage, load_vectors(sets[s.name]).dut_parameters()) for s in SPECS}
+    rq = {(p["ROUNDING"], p["OVERFLOW"]) for st, p in params.values() if st == "requantize"}
+    assert rq == {(r, o) for r in range(4) for o in range(2)}
+    bf = {(p["ROUNDING"], p["OVERFLOW"]) for st, p in params.values() if st == "fft_butterfly"}
+    assert bf == {(r, o) for r in (0, 2) for o in (0, 1)}  # the FFT cores' TRUNCATE / HALF_EVEN
+    bl = [p for st, p in params.values() if st == "bilinear"]
+    assert {p["WROUND"] for p in bl if p["C"] < 2 * p["F"]} == set(range(4))  # weights rounded only there
+    assert {p["OROUND"] for p in bl} == set(range(4)) and {p["TABLE"] for p in bl} == {0, 1}
+    # one build per parameter set: no two sets of a block share one
+    for stage in BENCH:
+        keys = [tuple(sorted(p.items())) for st, p in params.values() if st == stage]
+        assert len(keys) == len(set(keys))
+
+
+def _run(path, stage, tmp, *, random=RANDOM, seed=1, testcase=None, parameters=None, check=True):
+    vs = load_vectors(path, stage=stage)
+    return run_cocotb(test_module=BENCH[stage], module_dir=BENCH_DIR, build_dir=tmp / "build", dut=dut_for(stage),
+                      parameters=vs.dut_parameters() if parameters is None else parameters,
+                      request={"sets": [str(path)], "random": random, "seed": seed}, testcase=testcase, check=check)
+
+
+@needs_cocotb
+@pytest.mark.parametrize("spec", SPECS, ids=lambda s: s.name)
+def test_rtl_block_under_cocotb(spec, sets, tmp_path):
+    t = time.perf_counter()
+    res = _run(sets[spec.name], spec.stage, tmp_path, seed=spec.seed)
+    assert res.ok and res.tests == 2, res.failures
+    log = res.log.read_text()
+    assert "0 mismatches" in log and f"random: {RANDOM} " in log  # both benches reached their end
+    print(f"{spec.name}: {time.perf_counter() - t:.2f} s")
+
+
+def _corrupt(src, dst, port, line):
+    """Copy a set, flip the LSB of one word of ``port`` and fix its sha256 (only the DUT can tell)."""
+    shutil.copytree(src, dst)
+    m = json.loads((dst / "manifest.json").read_text())
+    entry = next(p for p in m["ports"] if p["name"] == port)
+    lines = (dst / entry["file"]).read_text().splitlines()
+    lines[line] = format(int(lines[line], 16) ^ 1, f"0{(entry['word'] + 3) // 4}x")
+    blob = ("\n".join(lines) + "\n").encode()
+    (dst / entry["file"]).write_bytes(blob)
+    entry["sha256"] = hashlib.sha256(blob).hexdigest()
+    (dst / "manifest.json").write_text(json.dumps(m))
+    return dst
+
+
+@needs_cocotb
+def test_corrupted_golden_word_fails_naming_port_case_index(tmp_path):
+    # bilinear weights [N, 4]: line 4*9 + 2 is case 9, index 2
+    d = _corrupt(GOLDEN_DIR / "bilinear_rounded_weights", tmp_path / "set", "weights", 4 * 9 + 2)
+    res = _run(d, "bilinear", tmp_path, testcase="golden_replay", check=False)
+    assert not res.ok and set(res.failures) == {"golden_replay"}
+    msg = res.failures["golden_replay"]
+    assert "port weights case 9 index (2,): expected 0x" in msg, msg
+    assert "1 differ" in msg
+
+
+@needs_cocotb
+def test_dut_built_for_another_set_is_refused(tmp_path):
+    """Built with the parameters of another mode, the bench names the parameter, not a bit."""
+    path = GOLDEN_DIR / "requantize_half_even_wrap"
+    params = {**load_vectors(path).dut_parameters(), "ROUNDING": 0}
+    res = _run(path, "requantize", tmp_path, testcase="golden_replay", parameters=params, check=False)
+    msg = res.failures.get("golden_replay", "")
+    assert "parameter ROUNDING=2" in msg and "built with ROUNDING=0" in msg, res.failures
+
+
+RTL_FILES = sorted(RTL_DIR.glob("*.v"))
+
+
+@pytest.mark.skipif(shutil.which("verilator") is None and not os.environ.get("CI"),
+                    reason="verilator not installed (apt-get install verilator)")
+@pytest.mark.parametrize("path", RTL_FILES, ids=lambda p: p.name)
+def test_verilator_lint_clean(path):
+    assert shutil.which("verilator"), "verilator is not installed on this CI machine (.ci/run installs it)"
+    # every file with the RTL it instantiates (fp_requant), its own module the top
+    top = path.stem
+    files = [str(path)] + ([str(RTL_DIR / "fp_requant.v")] if path.name != "fp_requant.v" else [])
+    run = subprocess.run(["verilator", "--lint-only", "-Wall", "--top-module", top, *files],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0 and "%Warning" not in run.stderr, run.stderr[-3000:]
