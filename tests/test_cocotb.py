@@ -35,13 +35,13 @@ MISSING = cocotb_missing()
 #: overflows), the bilinear's weight roundings HALF_EVEN and HALF_AWAY (coef_bits < 2 coord_frac:
 #: the only case the weights are rounded) and output rounding HALF_AWAY
 EXTRA = [
-    GoldenSpec("fft_butterfly_scaled_saturate_truncate", "fft_butterfly", 32, 711,
+    GoldenSpec("fft_butterfly_scaled_saturate_truncate", "fft_butterfly", 256, 711,
                {"fft": {"scaling": "SCALED", "rounding": "TRUNCATE", "overflow": "SATURATE"}}),
-    GoldenSpec("fft_butterfly_scaled_wrap_half_even", "fft_butterfly", 32, 712,
+    GoldenSpec("fft_butterfly_scaled_wrap_half_even", "fft_butterfly", 256, 712,
                {"fft": {"scaling": "SCALED", "rounding": "HALF_EVEN", "overflow": "WRAP"}}),
-    GoldenSpec("bilinear_weights_half_even_out_half_away", "bilinear", 32, 721,
+    GoldenSpec("bilinear_weights_half_even_out_half_away", "bilinear", 256, 721,
                {"warp": {"coef_bits": 12, "weight_rounding": "HALF_EVEN", "out_rounding": "HALF_AWAY"}}),
-    GoldenSpec("bilinear_weights_half_away_out_half_up", "bilinear", 32, 722,
+    GoldenSpec("bilinear_weights_half_away_out_half_up", "bilinear", 256, 722,
                {"warp": {"coord_frac": 6, "coef_bits": 10, "weight_rounding": "HALF_AWAY", "out_rounding": "HALF_UP"}}),
 ]
 SPECS = [s for s in golden_specs() if s.stage in BENCH] + EXTRA
@@ -81,22 +81,37 @@ def test_parameter_sets_cover_every_mode(sets):
         assert len(keys) == len(set(keys))
 
 
-def _run(path, stage, tmp, *, random=RANDOM, seed=1, testcase=None, parameters=None, check=True):
-    vs = load_vectors(path, stage=stage)
-    return run_cocotb(test_module=BENCH[stage], module_dir=BENCH_DIR, build_dir=tmp / "build", dut=dut_for(stage),
-                      parameters=vs.dut_parameters() if parameters is None else parameters,
-                      request={"sets": [str(path)], "random": random, "seed": seed}, testcase=testcase, check=check)
+def _instance(name):
+    return f"u_{name}"
+
+
+def _run_block(stage, specs, sets, tmp, *, random=RANDOM, test_filter=None, check=True):
+    """One build and one simulation of ``stage``'s RTL holding one DUT per parameter set."""
+    vs = {s.name: load_vectors(sets[s.name], stage=stage) for s in specs}
+    dut = dut_for(stage)
+    runs = []
+    for s in specs:
+        inputs = [n for n, d, _ in dut.ports(vs[s.name].dut_parameters()) if d == "in"]
+        runs.append({"name": s.name, "instance": _instance(s.name), "inputs": inputs, "sets": [str(sets[s.name])],
+                     "random": random, "seed": s.seed})
+    return run_cocotb(test_module=BENCH[stage], module_dir=BENCH_DIR, build_dir=tmp / "build", dut=dut,
+                      instances={_instance(s.name): vs[s.name].dut_parameters() for s in specs},
+                      request={"runs": runs}, test_filter=test_filter, check=check)
 
 
 @needs_cocotb
-@pytest.mark.parametrize("spec", SPECS, ids=lambda s: s.name)
-def test_rtl_block_under_cocotb(spec, sets, tmp_path):
+@pytest.mark.parametrize("stage", list(BENCH))
+def test_rtl_block_under_cocotb(stage, sets, tmp_path):
+    """Every parameter set of the block: its set replayed word for word, then RANDOM seeded
+    random inputs against the live model, both compared on every step."""
+    specs = [s for s in SPECS if s.stage == stage]
     t = time.perf_counter()
-    res = _run(sets[spec.name], spec.stage, tmp_path, seed=spec.seed)
-    assert res.ok and res.tests == 2, res.failures
+    res = _run_block(stage, specs, sets, tmp_path)
+    assert res.ok and res.tests == 2 * len(specs), res.failures
     log = res.log.read_text()
-    assert "0 mismatches" in log and f"random: {RANDOM} " in log  # both benches reached their end
-    print(f"{spec.name}: {time.perf_counter() - t:.2f} s")
+    for s in specs:  # each run reached the end of both benches
+        assert f"golden {s.name}: " in log and f"{s.name} random: {RANDOM} " in log, s.name
+    print(f"{stage}: {len(specs)} parameter sets, {res.tests} cocotb tests, {time.perf_counter() - t:.1f} s")
 
 
 def _corrupt(src, dst, port, line):
@@ -116,35 +131,47 @@ def _corrupt(src, dst, port, line):
 @needs_cocotb
 def test_corrupted_golden_word_fails_naming_port_case_index(tmp_path):
     # bilinear weights [N, 4]: line 4*9 + 2 is case 9, index 2
-    d = _corrupt(GOLDEN_DIR / "bilinear_rounded_weights", tmp_path / "set", "weights", 4 * 9 + 2)
-    res = _run(d, "bilinear", tmp_path, testcase="golden_replay", check=False)
-    assert not res.ok and set(res.failures) == {"golden_replay"}
-    msg = res.failures["golden_replay"]
-    assert "port weights case 9 index (2,): expected 0x" in msg, msg
-    assert "1 differ" in msg
+    spec = next(s for s in SPECS if s.name == "bilinear_rounded_weights")
+    d = _corrupt(GOLDEN_DIR / spec.name, tmp_path / spec.name, "weights", 4 * 9 + 2)
+    res = _run_block("bilinear", [spec], {spec.name: d}, tmp_path, test_filter="golden_replay", check=False)
+    assert not res.ok and list(res.failures) == [f"golden_replay/run={spec.name}"], res.failures
+    msg = next(iter(res.failures.values()))
+    assert "port weights case 9 index (2,): expected 0x" in msg and "1 differ" in msg, msg
 
 
 @needs_cocotb
 def test_dut_built_for_another_set_is_refused(tmp_path):
-    """Built with the parameters of another mode, the bench names the parameter, not a bit."""
+    """The DUT as top, built with another mode's parameters: the bench names the parameter."""
     path = GOLDEN_DIR / "requantize_half_even_wrap"
     params = {**load_vectors(path).dut_parameters(), "ROUNDING": 0}
-    res = _run(path, "requantize", tmp_path, testcase="golden_replay", parameters=params, check=False)
-    msg = res.failures.get("golden_replay", "")
+    res = run_cocotb(test_module=BENCH["requantize"], module_dir=BENCH_DIR, build_dir=tmp_path / "build",
+                     dut=dut_for("requantize"), parameters=params, test_filter="golden_replay", check=False,
+                     request={"runs": [{"name": "wrong", "sets": [str(path)], "random": 0, "seed": 0}]})
+    msg = res.failures.get("golden_replay/run=wrong", "")
     assert "parameter ROUNDING=2" in msg and "built with ROUNDING=0" in msg, res.failures
 
 
 RTL_FILES = sorted(RTL_DIR.glob("*.v"))
+#: block file -> stage whose parameter sets it is linted with (besides its defaults)
+LINT_STAGE = {"fp_requant.v": "requantize", "fp_butterfly.v": "fft_butterfly", "fp_bilinear.v": "bilinear"}
+
+
+def _lint(path, params):
+    files = [str(path)] + ([str(RTL_DIR / "fp_requant.v")] if path.name != "fp_requant.v" else [])
+    cmd = ["verilator", "--lint-only", "-Wall", "--top-module", path.stem, *[f"-G{k}={v}" for k, v in params.items()],
+           *files]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
 
 
 @pytest.mark.skipif(shutil.which("verilator") is None and not os.environ.get("CI"),
                     reason="verilator not installed (apt-get install verilator)")
 @pytest.mark.parametrize("path", RTL_FILES, ids=lambda p: p.name)
-def test_verilator_lint_clean(path):
+def test_verilator_lint_clean(path, sets):
+    """-Wall clean at the defaults and at every parameter set simulated here (other generate
+    branches: left shifts, rounded bilinear weights, the OpenCV table)."""
     assert shutil.which("verilator"), "verilator is not installed on this CI machine (.ci/run installs it)"
-    # every file with the RTL it instantiates (fp_requant), its own module the top
-    top = path.stem
-    files = [str(path)] + ([str(RTL_DIR / "fp_requant.v")] if path.name != "fp_requant.v" else [])
-    run = subprocess.run(["verilator", "--lint-only", "-Wall", "--top-module", top, *files],
-                         capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0 and "%Warning" not in run.stderr, run.stderr[-3000:]
+    stage = LINT_STAGE.get(path.name)
+    variants = [{}] + ([load_vectors(sets[s.name]).dut_parameters() for s in SPECS if s.stage == stage] if stage else [])
+    for params in variants:
+        run = _lint(path, params)
+        assert run.returncode == 0 and "%Warning" not in run.stderr, (params, run.stderr[-3000:])

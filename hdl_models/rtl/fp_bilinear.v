@@ -43,20 +43,22 @@ module fp_bilinear #(
     wire [F:0] bx1 = {1'b0, ax};
     wire [F:0] by0 = ONE - {1'b0, ay};
     wire [F:0] by1 = {1'b0, ay};
-    wire [QW-1:0] q00 = by0 * bx0;
-    wire [QW-1:0] q01 = by0 * bx1;
-    wire [QW-1:0] q10 = by1 * bx0;
-    wire [QW-1:0] q11 = by1 * bx1;
 
     generate
         if (C >= 2 * F) begin : g_exact
             // the exact products, scaled up; OpenCV's table moves one LSB from w00 to w11 at (0, 0)
             wire z = (TABLE == 0) && (ax == {F{1'b0}}) && (ay == {F{1'b0}});
-            // (the products widen to C + 1 bits before the shift: context-determined operands)
-            wire [C:0] e00 = q00 << (C - 2 * F);
-            wire [C:0] e01 = q01 << (C - 2 * F);
-            wire [C:0] e10 = q10 << (C - 2 * F);
-            wire [C:0] e11 = q11 << (C - 2 * F);
+            // the factors zero-extended to C + 1 bits (C - F >= F >= 1 pad bits), so that the
+            // products q_ab <= 2**2F and their shifts <= 2**C are computed in C + 1 bits, exactly
+            localparam integer PX = C - F;
+            wire [C:0] cx0 = {{PX{1'b0}}, bx0};
+            wire [C:0] cx1 = {{PX{1'b0}}, bx1};
+            wire [C:0] cy0 = {{PX{1'b0}}, by0};
+            wire [C:0] cy1 = {{PX{1'b0}}, by1};
+            wire [C:0] e00 = (cy0 * cx0) << (C - 2 * F);
+            wire [C:0] e01 = (cy0 * cx1) << (C - 2 * F);
+            wire [C:0] e10 = (cy1 * cx0) << (C - 2 * F);
+            wire [C:0] e11 = (cy1 * cx1) << (C - 2 * F);
             assign w00 = e00 - {{C{1'b0}}, z};
             assign w01 = e01;
             assign w10 = e10;
@@ -64,8 +66,15 @@ module fp_bilinear #(
         end else begin : g_rounded
             // each product rounded to C fractional bits (no overflow: at most 2**C), then the
             // residual 2**C - sum (a few LSBs, either sign) added to the largest weight
+            wire [QW-1:0] q00 = by0 * bx0;
+            wire [QW-1:0] q01 = by0 * bx1;
+            wire [QW-1:0] q10 = by1 * bx0;
+            wire [QW-1:0] q11 = by1 * bx1;
             wire [C:0] r00, r01, r10, r11;
+            // the weight requantizers cannot overflow (each product <= 2**2F): their flags go unread
+            /* verilator lint_off UNUSEDSIGNAL */
             wire unused0, unused1, unused2, unused3;
+            /* verilator lint_on UNUSEDSIGNAL */
             fp_requant #(.IN_W(QW), .IN_SIGNED(0), .OUT_W(C + 1), .OUT_SIGNED(0), .SHIFT(2 * F - C),
                          .ROUNDING(WROUND), .OVERFLOW(1)) rq0 (.x(q00), .y(r00), .ovf(unused0));
             fp_requant #(.IN_W(QW), .IN_SIGNED(0), .OUT_W(C + 1), .OUT_SIGNED(0), .SHIFT(2 * F - C),
@@ -74,9 +83,9 @@ module fp_bilinear #(
                          .ROUNDING(WROUND), .OVERFLOW(1)) rq2 (.x(q10), .y(r10), .ovf(unused2));
             fp_requant #(.IN_W(QW), .IN_SIGNED(0), .OUT_W(C + 1), .OUT_SIGNED(0), .SHIFT(2 * F - C),
                          .ROUNDING(WROUND), .OVERFLOW(1)) rq3 (.x(q11), .y(r11), .ovf(unused3));
-            wire signed [C+3:0] sum = $signed({3'b000, r00}) + $signed({3'b000, r01})
-                                    + $signed({3'b000, r10}) + $signed({3'b000, r11});
-            wire signed [C+3:0] res = $signed({3'b001, {C{1'b0}}}) - sum;  // 2**C - sum
+            // 2**C - sum modulo 2**(C+1): the weight it is added to ends in 0..2**C, so the low
+            // C + 1 bits of the residual give its exact sum
+            wire [C:0] res = {1'b1, {C{1'b0}}} - r00 - r01 - r10 - r11;
             wire [C:0] m01 = (r00 >= r01) ? r00 : r01;
             wire [C:0] m23 = (r10 >= r11) ? r10 : r11;
             wire [C:0] mx  = (m01 >= m23) ? m01 : m23;
@@ -85,17 +94,19 @@ module fp_bilinear #(
             wire s1 = !s0 && (r01 == mx);
             wire s2 = !s0 && !s1 && (r10 == mx);
             wire s3 = !s0 && !s1 && !s2;
-            assign w00 = s0 ? r00 + res[C:0] : r00;
-            assign w01 = s1 ? r01 + res[C:0] : r01;
-            assign w10 = s2 ? r10 + res[C:0] : r10;
-            assign w11 = s3 ? r11 + res[C:0] : r11;
+            assign w00 = s0 ? r00 + res : r00;
+            assign w01 = s1 ? r01 + res : r01;
+            assign w10 = s2 ? r10 + res : r10;
+            assign w11 = s3 ? r11 + res : r11;
         end
     endgenerate
 
     // products and accumulator: each p w <= 255 * 2**C, and the weights sum to 2**C
     localparam integer AW = C + 10;
     wire [AW-1:0] acc = p00 * w00 + p01 * w01 + p10 * w10 + p11 * w11;  // unsigned, AW-bit context
-    wire dst_ovf;  // cannot be set: acc + 2**(C-1) < 256 * 2**C
+    /* verilator lint_off UNUSEDSIGNAL */
+    wire dst_ovf;  // cannot be set: acc + 2**(C-1) < 256 * 2**C, so it goes unread
+    /* verilator lint_on UNUSEDSIGNAL */
     fp_requant #(.IN_W(AW), .IN_SIGNED(0), .OUT_W(8), .OUT_SIGNED(0), .SHIFT(C), .ROUNDING(OROUND),
                  .OVERFLOW(1)) rq_out (.x(acc), .y(dst), .ovf(dst_ovf));
 endmodule

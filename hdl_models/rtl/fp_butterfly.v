@@ -75,15 +75,16 @@ module fp_butterfly #(
         r3 (.x(s3), .shift(shift), .y(y_im), .ovf(o3));
     assign ovf_count = {2'b00, o0} + {2'b00, o1} + {2'b00, o2} + {2'b00, o3};
 
-    // one's-complement magnitudes (what an OR-reduction max detector sees); the MSB is always 0
-    wire [W_OUT-1:0] m0 = x_re ^ {W_OUT{x_re[W_OUT-1]}};
-    wire [W_OUT-1:0] m1 = x_im ^ {W_OUT{x_im[W_OUT-1]}};
-    wire [W_OUT-1:0] m2 = y_re ^ {W_OUT{y_re[W_OUT-1]}};
-    wire [W_OUT-1:0] m3 = y_im ^ {W_OUT{y_im[W_OUT-1]}};
-    wire [W_OUT-1:0] mo = m0 | m1 | m2 | m3;
-    assign mag_or = mo[W_OUT-2:0];
+    // one's-complement magnitudes (what an OR-reduction max detector sees), less their MSB: always 0
+    wire [W_OUT-2:0] m0 = x_re[W_OUT-2:0] ^ {(W_OUT-1){x_re[W_OUT-1]}};
+    wire [W_OUT-2:0] m1 = x_im[W_OUT-2:0] ^ {(W_OUT-1){x_im[W_OUT-1]}};
+    wire [W_OUT-2:0] m2 = y_re[W_OUT-2:0] ^ {(W_OUT-1){y_re[W_OUT-1]}};
+    wire [W_OUT-2:0] m3 = y_im[W_OUT-2:0] ^ {(W_OUT-1){y_im[W_OUT-1]}};
+    assign mag_or = m0 | m1 | m2 | m3;
 endmodule
 
+// (a helper of fp_butterfly only, so it lives in fp_butterfly's file)
+/* verilator lint_off DECLFILENAME */
 // fp_round_shift4: fit(rho(x, BASE + shift), OUT_W) for a run-time shift 0..3: four fp_requant
 // instances (constant shifts) and a multiplexer, as a barrel shifter in front of one rounder would
 // give the same bits.
@@ -112,3 +113,4 @@ module fp_round_shift4 #(
     assign y   = (shift == 2'd0) ? y0 : (shift == 2'd1) ? y1 : (shift == 2'd2) ? y2 : y3;
     assign ovf = (shift == 2'd0) ? v0 : (shift == 2'd1) ? v1 : (shift == 2'd2) ? v2 : v3;
 endmodule
+/* verilator lint_on DECLFILENAME */

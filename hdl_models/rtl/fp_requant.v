@@ -28,7 +28,7 @@ module fp_requant #(
     // one bit for an unsigned input's sign, one for the rounding carry, room for a left shift
     localparam integer W = IN_W + ASHIFT + OUT_W + 3;
 
-    wire signed [W-1:0] xs = IN_SIGNED ? {{(W-IN_W){x[IN_W-1]}}, x} : {{(W-IN_W){1'b0}}, x};
+    wire signed [W-1:0] xs = (IN_SIGNED != 0) ? {{(W-IN_W){x[IN_W-1]}}, x} : {{(W-IN_W){1'b0}}, x};
     wire signed [W-1:0] q;
 
     generate
@@ -52,9 +52,9 @@ module fp_requant #(
     endgenerate
 
     // output range as W-bit signed constants
-    wire signed [W-1:0] hi = OUT_SIGNED ? ((({{(W-1){1'b0}}, 1'b1}) <<< (OUT_W-1)) - 1)
+    wire signed [W-1:0] hi = (OUT_SIGNED != 0) ? ((({{(W-1){1'b0}}, 1'b1}) <<< (OUT_W-1)) - 1)
                                         : ((({{(W-1){1'b0}}, 1'b1}) <<< OUT_W) - 1);
-    wire signed [W-1:0] lo = OUT_SIGNED ? -(({{(W-1){1'b0}}, 1'b1}) <<< (OUT_W-1)) : {W{1'b0}};
+    wire signed [W-1:0] lo = (OUT_SIGNED != 0) ? -(({{(W-1){1'b0}}, 1'b1}) <<< (OUT_W-1)) : {W{1'b0}};
     wire over  = (q > hi);
     wire under = (q < lo);
     assign ovf = over | under;

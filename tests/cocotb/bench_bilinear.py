@@ -3,9 +3,17 @@
 ``golden_replay`` drives every case of the requested vector sets (taps [N, 4] onto p00..p11) and
 compares the four weights and the pixel on each step; ``random_vs_model`` drives seeded random
 fractions and taps (the bilinear stage's generator: corners, the half, uniform; flat, black,
-white and checkerboard taps) against the model called live, as vectors/stages/bilinear.py calls
-it: the weight ROM of hdl_models.warp.weight_table (built once: it is the ROM), and
-hdl_models.warp.interpolate on the 2 x 2 source holding the taps.
+white and checkerboard taps) and compares each step against the model called live:
+
+* the weights: the row ay * 2**F + ax of hdl_models.warp.weight_table, the model's weight ROM
+  (built once per parameter set: it is a ROM), as vectors/stages/bilinear.py takes them;
+* the pixel: step 6 of hdl_models/warp.py's "Bilinear interpolation of one pixel",
+  fixedpoint.requantize of the exact accumulator p00 w00 + ... + p11 w11 from u.C to u8.0 by
+  out_rounding, SATURATE - the primitive the model's interpolation kernel applies. Not
+  hdl_models.warp.interpolate itself: its kernels are specialised per configuration, and
+  loading them costs seconds per parameter set in every simulation. Before the random run the
+  scoreboard must reproduce every case of the run's vector set, whose pixels come from
+  interpolate (vectors/stages/bilinear.py): the two are the same function on those cases.
 """
 
 import numpy as np
@@ -13,17 +21,24 @@ import numpy as np
 import cocotb
 from cocotb.triggers import Timer
 
-from hdl_models.warp import interpolate, weight_table
+import fixedpoint as fp
+from fixedpoint import Format
+from hdl_models.warp import weight_table
 from vectors.stages import get_stage
-from vectors.testbench import Scoreboard, bench_request, load_vectors, read_parameters
+from vectors.testbench import Scoreboard, bench_runs, dut_handle, load_vectors, read_parameters
 
 STAGE = get_stage("bilinear")
 TAPS = ("p00", "p01", "p10", "p11")
 WEIGHTS = ("w00", "w01", "w10", "w11")
 
 
-def _sets():
-    return [load_vectors(p, stage="bilinear") for p in bench_request()["sets"]]
+#: the parameter sets of this simulation by name (the request of tests/test_cocotb.py); each
+#: cocotb test runs once per set, so that results.xml names the set that fails
+RUNS = {r["name"]: r for r in bench_runs()}
+
+
+def _sets(run):
+    return [load_vectors(p, stage="bilinear") for p in run["sets"]]
 
 
 def _check_dut(dut, vs):
@@ -36,18 +51,20 @@ def _check_dut(dut, vs):
 
 
 class Model:
+    """Weights from the model's ROM, the pixel by the model's final requantization."""
+
     def __init__(self, cfg):
         self.cfg = cfg
-        self.F = cfg.coord_frac
+        self.F, C = cfg.coord_frac, cfg.coef_bits
         self.table = weight_table(cfg)
+        self.acc = Format.wide(C + 10, C, False)  # 4 x 255 x 2**C < 2**(C+10): exact
+        self.dst = Format(8, 0, False)
 
     def __call__(self, ax, ay, taps):
         w = self.table[(int(ay) << self.F) | int(ax)]
-        src = np.asarray(taps, dtype=np.uint8).reshape(1, 2, 2)
-        coords = np.array([int(ax), int(ay)], dtype=np.int64).reshape(1, 1, 1, 2)
-        dst, border = interpolate(src, coords, self.cfg)
-        assert int(np.sum(border)) == 0
-        return w, int(dst.reshape(-1)[0])
+        acc = int(np.dot(np.asarray(taps, dtype=np.int64), w))
+        dst = fp.requantize(np.array([acc], dtype=np.int64), self.acc, self.dst, self.cfg.out_rounding, "SATURATE")
+        return w, int(dst[0])
 
 
 async def _step(dut, ax, ay, taps):
@@ -60,9 +77,12 @@ async def _step(dut, ax, ay, taps):
     return w, dut.dst.value.to_unsigned()
 
 
+@cocotb.parametrize(run=[cocotb.Param(n, name=n) for n in RUNS] or ["none"])
 @cocotb.test()
-async def golden_replay(dut):
-    for vs in _sets():
+async def golden_replay(dut, run):
+    top, run = dut, RUNS[run]
+    dut = dut_handle(top, run)
+    for vs in _sets(run):
         _check_dut(dut, vs)
         board = vs.scoreboard()
         for case in vs:
@@ -70,16 +90,18 @@ async def golden_replay(dut):
             board.check("weights", case.index, case["weights"], w)
             board.check("dst", case.index, case["dst"], d)
         board.assert_ok(f"fp_bilinear on {vs.path.name}")
-        dut._log.info("golden %s: %d cases, %s words, 0 mismatches", vs.path.name, vs.cases, board.words)
+        top._log.info("golden %s: %d cases, %s words, 0 mismatches", vs.path.name, vs.cases, board.words)
 
 
+@cocotb.parametrize(run=[cocotb.Param(n, name=n) for n in RUNS] or ["none"])
 @cocotb.test()
-async def random_vs_model(dut):
-    req = bench_request()
-    vs = _sets()[0]
+async def random_vs_model(dut, run):
+    top, req = dut, RUNS[run]
+    dut = dut_handle(top, req)
+    vs = _sets(req)[0]
     cfg = STAGE.config_from_dict(vs.config)
     model = Model(cfg)
-    for case in vs:  # the live model reproduces the set first: it is the vectors' source
+    for case in vs:  # the scoreboard reproduces the set first, whose pixels come from interpolate
         w, d = model(case["ax"], case["ay"], case["taps"])
         assert np.array_equal(w, case["weights"]) and d == int(case["dst"]), f"model != {vs.path} case {case.index}"
     n = int(req["random"])
@@ -93,4 +115,4 @@ async def random_vs_model(dut):
         board.check("weights", i, ew, w)
         board.check("dst", i, ed, d)
     board.assert_ok(f"fp_bilinear WROUND {cfg.weight_rounding.name} OROUND {cfg.out_rounding.name} vs the model")
-    dut._log.info("random: %d pixels (seed %d), 0 mismatches", n, int(req["seed"]))
+    top._log.info(f"{run} random: %d pixels (seed %d), 0 mismatches", n, int(req["seed"]))

@@ -17,7 +17,7 @@ from hdl_models import fft_kernels as K
 from hdl_models.fft import _tables, twiddle_rom
 from vectors.stages import get_stage
 from vectors.stages.fft_butterfly import widths
-from vectors.testbench import Scoreboard, bench_request, load_vectors, read_parameters
+from vectors.testbench import Scoreboard, bench_runs, dut_handle, load_vectors, read_parameters
 
 STAGE = get_stage("fft_butterfly")
 INS = ("a_re", "a_im", "b_re", "b_im", "w_re", "w_im", "inverse", "shift")
@@ -25,8 +25,13 @@ INS = ("a_re", "a_im", "b_re", "b_im", "w_re", "w_im", "inverse", "shift")
 OUTS = {"x_re": "x_re", "x_im": "x_im", "y_re": "y_re", "y_im": "y_im", "overflow": "ovf_count", "mag_or": "mag_or"}
 
 
-def _sets():
-    return [load_vectors(p, stage="fft_butterfly") for p in bench_request()["sets"]]
+#: the parameter sets of this simulation by name (the request of tests/test_cocotb.py); each
+#: cocotb test runs once per set, so that results.xml names the set that fails
+RUNS = {r["name"]: r for r in bench_runs()}
+
+
+def _sets(run):
+    return [load_vectors(p, stage="fft_butterfly") for p in run["sets"]]
 
 
 def _check_dut(dut, vs):
@@ -68,9 +73,12 @@ def _drive(dut, bits):
         getattr(dut, name).value = int(bits[name])
 
 
+@cocotb.parametrize(run=[cocotb.Param(n, name=n) for n in RUNS] or ["none"])
 @cocotb.test()
-async def golden_replay(dut):
-    for vs in _sets():
+async def golden_replay(dut, run):
+    top, run = dut, RUNS[run]
+    dut = dut_handle(top, run)
+    for vs in _sets(run):
         _check_dut(dut, vs)
         board = vs.scoreboard()
         for case in vs:
@@ -79,13 +87,15 @@ async def golden_replay(dut):
             for name, sig in OUTS.items():
                 board.check(name, case.index, case[name], getattr(dut, sig).value.to_unsigned())
         board.assert_ok(f"fp_butterfly on {vs.path.name}")
-        dut._log.info("golden %s: %d cases, %s words, 0 mismatches", vs.path.name, vs.cases, board.words)
+        top._log.info("golden %s: %d cases, %s words, 0 mismatches", vs.path.name, vs.cases, board.words)
 
 
+@cocotb.parametrize(run=[cocotb.Param(n, name=n) for n in RUNS] or ["none"])
 @cocotb.test()
-async def random_vs_model(dut):
-    req = bench_request()
-    vs = _sets()[0]
+async def random_vs_model(dut, run):
+    top, req = dut, RUNS[run]
+    dut = dut_handle(top, req)
+    vs = _sets(req)[0]
     cfg = STAGE.config_from_dict(vs.config)
     model = Model(cfg)
     for case in vs:  # the live model reproduces the set first: it is the vectors' source
@@ -106,4 +116,4 @@ async def random_vs_model(dut):
         for name, sig in OUTS.items():
             board.check(name, i, expect[name], getattr(dut, sig).value.to_unsigned())
     board.assert_ok(f"fp_butterfly {cfg.rounding.name}/{cfg.overflow.name} vs the model")
-    dut._log.info("random: %d butterflies (seed %d), %d overflowing, 0 mismatches", n, int(req["seed"]), overflowing)
+    top._log.info(f"{run} random: %d butterflies (seed %d), %d overflowing, 0 mismatches", n, int(req["seed"]), overflowing)

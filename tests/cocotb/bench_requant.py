@@ -15,14 +15,19 @@ from cocotb.triggers import Timer
 import fixedpoint as fp
 from fixedpoint import Format
 from vectors.stages import get_stage
-from vectors.testbench import Scoreboard, bench_request, load_vectors, read_parameters
+from vectors.testbench import Scoreboard, bench_runs, dut_handle, load_vectors, read_parameters
 
 STAGE = get_stage("requantize")
 U1 = Format(1, 0, False)
 
 
-def _sets():
-    return [load_vectors(p, stage="requantize") for p in bench_request()["sets"]]
+#: the parameter sets of this simulation by name (the request of tests/test_cocotb.py); each
+#: cocotb test runs once per set, so that results.xml names the set that fails
+RUNS = {r["name"]: r for r in bench_runs()}
+
+
+def _sets(run):
+    return [load_vectors(p, stage="requantize") for p in run["sets"]]
 
 
 def _check_dut(dut, vs):
@@ -46,9 +51,12 @@ class Model:
         return y, counter["y"]
 
 
+@cocotb.parametrize(run=[cocotb.Param(n, name=n) for n in RUNS] or ["none"])
 @cocotb.test()
-async def golden_replay(dut):
-    for vs in _sets():
+async def golden_replay(dut, run):
+    top, run = dut, RUNS[run]
+    dut = dut_handle(top, run)
+    for vs in _sets(run):
         _check_dut(dut, vs)
         board = vs.scoreboard()
         for case in vs:
@@ -60,13 +68,15 @@ async def golden_replay(dut):
                 count += int(dut.ovf.value)
             board.check("overflow", case.index, case["overflow"], min(count, 0xFFFF))  # the u16 count saturates
         board.assert_ok(f"fp_requant on {vs.path.name}")
-        dut._log.info("golden %s: %d cases, %s words, 0 mismatches", vs.path.name, vs.cases, board.words)
+        top._log.info("golden %s: %d cases, %s words, 0 mismatches", vs.path.name, vs.cases, board.words)
 
 
+@cocotb.parametrize(run=[cocotb.Param(n, name=n) for n in RUNS] or ["none"])
 @cocotb.test()
-async def random_vs_model(dut):
-    req = bench_request()
-    vs = _sets()[0]
+async def random_vs_model(dut, run):
+    top, req = dut, RUNS[run]
+    dut = dut_handle(top, req)
+    vs = _sets(req)[0]
     cfg = STAGE.config_from_dict(vs.config)
     model = Model(cfg)
     # the live model must be the vectors' source: it reproduces the set's outputs first
@@ -88,4 +98,4 @@ async def random_vs_model(dut):
         board.check("y", i, int(y[0]), dut.y.value.to_unsigned())
         board.check("ovf", i, o, int(dut.ovf.value))
     board.assert_ok(f"fp_requant {cfg.src}->{cfg.dst} {cfg.rounding.name}/{cfg.overflow.name} vs the model")
-    dut._log.info("random: %d words (seed %d), 0 mismatches", n, int(req["seed"]))
+    top._log.info(f"{run} random: %d words (seed %d), 0 mismatches", n, int(req["seed"]))
