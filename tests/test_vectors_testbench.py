@@ -188,3 +188,22 @@ def test_dut_registry_and_request(monkeypatch):
     monkeypatch.delenv(REQUEST_ENV)
     assert bench_request() == {}
     assert cocotb_missing() is None or "install" in cocotb_missing()
+
+
+def test_instance_top_drives_every_input_from_a_register():
+    from vectors.testbench import instance_top
+
+    dut = dut_for("requantize")
+    params = {"IN_W": 12, "IN_SIGNED": 0, "OUT_W": 8, "OUT_SIGNED": 0, "SHIFT": 3, "ROUNDING": 2, "OVERFLOW": 1}
+    top, text = instance_top(dut, {"u_a": params, "u_b": {**params, "IN_W": 24}})
+    assert top == "tb_fp_requant_sets" and f"module {top};" in text
+    assert "reg  [11:0] u_a__x;" in text and "wire [7:0] u_a__y;" in text and "wire [0:0] u_a__ovf;" in text
+    assert "reg  [23:0] u_b__x;" in text
+    assert "fp_requant #(.IN_W(12), .IN_SIGNED(0)" in text and ") u_a (.x(u_a__x), .y(u_a__y), .ovf(u_a__ovf));" in text
+    with pytest.raises(VectorError, match="not a Verilog identifier"):
+        instance_top(dut, {"u-a": params})
+    with pytest.raises(VectorError, match="lists no ports"):
+        instance_top(DutSpec("x", ("x.v",), lambda vs: {}), {"u": {}})
+    # the port lists agree with the RTL's widths under a golden set's parameters
+    bf = dict((n, w) for n, _, w in dut_for("fft_butterfly").ports(load_vectors(GOLDEN_DIR / "fft_butterfly_unscaled_12").dut_parameters()))
+    assert (bf["a_re"], bf["w_re"], bf["x_re"], bf["mag_or"], bf["ovf_count"]) == (12, 10, 14, 13, 3)

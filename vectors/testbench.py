@@ -22,8 +22,10 @@ The second half drives the simulator: :data:`DUTS` knows, for each stage with re
 ``hdl_models/rtl``, the top module, its sources and how the manifest's configuration becomes the
 DUT's Verilog parameters (the same mapping as the ``$readmemh`` benches of
 :mod:`vectors.rtl_replay`); :func:`run_cocotb` builds a DUT with cocotb's Python runner
-(``cocotb_tools.runner``, Icarus Verilog) and runs a cocotb test module against it from pytest,
-passing a JSON request that the bench reads back with :func:`bench_request`.
+(``cocotb_tools.runner``, Icarus Verilog) and runs a cocotb test module against it from pytest -
+the DUT as top with the manifest's parameters, or one instance per parameter set in a generated
+top (:func:`instance_top`) - passing a JSON request that the bench reads back with
+:func:`bench_request` / :func:`bench_runs`; :func:`dut_handle` gives a run's DUT handle.
 
 Bad input (a manifest that does not fit the DUT, a missing or corrupted port file, an unknown
 port) raises :class:`vectors.format.VectorError`, the package's error; a DUT that gives other

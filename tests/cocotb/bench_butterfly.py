@@ -96,6 +96,7 @@ async def random_vs_model(dut, run):
     top, req = dut, RUNS[run]
     dut = dut_handle(top, req)
     vs = _sets(req)[0]
+    _check_dut(dut, vs)
     cfg = STAGE.config_from_dict(vs.config)
     model = Model(cfg)
     for case in vs:  # the live model reproduces the set first: it is the vectors' source

@@ -77,6 +77,7 @@ async def random_vs_model(dut, run):
     top, req = dut, RUNS[run]
     dut = dut_handle(top, req)
     vs = _sets(req)[0]
+    _check_dut(dut, vs)
     cfg = STAGE.config_from_dict(vs.config)
     model = Model(cfg)
     # the live model must be the vectors' source: it reproduces the set's outputs first
