@@ -23,7 +23,7 @@ import pytest
 
 from vectors.emit import emit_vector_set
 from vectors.golden import GOLDEN_DIR, GoldenSpec, golden_specs
-from vectors.testbench import RTL_DIR, cocotb_missing, dut_for, load_vectors, run_cocotb
+from vectors.testbench import RTL_DIR, DutSpec, cocotb_missing, dut_for, load_vectors, run_cocotb
 
 BENCH_DIR = Path(__file__).resolve().parent / "cocotb"
 BENCH = {"requantize": "bench_requant", "fft_butterfly": "bench_butterfly", "bilinear": "bench_bilinear"}
@@ -149,6 +149,24 @@ def test_dut_built_for_another_set_is_refused(tmp_path):
                      request={"runs": [{"name": "wrong", "sets": [str(path)], "random": 0, "seed": 0}]})
     msg = res.failures.get("golden_replay/run=wrong", "")
     assert "parameter ROUNDING=2" in msg and "built with ROUNDING=0" in msg, res.failures
+
+
+@needs_cocotb
+def test_rtl_bug_is_caught_by_the_live_model(tmp_path):
+    """fp_requant with HALF_EVEN's tie rule broken (ties always down): the random run against the
+    model fails and names the first word, with the set and the DUT's parameters unchanged."""
+    rtl = tmp_path / "rtl"
+    rtl.mkdir()
+    src = (RTL_DIR / "fp_requant.v").read_text()
+    assert src.count("(half & (sticky | fl[0]))") == 1
+    (rtl / "fp_requant.v").write_text(src.replace("(half & (sticky | fl[0]))", "(half & sticky)"))
+    path = GOLDEN_DIR / "requantize_half_even_wrap"
+    dut = DutSpec("fp_requant", ("fp_requant.v",), dut_for("requantize").parameters, rtl_dir=rtl)
+    res = run_cocotb(test_module=BENCH["requantize"], module_dir=BENCH_DIR, build_dir=tmp_path / "build", dut=dut,
+                     parameters=load_vectors(path).dut_parameters(), test_filter="random_vs_model", check=False,
+                     request={"runs": [{"name": "tie_bug", "sets": [str(path)], "random": RANDOM, "seed": 5}]})
+    msg = res.failures.get("random_vs_model/run=tie_bug", "")
+    assert "vs the model" in msg and "port y case " in msg and " differ" in msg, res.failures
 
 
 RTL_FILES = sorted(RTL_DIR.glob("*.v"))
