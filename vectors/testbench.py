@@ -10,7 +10,7 @@ A test bench (cocotb, or any Python-driven simulation) loads a golden or emitted
         for k, bits in enumerate(case.bits("x")):     # two's complement, what the port carries
             dut.x.value = int(bits)
             await Timer(1, "ns")
-            board.check("y", case.index, dut.y.value.to_unsigned(), index=k)
+            board.check("y", case.index, case["y"][k], dut.y.value.to_unsigned(), index=k)
     board.assert_ok()                                 # AssertionError naming the first difference
 
 Each port offers its words three ways: ``raw`` (the integer value, signed for ``s`` formats),
@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -630,7 +631,7 @@ def _read_results(xml: Path) -> tuple[int, dict]:
     return tests, failures
 
 
-_IDENT = __import__("re").compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
 def instance_top(dut: DutSpec, instances: Mapping[str, Mapping[str, int]], name: str | None = None) -> tuple[str, str]:
@@ -688,7 +689,7 @@ def run_cocotb(*, test_module: str, module_dir: str | Path, build_dir: str | Pat
 
     Either the DUT is the top, built with ``parameters``, or, with ``instances``, a generated
     top (:func:`instance_top`) holds one DUT per parameter set; the bench reaches instance ``u``
-    as ``dut.u``. The second is one build and one simulator start for all of a block's
+    with :func:`dut_handle` (a run ``{"instance": "u", "inputs": [...]}``). The second is one build and one simulator start for all of a block's
     parameter sets, which is what keeps a bench of many modes fast (the Python start-up of a
     simulation, numpy, numba and the models, costs more than a thousand simulated cases).
 
@@ -699,8 +700,9 @@ def run_cocotb(*, test_module: str, module_dir: str | Path, build_dir: str | Pat
     module_dir : path
         Directory of the test module; put on the simulator's Python path.
     build_dir : path
-        One directory per parameter set: the runner only rebuilds when sources change, so a
-        shared directory would silently reuse a DUT built with other parameters.
+        The build's own directory (simulation, ``sim.log``, ``results.xml``). The DUT is always
+        rebuilt: cocotb's runner otherwise rebuilds only when a source file changes, and would
+        reuse a DUT built with other parameters.
     dut : DutSpec, optional
         Gives ``toplevel`` and ``sources`` (else pass those two).
     parameters : mapping, optional
