@@ -14,6 +14,7 @@ tests/test_rtl.py (.ci/run installs iverilog and verilator, the test extras coco
 import hashlib
 import json
 import os
+import resource
 import shutil
 import subprocess
 import time
@@ -81,6 +82,12 @@ def test_parameter_sets_cover_every_mode(sets):
         assert len(keys) == len(set(keys))
 
 
+def _child_cpu():
+    """CPU seconds of this process's finished children (the simulators), user + system."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def _instance(name):
     return f"u_{name}"
 
@@ -105,13 +112,14 @@ def test_rtl_block_under_cocotb(stage, sets, tmp_path):
     """Every parameter set of the block: its set replayed word for word, then RANDOM seeded
     random inputs against the live model, both compared on every step."""
     specs = [s for s in SPECS if s.stage == stage]
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), _child_cpu()
     res = _run_block(stage, specs, sets, tmp_path)
     assert res.ok and res.tests == 2 * len(specs), res.failures
     log = res.log.read_text()
     for s in specs:  # each run reached the end of both benches
         assert f"golden {s.name}: " in log and f"{s.name} random: {RANDOM} " in log, s.name
-    print(f"{stage}: {len(specs)} parameter sets, {res.tests} cocotb tests, {time.perf_counter() - t:.1f} s")
+    print(f"{stage}: {len(specs)} parameter sets, {res.tests} cocotb tests, {time.perf_counter() - t:.1f} s, "
+          f"simulator CPU {_child_cpu() - cpu:.1f} s")
 
 
 def _corrupt(src, dst, port, line):
