@@ -1,0 +1,375 @@
+// ncc_engine: the NCC correlator stage of hdl_models.ncc, bit-exact, sequential (one MAC).
+//
+// Correlates a T x T template against every position (i, j) of a W x W window (R = W - T + 1
+// positions per axis, row-major), as hdl_models.ncc.ncc does for one case:
+//   St, Stt  template sum and sum of squares (accumulated while the template streams in),
+//   den_t  = n Stt - St**2,  (yt, kt) = rsqrt(den_t)   (den_t = 0: yt = 0, every score 0),
+//   per position: Sp, Spp, Stp  box sums of the window patch and the cross-correlation sum,
+//   num    = n Stp - St Sp,  den_w = n Spp - Sp**2,  (yw, kw) = rsqrt(max(den_w, 1)),
+//   c      = requant(yt * yw, F -> F, F + 3 bits, NORM_ROUND, saturate), 0 when den_w = 0 (flat),
+//   score  = requant(num * c, F + kt + kw - S, SCORE_W, SCORE_ROUND, SCORE_OVF), computed as the
+//            model's FAST path does: an exact left shift by 2 KMAX - kt - kw, then the constant
+//            rounding shift F + 2 KMAX - S (the same single rounding; no variable rounder),
+//   peak   = first maximum of the score map in row-major order (strict >, as first_max),
+// and then reads the 3 x 3 scores around the peak back from the score RAM for the subpixel step
+// (neighbours outside the map read as 0, flagged by nbr_row_ok / nbr_col_ok: the model fits an
+// axis only when 0 < peak < R - 1 on it). All sums are exact at the widths of exact_bits(T*T);
+// they need fewer bits than the model's acc_word, which only checks that they fit.
+//
+// Interface (one case at a time; cocotb- and $readmemh-bench friendly, no backpressure on input
+// beyond in_ready):
+//   in_valid/in_ready/in_pixel : T*T template pixels row-major, then W*W window pixels row-major.
+//   pos_valid/pos_ready        : one beat per position, row-major, with pos_row/pos_col, score and
+//                                the exact intermediates (sum_w, sum_ww, sum_tw, num, den_w); the
+//                                engine waits while pos_valid && !pos_ready (tie pos_ready = 1 to
+//                                stream at full rate).
+//   done                       : one-clock pulse at the end of the case; the case outputs (sum_t,
+//                                sum_tt, den_t, flat, peak_*, nbr*) hold until the next case
+//                                starts (the first template pixel accepted).
+//
+// Cycle count per case, with in_valid and pos_ready held high:
+//   T*T (template in) + 1 (den_t) + RS (template rsqrt) + W*W (window in)
+//   + R*R * (T*T + 1 + 1 + RS + 3)  (MAC with a one-clock RAM read lag, num/den, rsqrt,
+//                                    norm, score, output beat)
+//   + 11 (3 x 3 neighbour read-back) + 1 (done),   RS = 2 + 3 * RS_STEPS (ncc_rsqrt).
+// Default T = 21, W = 100, one Newton step: R*R = 6400 positions of 452 clocks, about 2.9 M
+// clocks per window (19 ms at 150 MHz); the model's timing figure assumes the full 441-MAC array
+// (positions_per_clock = 1), this is the one-MAC reference datapath of the same arithmetic.
+//
+// Synthesizable Verilog-2005: template, window and score map in RAMs with synchronous reads,
+// the seed ROM initialized with $readmemh (ncc_rsqrt). No `real`, no system functions.
+`timescale 1ns/1ps
+module ncc_engine #(
+    parameter integer T           = 21,   // template side (ncc.template_size)
+    parameter integer W           = 100,  // window side (ncc.window_size)
+    parameter integer RS_L        = 10,   // ncc.rsqrt.lut_bits
+    parameter integer RS_STEPS    = 1,    // ncc.rsqrt.newton_steps
+    parameter integer RS_F        = 20,   // ncc.rsqrt.frac
+    parameter integer RS_ROUND    = 1,    // ncc.rsqrt.rounding (0 TRUNCATE 1 HALF_UP 2 HALF_EVEN 3 HALF_AWAY)
+    parameter integer NORM_ROUND  = 2,    // ncc.norm_rounding
+    parameter integer SCORE_W     = 16,   // ncc.score_fmt word
+    parameter integer SCORE_FRAC  = 14,   // ncc.score_fmt frac
+    parameter integer SCORE_ROUND = 2,    // ncc.score_rounding
+    parameter integer SCORE_OVF   = 1,    // ncc.score_overflow (0 WRAP 1 SATURATE)
+    parameter         LUT_FILE    = "ncc_rsqrt_lut.hex",  // rsqrt_lut(RS_L, RS_F), one word a line
+    // derived widths (do not override): the exact formats of hdl_models.ncc.exact_bits(T*T)
+    parameter integer N           = T * T,
+    parameter integer R           = W - T + 1,
+    parameter integer SUM_W       = bitlen(255 * N),
+    parameter integer SQ_W        = bitlen(65025 * N),
+    parameter integer DEN_W       = bitlen(65025 * N * N),
+    parameter integer NUM_W       = DEN_W + 1,
+    parameter integer PEAK_W      = (bitlen(W - 1) > 1) ? bitlen(W - 1) : 1
+) (
+    input  wire                   clk,
+    input  wire                   rst,
+    // pixel stream in
+    input  wire                   in_valid,
+    output wire                   in_ready,
+    input  wire [7:0]             in_pixel,
+    // one beat per position
+    output reg                    pos_valid,
+    input  wire                   pos_ready,
+    output reg  [PEAK_W-1:0]      pos_row,
+    output reg  [PEAK_W-1:0]      pos_col,
+    output reg  [SCORE_W-1:0]     score,
+    output reg  [SUM_W-1:0]       sum_w,
+    output reg  [SQ_W-1:0]        sum_ww,
+    output reg  [SQ_W-1:0]        sum_tw,
+    output reg  [NUM_W-1:0]       num,     // signed
+    output reg  [DEN_W-1:0]       den_w,
+    // per case, valid from done
+    output reg                    done,
+    output reg  [SUM_W-1:0]       sum_t,
+    output reg  [SQ_W-1:0]        sum_tt,
+    output reg  [DEN_W-1:0]       den_t,
+    output reg  [15:0]            flat,    // flat-window positions, saturating at 65535
+    output reg  [PEAK_W-1:0]      peak_row,
+    output reg  [PEAK_W-1:0]      peak_col,
+    output reg  [SCORE_W-1:0]     peak_score,
+    output reg  [9*SCORE_W-1:0]   nbr,     // 3x3 scores around the peak, [(dr+1)*3+(dc+1)] slices
+    output reg                    nbr_row_ok,  // 0 < peak_row < R - 1
+    output reg                    nbr_col_ok   // 0 < peak_col < R - 1
+);
+    // bits of a non-negative constant (Python's int.bit_length), 64-bit
+    function integer bitlen;
+        input [63:0] v;
+        integer b;
+        begin
+            bitlen = 0;
+            for (b = 0; b < 64; b = b + 1)
+                if (v[b]) bitlen = b + 1;
+        end
+    endfunction
+
+    localparam integer F     = RS_F;
+    localparam integer KMAX  = (DEN_W - 1) / 2;        // largest rsqrt exponent of a denominator
+    localparam integer C_W   = F + 3;                  // the norm register c (signed)
+    localparam integer P_W   = NUM_W + C_W;            // num * c
+    localparam integer PS_W  = P_W + 2 * KMAX;         // num * c << (2 KMAX - kt - kw)
+    localparam integer SSHIFT = F + 2 * KMAX - SCORE_FRAC;
+    localparam integer TA_W  = bitlen(N - 1) > 0 ? bitlen(N - 1) : 1;
+    localparam integer WA_W  = bitlen(W * W - 1) > 0 ? bitlen(W * W - 1) : 1;
+    localparam integer SA_W  = bitlen(R * R - 1) > 0 ? bitlen(R * R - 1) : 1;
+    localparam integer IX_W  = bitlen(W) + 1;          // loop counters up to W
+
+    // ---- memories (synchronous read)
+    reg [7:0]         tmem [0:N-1];
+    reg [7:0]         wmem [0:W*W-1];
+    reg [SCORE_W-1:0] smem [0:R*R-1];
+    reg [7:0]         t_q, w_q;
+    reg [SCORE_W-1:0] s_q;
+    wire [TA_W-1:0]   t_ra;                // read addresses, from the loop counters below
+    wire [WA_W-1:0]   w_ra;
+    wire [SA_W-1:0]   s_ra;
+    always @(posedge clk) begin
+        t_q <= tmem[t_ra];
+        w_q <= wmem[w_ra];
+        s_q <= smem[s_ra];
+    end
+
+    // ---- the rsqrt unit, shared: den_t once, then den_w per position
+    reg               rs_start;
+    reg  [DEN_W-1:0]  rs_x;
+    wire [F+1:0]      rs_y;
+    wire [7:0]        rs_k;
+    wire              rs_done;
+    ncc_rsqrt #(.XW(DEN_W), .L(RS_L), .STEPS(RS_STEPS), .F(F), .ROUND(RS_ROUND), .LUT_FILE(LUT_FILE))
+        u_rsqrt (.clk(clk), .rst(rst), .start(rs_start), .x(rs_x), .y(rs_y), .k(rs_k), .done(rs_done));
+
+    // ---- FSM
+    localparam [3:0] S_TIN = 4'd0, S_DENT = 4'd1, S_RST = 4'd2, S_WIN = 4'd3, S_MAC = 4'd4,
+                     S_NUM = 4'd5, S_RSW = 4'd6, S_NORM = 4'd7, S_SCORE = 4'd8, S_OUT = 4'd9,
+                     S_NBR = 4'd10, S_DONE = 4'd11;
+    reg [3:0] st;
+    assign in_ready = (st == S_TIN) || (st == S_WIN);
+
+    reg [WA_W-1:0] in_cnt;                 // pixels received in the current phase
+    reg [SUM_W-1:0] st_acc;
+    reg [SQ_W-1:0]  stt_acc;
+    reg [F+1:0]     yt;
+    reg [7:0]       kt;
+    reg             flat_t;
+
+    // position and MAC loop
+    reg [IX_W-1:0]  pi, pj;                // position
+    reg [IX_W-1:0]  ta, tb;                // template pixel being read
+    reg [WA_W-1:0]  pbase;                 // address of window pixel (pi, pj)
+    reg [WA_W-1:0]  wrow;                  // address of window pixel (pi + ta, pj)
+    reg [TA_W-1:0]  tad;                   // address of template pixel (ta, tb)
+    reg [SA_W-1:0]  sad;                   // score address of (pi, pj)
+    reg             rd_v, rd_last;         // a read issued last clock (RAM data valid now)
+    reg [SUM_W-1:0] sp;
+    reg [SQ_W-1:0]  spp, stp;
+    reg signed [NUM_W-1:0] num_r;
+    reg [DEN_W-1:0] den_r;
+    reg [F+1:0]     yw;
+    reg [7:0]       kw;
+    reg signed [C_W-1:0] c_r;
+
+    // num = n Stp - St Sp, den_w = n Spp - Sp**2: one bit of headroom, results exact
+    wire signed [NUM_W:0] n_stp  = $signed({1'b0, stp}) * N;
+    wire signed [NUM_W:0] st_sp  = $signed({1'b0, st_acc}) * $signed({1'b0, sp});
+    wire signed [NUM_W:0] n_spp  = $signed({1'b0, spp}) * N;
+    wire signed [NUM_W:0] sp_sp  = $signed({1'b0, sp}) * $signed({1'b0, sp});
+    wire signed [NUM_W:0] num_w  = n_stp - st_sp;
+    wire signed [NUM_W:0] den_ww = n_spp - sp_sp;
+    wire signed [NUM_W:0] dent_w = $signed({1'b0, stt_acc}) * N - $signed({1'b0, st_acc}) * $signed({1'b0, st_acc});
+
+    // c = requant(yt * yw, F, F + 3 bits signed, NORM_ROUND, saturate)
+    wire signed [2*F+5:0] yy = $signed({1'b0, yt}) * $signed({1'b0, yw});
+    wire [C_W-1:0] c_w;
+    fp_requant #(.IN_W(2*F+6), .IN_SIGNED(1), .OUT_W(C_W), .OUT_SIGNED(1), .SHIFT(F),
+                 .ROUNDING(NORM_ROUND), .OVERFLOW(1)) rq_norm (.x(yy), .y(c_w), .ovf());
+
+    // score = requant((num * c) << (2 KMAX - kt - kw), F + 2 KMAX - S, score format)
+    wire signed [P_W-1:0]  nc  = num_r * c_r;
+    wire [7:0]             lsh = 2 * KMAX - kt - kw;
+    wire signed [PS_W-1:0] ncs = {{(2*KMAX){nc[P_W-1]}}, nc} <<< lsh;
+    wire [SCORE_W-1:0] s_w;
+    fp_requant #(.IN_W(PS_W), .IN_SIGNED(1), .OUT_W(SCORE_W), .OUT_SIGNED(1), .SHIFT(SSHIFT),
+                 .ROUNDING(SCORE_ROUND), .OVERFLOW(SCORE_OVF)) rq_score (.x(ncs), .y(s_w), .ovf());
+
+    // peak tracking and neighbour read-back
+    reg [SCORE_W-1:0] best;
+    reg [PEAK_W-1:0]  bi, bj;
+    reg [3:0]         nk;                   // neighbour being read (0..8), issued addresses
+    reg               nrd_v;
+    reg [3:0]         nk_q;
+    reg               nin_q;                // the neighbour read lies inside the map
+    wire [3:0] nk_r = nk / 4'd3;            // neighbour row offset + 1
+    wire [3:0] nk_c = nk % 4'd3;            // neighbour column offset + 1
+    wire signed [IX_W+1:0] nr  = $signed({2'b00, bi}) + $signed({1'b0, nk_r}) - 1;
+    wire signed [IX_W+1:0] nc_ = $signed({2'b00, bj}) + $signed({1'b0, nk_c}) - 1;
+    wire nin = (nr >= 0) && (nr < R) && (nc_ >= 0) && (nc_ < R);
+    wire signed [2*IX_W+3:0] nra = nr * R + nc_;
+
+    assign t_ra = tad;
+    assign w_ra = wrow + tb;
+    assign s_ra = nra[SA_W-1:0];
+
+    integer q;
+    always @(posedge clk) begin
+        rs_start <= 1'b0;
+        done     <= 1'b0;
+        rd_v     <= 1'b0;
+        rd_last  <= 1'b0;
+        nrd_v    <= 1'b0;
+        if (rst) begin
+            st        <= S_TIN;
+            in_cnt    <= 0;
+            st_acc    <= 0;
+            stt_acc   <= 0;
+            pos_valid <= 1'b0;
+        end else begin
+            case (st)
+                // template pixels in: store and accumulate St, Stt
+                S_TIN: if (in_valid) begin
+                    tmem[in_cnt[TA_W-1:0]] <= in_pixel;
+                    if (in_cnt == 0) begin  // a new case: clear the accumulators
+                        st_acc  <= in_pixel;
+                        stt_acc <= in_pixel * in_pixel;
+                    end else begin
+                        st_acc  <= st_acc + in_pixel;
+                        stt_acc <= stt_acc + in_pixel * in_pixel;
+                    end
+                    if (in_cnt == N - 1) begin
+                        in_cnt <= 0;
+                        st     <= S_DENT;
+                    end else
+                        in_cnt <= in_cnt + 1;
+                end
+                S_DENT: begin
+                    sum_t    <= st_acc;
+                    sum_tt   <= stt_acc;
+                    den_t    <= dent_w[DEN_W-1:0];
+                    flat_t   <= (dent_w == 0);
+                    rs_x     <= dent_w[DEN_W-1:0];
+                    rs_start <= 1'b1;
+                    st       <= S_RST;
+                end
+                S_RST: if (rs_done) begin
+                    yt <= flat_t ? {(F+2){1'b0}} : rs_y;
+                    kt <= flat_t ? 8'd0 : rs_k;
+                    st <= S_WIN;
+                end
+                // window pixels in
+                S_WIN: if (in_valid) begin
+                    wmem[in_cnt] <= in_pixel;
+                    if (in_cnt == W * W - 1) begin
+                        in_cnt <= 0;
+                        pi <= 0; pj <= 0; ta <= 0; tb <= 0;
+                        pbase <= 0; wrow <= 0; tad <= 0; sad <= 0;
+                        sp <= 0; spp <= 0; stp <= 0;
+                        flat <= 0;
+                        st <= S_MAC;
+                    end else
+                        in_cnt <= in_cnt + 1;
+                end
+                // T*T reads of (template(ta, tb), window(pi + ta, pj + tb)); MAC one clock later
+                S_MAC: begin
+                    if (ta < T) begin  // the RAMs read (ta, tb) at this edge
+                        rd_v <= 1'b1;
+                        rd_last <= (ta == T - 1) && (tb == T - 1);
+                        tad <= tad + 1;
+                        if (tb == T - 1) begin
+                            tb   <= 0;
+                            ta   <= ta + 1;
+                            wrow <= wrow + W;
+                        end else
+                            tb <= tb + 1;
+                    end
+                    if (rd_v) begin
+                        sp  <= sp + w_q;
+                        spp <= spp + w_q * w_q;
+                        stp <= stp + t_q * w_q;
+                        if (rd_last) st <= S_NUM;
+                    end
+                end
+                S_NUM: begin
+                    num_r    <= num_w[NUM_W-1:0];
+                    den_r    <= den_ww[DEN_W-1:0];
+                    rs_x     <= (den_ww > 0) ? den_ww[DEN_W-1:0] : {{(DEN_W-1){1'b0}}, 1'b1};
+                    rs_start <= 1'b1;
+                    st       <= S_RSW;
+                end
+                S_RSW: if (rs_done) begin
+                    yw <= rs_y;
+                    kw <= rs_k;
+                    st <= S_NORM;
+                end
+                S_NORM: begin
+                    c_r <= (den_r == 0) ? {C_W{1'b0}} : c_w;
+                    st  <= S_SCORE;
+                end
+                S_SCORE: begin
+                    smem[sad] <= s_w;
+                    if ((pi == 0 && pj == 0) || ($signed(s_w) > $signed(best))) begin
+                        best <= s_w;
+                        bi   <= pi[PEAK_W-1:0];
+                        bj   <= pj[PEAK_W-1:0];
+                    end
+                    if (den_r == 0 && flat != 16'hffff) flat <= flat + 1;
+                    pos_valid <= 1'b1;
+                    pos_row   <= pi[PEAK_W-1:0];
+                    pos_col   <= pj[PEAK_W-1:0];
+                    score     <= s_w;
+                    sum_w     <= sp;
+                    sum_ww    <= spp;
+                    sum_tw    <= stp;
+                    num       <= num_r;
+                    den_w     <= den_r;
+                    st        <= S_OUT;
+                end
+                S_OUT: if (pos_ready) begin
+                    pos_valid <= 1'b0;
+                    sp <= 0; spp <= 0; stp <= 0;
+                    ta <= 0; tb <= 0; tad <= 0;
+                    sad <= sad + 1;
+                    if (pj == R - 1) begin
+                        pj <= 0;
+                        if (pi == R - 1) begin
+                            nk <= 0;
+                            st <= S_NBR;
+                        end else begin  // next row: (pi + 1) * W = pi * W + (R - 1) + T
+                            pi    <= pi + 1;
+                            pbase <= pbase + T;
+                            wrow  <= pbase + T;
+                            st    <= S_MAC;
+                        end
+                    end else begin
+                        pj    <= pj + 1;
+                        pbase <= pbase + 1;
+                        wrow  <= pbase + 1;
+                        st    <= S_MAC;
+                    end
+                end
+                // read the 3 x 3 neighbourhood of the peak back from the score RAM
+                S_NBR: begin
+                    if (nk < 9) begin
+                        nrd_v <= 1'b1;  // the score RAM reads neighbour nk at this edge
+                        nk_q  <= nk;
+                        nin_q <= nin;
+                        nk    <= nk + 1;
+                    end
+                    if (nrd_v) begin
+                        for (q = 0; q < 9; q = q + 1)
+                            if (q == nk_q)
+                                nbr[q*SCORE_W +: SCORE_W] <= nin_q ? s_q : {SCORE_W{1'b0}};
+                        if (nk_q == 8) st <= S_DONE;
+                    end
+                end
+                S_DONE: begin
+                    peak_row   <= bi;
+                    peak_col   <= bj;
+                    peak_score <= best;
+                    nbr_row_ok <= (bi > 0) && (bi < R - 1);
+                    nbr_col_ok <= (bj > 0) && (bj < R - 1);
+                    done       <= 1'b1;
+                    st         <= S_TIN;
+                end
+                default: st <= S_TIN;
+            endcase
+        end
+    end
+endmodule

@@ -1,0 +1,206 @@
+// Replays an `ncc` vector set through ncc_engine: streams template.hex and window.hex in with
+// $readmemh, and compares every output word: per position score, sum_w, sum_ww, sum_tw, num,
+// den_w (and the beat's row/col order); per case sum_t, sum_tt, den_t, flat, peak, peak_score,
+// and the 3x3 neighbourhood with its edge flags against the expected score map (what the
+// subpixel step reads). The `subpixel` port is not compared: the engine stops at the peak.
+// Parameters (iverilog -P tb_ncc_engine.NAME=...) mirror the manifest; +dir=PATH names the set.
+// STALL = 1 drops in_valid and pos_ready pseudo-randomly (seeded) to exercise the handshakes.
+`timescale 1ns/1ps
+module tb_ncc_engine;
+    parameter integer CASES       = 1;
+    parameter integer T           = 9;
+    parameter integer W           = 24;
+    parameter integer RS_L        = 10;
+    parameter integer RS_STEPS    = 1;
+    parameter integer RS_F        = 20;
+    parameter integer RS_ROUND    = 1;
+    parameter integer NORM_ROUND  = 2;
+    parameter integer SCORE_W     = 16;
+    parameter integer SCORE_FRAC  = 14;
+    parameter integer SCORE_ROUND = 2;
+    parameter integer SCORE_OVF   = 1;
+    parameter         LUT_FILE    = "ncc_rsqrt_lut.hex";
+    parameter integer STALL       = 0;
+    parameter integer SEED        = 1;
+
+    function integer bitlen;
+        input [63:0] v;
+        integer b;
+        begin
+            bitlen = 0;
+            for (b = 0; b < 64; b = b + 1)
+                if (v[b]) bitlen = b + 1;
+        end
+    endfunction
+
+    localparam integer N      = T * T;
+    localparam integer R      = W - T + 1;
+    localparam integer RR     = R * R;
+    localparam integer SUM_W  = bitlen(255 * N);
+    localparam integer SQ_W   = bitlen(65025 * N);
+    localparam integer DEN_W  = bitlen(65025 * N * N);
+    localparam integer NUM_W  = DEN_W + 1;
+    localparam integer PEAK_W = (bitlen(W - 1) > 1) ? bitlen(W - 1) : 1;
+
+    reg [7:0]         tpix   [0:CASES*N-1];
+    reg [7:0]         wpix   [0:CASES*W*W-1];
+    reg [SCORE_W-1:0] e_score [0:CASES*RR-1];
+    reg [SUM_W-1:0]   e_sw   [0:CASES*RR-1];
+    reg [SQ_W-1:0]    e_sww  [0:CASES*RR-1];
+    reg [SQ_W-1:0]    e_stw  [0:CASES*RR-1];
+    reg [NUM_W-1:0]   e_num  [0:CASES*RR-1];
+    reg [DEN_W-1:0]   e_denw [0:CASES*RR-1];
+    reg [SUM_W-1:0]   e_st   [0:CASES-1];
+    reg [SQ_W-1:0]    e_stt  [0:CASES-1];
+    reg [DEN_W-1:0]   e_dent [0:CASES-1];
+    reg [15:0]        e_flat [0:CASES-1];
+    reg [PEAK_W-1:0]  e_peak [0:2*CASES-1];
+    reg [SCORE_W-1:0] e_ps   [0:CASES-1];
+
+    reg clk = 0, rst = 1;
+    always #5 clk = ~clk;
+
+    reg                  in_valid = 0;
+    reg  [7:0]           in_pixel = 0;
+    wire                 in_ready;
+    wire                 pos_valid;
+    reg                  pos_ready = 1;
+    wire [PEAK_W-1:0]    pos_row, pos_col, peak_row, peak_col;
+    wire [SCORE_W-1:0]   score, peak_score;
+    wire [SUM_W-1:0]     sum_w, sum_t;
+    wire [SQ_W-1:0]      sum_ww, sum_tw, sum_tt;
+    wire [NUM_W-1:0]     num;
+    wire [DEN_W-1:0]     den_w, den_t;
+    wire [15:0]          flat;
+    wire [9*SCORE_W-1:0] nbr;
+    wire                 nbr_row_ok, nbr_col_ok, done;
+
+    ncc_engine #(.T(T), .W(W), .RS_L(RS_L), .RS_STEPS(RS_STEPS), .RS_F(RS_F), .RS_ROUND(RS_ROUND),
+                 .NORM_ROUND(NORM_ROUND), .SCORE_W(SCORE_W), .SCORE_FRAC(SCORE_FRAC),
+                 .SCORE_ROUND(SCORE_ROUND), .SCORE_OVF(SCORE_OVF), .LUT_FILE(LUT_FILE)) dut (
+        .clk(clk), .rst(rst), .in_valid(in_valid), .in_ready(in_ready), .in_pixel(in_pixel),
+        .pos_valid(pos_valid), .pos_ready(pos_ready), .pos_row(pos_row), .pos_col(pos_col),
+        .score(score), .sum_w(sum_w), .sum_ww(sum_ww), .sum_tw(sum_tw), .num(num), .den_w(den_w),
+        .done(done), .sum_t(sum_t), .sum_tt(sum_tt), .den_t(den_t), .flat(flat),
+        .peak_row(peak_row), .peak_col(peak_col), .peak_score(peak_score), .nbr(nbr),
+        .nbr_row_ok(nbr_row_ok), .nbr_col_ok(nbr_col_ok));
+
+    reg [1023:0] dir;
+    integer errors = 0, words = 0, seed;
+    integer c, ci, i, beats, pr, pc, dr, dc, rr, cc, idx, cycles, t0;
+    reg [SCORE_W-1:0] en;
+
+    task check;  // compare one output word
+        input [8*12-1:0] name;
+        input integer cs, index;
+        input [63:0] expected, got;
+        begin
+            words = words + 1;
+            if (expected !== got) begin
+                if (errors < 10)
+                    $display("MISMATCH port %0s case %0d index %0d expected %h got %h", name, cs, index,
+                             expected, got);
+                errors = errors + 1;
+            end
+        end
+    endtask
+
+    // stimulus (its own loop variable ci: c belongs to the output side): every case's template then window, one pixel per accepted beat
+    initial begin
+        if (!$value$plusargs("dir=%s", dir)) begin
+            $display("RESULT error=no +dir given");
+            $finish;
+        end
+        seed = SEED;
+        $readmemh({dir, "/template.hex"}, tpix);
+        $readmemh({dir, "/window.hex"}, wpix);
+        $readmemh({dir, "/score.hex"}, e_score);
+        $readmemh({dir, "/sum_w.hex"}, e_sw);
+        $readmemh({dir, "/sum_ww.hex"}, e_sww);
+        $readmemh({dir, "/sum_tw.hex"}, e_stw);
+        $readmemh({dir, "/num.hex"}, e_num);
+        $readmemh({dir, "/den_w.hex"}, e_denw);
+        $readmemh({dir, "/sum_t.hex"}, e_st);
+        $readmemh({dir, "/sum_tt.hex"}, e_stt);
+        $readmemh({dir, "/den_t.hex"}, e_dent);
+        $readmemh({dir, "/flat.hex"}, e_flat);
+        $readmemh({dir, "/peak.hex"}, e_peak);
+        $readmemh({dir, "/peak_score.hex"}, e_ps);
+        repeat (3) @(posedge clk);
+        rst <= 0;
+        for (ci = 0; ci < CASES; ci = ci + 1) begin
+            for (i = 0; i < N + W * W; i = i + 1) begin
+                if (STALL) while (($random(seed) & 3) == 0) begin
+                    in_valid <= 0;
+                    @(posedge clk);
+                end
+                in_valid <= 1;
+                in_pixel <= (i < N) ? tpix[ci * N + i] : wpix[ci * W * W + i - N];
+                @(posedge clk);
+                while (!in_ready) @(posedge clk);
+            end
+            in_valid <= 0;
+            @(posedge done);  // the next case streams in after this one's results
+        end
+    end
+
+    // output side: position beats, then the case results at done
+    initial begin
+        beats = 0;
+        c = 0;
+        cycles = 0;
+        t0 = 0;
+        @(negedge rst);
+        t0 = $time;
+        while (c < CASES) begin
+            @(posedge clk);
+            if (STALL) pos_ready <= ($random(seed) & 1);
+            if (pos_valid && pos_ready) begin
+                idx = c * RR + beats;
+                check("pos_row", c, beats, beats / R, pos_row);
+                check("pos_col", c, beats, beats % R, pos_col);
+                check("score", c, beats, e_score[idx], score);
+                check("sum_w", c, beats, e_sw[idx], sum_w);
+                check("sum_ww", c, beats, e_sww[idx], sum_ww);
+                check("sum_tw", c, beats, e_stw[idx], sum_tw);
+                check("num", c, beats, e_num[idx], num);
+                check("den_w", c, beats, e_denw[idx], den_w);
+                beats = beats + 1;
+            end
+            if (done) begin
+                check("beats", c, 0, RR, beats);
+                check("sum_t", c, 0, e_st[c], sum_t);
+                check("sum_tt", c, 0, e_stt[c], sum_tt);
+                check("den_t", c, 0, e_dent[c], den_t);
+                check("flat", c, 0, e_flat[c], flat);
+                check("peak", c, 0, e_peak[2 * c], peak_row);
+                check("peak", c, 1, e_peak[2 * c + 1], peak_col);
+                check("peak_score", c, 0, e_ps[c], peak_score);
+                pr = e_peak[2 * c];
+                pc = e_peak[2 * c + 1];
+                check("nbr_row_ok", c, 0, (pr > 0 && pr < R - 1), nbr_row_ok);
+                check("nbr_col_ok", c, 0, (pc > 0 && pc < R - 1), nbr_col_ok);
+                for (dr = -1; dr <= 1; dr = dr + 1)
+                    for (dc = -1; dc <= 1; dc = dc + 1) begin
+                        rr = pr + dr;
+                        cc = pc + dc;
+                        en = (rr >= 0 && rr < R && cc >= 0 && cc < R) ? e_score[c * RR + rr * R + cc] : 0;
+                        check("nbr", c, (dr + 1) * 3 + dc + 1, en, nbr[((dr + 1) * 3 + dc + 1) * SCORE_W +: SCORE_W]);
+                    end
+                beats = 0;
+                c = c + 1;
+            end
+        end
+        cycles = ($time - t0) / 10;
+        $display("CYCLES total=%0d per_case=%0d", cycles, cycles / CASES);
+        $display("RESULT errors=%0d words=%0d", errors, words);
+        $finish;
+    end
+
+    // a hung engine must fail, not hang the test
+    initial begin
+        #(64'd10 * (64'd4 * CASES * (N + W * W + RR * (N + 32) + 64)) + 1000);
+        $display("RESULT errors=%0d words=%0d timeout", errors + 1, words);
+        $finish;
+    end
+endmodule
