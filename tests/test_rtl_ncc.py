@@ -86,17 +86,17 @@ def run_bench(set_dir: Path, work: Path, stall: bool = False, timeout: float = 3
 
 
 def expected_words(manifest: dict) -> int:
-    """Words the bench must compare: 8 per position, 22 per case (see tb_ncc_engine.v)."""
+    """Words the bench must compare: 8 per position, 19 per case (see tb_ncc_engine.v)."""
     ports = {p["name"]: p for p in manifest["ports"]}
     n, r = ports["score"]["shape"][0], ports["score"]["shape"][1]
-    return n * (8 * r * r + 22)
+    return n * (8 * r * r + 19)
 
 
 def cycles_formula(t: int, w: int, steps: int) -> int:
     """Cycles per case of ncc_engine's header comment (in_valid and pos_ready held high)."""
     rs = 2 + 3 * steps
     r = w - t + 1
-    return t * t + 1 + (rs + 1) + w * w + r * r * (t * t + 1 + 1 + (rs + 1) + 3) + 11 + 1
+    return t * t + 1 + (rs + 2) + w * w + r * r * (t + 1 + 1 + (rs + 2) + 3) + 10 + 1
 
 
 @pytest.mark.parametrize("name", GOLDEN_NCC)

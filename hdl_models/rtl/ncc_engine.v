@@ -108,19 +108,19 @@ module ncc_engine #(
     localparam integer P_W   = NUM_W + C_W;            // num * c
     localparam integer PS_W  = P_W + 2 * KMAX;         // num * c << (2 KMAX - kt - kw)
     localparam integer SSHIFT = F + 2 * KMAX - SCORE_FRAC;
-    localparam integer TA_W  = bitlen(N - 1) > 0 ? bitlen(N - 1) : 1;
-    localparam integer WA_W  = bitlen(W * W - 1) > 0 ? bitlen(W * W - 1) : 1;
     localparam integer SA_W  = bitlen(R * R - 1) > 0 ? bitlen(R * R - 1) : 1;
     localparam integer IX_W  = bitlen(W) + 1;          // loop counters up to W
 
-    // ---- memories (synchronous read)
-    reg [7:0]         tmem [0:N-1];
-    reg [7:0]         wmem [0:W*W-1];
+    // ---- memories, one image row per word (synchronous read): a template row and a window row
+    // per clock feed the T multipliers of the row MAC
+    reg [8*T-1:0]     tmem [0:T-1];
+    reg [8*W-1:0]     wmem [0:W-1];
     reg [SCORE_W-1:0] smem [0:R*R-1];
-    reg [7:0]         t_q, w_q;
+    reg [8*T-1:0]     t_q;
+    reg [8*W-1:0]     w_q;
     reg [SCORE_W-1:0] s_q;
-    wire [TA_W-1:0]   t_ra;                // read addresses, from the loop counters below
-    wire [WA_W-1:0]   w_ra;
+    wire [IX_W-1:0]   t_ra;                // read addresses, from the loop counters below
+    wire [IX_W-1:0]   w_ra;
     wire [SA_W-1:0]   s_ra;
     always @(posedge clk) begin
         t_q <= tmem[t_ra];
@@ -144,7 +144,9 @@ module ncc_engine #(
     reg [3:0] st;
     assign in_ready = (st == S_TIN) || (st == S_WIN);
 
-    reg [WA_W-1:0] in_cnt;                 // pixels received in the current phase
+    reg [IX_W-1:0] in_r, in_c;             // row and column of the next pixel in
+    reg [8*W-1:0]  rowbuf;                 // the row being received, shifted in from the top
+    wire [8*W-1:0] rowbuf_n = {in_pixel, rowbuf[8*W-1:8]};  // after k shifts pixel 0 is byte W-k
     reg [SUM_W-1:0] st_acc;
     reg [SQ_W-1:0]  stt_acc;
     reg [F+1:0]     yt;
@@ -153,10 +155,7 @@ module ncc_engine #(
 
     // position and MAC loop
     reg [IX_W-1:0]  pi, pj;                // position
-    reg [IX_W-1:0]  ta, tb;                // template pixel being read
-    reg [WA_W-1:0]  pbase;                 // address of window pixel (pi, pj)
-    reg [WA_W-1:0]  wrow;                  // address of window pixel (pi + ta, pj)
-    reg [TA_W-1:0]  tad;                   // address of template pixel (ta, tb)
+    reg [IX_W-1:0]  ta;                    // template row being read
     reg [SA_W-1:0]  sad;                   // score address of (pi, pj)
     reg             rd_v, rd_last;         // a read issued last clock (RAM data valid now)
     reg [SUM_W-1:0] sp;
@@ -167,14 +166,30 @@ module ncc_engine #(
     reg [7:0]       kw;
     reg signed [C_W-1:0] c_r;
 
-    // num = n Stp - St Sp, den_w = n Spp - Sp**2: one bit of headroom, results exact
-    wire signed [NUM_W:0] n_stp  = $signed({1'b0, stp}) * N;
-    wire signed [NUM_W:0] st_sp  = $signed({1'b0, st_acc}) * $signed({1'b0, sp});
-    wire signed [NUM_W:0] n_spp  = $signed({1'b0, spp}) * N;
-    wire signed [NUM_W:0] sp_sp  = $signed({1'b0, sp}) * $signed({1'b0, sp});
-    wire signed [NUM_W:0] num_w  = n_stp - st_sp;
-    wire signed [NUM_W:0] den_ww = n_spp - sp_sp;
+    // num = n Stp - St Sp, den_w = n Spp - Sp**2, den_t = n Stt - St**2: exact in NUM_W + 1
+    // signed bits (each product < 2**DEN_W). Formed from registers that hold still while the
+    // FSM uses the results (S_NUM, S_DENT), so a multicycle path in timing terms.
+    wire signed [NUM_W:0] num_w  = $signed({1'b0, stp}) * N - $signed({1'b0, st_acc}) * $signed({1'b0, sp});
+    wire signed [NUM_W:0] den_ww = $signed({1'b0, spp}) * N - $signed({1'b0, sp}) * $signed({1'b0, sp});
     wire signed [NUM_W:0] dent_w = $signed({1'b0, stt_acc}) * N - $signed({1'b0, st_acc}) * $signed({1'b0, st_acc});
+
+    // the row MAC: template row ta against window row pi + ta from column pj (T multipliers for
+    // Stp, T squarers for Spp, adder trees); its inputs change only during S_MAC
+    reg [8*W-1:0]   seg;
+    reg [SUM_W-1:0] row_s;
+    reg [SQ_W-1:0]  row_ss, row_st;
+    integer b;
+    always @* begin
+        seg    = w_q >> (8 * pj);
+        row_s  = 0;
+        row_ss = 0;
+        row_st = 0;
+        for (b = 0; b < T; b = b + 1) begin
+            row_s  = row_s + seg[8*b +: 8];
+            row_ss = row_ss + seg[8*b +: 8] * seg[8*b +: 8];
+            row_st = row_st + t_q[8*b +: 8] * seg[8*b +: 8];
+        end
+    end
 
     // c = requant(yt * yw, F, F + 3 bits signed, NORM_ROUND, saturate)
     wire signed [2*F+5:0] yy = $signed({1'b0, yt}) * $signed({1'b0, yw});
@@ -204,8 +219,8 @@ module ncc_engine #(
     wire nin = (nr >= 0) && (nr < R) && (nc_ >= 0) && (nc_ < R);
     wire signed [2*IX_W+3:0] nra = nr * R + nc_;
 
-    assign t_ra = tad;
-    assign w_ra = wrow + tb;
+    assign t_ra = ta;
+    assign w_ra = pi + ta;
     assign s_ra = nra[SA_W-1:0];
 
     integer q;
@@ -217,27 +232,33 @@ module ncc_engine #(
         nrd_v    <= 1'b0;
         if (rst) begin
             st        <= S_TIN;
-            in_cnt    <= 0;
+            in_r      <= 0;
+            in_c      <= 0;
             st_acc    <= 0;
             stt_acc   <= 0;
             pos_valid <= 1'b0;
         end else begin
             case (st)
-                // template pixels in: store and accumulate St, Stt
+                // template pixels in: accumulate St, Stt; store each row when complete
                 S_TIN: if (in_valid) begin
-                    tmem[in_cnt[TA_W-1:0]] <= in_pixel;
-                    if (in_cnt == 0) begin  // a new case: clear the accumulators
+                    rowbuf <= rowbuf_n;
+                    if (in_r == 0 && in_c == 0) begin  // a new case: clear the accumulators
                         st_acc  <= in_pixel;
                         stt_acc <= in_pixel * in_pixel;
                     end else begin
                         st_acc  <= st_acc + in_pixel;
                         stt_acc <= stt_acc + in_pixel * in_pixel;
                     end
-                    if (in_cnt == N - 1) begin
-                        in_cnt <= 0;
-                        st     <= S_DENT;
+                    if (in_c == T - 1) begin
+                        tmem[in_r] <= rowbuf_n[8*W-1 -: 8*T];
+                        in_c <= 0;
+                        if (in_r == T - 1) begin
+                            in_r <= 0;
+                            st   <= S_DENT;
+                        end else
+                            in_r <= in_r + 1;
                     end else
-                        in_cnt <= in_cnt + 1;
+                        in_c <= in_c + 1;
                 end
                 S_DENT: begin
                     sum_t    <= st_acc;
@@ -253,36 +274,34 @@ module ncc_engine #(
                     kt <= flat_t ? 8'd0 : rs_k;
                     st <= S_WIN;
                 end
-                // window pixels in
+                // window pixels in, stored a row at a time
                 S_WIN: if (in_valid) begin
-                    wmem[in_cnt] <= in_pixel;
-                    if (in_cnt == W * W - 1) begin
-                        in_cnt <= 0;
-                        pi <= 0; pj <= 0; ta <= 0; tb <= 0;
-                        pbase <= 0; wrow <= 0; tad <= 0; sad <= 0;
-                        sp <= 0; spp <= 0; stp <= 0;
-                        flat <= 0;
-                        st <= S_MAC;
-                    end else
-                        in_cnt <= in_cnt + 1;
-                end
-                // T*T reads of (template(ta, tb), window(pi + ta, pj + tb)); MAC one clock later
-                S_MAC: begin
-                    if (ta < T) begin  // the RAMs read (ta, tb) at this edge
-                        rd_v <= 1'b1;
-                        rd_last <= (ta == T - 1) && (tb == T - 1);
-                        tad <= tad + 1;
-                        if (tb == T - 1) begin
-                            tb   <= 0;
-                            ta   <= ta + 1;
-                            wrow <= wrow + W;
+                    rowbuf <= rowbuf_n;
+                    if (in_c == W - 1) begin
+                        wmem[in_r] <= rowbuf_n;
+                        in_c <= 0;
+                        if (in_r == W - 1) begin
+                            in_r <= 0;
+                            pi <= 0; pj <= 0; ta <= 0; sad <= 0;
+                            sp <= 0; spp <= 0; stp <= 0;
+                            flat <= 0;
+                            st <= S_MAC;
                         end else
-                            tb <= tb + 1;
+                            in_r <= in_r + 1;
+                    end else
+                        in_c <= in_c + 1;
+                end
+                // T row reads of (template row ta, window row pi + ta); row MAC one clock later
+                S_MAC: begin
+                    if (ta < T) begin  // the RAMs read row ta at this edge
+                        rd_v    <= 1'b1;
+                        rd_last <= (ta == T - 1);
+                        ta      <= ta + 1;
                     end
                     if (rd_v) begin
-                        sp  <= sp + w_q;
-                        spp <= spp + w_q * w_q;
-                        stp <= stp + t_q * w_q;
+                        sp  <= sp + row_s;
+                        spp <= spp + row_ss;
+                        stp <= stp + row_st;
                         if (rd_last) st <= S_NUM;
                     end
                 end
@@ -324,24 +343,20 @@ module ncc_engine #(
                 S_OUT: if (pos_ready) begin
                     pos_valid <= 1'b0;
                     sp <= 0; spp <= 0; stp <= 0;
-                    ta <= 0; tb <= 0; tad <= 0;
+                    ta <= 0;
                     sad <= sad + 1;
                     if (pj == R - 1) begin
                         pj <= 0;
                         if (pi == R - 1) begin
                             nk <= 0;
                             st <= S_NBR;
-                        end else begin  // next row: (pi + 1) * W = pi * W + (R - 1) + T
-                            pi    <= pi + 1;
-                            pbase <= pbase + T;
-                            wrow  <= pbase + T;
-                            st    <= S_MAC;
+                        end else begin
+                            pi <= pi + 1;
+                            st <= S_MAC;
                         end
                     end else begin
-                        pj    <= pj + 1;
-                        pbase <= pbase + 1;
-                        wrow  <= pbase + 1;
-                        st    <= S_MAC;
+                        pj <= pj + 1;
+                        st <= S_MAC;
                     end
                 end
                 // read the 3 x 3 neighbourhood of the peak back from the score RAM

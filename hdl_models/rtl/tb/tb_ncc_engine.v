@@ -87,7 +87,11 @@ module tb_ncc_engine;
 
     reg [1023:0] dir;
     integer errors = 0, words = 0, seed;
-    integer c, ci, i, beats, pr, pc, dr, dc, rr, cc, idx, cycles, t0;
+    integer c, ci, i, beats, pr, pc, dr, dc, rr, cc, idx, cycles;
+    // clock count: a case takes the clocks from its first pixel's acceptance to its done
+    reg [63:0] cyc = 0;
+    reg [63:0] t_first [0:CASES-1];
+    always @(posedge clk) cyc <= cyc + 1;
     reg [SCORE_W-1:0] en;
 
     task check;  // compare one output word
@@ -138,6 +142,7 @@ module tb_ncc_engine;
                 in_pixel <= (i < N) ? tpix[ci * N + i] : wpix[ci * W * W + i - N];
                 @(posedge clk);
                 while (!in_ready) @(posedge clk);
+                if (i == 0) t_first[ci] = cyc;  // cyc read here is this edge's count
             end
             in_valid <= 0;
             @(posedge done);  // the next case streams in after this one's results
@@ -149,9 +154,7 @@ module tb_ncc_engine;
         beats = 0;
         c = 0;
         cycles = 0;
-        t0 = 0;
         @(negedge rst);
-        t0 = $time;
         while (c < CASES) begin
             @(posedge clk);
             if (STALL) pos_ready <= ($random(seed) & 1);
@@ -167,7 +170,8 @@ module tb_ncc_engine;
                 check("den_w", c, beats, e_denw[idx], den_w);
                 beats = beats + 1;
             end
-            if (done) begin
+            if (done) begin  // registered at the previous edge
+                cycles = cycles + (cyc - t_first[c]);
                 check("beats", c, 0, RR, beats);
                 check("sum_t", c, 0, e_st[c], sum_t);
                 check("sum_tt", c, 0, e_stt[c], sum_tt);
@@ -191,7 +195,6 @@ module tb_ncc_engine;
                 c = c + 1;
             end
         end
-        cycles = ($time - t0) / 10;
         $display("CYCLES total=%0d per_case=%0d", cycles, cycles / CASES);
         $display("RESULT errors=%0d words=%0d", errors, words);
         $finish;
