@@ -94,9 +94,9 @@ def expected_words(manifest: dict) -> int:
 
 def cycles_formula(t: int, w: int, steps: int) -> int:
     """Cycles per case of ncc_engine's header comment (in_valid and pos_ready held high)."""
-    rs = 2 + 3 * steps
+    rs = 2 + 4 * steps
     r = w - t + 1
-    return t * t + 1 + (rs + 2) + w * w + r * r * (t + 1 + 1 + (rs + 2) + 3) + 10 + 1
+    return t * t + 1 + (rs + 2) + w * w + r * r * (t + 1 + 1 + (rs + 2) + 4) + 10 + 1
 
 
 @pytest.mark.parametrize("name", GOLDEN_NCC)

@@ -1,4 +1,4 @@
-// ncc_engine: the NCC correlator stage of hdl_models.ncc, bit-exact, sequential (one MAC).
+// ncc_engine: the NCC correlator stage of hdl_models.ncc, bit-exact, sequential (a row MAC).
 //
 // Correlates a T x T template against every position (i, j) of a W x W window (R = W - T + 1
 // positions per axis, row-major), as hdl_models.ncc.ncc does for one case:
@@ -27,17 +27,29 @@
 //                                sum_tt, den_t, flat, peak_*, nbr*) hold until the next case
 //                                starts (the first template pixel accepted).
 //
-// Cycle count per case, with in_valid and pos_ready held high:
-//   T*T (template in) + 1 (den_t) + RS (template rsqrt) + W*W (window in)
-//   + R*R * (T*T + 1 + 1 + RS + 3)  (MAC with a one-clock RAM read lag, num/den, rsqrt,
-//                                    norm, score, output beat)
-//   + 11 (3 x 3 neighbour read-back) + 1 (done),   RS = 2 + 3 * RS_STEPS (ncc_rsqrt).
-// Default T = 21, W = 100, one Newton step: R*R = 6400 positions of 452 clocks, about 2.9 M
-// clocks per window (19 ms at 150 MHz); the model's timing figure assumes the full 441-MAC array
-// (positions_per_clock = 1), this is the one-MAC reference datapath of the same arithmetic.
+// Architecture: sequential, one position at a time. The template (T words of 8T bits) and the
+// window (W words of 8W bits) are stored a row per word; per position the row MAC reads one
+// template row and one window row per clock and forms the T products t*p, T squares p*p and the
+// pixel sum of that row (T multipliers + T squarers + adder trees, hdl function row_mac), so the
+// exact sums of a position take T clocks. Then num/den (S_NUM), the shared rsqrt unit
+// (ncc_rsqrt: LUT seed + Newton), the norm product c, the shifted product num * c and the score
+// rounding (fp_requant) follow, one register stage each; the score goes out, into the score RAM
+// and into the running first-maximum.
+//
+// Cycle count per case (= per window), in_valid and pos_ready held high, RS = 2 + 4 * RS_STEPS:
+//   T*T            template in (St, Stt accumulate on the fly)
+//   + 1 + RS + 2   den_t and its rsqrt
+//   + W*W          window in
+//   + R*R * (T + RS + 8)   per position: T + 1 row MAC (one-clock RAM read lag), num/den,
+//                          rsqrt (RS + 2), norm, product, score, output beat
+//   + 11           3 x 3 neighbour read-back (10) and done (1)
+// Default T = 21, W = 100, one Newton step: 441 + 9 + 10000 + 6400 * 35 + 11 = 234461 clocks
+// (1.56 ms at 150 MHz); the bench measures it exactly (tests/test_rtl_ncc.py). The model's timing
+// figures assume the full 441-MAC array (positions_per_clock = 1); this is the row-parallel
+// reference datapath of the same arithmetic, 35 clocks per position.
 //
 // Synthesizable Verilog-2005: template, window and score map in RAMs with synchronous reads,
-// the seed ROM initialized with $readmemh (ncc_rsqrt). No `real`, no system functions.
+// the seed ROM initialized with $readmemh (ncc_rsqrt), the only system task. No `real`.
 `timescale 1ns/1ps
 module ncc_engine #(
     parameter integer T           = 21,   // template side (ncc.template_size)
@@ -122,10 +134,14 @@ module ncc_engine #(
     wire [IX_W-1:0]   t_ra;                // read addresses, from the loop counters below
     wire [IX_W-1:0]   w_ra;
     wire [SA_W-1:0]   s_ra;
+    wire              tw_en;               // read enables (the FSM's read states)
+    wire              s_en;
     always @(posedge clk) begin
-        t_q <= tmem[t_ra];
-        w_q <= wmem[w_ra];
-        s_q <= smem[s_ra];
+        if (tw_en) begin
+            t_q <= tmem[t_ra];
+            w_q <= wmem[w_ra];
+        end
+        if (s_en) s_q <= smem[s_ra];
     end
 
     // ---- the rsqrt unit, shared: den_t once, then den_w per position
@@ -140,7 +156,7 @@ module ncc_engine #(
     // ---- FSM
     localparam [3:0] S_TIN = 4'd0, S_DENT = 4'd1, S_RST = 4'd2, S_WIN = 4'd3, S_MAC = 4'd4,
                      S_NUM = 4'd5, S_RSW = 4'd6, S_NORM = 4'd7, S_SCORE = 4'd8, S_OUT = 4'd9,
-                     S_NBR = 4'd10, S_DONE = 4'd11;
+                     S_NBR = 4'd10, S_DONE = 4'd11, S_PROD = 4'd12;
     reg [3:0] st;
     assign in_ready = (st == S_TIN) || (st == S_WIN);
 
@@ -162,51 +178,64 @@ module ncc_engine #(
     reg [SQ_W-1:0]  spp, stp;
     reg signed [NUM_W-1:0] num_r;
     reg [DEN_W-1:0] den_r;
-    reg [F+1:0]     yw;
     reg [7:0]       kw;
     reg signed [C_W-1:0] c_r;
 
-    // num = n Stp - St Sp, den_w = n Spp - Sp**2, den_t = n Stt - St**2: exact in NUM_W + 1
-    // signed bits (each product < 2**DEN_W). Formed from registers that hold still while the
-    // FSM uses the results (S_NUM, S_DENT), so a multicycle path in timing terms.
-    wire signed [NUM_W:0] num_w  = $signed({1'b0, stp}) * N - $signed({1'b0, st_acc}) * $signed({1'b0, sp});
-    wire signed [NUM_W:0] den_ww = $signed({1'b0, spp}) * N - $signed({1'b0, sp}) * $signed({1'b0, sp});
-    wire signed [NUM_W:0] dent_w = $signed({1'b0, stt_acc}) * N - $signed({1'b0, st_acc}) * $signed({1'b0, st_acc});
+    // num = n Stp - St Sp, den_w = n Spp - Sp**2, den_t = n Stt - St**2 (S_NUM, S_DENT): exact in
+    // NUM_W + 1 signed bits (each product < 2**DEN_W)
+    reg signed [NUM_W:0] num_v, den_v;
+    // the unsigned sums as non-negative signed operands (a zero sign bit prepended)
+    wire signed [SUM_W:0]  st_s  = {1'b0, st_acc};
+    wire signed [SQ_W:0]   stt_s = {1'b0, stt_acc};
+    wire signed [SUM_W:0]  sp_s  = {1'b0, sp};
+    wire signed [SQ_W:0]   spp_s = {1'b0, spp};
+    wire signed [SQ_W:0]   stp_s = {1'b0, stp};
+    wire signed [F+2:0]    yt_s  = {1'b0, yt};
+    wire signed [F+2:0]    yw_s  = {1'b0, rs_y};
 
-    // the row MAC: template row ta against window row pi + ta from column pj (T multipliers for
-    // Stp, T squarers for Spp, adder trees); its inputs change only during S_MAC
-    reg [8*W-1:0]   seg;
-    reg [SUM_W-1:0] row_s;
-    reg [SQ_W-1:0]  row_ss, row_st;
-    integer b;
-    always @* begin
-        seg    = w_q >> (8 * pj);
-        row_s  = 0;
-        row_ss = 0;
-        row_st = 0;
-        for (b = 0; b < T; b = b + 1) begin
-            row_s  = row_s + seg[8*b +: 8];
-            row_ss = row_ss + seg[8*b +: 8] * seg[8*b +: 8];
-            row_st = row_st + t_q[8*b +: 8] * seg[8*b +: 8];
+    // the row MAC: template row ta against the T window pixels of row pi + ta from column pj
+    // (T multipliers for Stp, T squarers for Spp, three adder trees); {sum p, sum p*p, sum t*p}
+    localparam integer MAC_W = SUM_W + 2 * SQ_W;
+    function [MAC_W-1:0] row_mac;
+        input [8*T-1:0] trow;
+        input [8*T-1:0] wseg;
+        reg [SUM_W-1:0] s1;
+        reg [SQ_W-1:0]  s2, s3;
+        reg [7:0]       pw, pt;
+        integer         j;
+        begin
+            s1 = 0;
+            s2 = 0;
+            s3 = 0;
+            for (j = 0; j < T; j = j + 1) begin
+                pw = wseg[8 * j +: 8];
+                pt = trow[8 * j +: 8];
+                s1 = s1 + pw;
+                s2 = s2 + pw * pw;
+                s3 = s3 + pt * pw;
+            end
+            row_mac = {s1, s2, s3};
         end
-    end
+    endfunction
 
-    // c = requant(yt * yw, F, F + 3 bits signed, NORM_ROUND, saturate)
-    wire signed [2*F+5:0] yy = $signed({1'b0, yt}) * $signed({1'b0, yw});
+    // c = requant(yt * yw, F, F + 3 bits signed, NORM_ROUND, saturate): yy_r = yt * yw registered
+    // (S_RSW), c_w read in S_NORM
+    reg  signed [2*F+5:0] yy_r;
     wire [C_W-1:0] c_w;
     fp_requant #(.IN_W(2*F+6), .IN_SIGNED(1), .OUT_W(C_W), .OUT_SIGNED(1), .SHIFT(F),
-                 .ROUNDING(NORM_ROUND), .OVERFLOW(1)) rq_norm (.x(yy), .y(c_w), .ovf());
+                 .ROUNDING(NORM_ROUND), .OVERFLOW(1)) rq_norm (.x(yy_r), .y(c_w), .ovf());
 
-    // score = requant((num * c) << (2 KMAX - kt - kw), F + 2 KMAX - S, score format)
-    wire signed [P_W-1:0]  nc  = num_r * c_r;
-    wire [7:0]             lsh = 2 * KMAX - kt - kw;
-    wire signed [PS_W-1:0] ncs = {{(2*KMAX){nc[P_W-1]}}, nc} <<< lsh;
+    // score = requant((num * c) << (2 KMAX - kt - kw), F + 2 KMAX - S, score format): ps_r is
+    // registered in S_PROD, s_w read in S_SCORE
+    reg  signed [PS_W-1:0] ps_r;
     wire [SCORE_W-1:0] s_w;
     fp_requant #(.IN_W(PS_W), .IN_SIGNED(1), .OUT_W(SCORE_W), .OUT_SIGNED(1), .SHIFT(SSHIFT),
-                 .ROUNDING(SCORE_ROUND), .OVERFLOW(SCORE_OVF)) rq_score (.x(ncs), .y(s_w), .ovf());
+                 .ROUNDING(SCORE_ROUND), .OVERFLOW(SCORE_OVF)) rq_score (.x(ps_r), .y(s_w), .ovf());
 
     // peak tracking and neighbour read-back
     reg [SCORE_W-1:0] best;
+    wire signed [SCORE_W-1:0] s_ws   = s_w;   // scores compare signed
+    wire signed [SCORE_W-1:0] best_s = best;
     reg [PEAK_W-1:0]  bi, bj;
     reg [3:0]         nk;                   // neighbour being read (0..8), issued addresses
     reg               nrd_v;
@@ -214,16 +243,25 @@ module ncc_engine #(
     reg               nin_q;                // the neighbour read lies inside the map
     wire [3:0] nk_r = nk / 4'd3;            // neighbour row offset + 1
     wire [3:0] nk_c = nk % 4'd3;            // neighbour column offset + 1
-    wire signed [IX_W+1:0] nr  = $signed({2'b00, bi}) + $signed({1'b0, nk_r}) - 1;
-    wire signed [IX_W+1:0] nc_ = $signed({2'b00, bj}) + $signed({1'b0, nk_c}) - 1;
+    wire signed [4:0] nk_rs = {1'b0, nk_r};
+    wire signed [4:0] nk_cs = {1'b0, nk_c};
+    wire signed [IX_W+1:0] bi_s = {2'b00, bi};
+    wire signed [IX_W+1:0] bj_s = {2'b00, bj};
+    wire signed [IX_W+1:0] nr   = bi_s + nk_rs - 1;
+    wire signed [IX_W+1:0] nc_  = bj_s + nk_cs - 1;
     wire nin = (nr >= 0) && (nr < R) && (nc_ >= 0) && (nc_ < R);
     wire signed [2*IX_W+3:0] nra = nr * R + nc_;
 
+    assign tw_en = (st == S_MAC) && (ta < T);
+    assign s_en  = (st == S_NBR) && (nk < 9);
     assign t_ra = ta;
     assign w_ra = pi + ta;
     assign s_ra = nra[SA_W-1:0];
 
     integer q;
+    reg [SUM_W-1:0] row_s;                  // row MAC results (blocking temporaries in S_MAC)
+    reg [SQ_W-1:0]  row_ss, row_st;
+    reg [8*W-1:0]   w_seg;
     always @(posedge clk) begin
         rs_start <= 1'b0;
         done     <= 1'b0;
@@ -261,11 +299,12 @@ module ncc_engine #(
                         in_c <= in_c + 1;
                 end
                 S_DENT: begin
+                    den_v     = stt_s * N - st_s * st_s;
                     sum_t    <= st_acc;
                     sum_tt   <= stt_acc;
-                    den_t    <= dent_w[DEN_W-1:0];
-                    flat_t   <= (dent_w == 0);
-                    rs_x     <= dent_w[DEN_W-1:0];
+                    den_t    <= den_v[DEN_W-1:0];
+                    flat_t   <= (den_v == 0);
+                    rs_x     <= den_v[DEN_W-1:0];
                     rs_start <= 1'b1;
                     st       <= S_RST;
                 end
@@ -299,6 +338,8 @@ module ncc_engine #(
                         ta      <= ta + 1;
                     end
                     if (rd_v) begin
+                        w_seg = w_q >> (8 * pj);  // the T pixels from column pj (a barrel shift)
+                        {row_s, row_ss, row_st} = row_mac(t_q, w_seg[8*T-1:0]);  // combinational
                         sp  <= sp + row_s;
                         spp <= spp + row_ss;
                         stp <= stp + row_st;
@@ -306,24 +347,30 @@ module ncc_engine #(
                     end
                 end
                 S_NUM: begin
-                    num_r    <= num_w[NUM_W-1:0];
-                    den_r    <= den_ww[DEN_W-1:0];
-                    rs_x     <= (den_ww > 0) ? den_ww[DEN_W-1:0] : {{(DEN_W-1){1'b0}}, 1'b1};
+                    num_v     = stp_s * N - st_s * sp_s;
+                    den_v     = spp_s * N - sp_s * sp_s;
+                    num_r    <= num_v[NUM_W-1:0];
+                    den_r    <= den_v[DEN_W-1:0];
+                    rs_x     <= (den_v > 0) ? den_v[DEN_W-1:0] : {{(DEN_W-1){1'b0}}, 1'b1};
                     rs_start <= 1'b1;
                     st       <= S_RSW;
                 end
                 S_RSW: if (rs_done) begin
-                    yw <= rs_y;
-                    kw <= rs_k;
-                    st <= S_NORM;
+                    yy_r <= yt_s * yw_s;
+                    kw   <= rs_k;
+                    st   <= S_NORM;
                 end
                 S_NORM: begin
                     c_r <= (den_r == 0) ? {C_W{1'b0}} : c_w;
-                    st  <= S_SCORE;
+                    st  <= S_PROD;
+                end
+                S_PROD: begin  // num * c (P_W bits), sign-extended and shifted left exactly
+                    ps_r <= (num_r * c_r) <<< (2 * KMAX - kt - kw);
+                    st   <= S_SCORE;
                 end
                 S_SCORE: begin
                     smem[sad] <= s_w;
-                    if ((pi == 0 && pj == 0) || ($signed(s_w) > $signed(best))) begin
+                    if ((pi == 0 && pj == 0) || (s_ws > best_s)) begin
                         best <= s_w;
                         bi   <= pi[PEAK_W-1:0];
                         bj   <= pj[PEAK_W-1:0];

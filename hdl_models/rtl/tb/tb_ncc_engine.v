@@ -93,6 +93,7 @@ module tb_ncc_engine;
     reg [63:0] t_first [0:CASES-1];
     always @(posedge clk) cyc <= cyc + 1;
     reg [SCORE_W-1:0] en;
+    reg [PEAK_W-1:0]  e_row, e_col;
 
     task check;  // compare one output word
         input [8*12-1:0] name;
@@ -160,6 +161,15 @@ module tb_ncc_engine;
             if (STALL) pos_ready <= ($random(seed) & 1);
             if (pos_valid && pos_ready) begin
                 idx = c * RR + beats;
+                // one exact compare of the whole beat; the per-word checks name what differs
+                e_row = beats / R;
+                e_col = beats % R;
+                if ({pos_row, pos_col, score, sum_w, sum_ww, sum_tw, num, den_w} ===
+                    {e_row, e_col, e_score[idx],
+                     e_sw[idx], e_sww[idx], e_stw[idx], e_num[idx], e_denw[idx]} &&
+                    beats < RR)
+                    words = words + 8;
+                else begin
                 check("pos_row", c, beats, beats / R, pos_row);
                 check("pos_col", c, beats, beats % R, pos_col);
                 check("score", c, beats, e_score[idx], score);
@@ -168,6 +178,7 @@ module tb_ncc_engine;
                 check("sum_tw", c, beats, e_stw[idx], sum_tw);
                 check("num", c, beats, e_num[idx], num);
                 check("den_w", c, beats, e_denw[idx], den_w);
+                end
                 beats = beats + 1;
             end
             if (done) begin  // registered at the previous edge
