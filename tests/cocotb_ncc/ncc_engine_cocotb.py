@@ -1,0 +1,165 @@
+"""cocotb bench of hdl_models/rtl/ncc_engine.v with hdl_models.ncc as the live scoreboard.
+
+Seeded random cases are streamed into the engine through its in_valid/in_ready port (with random
+gaps) and every position beat is taken with random pos_ready back-pressure; for each case the
+bit-accurate model is run on the same template and window and every output word is compared:
+per position score, sum_w, sum_ww, sum_tw, num, den_w and the beat order; per case sum_t,
+sum_tt, den_t, flat, peak, peak_score and the 3x3 neighbourhood with its edge flags.
+
+Configured by the runner (tests/test_cocotb_ncc.py) through the environment:
+NCC_COCOTB_CONFIG (the ncc section as JSON, the same one the Verilog parameters come from),
+NCC_COCOTB_CASES, NCC_COCOTB_SEED.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+import cocotb
+from cocotb.clock import Clock
+from cocotb.triggers import ReadOnly, RisingEdge
+
+from fixedpoint.settings import from_dict
+from hdl_models.ncc import NCCConfig, ncc
+
+
+def case_inputs(rng: np.random.Generator, k: int, T: int, W: int, textures: np.ndarray):
+    """Template [T, T] and window [W, W] (uint8) of case k: eight kinds in turn, so that every
+    datapath corner comes up many times (exact matches, flat windows and templates, extremes)."""
+    kind = k % 8
+    if kind == 7:  # a crop of a real scikit-image texture, the template cut out with noise
+        w = textures[k // 8].copy()
+    elif kind == 3:  # low contrast: 4 grey levels
+        v = int(rng.integers(0, 252))
+        w = rng.integers(v, v + 4, (W, W)).astype(np.uint8)
+    elif kind == 6:  # extremes only
+        w = (rng.integers(0, 2, (W, W)) * 255).astype(np.uint8)
+    else:
+        w = rng.integers(0, 256, (W, W)).astype(np.uint8)
+    r, c = (int(a) for a in rng.integers(0, W - T + 1, 2))
+    if kind == 0:
+        t = rng.integers(0, 256, (T, T)).astype(np.uint8)
+    elif kind in (1, 3, 6):  # exact cut-out: a peak of 1.0
+        t = w[r:r + T, c:c + T].copy()
+    else:  # cut-out with gain, offset and noise
+        t = w[r:r + T, c:c + T] * rng.uniform(0.7, 1.3) + rng.uniform(-30, 30) + rng.normal(0, 4, (T, T))
+        t = np.clip(np.round(t), 0, 255).astype(np.uint8)
+    if kind == 4:  # a flat band across the window: flat-window positions
+        r0 = int(rng.integers(0, W - T + 1))
+        w[r0:r0 + T + 1, :] = int(rng.integers(0, 256))
+    if kind == 5:  # a flat template: every score 0
+        t[:] = int(rng.integers(0, 256))
+    return t, w
+
+
+def _signed(v: int, bits: int) -> int:
+    return v - (1 << bits) if v >> (bits - 1) else v
+
+
+async def drive_case(dut, rng, t: np.ndarray, w: np.ndarray) -> None:
+    """Stream the template then the window, one pixel per accepted clock, with random gaps."""
+    for p in np.concatenate([t.ravel(), w.ravel()]):
+        if rng.random() < 0.1:
+            dut.in_valid.value = 0
+            await RisingEdge(dut.clk)
+        dut.in_pixel.value = int(p)
+        dut.in_valid.value = 1
+        while True:
+            await ReadOnly()  # in_ready as the next edge will see it
+            ready = int(dut.in_ready.value)
+            await RisingEdge(dut.clk)
+            if ready:
+                break
+    dut.in_valid.value = 0
+
+
+@cocotb.test()
+async def random_cases_match_the_model(dut):
+    cfg = from_dict(NCCConfig, json.loads(os.environ["NCC_COCOTB_CONFIG"]), "ncc")
+    cases = int(os.environ.get("NCC_COCOTB_CASES", "1000"))
+    seed = int(os.environ.get("NCC_COCOTB_SEED", "1"))
+    T, W = cfg.template_size, cfg.window_size
+    R = W - T + 1
+    sw = cfg.score_fmt.word
+    assert int(dut.T.value) == T and int(dut.W.value) == W, "the engine was built for another size"
+
+    from vectors.stages.warp import textured_sources
+
+    rng = np.random.default_rng(seed)
+    textures = textured_sources(rng, (cases + 7) // 8, W)
+    cocotb.start_soon(Clock(dut.clk, 10, unit="ns").start())
+    dut.rst.value = 1
+    dut.in_valid.value = 0
+    dut.pos_ready.value = 0
+    for _ in range(3):
+        await RisingEdge(dut.clk)
+    dut.rst.value = 0
+
+    bad: list[str] = []
+    words = 0
+    seen = {"flat_windows": 0, "flat_templates": 0, "edge_peaks": 0, "peak_one": 0}
+
+    def check(name, k, index, expected, got):
+        nonlocal words
+        words += 1
+        if int(expected) != int(got) and len(bad) < 20:
+            bad.append(f"case {k} {name}[{index}]: expected {int(expected)} got {int(got)}")
+        return int(expected) == int(got)
+
+    for k in range(cases):
+        t, w = case_inputs(rng, k, T, W, textures)
+        await drive_case(dut, rng, t, w)
+        res = ncc(t, w, cfg, keep_sums=True)  # the scoreboard: the bit-accurate model, live
+        s = res.sums
+        for b in range(R * R):
+            await ReadOnly()  # settled: a beat just taken has dropped pos_valid by now
+            if int(dut.pos_valid.value) == 0:
+                await RisingEdge(dut.pos_valid)
+                await ReadOnly()
+            i, j = divmod(b, R)
+            check("pos_row", k, b, i, dut.pos_row.value.to_unsigned())
+            check("pos_col", k, b, j, dut.pos_col.value.to_unsigned())
+            check("score", k, b, res.score[i, j], dut.score.value.to_signed())
+            check("sum_w", k, b, s["sum_w"][i, j], dut.sum_w.value.to_unsigned())
+            check("sum_ww", k, b, s["sum_ww"][i, j], dut.sum_ww.value.to_unsigned())
+            check("sum_tw", k, b, s["sum_tw"][i, j], dut.sum_tw.value.to_unsigned())
+            check("num", k, b, s["num"][i, j], dut.num.value.to_signed())
+            check("den_w", k, b, s["den_w"][i, j], dut.den_w.value.to_unsigned())
+            # take the beat after 0..2 clocks of back-pressure
+            await RisingEdge(dut.clk)
+            for _ in range(int(rng.integers(0, 3))):
+                await RisingEdge(dut.clk)
+            dut.pos_ready.value = 1
+            await RisingEdge(dut.clk)
+            dut.pos_ready.value = 0
+        await RisingEdge(dut.done)
+        await ReadOnly()
+        check("sum_t", k, 0, s["sum_t"], dut.sum_t.value.to_unsigned())
+        check("sum_tt", k, 0, s["sum_tt"], dut.sum_tt.value.to_unsigned())
+        check("den_t", k, 0, s["den_t"], dut.den_t.value.to_unsigned())
+        check("flat", k, 0, min(res.per_case["flat_windows"], 65535), dut.flat.value.to_unsigned())
+        pr, pc = (int(v) for v in res.peak)
+        check("peak_row", k, 0, pr, dut.peak_row.value.to_unsigned())
+        check("peak_col", k, 0, pc, dut.peak_col.value.to_unsigned())
+        check("peak_score", k, 0, res.peak_score, dut.peak_score.value.to_signed())
+        check("nbr_row_ok", k, 0, 0 < pr < R - 1, int(dut.nbr_row_ok.value))
+        check("nbr_col_ok", k, 0, 0 < pc < R - 1, int(dut.nbr_col_ok.value))
+        nbr = dut.nbr.value.to_unsigned()
+        for q in range(9):
+            rr, cc = pr + q // 3 - 1, pc + q % 3 - 1
+            e = res.score[rr, cc] if 0 <= rr < R and 0 <= cc < R else 0
+            check("nbr", k, q, e, _signed((nbr >> (q * sw)) & ((1 << sw) - 1), sw))
+        seen["flat_windows"] += int(res.per_case["flat_windows"] > 0)
+        seen["flat_templates"] += int(res.per_case["flat_templates"])
+        seen["edge_peaks"] += int(not (0 < pr < R - 1 and 0 < pc < R - 1))
+        seen["peak_one"] += int(res.peak_score >= (1 << cfg.score_fmt.frac) - 4)
+        await RisingEdge(dut.clk)
+
+    dut._log.info("NCC_COCOTB cases=%d words=%d mismatches=%d seen=%s", cases, words, len(bad), json.dumps(seen))
+    assert not bad, "\n".join(bad)
+    assert words == cases * (8 * R * R + 18)  # 8 per beat, 18 per case
+    # the corners were exercised, not just the easy middle
+    assert min(seen.values()) >= cases // 16, seen

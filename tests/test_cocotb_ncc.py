@@ -1,0 +1,77 @@
+"""cocotb: ncc_engine.v against the live bit-accurate model, 1,000+ seeded random cases.
+
+Builds the engine with cocotb_tools.runner (Icarus) under a non-default NCC configuration (the
+golden sets and tests/test_rtl_ncc.py cover the default arithmetic): small template and window,
+another rsqrt unit (8-bit ROM, two Newton steps, 18 fractional bits, HALF_EVEN), truncating
+norm and a s12.10 score rounded half away from zero. The cocotb bench
+(tests/cocotb_ncc/ncc_engine_cocotb.py) streams the cases with random input gaps and output
+back-pressure and compares every word with hdl_models.ncc run on the same case.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("cocotb", reason="cocotb is not installed (pip install cocotb)")
+from cocotb_tools.check_results import get_results  # noqa: E402
+from cocotb_tools.runner import get_runner  # noqa: E402
+
+from fixedpoint import Format, Overflow, Rounding  # noqa: E402
+from fixedpoint.settings import from_dict  # noqa: E402
+from hdl_models.ncc import NCCConfig  # noqa: E402
+from vectors.rtl_replay import RTL_DIR, have_iverilog  # noqa: E402
+
+from .test_rtl_ncc import write_lut  # noqa: E402
+
+if not have_iverilog():
+    if os.environ.get("CI"):
+        pytest.fail("iverilog is not installed on this CI machine (.ci/run installs it)", pytrace=False)
+    pytest.skip("iverilog not installed (apt-get install iverilog)", allow_module_level=True)
+
+pytestmark = pytest.mark.rtl
+
+#: the ncc section the engine is built with and the model runs (the same dict, so they agree)
+NCC_SECTION = {"template_size": 4, "window_size": 8,
+               "rsqrt": {"lut_bits": 8, "newton_steps": 2, "frac": 18, "rounding": "HALF_EVEN"},
+               "norm_rounding": "TRUNCATE", "score_fmt": "s12.10", "score_rounding": "HALF_AWAY",
+               "score_overflow": "SATURATE"}
+CASES = 1024
+SEED = 1607
+
+
+def engine_parameters(cfg: NCCConfig, lut: Path) -> dict:
+    """ncc_engine's Verilog parameters for an ncc configuration."""
+    rs = cfg.rsqrt
+    return {"T": cfg.template_size, "W": cfg.window_size, "RS_L": rs.lut_bits, "RS_STEPS": rs.newton_steps,
+            "RS_F": rs.frac, "RS_ROUND": int(rs.rounding), "NORM_ROUND": int(cfg.norm_rounding),
+            "SCORE_W": cfg.score_fmt.word, "SCORE_FRAC": cfg.score_fmt.frac,
+            "SCORE_ROUND": int(cfg.score_rounding), "SCORE_OVF": int(cfg.score_overflow), "LUT_FILE": f'"{lut}"'}
+
+
+def test_engine_matches_the_live_model_on_random_cases(tmp_path):
+    cfg = from_dict(NCCConfig, NCC_SECTION, "ncc")
+    assert cfg.score_fmt == Format(12, 10) and cfg.rsqrt.rounding is Rounding.HALF_EVEN
+    assert cfg.score_overflow is Overflow.SATURATE
+    lut = write_lut(tmp_path / "rsqrt_lut.hex", cfg.rsqrt.lut_bits, cfg.rsqrt.frac)
+    runner = get_runner("icarus")
+    build = tmp_path / "build"
+    runner.build(sources=[RTL_DIR / f for f in ("fp_requant.v", "ncc_rsqrt.v", "ncc_engine.v")],
+                 hdl_toplevel="ncc_engine", parameters=engine_parameters(cfg, lut), build_dir=build,
+                 always=True, timescale=("1ns", "1ps"))
+    root = str(Path(__file__).resolve().parent.parent)
+    env = {"NCC_COCOTB_CONFIG": json.dumps(NCC_SECTION), "NCC_COCOTB_CASES": str(CASES),
+           "NCC_COCOTB_SEED": str(SEED),
+           "PYTHONPATH": os.pathsep.join([root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
+    results = runner.test(hdl_toplevel="ncc_engine", test_module="tests.cocotb_ncc.ncc_engine_cocotb",
+                          build_dir=build, test_dir=tmp_path, extra_env=env, seed=SEED)
+    tests, failed = get_results(Path(results))
+    log = ""
+    for f in tmp_path.glob("**/*.log"):
+        log += f.read_text(errors="replace")
+    assert tests == 1 and failed == 0, f"{failed} of {tests} cocotb tests failed"
+    shutil.rmtree(build, ignore_errors=True)
