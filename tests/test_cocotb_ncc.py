@@ -2,8 +2,9 @@
 
 Builds the engine with cocotb_tools.runner (Icarus) under a non-default NCC configuration (the
 golden sets and tests/test_rtl_ncc.py cover the default arithmetic): small template and window,
-another rsqrt unit (8-bit ROM, two Newton steps, 18 fractional bits, HALF_EVEN), truncating
-norm and a s12.10 score rounded half away from zero. The cocotb bench
+another rsqrt unit (8-bit ROM, 18 fractional bits, HALF_EVEN; one Newton step to keep the
+simulation short: 0, 2, 3 and 4 steps are replayed by test_rtl_ncc.py's rsqrt-unit test),
+truncating norm and a s12.10 score rounded half away from zero. Each case is about 560 clocks. The cocotb bench
 (tests/cocotb_ncc/ncc_engine_cocotb.py) streams the cases with random input gaps and output
 back-pressure and compares every word with hdl_models.ncc run on the same case.
 """
@@ -37,10 +38,10 @@ pytestmark = pytest.mark.rtl
 
 #: the ncc section the engine is built with and the model runs (the same dict, so they agree)
 NCC_SECTION = {"template_size": 4, "window_size": 8,
-               "rsqrt": {"lut_bits": 8, "newton_steps": 2, "frac": 18, "rounding": "HALF_EVEN"},
+               "rsqrt": {"lut_bits": 8, "newton_steps": 1, "frac": 18, "rounding": "HALF_EVEN"},
                "norm_rounding": "TRUNCATE", "score_fmt": "s12.10", "score_rounding": "HALF_AWAY",
                "score_overflow": "SATURATE"}
-CASES = 1024
+CASES = int(os.environ.get("NCC_COCOTB_CASES", "1024"))
 SEED = 1607
 
 

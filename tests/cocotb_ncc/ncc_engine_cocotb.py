@@ -15,12 +15,13 @@ from __future__ import annotations
 
 import json
 import os
+import time
 
 import numpy as np
 
 import cocotb
 from cocotb.clock import Clock
-from cocotb.triggers import ReadOnly, RisingEdge
+from cocotb.triggers import FallingEdge, ReadOnly, RisingEdge
 
 from fixedpoint.settings import from_dict
 from hdl_models.ncc import NCCConfig, ncc
@@ -60,20 +61,29 @@ def _signed(v: int, bits: int) -> int:
 
 
 async def drive_case(dut, rng, t: np.ndarray, w: np.ndarray) -> None:
-    """Stream the template then the window, one pixel per accepted clock, with random gaps."""
-    for p in np.concatenate([t.ravel(), w.ravel()]):
-        if rng.random() < 0.1:
-            dut.in_valid.value = 0
-            await RisingEdge(dut.clk)
-        dut.in_pixel.value = int(p)
-        dut.in_valid.value = 1
-        while True:
-            await ReadOnly()  # in_ready as the next edge will see it
-            ready = int(dut.in_ready.value)
-            await RisingEdge(dut.clk)
-            if ready:
-                break
-    dut.in_valid.value = 0
+    """Stream the template then the window, one pixel per accepted clock, with random gaps.
+
+    Works on falling edges, where everything is settled: the word put on the bus there is taken
+    at the next rising edge exactly when in_ready (a function of the engine's state) is high.
+    """
+    px = [int(v) for v in np.concatenate([t.ravel(), w.ravel()])]
+    gaps = set(np.flatnonzero(rng.random(2 * len(px)) < 0.05).tolist())  # clocks with in_valid low
+    clk, valid, pixel, ready = dut.clk, dut.in_valid, dut.in_pixel, dut.in_ready
+    fall = FallingEdge(clk)
+    i = 0
+    n = 0
+    while i < len(px):
+        await fall
+        n += 1
+        if n in gaps:
+            valid.value = 0
+            continue
+        pixel.value = px[i]
+        valid.value = 1
+        if ready.value:
+            i += 1
+    await fall
+    valid.value = 0
 
 
 @cocotb.test()
@@ -88,12 +98,16 @@ async def random_cases_match_the_model(dut):
 
     from vectors.stages.warp import textured_sources
 
+    t0 = time.process_time()
+    ncc(np.zeros((T, T), np.uint8), np.zeros((W, W), np.uint8), cfg)  # compile the model's kernel first
+    t_model = time.process_time() - t0
     rng = np.random.default_rng(seed)
     textures = textured_sources(rng, (cases + 7) // 8, W)
+    t0 = time.process_time()
     cocotb.start_soon(Clock(dut.clk, 10, unit="ns").start())
     dut.rst.value = 1
     dut.in_valid.value = 0
-    dut.pos_ready.value = 0
+    dut.pos_ready.value = 1
     for _ in range(3):
         await RisingEdge(dut.clk)
     dut.rst.value = 0
@@ -115,10 +129,9 @@ async def random_cases_match_the_model(dut):
         res = ncc(t, w, cfg, keep_sums=True)  # the scoreboard: the bit-accurate model, live
         s = res.sums
         for b in range(R * R):
-            await ReadOnly()  # settled: a beat just taken has dropped pos_valid by now
-            if int(dut.pos_valid.value) == 0:
-                await RisingEdge(dut.pos_valid)
-                await ReadOnly()
+            # beats are at least T + 10 clocks apart: the next one has not risen yet
+            await RisingEdge(dut.pos_valid)
+            await ReadOnly()
             i, j = divmod(b, R)
             check("pos_row", k, b, i, dut.pos_row.value.to_unsigned())
             check("pos_col", k, b, j, dut.pos_col.value.to_unsigned())
@@ -128,13 +141,15 @@ async def random_cases_match_the_model(dut):
             check("sum_tw", k, b, s["sum_tw"][i, j], dut.sum_tw.value.to_unsigned())
             check("num", k, b, s["num"][i, j], dut.num.value.to_signed())
             check("den_w", k, b, s["den_w"][i, j], dut.den_w.value.to_unsigned())
-            # take the beat after 0..2 clocks of back-pressure
-            await RisingEdge(dut.clk)
-            for _ in range(int(rng.integers(0, 3))):
-                await RisingEdge(dut.clk)
-            dut.pos_ready.value = 1
-            await RisingEdge(dut.clk)
-            dut.pos_ready.value = 0
+            # pos_ready is high: the beat is taken at the next rising edge, unless a quarter of
+            # the beats are held back 1..3 clocks (pos_ready low from the falling edge before)
+            stall = int(rng.integers(-8, 4))
+            if stall > 0:
+                await FallingEdge(dut.clk)
+                dut.pos_ready.value = 0
+                for _ in range(stall):
+                    await FallingEdge(dut.clk)
+                dut.pos_ready.value = 1
         await RisingEdge(dut.done)
         await ReadOnly()
         check("sum_t", k, 0, s["sum_t"], dut.sum_t.value.to_unsigned())
@@ -156,9 +171,9 @@ async def random_cases_match_the_model(dut):
         seen["flat_templates"] += int(res.per_case["flat_templates"])
         seen["edge_peaks"] += int(not (0 < pr < R - 1 and 0 < pc < R - 1))
         seen["peak_one"] += int(res.peak_score >= (1 << cfg.score_fmt.frac) - 4)
-        await RisingEdge(dut.clk)
 
-    dut._log.info("NCC_COCOTB cases=%d words=%d mismatches=%d seen=%s", cases, words, len(bad), json.dumps(seen))
+    dut._log.info("NCC_COCOTB cases=%d words=%d mismatches=%d seen=%s cpu_s: model_compile=%.1f cases=%.1f",
+                  cases, words, len(bad), json.dumps(seen), t_model, time.process_time() - t0)
     assert not bad, "\n".join(bad)
     assert words == cases * (8 * R * R + 18)  # 8 per beat, 18 per case
     # the corners were exercised, not just the easy middle
