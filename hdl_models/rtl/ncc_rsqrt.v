@@ -51,23 +51,24 @@ module ncc_rsqrt #(
     wire [F+1:0]    mn   = xs[F+1:0];
     wire [L-1:0]    addr = mn[F+1:F+2-L] - (1 << (L - 2));
 
-    // ---- Newton step datapath: one registered product p per clock, rounded by fp_requant
-    // (r_f = rnd(p >> F), r_f1 = rnd(p >> (F + 1))) into the operand of the next product:
-    //   P_YY: p = y*y,   P_MT: p = m * rnd(p >> F) = m*t,   P_YU: p = y * (3*2**F - rnd(p >> F)),
-    //   P_Y:  y = rnd(p >> (F + 1))
+    // ---- Newton step datapath: one registered product per clock, rounded by fp_requant into
+    // the operand of the next product (r_f = rnd(pr >> F), r_f1 = rnd(py >> (F + 1))):
+    //   P_YY: pr = y*y,   P_MT: pr = m * rnd(pr >> F) = m*t,   P_YU: py = y * (3*2**F - rnd(pr >> F)),
+    //   P_Y:  y = rnd(py >> (F + 1))
+    // (py is a register of its own so that each rounder only sees its own products.)
     localparam [2:0] IDLE = 3'd0, ROM = 3'd1, P_YY = 3'd2, P_MT = 3'd3, P_YU = 3'd4, P_Y = 3'd5;
     reg  [2:0]           st;
     reg  [7:0]           step;
     reg                  zero;
     reg  [L-1:0]         ra;
     reg  signed [YW-1:0] m, yr;
-    reg  signed [PW-1:0] pr;
+    reg  signed [PW-1:0] pr, py;
     wire signed [YW-1:0] three = 3 <<< F;
     wire signed [YW-1:0] r_f, r_f1;
     fp_requant #(.IN_W(PW), .IN_SIGNED(1), .OUT_W(YW), .OUT_SIGNED(1), .SHIFT(F),
                  .ROUNDING(ROUND), .OVERFLOW(0)) rq_f  (.x(pr), .y(r_f),  .ovf());
     fp_requant #(.IN_W(PW), .IN_SIGNED(1), .OUT_W(YW), .OUT_SIGNED(1), .SHIFT(F + 1),
-                 .ROUNDING(ROUND), .OVERFLOW(0)) rq_f1 (.x(pr), .y(r_f1), .ovf());
+                 .ROUNDING(ROUND), .OVERFLOW(0)) rq_f1 (.x(py), .y(r_f1), .ovf());
 
     always @(posedge clk) begin
         done <= 1'b0;
@@ -91,7 +92,7 @@ module ncc_rsqrt #(
                 end
                 P_YY: begin pr <= yr * yr;                 st <= P_MT; end
                 P_MT: begin pr <= m * r_f;               st <= P_YU; end  // t = r_f
-                P_YU: begin pr <= yr * (three - r_f);    st <= P_Y; end  // u = r_f
+                P_YU: begin py <= yr * (three - r_f);    st <= P_Y; end  // u = r_f
                 P_Y: begin
                     if (step == STEPS) begin  // all steps done (or none asked): yr is the result
                         y    <= zero ? {(F+2){1'b0}} : yr[F+1:0];
