@@ -112,16 +112,18 @@ async def random_cases_match_the_model(dut):
         await RisingEdge(dut.clk)
     dut.rst.value = 0
 
-    bad: list[str] = []
+    bad: list[str] = []  # the first 20 mismatches
     words = 0
+    mismatches = 0
     seen = {"flat_windows": 0, "flat_templates": 0, "edge_peaks": 0, "peak_one": 0}
 
     def check(name, k, index, expected, got):
-        nonlocal words
+        nonlocal words, mismatches
         words += 1
-        if int(expected) != int(got) and len(bad) < 20:
-            bad.append(f"case {k} {name}[{index}]: expected {int(expected)} got {int(got)}")
-        return int(expected) == int(got)
+        if int(expected) != int(got):
+            mismatches += 1
+            if len(bad) < 20:
+                bad.append(f"case {k} {name}[{index}]: expected {int(expected)} got {int(got)}")
 
     for k in range(cases):
         t, w = case_inputs(rng, k, T, W, textures)
@@ -173,8 +175,8 @@ async def random_cases_match_the_model(dut):
         seen["peak_one"] += int(res.peak_score >= (1 << cfg.score_fmt.frac) - 4)
 
     dut._log.info("NCC_COCOTB cases=%d words=%d mismatches=%d seen=%s cpu_s: model_compile=%.1f cases=%.1f",
-                  cases, words, len(bad), json.dumps(seen), t_model, time.process_time() - t0)
-    assert not bad, "\n".join(bad)
+                  cases, words, mismatches, json.dumps(seen), t_model, time.process_time() - t0)
+    assert mismatches == 0, f"{mismatches} mismatches, the first:\n" + "\n".join(bad)
     assert words == cases * (8 * R * R + 18)  # 8 per beat, 18 per case
     # the corners were exercised, not just the easy middle
     assert min(seen.values()) >= cases // 16, seen
