@@ -94,6 +94,13 @@ def run_bench(set_dir: Path, work: Path, stall: bool = False, timeout: float = 3
     m = re.search(r"RESULT errors=(\d+) words=(\d+)", log)
     assert m, f"no RESULT line: {log[-500:]}"
     cyc = re.search(r"CYCLES total=(\d+) per_case=(\d+)", log)
+    # the widths the engine derived from T must be the set's words (the bench's own copies of
+    # them could agree with a wrong engine and truncate both sides alike)
+    wid = re.search(r"WIDTHS sum=(\d+) sq=(\d+) den=(\d+) num=(\d+) peak=(\d+)", log)
+    assert wid, log[-500:]
+    ports = {p["name"]: p["word"] for p in manifest["ports"]}
+    assert tuple(int(v) for v in wid.groups()) == (ports["sum_t"], ports["sum_tt"], ports["den_t"], ports["num"],
+                                                   ports["peak"]), wid.group(0)
     return {"errors": int(m.group(1)), "words": int(m.group(2)), "timeout": "timeout" in log,
             "cycles_per_case": int(cyc.group(2)) if cyc else None,
             "mismatches": [ln for ln in log.splitlines() if ln.startswith("MISMATCH")], "log": log,

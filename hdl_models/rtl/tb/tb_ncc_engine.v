@@ -117,6 +117,9 @@ module tb_ncc_engine;
             $finish;
         end
         seed = SEED;
+        // the engine's derived port widths, which the test compares with the manifest's words
+        $display("WIDTHS sum=%0d sq=%0d den=%0d num=%0d peak=%0d", dut.SUM_W, dut.SQ_W, dut.DEN_W, dut.NUM_W,
+                 dut.PEAK_W);
         $readmemh({dir, "/template.hex"}, tpix);
         $readmemh({dir, "/window.hex"}, wpix);
         $readmemh({dir, "/score.hex"}, e_score);
