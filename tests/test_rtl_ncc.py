@@ -2,9 +2,11 @@
 
 Every output word of the engine is compared by tb_ncc_engine.v: per-position scores and exact
 intermediates, per-case sums, flat count, integer peak, peak score and the 3x3 neighbourhood the
-subpixel step reads. The three committed golden sets are replayed, then real-image cases emitted
-from the model here (textures of scikit-image, shipped with the installed package). The rsqrt
-seed ROM is written from hdl_models.rsqrt (the model's own table) beside the compiled bench.
+subpixel step reads. The three committed golden sets are replayed (and the cycle count measured
+against the documented one), then real-image cases emitted from the model here (photographs of
+scikit-image, shipped with the installed package); edited golden words must fail, handshake
+stalls must not matter; the rsqrt unit alone is replayed under five more configurations. The
+rsqrt seed ROM is written from hdl_models.rsqrt (the model's own table) beside the compiled bench.
 """
 
 from __future__ import annotations

@@ -110,7 +110,8 @@ module tb_ncc_engine;
         end
     endtask
 
-    // stimulus (its own loop variable ci: c belongs to the output side): every case's template then window, one pixel per accepted beat
+    // stimulus: every case's template then window, one pixel per accepted beat (its own loop
+    // variable ci: c belongs to the output side)
     initial begin
         if (!$value$plusargs("dir=%s", dir)) begin
             $display("RESULT error=no +dir given");
