@@ -81,10 +81,13 @@ class Item:
     lutram_bits: int = 0
     ext_bits: int = 0
     formula: str = ""
+    lut: int = 0  # fabric LUTs (LUT1..6); predicted for the RTL blocks (rtl_block_resources) only
+    ff: int = 0
 
     def as_dict(self) -> dict:
         return {"block": self.block, "what": self.what, "dsp": self.dsp, "bram18": self.bram18,
-                "lutram_bits": self.lutram_bits, "ext_bits": self.ext_bits, "formula": self.formula}
+                "lutram_bits": self.lutram_bits, "ext_bits": self.ext_bits, "lut": self.lut, "ff": self.ff,
+                "formula": self.formula}
 
 
 @dataclass
@@ -124,9 +127,39 @@ class Resources:
         self.add(it)
         return it
 
+    def product(self, block: str, what: str, wa: int, wb: int, a: int, b: int, *, unsigned: bool = False) -> Item:
+        """Add one product of ``wa`` x ``wb`` bits, on DSP slices or, below :data:`DSP_MIN_PRODUCT_BITS`, in LUTs.
+
+        ``unsigned`` operands take one more bit each on the signed DSP ports.
+        """
+        if wa + wb < DSP_MIN_PRODUCT_BITS:
+            lut = product_luts(wa, wb)
+            it = Item(block, what, lut=lut, formula=f"{wa}x{wb}-bit product: {wa + wb} < {DSP_MIN_PRODUCT_BITS} "
+                                                    f"result bits, in LUTs (~{lut})")
+        else:
+            sa, sb = (wa + 1, wb + 1) if unsigned else (wa, wb)
+            k = dsp_per_product(sa, sb, a, b)
+            it = Item(block, what, dsp=k, formula=f"{sa}x{sb}-bit product x {k} DSP")
+        self.add(it)
+        return it
+
+    def logic(self, block: str, what: str, lut: int, formula: str, ff: int = 0) -> Item:
+        """Add fabric logic: ``lut`` LUTs and ``ff`` flip-flops."""
+        it = Item(block, what, lut=int(lut), ff=int(ff), formula=formula)
+        self.add(it)
+        return it
+
     @property
     def dsp(self) -> int:
         return sum(i.dsp for i in self.items)
+
+    @property
+    def lut(self) -> int:
+        return sum(i.lut for i in self.items)
+
+    @property
+    def ff(self) -> int:
+        return sum(i.ff for i in self.items)
 
     @property
     def bram18(self) -> int:
@@ -153,3 +186,155 @@ class Resources:
 
 def _mbit(bits: int) -> str:
     return f"{bits / 2 ** 20:.2f} Mib" if bits >= 2 ** 20 else f"{bits / 1024:.1f} Kib"
+
+
+# --------------------------------------------------------------------------------------------
+# The RTL blocks (hdl_models/rtl), counted as synthesis maps them (held against Yosys
+# synth_xilinx -family xc7 by hdl_models.synth and tests/test_synth.py). The stage models build
+# their products from the same functions (timing_fft: the butterfly; timing_image: the bilinear
+# interpolator), so a fix here moves the stage totals of ``visinav rate`` too.
+# --------------------------------------------------------------------------------------------
+
+#: A product with fewer result bits than this stays in LUTs: Yosys' mul2dsp maps to DSP48E1 only
+#: products of >= 9 result bits (DSP_Y_MINWIDTH), e.g. the bilinear weight ax * ay at F <= 4.
+DSP_MIN_PRODUCT_BITS = 9
+
+
+def product_luts(wa: int, wb: int) -> int:
+    """LUTs of a small fabric multiplier: about one LUT per partial-product bit pair (wa wb / 2)."""
+    return max(1, (wa * wb + 1) // 2)
+
+
+def requant_luts(in_w: int, in_signed: bool, out_w: int, out_signed: bool, shift: int, rounding: int,
+                 overflow: int) -> tuple:
+    """LUTs of one fp_requant, by part: (total, formula).
+
+    n = in_w - shift bits survive the shift. Rounding (not TRUNCATE) adds 1 to them: a carry chain
+    with about one LUT per two bits (ceil(n / 2)), the round-up decision (1) and, for HALF_EVEN /
+    HALF_AWAY, the sticky OR of the shift - 1 dropped bits (ceil((shift - 1) / 6), 6-input LUTs).
+    SATURATE selects among q, hi and lo per output bit (out_w LUTs) after a range compare of the
+    n + 1 - out_w bits above the output (ceil(/2), carry-chain compare); WRAP keeps the low bits
+    (wires) and only the ovf flag costs a reduction (ceil(/6)). A left shift or a TRUNCATE is wires.
+    """
+    n = in_w - max(shift, 0)
+    above = max(n + (0 if in_signed else 1) - out_w + (0 if out_signed else 1), 0)
+    parts = []
+    if rounding and shift > 0:
+        parts.append(("round +1", math.ceil(n / 2) + 1))
+        if rounding in (2, 3) and shift > 1:
+            parts.append(("sticky", math.ceil((shift - 1) / 6)))
+    if overflow:
+        parts.append(("saturate", out_w + math.ceil(above / 2)))
+    else:
+        parts.append(("ovf", math.ceil(above / 6) if above else 0))
+    total = sum(v for _, v in parts)
+    return total, " + ".join(f"{k} {v}" for k, v in parts) + f" (n = {n})"
+
+
+def requant_resources(res: "Resources", block: str, in_w: int, in_signed: bool, out_w: int, out_signed: bool,
+                      shift: int, rounding: int, overflow: int, what: str = "requantizer") -> None:
+    lut, f = requant_luts(in_w, in_signed, out_w, out_signed, shift, rounding, overflow)
+    res.logic(block, what, lut, f"{in_w}->{out_w} bits >> {shift}: {f}")
+
+
+def butterfly_resources(res: "Resources", block: str, w_in: int, t: int, w_out: int, rounding: int = 2,
+                        overflow: int = 1, a: int = 25, b: int = 18, *, conj_full_width: bool = True,
+                        what: str = "butterfly") -> None:
+    """One radix-2 butterfly with its complex multiply (fp_butterfly.v).
+
+    DSP: b_re W_re and b_im W_re are w_in x t products. W'_im = inverse ? -W_im : W_im is negated
+    at the sum width SW = w_in + t + 2 in fp_butterfly.v, and synthesis cannot narrow a negation
+    (it does not know -W_im fits t + 1 bits), so with ``conj_full_width`` (the RTL as written) the
+    two b W'_im products are w_in x SW and split across DSPs; a core that negates in t + 1 bits
+    (``conj_full_width=False``, the stage model's core) takes w_in x (t + 1).
+    LUT: the four sums a 2**F +- P in fabric carry chains (4 SW: the products leave the DSPs
+    separately), per sum four fp_requant at shifts F..F+3 and the 4:1 shift multiplexer
+    (w_out), and the magnitude OR (2 LUTs per bit: four XORs and an OR of 8 inputs).
+    """
+    sw, f = w_in + t + 2, t - 1
+    wi = sw if conj_full_width else t + 1
+    for part in ("b_re W_re", "b_im W_re"):
+        res.product(block, f"{what}: {part}", w_in, t, a, b)
+    for part in ("b_re W'_im", "b_im W'_im"):
+        res.product(block, f"{what}: {part} (W'_im {wi} bits)", w_in, wi, a, b)
+    res.logic(block, f"{what}: sums a 2**F +- P", 4 * sw, f"4 x {sw}-bit fabric adders")
+    for k in range(4):
+        rq, fq = requant_luts(sw, True, w_out, True, f + k, rounding, overflow)
+        res.logic(block, f"{what}: 4 requantizers at shift F+{k}", 4 * rq, f"4 x ({fq})")
+    res.logic(block, f"{what}: 4:1 shift multiplexers", 4 * w_out, f"4 x {w_out} bits")
+    res.logic(block, f"{what}: magnitude OR", 2 * (w_out - 1), f"2 x {w_out - 1} bits")
+
+
+def bilinear_weight_bits(F: int, C: int, table: int) -> list:
+    """Significant bits of the four weights w00..w11 the tap products see.
+
+    C >= 2F: w = q << (C - 2F) has C - 2F constant-zero LSBs, which synthesis strips from the
+    product (wreduce): 2F + 1 bits, except w00 / w11 under OpenCV's table (TABLE = 0), whose
+    -/+ z correction fills every one of the C + 1 bits. C < 2F: rounded weights, C + 1 bits.
+    """
+    if C >= 2 * F:
+        full = C + 1
+        return [full if table == 0 else 2 * F + 1, 2 * F + 1, 2 * F + 1, full if table == 0 else 2 * F + 1]
+    return [C + 1] * 4
+
+
+def bilinear_resources(res: "Resources", block: str, F: int, C: int, table: int = 1, wround: int = 2,
+                       oround: int = 1, a: int = 25, b: int = 18, *, weight_products: bool = True,
+                       what: str = "bilinear") -> None:
+    """One bilinear interpolator lane (fp_bilinear.v).
+
+    DSP: the weight products q_ab = by_a bx_b are unsigned (F+1)x(F+1), (F+1)xF, Fx(F+1) and FxF
+    (by1 = ay and bx1 = ax have no 2**F term), each on a DSP when its result has >= 9 bits; the
+    four taps p w are u8 x weight (:func:`bilinear_weight_bits`). ``weight_products`` False: the
+    weights come from a ROM (the stage's OPENCV table), not products.
+    LUT: the output requantizer (C + 10 -> 8 bits); with C > 2F the tap products have different
+    stripped LSBs so their sum leaves the DSP cascade: 3 fabric adders of 2F + 10 bits; with C < 2F
+    four weight requantizers (2F+1 -> C+1), the residual 2**C - sum (C + 4), the max tree (3 compares
+    of C + 1 bits, ~ (C+1)/2 each, and their muxes C + 1) and the residual add into one weight (C + 1).
+    The complements 2**F - a are inverters (2 F).
+    """
+    if weight_products:
+        for name, wa, wb in (("by0 bx0", F + 1, F + 1), ("by0 bx1", F + 1, F), ("by1 bx0", F, F + 1),
+                             ("by1 bx1", F, F)):
+            res.product(block, f"{what}: weight {name}", wa, wb, a, b, unsigned=True)
+    for k, wbits in enumerate(bilinear_weight_bits(F, C, table)):
+        res.product(block, f"{what}: tap p{k // 2}{k % 2} x w{k // 2}{k % 2}", 8, wbits, a, b, unsigned=True)
+    if not weight_products:
+        return
+    res.logic(block, f"{what}: complements 2**F - a", 2 * F, f"2 x {F} inverters")
+    if C > 2 * F:
+        res.logic(block, f"{what}: tap sum in fabric", 3 * (2 * F + 10), f"3 x {2 * F + 10}-bit adders")
+    if C < 2 * F:
+        rq, fq = requant_luts(2 * F + 1, False, C + 1, False, 2 * F - C, wround, 1)
+        res.logic(block, f"{what}: 4 weight requantizers", 4 * rq, f"4 x ({fq})")
+        cw = C + 1
+        res.logic(block, f"{what}: residual, max tree, add", (C + 4) + 3 * (math.ceil(cw / 2) + cw) + cw,
+                  f"residual {C + 4} + 3 x (compare {math.ceil(cw / 2)} + mux {cw}) + add {cw}")
+    requant_resources(res, block, C + 10, False, 8, False, C, oround, 1, what=f"{what}: output requantizer")
+
+
+def _rtl_param(params: dict, name: str, defaults: dict) -> int:
+    return int(params.get(name, defaults[name]))
+
+
+def rtl_block_resources(block: str, params: dict, a: int = 25, b: int = 18) -> "Resources":
+    """The model's DSP48E1, BRAM18, LUT and FF lines for one RTL block (hdl_models/rtl) at ``params``.
+
+    Parameters missing from ``params`` take the RTL's own defaults (read from the Verilog).
+    """
+    from .synth import rtl_defaults  # the RTL's parameter defaults: one source, the Verilog
+
+    d = rtl_defaults(block)
+    p = lambda k: _rtl_param(params, k, d)  # noqa: E731
+    res = Resources()
+    if block == "fp_requant":
+        requant_resources(res, block, p("IN_W"), bool(p("IN_SIGNED")), p("OUT_W"), bool(p("OUT_SIGNED")),
+                          p("SHIFT"), p("ROUNDING"), p("OVERFLOW"))
+    elif block == "fp_butterfly":
+        butterfly_resources(res, block, p("W_IN"), p("T"), p("W_OUT"), p("ROUNDING"), p("OVERFLOW"), a, b)
+    elif block == "fp_bilinear":
+        bilinear_resources(res, block, p("F"), p("C"), p("TABLE"), p("WROUND"), p("OROUND"), a, b)
+    else:
+        raise KeyError(f"no resource model for RTL block {block!r}")
+    # every block in rtl/ is combinational today: no registers (a pipelined block adds its FFs here)
+    return res
