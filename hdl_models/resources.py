@@ -143,6 +143,13 @@ class Resources:
         self.add(it)
         return it
 
+    def add_copies(self, other: "Resources", count: int) -> None:
+        """Add ``count`` copies of every line of ``other`` (e.g. one block per lane or per stage)."""
+        for i in other.items:
+            self.add(Item(i.block, f"{i.what} (x{count})" if count != 1 else i.what, i.dsp * count, i.bram18 * count,
+                          i.lutram_bits * count, i.ext_bits * count,
+                          f"{count} x ({i.formula})" if count != 1 else i.formula, i.lut * count, i.ff * count))
+
     def logic(self, block: str, what: str, lut: int, formula: str, ff: int = 0) -> Item:
         """Add fabric logic: ``lut`` LUTs and ``ff`` flip-flops."""
         it = Item(block, what, lut=int(lut), ff=int(ff), formula=formula)
@@ -239,7 +246,7 @@ def requant_resources(res: "Resources", block: str, in_w: int, in_signed: bool, 
 
 def butterfly_resources(res: "Resources", block: str, w_in: int, t: int, w_out: int, rounding: int = 2,
                         overflow: int = 1, a: int = 25, b: int = 18, *, conj_full_width: bool = True,
-                        what: str = "butterfly") -> None:
+                        fabric: bool = True, what: str = "butterfly") -> None:
     """One radix-2 butterfly with its complex multiply (fp_butterfly.v).
 
     DSP: b_re W_re and b_im W_re are w_in x t products. W'_im = inverse ? -W_im : W_im is negated
@@ -257,6 +264,8 @@ def butterfly_resources(res: "Resources", block: str, w_in: int, t: int, w_out: 
         res.product(block, f"{what}: {part}", w_in, t, a, b)
     for part in ("b_re W'_im", "b_im W'_im"):
         res.product(block, f"{what}: {part} (W'_im {wi} bits)", w_in, wi, a, b)
+    if not fabric:  # the stage models count DSP and BRAM only
+        return
     res.logic(block, f"{what}: sums a 2**F +- P", 4 * sw, f"4 x {sw}-bit fabric adders")
     for k in range(4):
         rq, fq = requant_luts(sw, True, w_out, True, f + k, rounding, overflow)
@@ -280,7 +289,7 @@ def bilinear_weight_bits(F: int, C: int, table: int) -> list:
 
 def bilinear_resources(res: "Resources", block: str, F: int, C: int, table: int = 1, wround: int = 2,
                        oround: int = 1, a: int = 25, b: int = 18, *, weight_products: bool = True,
-                       what: str = "bilinear") -> None:
+                       fabric: bool = True, what: str = "bilinear") -> None:
     """One bilinear interpolator lane (fp_bilinear.v).
 
     DSP: the weight products q_ab = by_a bx_b are unsigned (F+1)x(F+1), (F+1)xF, Fx(F+1) and FxF
@@ -299,7 +308,7 @@ def bilinear_resources(res: "Resources", block: str, F: int, C: int, table: int 
             res.product(block, f"{what}: weight {name}", wa, wb, a, b, unsigned=True)
     for k, wbits in enumerate(bilinear_weight_bits(F, C, table)):
         res.product(block, f"{what}: tap p{k // 2}{k % 2} x w{k // 2}{k % 2}", 8, wbits, a, b, unsigned=True)
-    if not weight_products:
+    if not (weight_products and fabric):
         return
     res.logic(block, f"{what}: complements 2**F - a", 2 * F, f"2 x {F} inverters")
     if C > 2 * F:

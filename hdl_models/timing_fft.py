@@ -87,7 +87,7 @@ from dataclasses import dataclass, field
 
 from .fft_config import FFTArch, FFTConfig, FFTMatchConfig, FFTScaling, stage_widths
 from .platform import DesignError, PlatformConfig
-from .resources import Resources
+from .resources import Resources, butterfly_resources
 
 
 class CoreArch(enum.Enum):
@@ -209,7 +209,7 @@ def core_timing(cfg: FFTConfig, plat: PlatformConfig, arch: CoreArch | None = No
                         else "N + (N - 1) + m L (reorder buffer, delay lines 2**s)")
         res.memory(block, "input reorder buffer (ping-pong)", 2 * n, 2 * w0, lutram_max_depth=lut)
         for s in range(m):
-            res.products(block, f"stage {s} complex multiplier", 4, ins[s], t, dev.dsp_a, dev.dsp_b)
+            _butterfly(res, block, f"stage {s} complex multiplier", cfg, ins[s], outs[s], dev)
             if bfp:
                 res.memory(block, f"stage {s} BFP frame buffer (ping-pong)", 2 * n, 2 * ins[s], lutram_max_depth=lut)
             else:
@@ -223,7 +223,7 @@ def core_timing(cfg: FFTConfig, plat: PlatformConfig, arch: CoreArch | None = No
         f["frame_cycles"] = "N + m (N/2 + L) + N (load, compute, unload)"
         f["latency"] = "N + m (N/2 + L)"
         wmax = max(outs + [w0])
-        res.products(block, "butterfly complex multiplier", 4, max(ins), t, dev.dsp_a, dev.dsp_b)
+        _butterfly(res, block, "butterfly complex multiplier", cfg, max(ins), max(outs), dev)
         res.memory(block, "in-place data memory (2 banks)", n // 2, 2 * wmax, copies=2, lutram_max_depth=lut)
         res.memory(block, "twiddle ROM", n // 2, 2 * t, lutram_max_depth=lut)
         exact = True
@@ -243,6 +243,17 @@ def core_timing(cfg: FFTConfig, plat: PlatformConfig, arch: CoreArch | None = No
     else:  # pragma: no cover - enum is closed
         raise DesignError(f"unknown FFT architecture {arch}")
     return CoreTiming(arch, n, frame, latency, latency + n, exact, res, f)
+
+
+def _butterfly(res: Resources, block: str, what: str, cfg: FFTConfig, w_in: int, w_out: int, dev) -> None:
+    """The DSP products of one radix-2 butterfly: the RTL block's formula (resources.butterfly_resources).
+
+    The core negates W_im for the inverse transform in t + 1 bits (conj_full_width False): the
+    study's core, not fp_butterfly.v as written, which negates at the full sum width and takes
+    2 more DSP48E1 (``visinav rate --synth``).
+    """
+    butterfly_resources(res, block, w_in, cfg.twiddle_width, w_out, int(cfg.rounding), int(cfg.overflow),
+                        dev.dsp_a, dev.dsp_b, conj_full_width=False, fabric=False, what=what)
 
 
 @dataclass

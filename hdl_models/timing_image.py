@@ -67,7 +67,7 @@ from dataclasses import dataclass, field
 
 from .ncc import NCCConfig, Subpixel, exact_bits
 from .platform import DesignError, PlatformConfig
-from .resources import Resources
+from .resources import Resources, bilinear_resources
 from .warp import Mapping, WarpConfig, WeightTable
 
 
@@ -127,12 +127,15 @@ def warp_timing(cfg: WarpConfig, plat: PlatformConfig, out_size: int, name: str 
         res.products(b, "coordinates u = U r, v = V r", 2 * p, cfg.num_fmt.word, Fr + 2, dev.dsp_a, dev.dsp_b)
         res.memory(b, "reciprocal seed ROM (per 2 lanes)", 1 << (cfg.recip.lut_bits - 1), Fr + 1,
                    copies=math.ceil(p / 2), lutram_max_depth=plat.lutram_max_depth)
-    if cfg.weight_table is WeightTable.PRODUCT:
-        res.products(b, "bilinear weights by_a bx_b", 4 * p, F + 2, F + 2, dev.dsp_a, dev.dsp_b)
-    else:
+    product = cfg.weight_table is WeightTable.PRODUCT
+    if not product:
         res.memory(b, "bilinear weight ROM (per 2 lanes)", 1 << (2 * F), 4 * C, copies=math.ceil(p / 2),
                    lutram_max_depth=plat.lutram_max_depth)
-    res.products(b, "taps x weights", 4 * p, 9, C + 2, dev.dsp_a, dev.dsp_b)
+    # weight and tap products of one lane: the formula of the RTL block fp_bilinear (synthesis-checked)
+    lane = Resources()
+    bilinear_resources(lane, b, F, C, 1 if product else 0, int(cfg.weight_rounding), int(cfg.out_rounding),
+                       dev.dsp_a, dev.dsp_b, weight_products=product, fabric=False)
+    res.add_copies(lane, p)
     f = {"interval": f"T_o ceil(T_o / p) = {out_size} x ceil({out_size} / {p})",
          "latency": f"interval + L_coord {terms['coordinates']} + L_interp {terms['interpolation']}"}
     notes = []
