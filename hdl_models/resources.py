@@ -208,34 +208,39 @@ DSP_MIN_PRODUCT_BITS = 9
 
 
 def product_luts(wa: int, wb: int) -> int:
-    """LUTs of a small fabric multiplier: about one LUT per partial-product bit pair (wa wb / 2)."""
-    return max(1, (wa * wb + 1) // 2)
+    """LUTs of a small fabric multiplier: about one LUT per partial-product bit (wa wb; the adder
+    tree's LUTs absorb the ANDs)."""
+    return max(1, wa * wb)
 
 
 def requant_luts(in_w: int, in_signed: bool, out_w: int, out_signed: bool, shift: int, rounding: int,
                  overflow: int) -> tuple:
     """LUTs of one fp_requant, by part: (total, formula).
 
-    n = in_w - shift bits survive the shift. Rounding (not TRUNCATE) adds 1 to them: a carry chain
-    with about one LUT per two bits (ceil(n / 2)), the round-up decision (1) and, for HALF_EVEN /
+    n = in_w - shift bits survive the shift; ``above`` of them (plus the rounding carry) lie above
+    the output word. Rounding (not TRUNCATE) adds 1 on the carry chain (CARRY4, no LUTs: Yosys
+    drives its inputs straight from the bits), plus the round-up decision (1) and, for HALF_EVEN /
     HALF_AWAY, the sticky OR of the shift - 1 dropped bits (ceil((shift - 1) / 6), 6-input LUTs).
-    SATURATE selects among q, hi and lo per output bit (out_w LUTs) after a range compare of the
-    n + 1 - out_w bits above the output (ceil(/2), carry-chain compare); WRAP keeps the low bits
-    (wires) and only the ovf flag costs a reduction (ceil(/6)). A left shift or a TRUNCATE is wires.
+    SATURATE selects among q, hi and lo per output bit (out_w LUTs) after the range compare: a
+    signed output is a two-sided compare of q, a carry chain over the n kept bits (~1 LUT per 2
+    bits, ceil(n / 2)) and the above bits (ceil(above / 2)); an unsigned output only checks that
+    the above bits are zero (ceil(above / 6)). WRAP keeps the low bits (wires): only the ovf flag
+    costs a reduction, ceil(above / 6). A left shift or a TRUNCATE adds nothing.
     """
     n = in_w - max(shift, 0)
     above = max(n + (0 if in_signed else 1) - out_w + (0 if out_signed else 1), 0)
     parts = []
     if rounding and shift > 0:
-        parts.append(("round +1", math.ceil(n / 2) + 1))
+        parts.append(("round-up", 1))
         if rounding in (2, 3) and shift > 1:
             parts.append(("sticky", math.ceil((shift - 1) / 6)))
     if overflow:
-        parts.append(("saturate", out_w + math.ceil(above / 2)))
+        cmp = math.ceil(n / 2) + math.ceil(above / 2) if out_signed else math.ceil(above / 6)
+        parts.append(("saturate", out_w + cmp))
     else:
         parts.append(("ovf", math.ceil(above / 6) if above else 0))
     total = sum(v for _, v in parts)
-    return total, " + ".join(f"{k} {v}" for k, v in parts) + f" (n = {n})"
+    return total, " + ".join(f"{k} {v}" for k, v in parts) + f" (n = {n}, above = {above})"
 
 
 def requant_resources(res: "Resources", block: str, in_w: int, in_signed: bool, out_w: int, out_signed: bool,
