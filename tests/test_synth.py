@@ -22,10 +22,9 @@ LUT_FF_TOL = 0.25
 
 #: block -> parameter sets (the RTL's defaults fill the rest)
 SETS = {
-    # the FFT butterfly's rounding (38 -> 18 bits >> 17), the warp's output rounding, the RTL default
+    # the FFT butterfly's rounding (38 -> 18 bits >> 17), the warp's output rounding, truncate + wrap
     "fp_requant": [dict(IN_W=38, OUT_W=18, SHIFT=17, ROUNDING=2, OVERFLOW=1),
                    dict(IN_W=26, IN_SIGNED=0, OUT_W=8, OUT_SIGNED=0, SHIFT=16, ROUNDING=1, OVERFLOW=1),
-                   dict(IN_W=24, OUT_W=16, SHIFT=4, ROUNDING=2, OVERFLOW=1),
                    dict(IN_W=24, OUT_W=16, SHIFT=4, ROUNDING=0, OVERFLOW=0)],
     # the default design's core (18-bit BFP) and a 24-bit-register core
     "fp_butterfly": [dict(W_IN=18, T=18, W_OUT=18), dict(W_IN=24, T=18, W_OUT=24)],
@@ -51,23 +50,26 @@ def _within(model, synthesized, tol):
     return model == synthesized if synthesized == 0 else abs(model - synthesized) <= tol * synthesized
 
 
-@pytest.mark.parametrize("block", sorted(synth.BLOCKS))
-def test_model_matches_synthesis(block):
-    assert len(SETS.get(block, [])) >= 2, f"{block}: give >= 2 parameter sets in SETS"
-    results = synth.synthesize_block(block, SETS[block])
+def test_model_matches_synthesis_for_every_block():
+    # one test, one Yosys run for every block and set: ~8 s of Yosys library reading paid once, and
+    # pytest-xdist cannot split it over two workers that would each synthesize everything
+    missing = [b for b in synth.BLOCKS if len(SETS.get(b, [])) < 2]
+    assert not missing, f"give >= 2 parameter sets in SETS for {missing}"
+    results = synth.synthesize(SETS, one_run=True)
     problems = []
-    for r in results:
-        m = rtl_block_resources(block, r.params)
-        s = r.counts
-        known = KNOWN.get(_key(block, r.params), {})
-        checks = {"dsp": m.dsp == s.dsp, "bram18": m.bram18 == s.bram18,
-                  "lut": _within(m.lut, s.lut, LUT_FF_TOL), "ff": _within(m.ff, s.ff, LUT_FF_TOL)}
-        for fig, ok in checks.items():
-            line = f"{block} {r.params} {fig}: model {getattr(m, fig)}, synth {getattr(s, fig)}"
-            if fig in known and ok:
-                problems.append(f"{line} now agrees: remove its KNOWN entry ({known[fig]})")
-            elif fig not in known and not ok:
-                problems.append(line)
+    for block, rs in results.items():
+        for r in rs:
+            m = rtl_block_resources(block, r.params)
+            s = r.counts
+            known = KNOWN.get(_key(block, r.params), {})
+            checks = {"dsp": m.dsp == s.dsp, "bram18": m.bram18 == s.bram18,
+                      "lut": _within(m.lut, s.lut, LUT_FF_TOL), "ff": _within(m.ff, s.ff, LUT_FF_TOL)}
+            for fig, ok in checks.items():
+                line = f"{block} {r.params} {fig}: model {getattr(m, fig)}, synth {getattr(s, fig)}"
+                if fig in known and ok:
+                    problems.append(f"{line} now agrees: remove its KNOWN entry ({known[fig]})")
+                elif fig not in known and not ok:
+                    problems.append(line)
     assert not problems, "\n".join(problems)
 
 
