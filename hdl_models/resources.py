@@ -257,14 +257,15 @@ def butterfly_resources(res: "Resources", block: str, w_in: int, t: int, w_out: 
     DSP: b_re W_re and b_im W_re are w_in x t products. W'_im = inverse ? -W_im : W_im is negated
     at the sum width SW = w_in + t + 2 in fp_butterfly.v, and synthesis cannot narrow a negation
     (it does not know -W_im fits t + 1 bits), so with ``conj_full_width`` (the RTL as written) the
-    two b W'_im products are w_in x SW and split across DSPs; a core that negates in t + 1 bits
-    (``conj_full_width=False``, the stage model's core) takes w_in x (t + 1).
+    two b W'_im products are w_in x SW and split across DSPs. A core that conjugates by subtracting
+    b W_im in the DSP post-adder (ALUMODE) instead (``conj_full_width=False``, the stage model's
+    core) keeps four w_in x t products (a t + 1-bit -W_im would need 2 DSPs once w_in > 18).
     LUT: the four sums a 2**F +- P in fabric carry chains (4 SW: the products leave the DSPs
     separately), per sum four fp_requant at shifts F..F+3 and the 4:1 shift multiplexer
     (w_out), and the magnitude OR (2 LUTs per bit: four XORs and an OR of 8 inputs).
     """
     sw, f = w_in + t + 2, t - 1
-    wi = sw if conj_full_width else t + 1
+    wi = sw if conj_full_width else t
     for part in ("b_re W_re", "b_im W_re"):
         res.product(block, f"{what}: {part}", w_in, t, a, b)
     for part in ("b_re W'_im", "b_im W'_im"):
@@ -311,7 +312,9 @@ def bilinear_resources(res: "Resources", block: str, F: int, C: int, table: int 
         for name, wa, wb in (("by0 bx0", F + 1, F + 1), ("by0 bx1", F + 1, F), ("by1 bx0", F, F + 1),
                              ("by1 bx1", F, F)):
             res.product(block, f"{what}: weight {name}", wa, wb, a, b, unsigned=True)
-    for k, wbits in enumerate(bilinear_weight_bits(F, C, table)):
+    # weights read from a ROM (BRAM) have no constant LSBs synthesis could strip: C + 1 bits each
+    bits = bilinear_weight_bits(F, C, table) if weight_products else [C + 1] * 4
+    for k, wbits in enumerate(bits):
         res.product(block, f"{what}: tap p{k // 2}{k % 2} x w{k // 2}{k % 2}", 8, wbits, a, b, unsigned=True)
     if not (weight_products and fabric):
         return

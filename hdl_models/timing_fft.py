@@ -248,9 +248,9 @@ def core_timing(cfg: FFTConfig, plat: PlatformConfig, arch: CoreArch | None = No
 def _butterfly(res: Resources, block: str, what: str, cfg: FFTConfig, w_in: int, w_out: int, dev) -> None:
     """The DSP products of one radix-2 butterfly: the RTL block's formula (resources.butterfly_resources).
 
-    The core negates W_im for the inverse transform in t + 1 bits (conj_full_width False): the
-    study's core, not fp_butterfly.v as written, which negates at the full sum width and takes
-    2 more DSP48E1 (``visinav rate --synth``).
+    The core takes conj(W) for the inverse transform by subtracting b W_im in the DSP post-adder
+    (conj_full_width False: four w x t products), not as fp_butterfly.v is written, which negates
+    W_im at the full sum width and takes 2 more DSP48E1 at 18 x 18 (``visinav rate --synth``).
     """
     butterfly_resources(res, block, w_in, cfg.twiddle_width, w_out, int(cfg.rounding), int(cfg.overflow),
                         dev.dsp_a, dev.dsp_b, conj_full_width=False, fabric=False, what=what)
