@@ -119,16 +119,16 @@ def _non_finite(obj, where=""):
 
 def format_synth(rows) -> str:
     """Model vs synthesis, one line per RTL block and parameter set."""
-    head = (f"{'block':<13} {'parameters':<70} {'DSP m/s':>8} {'BRAM m/s':>8} {'LUT m/s':>10} {'FF m/s':>8} "
-            f"{'synth s':>7}")
+    head = (f"{'block':<13} {'parameters':<74} {'DSP m/s':>8} {'BRAM m/s':>8} {'LUT m/s':>10} {'FF m/s':>8} "
+            f"{'wall s':>7} {'CPU s':>6}")
     out = ["RTL blocks, model / Yosys synth_xilinx -family xc7" + (f" ({rows[0]['yosys'].split(' (')[0]})" if rows else ""),
            head, "-" * len(head)]
     for r in rows:
         m, s = r["model"], r["synth"]
         ps = " ".join(f"{k}={v}" for k, v in r["params"].items())
-        out.append(f"{r['block']:<13} {ps:<70} {m['dsp']:>3}/{s['dsp']:<4} {m['bram18']:>3}/{s['bram18']:<4} "
-                   f"{m['lut']:>4}/{s['lut']:<5} {m['ff']:>3}/{s['ff']:<4} {r['seconds']:>7.1f}")
-    out.append("synth s: wall time of the block's Yosys run (all its parameter sets in one run)")
+        out.append(f"{r['block']:<13} {ps:<74} {m['dsp']:>3}/{s['dsp']:<4} {m['bram18']:>3}/{s['bram18']:<4} "
+                   f"{m['lut']:>4}/{s['lut']:<5} {m['ff']:>3}/{s['ff']:<4} {r['seconds']:>7.1f} {r['cpu_seconds']:>6.1f}")
+    out.append("m/s: model / synthesis; wall s, CPU s: the block's Yosys run (all its parameter sets in one run)")
     return "\n".join(out)
 
 
