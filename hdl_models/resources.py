@@ -304,8 +304,9 @@ def bilinear_resources(res: "Resources", block: str, F: int, C: int, table: int 
     weights come from a ROM (the stage's OPENCV table), not products.
     LUT: the output requantizer (C + 10 -> 8 bits); with C > 2F the tap products have different
     stripped LSBs so their sum leaves the DSP cascade: 3 fabric adders of 2F + 10 bits; with C < 2F
-    four weight requantizers (2F+1 -> C+1), the residual 2**C - sum (C + 4), the max tree (3 compares
-    of C + 1 bits, ~ (C+1)/2 each, and their muxes C + 1) and the residual add into one weight (C + 1).
+    every operator of the RTL's weight correction: four weight requantizers (2F+1 -> C+1), the
+    residual 2**C - sum (4 adders of C + 4 bits), the max tree (3 compares of C + 1 bits, ~ (C+1)/2
+    each, and 3 muxes), the first-max flags (3 equalities) and four conditional adds (C + 1 each).
     The complements 2**F - a are inverters (2 F).
     """
     if weight_products:
@@ -325,8 +326,10 @@ def bilinear_resources(res: "Resources", block: str, F: int, C: int, table: int 
         rq, fq = requant_luts(2 * F + 1, False, C + 1, False, 2 * F - C, wround, 1)
         res.logic(block, f"{what}: 4 weight requantizers", 4 * rq, f"4 x ({fq})")
         cw = C + 1
-        res.logic(block, f"{what}: residual, max tree, add", (C + 4) + 3 * (math.ceil(cw / 2) + cw) + cw,
-                  f"residual {C + 4} + 3 x (compare {math.ceil(cw / 2)} + mux {cw}) + add {cw}")
+        res.logic(block, f"{what}: residual 2**C - sum", 4 * (C + 4), f"4 x {C + 4}-bit adders (3 sum, 1 subtract)")
+        res.logic(block, f"{what}: max tree", 3 * (math.ceil(cw / 2) + cw), f"3 x (compare {math.ceil(cw / 2)} + mux {cw})")
+        res.logic(block, f"{what}: first-max select", 3 * math.ceil(cw / 3), f"3 x {cw}-bit equality (3 bit pairs a LUT)")
+        res.logic(block, f"{what}: residual added to one weight", 4 * cw, f"4 x {cw}-bit conditional adders")
     requant_resources(res, block, C + 10, False, 8, False, C, oround, 1, what=f"{what}: output requantizer")
 
 

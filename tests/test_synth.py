@@ -28,8 +28,9 @@ SETS = {
                    dict(IN_W=24, OUT_W=16, SHIFT=4, ROUNDING=0, OVERFLOW=0)],
     # the default design's core (18-bit BFP) and a 24-bit-register core
     "fp_butterfly": [dict(W_IN=18, T=18, W_OUT=18), dict(W_IN=24, T=18, W_OUT=24)],
-    # the default design's (C = 2F), weights scaled (C > 2F), OpenCV's table at F = 4 (one product in LUTs)
-    "fp_bilinear": [dict(F=8, C=16, TABLE=1), dict(F=10, C=24, TABLE=1), dict(F=8, C=20, TABLE=1),
+    # the default design's (C = 2F), weights scaled (C > 2F), rounded (C < 2F), OpenCV's table at F = 4
+    # (one weight product in LUTs)
+    "fp_bilinear": [dict(F=8, C=16, TABLE=1), dict(F=10, C=24, TABLE=1), dict(F=8, C=12, TABLE=1),
                     dict(F=4, C=8, TABLE=0)],
 }
 
