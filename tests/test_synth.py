@@ -38,8 +38,9 @@ SETS = {
 KNOWN = {
     ("fp_butterfly", (("T", 18), ("W_IN", 18), ("W_OUT", 18))): {
         "dsp": "Yosys 0.71 gives 5 DSP48E1 where the split products give 6 (2 x 18x18 + 2 x 18x38), but its "
-               "netlist differs from the RTL on random vectors under iverilog (one DSP48E1 has B = 0): a "
-               "mapping error, not a figure to fit"},
+               "netlist differs from the RTL under iverilog with Yosys' DSP48E1 model (730 of 1500 random vectors; "
+               "one DSP48E1 has B = 0; the bilinear netlist, as a control, matches 20000 of 20000): a mapping "
+               "error, not a figure to fit"},
 }
 
 
