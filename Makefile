@@ -20,7 +20,7 @@ setup: $(STAMP)
 
 # pytest exit 5 (no test collected) is a failure too.
 test: $(STAMP)
-	@OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -n 2 -q tests; rc=$$?; \
+	@OPENBLAS_NUM_THREADS=1 $(BIN)/python -m pytest -n 2 -q --durations=30 tests; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
 
 test-fast: $(STAMP)

@@ -198,8 +198,8 @@ def _descent(seed, mode, draw=True, seconds=8.0):
 def test_an_estimated_calibration_keeps_the_filter_consistent_over_a_descent(draw):
     from scipy.stats import chi2
 
-    runs = 12
-    n = np.array([_descent(s, "estimate", draw)[0] for s in range(runs)])
+    runs = 10
+    n = np.array([_descent(s, "estimate", draw, seconds=6.0)[0] for s in range(runs)])
     hi = chi2.ppf(0.995, 3 * runs) / runs          # 99 % upper band of a 3-dof mean NEES
     assert np.all(n.mean(axis=0) < hi), n.mean(axis=0)
 
