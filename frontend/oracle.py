@@ -277,28 +277,38 @@ class OracleFrontend:
         (R_GtoC, p_CinG), alt = self._true_pose(event.t)
         ended, alive = [], []
         cam, b = self.cam, self.cfg.border_px
-        for tr in self.tracks:
-            p_C = R_GtoC @ (tr.p_FinG - p_CinG)
-            ok = p_C[2] > 1.0
-            if ok:
-                if self.cal is cam and not cam.distorted:
-                    u = cam.fx * p_C[0] / p_C[2] + cam.cx
-                    v = cam.fy * p_C[1] / p_C[2] + cam.cy
-                else:
-                    # as the MLs: the true lens, then the calibrated model (sim.camera.measured_pixels)
-                    from sim.camera import measured_pixels
+        # every live track projected in one batch (one measured_pixels call per image, not one
+        # per track); each value is the one-track computation's bit for bit: the same mat-vec per
+        # track, the lens round trip per point (per_point), the noise drawn in track order
+        n_tr = len(self.tracks)
+        uv_all = np.full((n_tr, 2), np.nan)
+        if n_tr:
+            p_C = np.array([R_GtoC @ (tr.p_FinG - p_CinG) for tr in self.tracks])
+            front = p_C[:, 2] > 1.0
+            if self.cal is cam and not cam.distorted:
+                uv_all[front, 0] = cam.fx * p_C[front, 0] / p_C[front, 2] + cam.cx
+                uv_all[front, 1] = cam.fy * p_C[front, 1] / p_C[front, 2] + cam.cy
+            elif front.any():
+                # as the MLs: the true lens, then the calibrated model (sim.camera.measured_pixels)
+                from sim.camera import measured_pixels
 
-                    u, v = measured_pixels(cam, self.cal, p_C[None, :])[0]
-                ok = b <= u <= cam.width - 1 - b and b <= v <= cam.height - 1 - b
-            if ok:
-                uv, _, _ = self._noisy(np.array([[u, v]]), "of", alt, outliers=False)
-                tr.obs.append((clone_id, (float(uv[0, 0]), float(uv[0, 1]))))
-                if len(tr.obs) >= self.cfg.of_track_length:
-                    ended.append(tr)
+                uv_all[front] = measured_pixels(cam, self.cal, p_C[front], per_point=True)
+            with np.errstate(invalid="ignore"):
+                seen = front & (b <= uv_all[:, 0]) & (uv_all[:, 0] <= cam.width - 1 - b) \
+                    & (b <= uv_all[:, 1]) & (uv_all[:, 1] <= cam.height - 1 - b)
+            # one (n, 2) draw is the n one-row draws of the per-track loop, in the same order
+            uv_seen, _, _ = self._noisy(uv_all[seen], "of", alt, outliers=False)
+            j = 0
+            for tr, ok in zip(self.tracks, seen):
+                if ok:
+                    tr.obs.append((clone_id, (float(uv_seen[j, 0]), float(uv_seen[j, 1]))))
+                    j += 1
+                    if len(tr.obs) >= self.cfg.of_track_length:
+                        ended.append(tr)
+                    else:
+                        alive.append(tr)
                 else:
-                    alive.append(tr)
-            else:
-                ended.append(tr)
+                    ended.append(tr)
         self.tracks = alive
         need = self.cfg.max_ofs - len(alive)
         if need > 0:

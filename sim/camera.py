@@ -78,28 +78,60 @@ def _distort_jacobian(x, y, dist):
     return j11, j12, j21, j22
 
 
-def undistort(xy_d, dist, iterations: int = 20, tol: float = 1e-13) -> np.ndarray:
+def undistort(xy_d, dist, iterations: int = 20, tol: float = 1e-13, per_point: bool = False) -> np.ndarray:
     """Distorted normalized coordinates (n, 2) -> ideal normalized coordinates (n, 2).
 
     Newton's method on :func:`distort` from ``x = x_d`` (quadratic convergence: a few steps reach
     1e-13 in normalized units, ~1e-10 px, for any lens the config accepts, whose distortion map
-    is monotonic over the image, see :func:`distortion_problem`).
+    is monotonic over the image, see :func:`distortion_problem`). The iteration stops when the
+    largest residual of the batch is below ``tol``; ``per_point=True`` stops each point on its
+    own residual instead, so every point gets, bit for bit, what a call with that point alone
+    gives (callers batch what were one-point calls without changing a bit).
     """
     xy_d = np.asarray(xy_d, dtype=np.float64)
     shape = xy_d.shape
     xd = xy_d.reshape(-1, 2)
-    p = xd.copy()
+    x0, y0 = xd[:, 0].copy(), xd[:, 1].copy()
+    k1, k2, p1, p2, k3 = (float(v) for v in dist)
+    x, y = x0.copy(), y0.copy()
+    if not len(x):
+        return np.stack([x, y], axis=-1).reshape(shape)
+    idx = None  # per_point: the indices still iterating (None: all)
     for _ in range(iterations):
-        f = distort(p, dist) - xd
-        j11, j12, j21, j22 = _distort_jacobian(p[:, 0], p[:, 1], dist)
+        if idx is None:
+            px, py, tx, ty = x, y, x0, y0
+        else:
+            px, py, tx, ty = x[idx], y[idx], x0[idx], y0[idx]
+        # the arithmetic of distort() and _distort_jacobian(), term for term in the same order
+        # (so the result is theirs bit for bit), without their per-call stacking
+        r2 = px * px + py * py
+        a = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        f0 = (a * px + 2.0 * p1 * px * py + p2 * (r2 + 2.0 * px * px)) - tx
+        f1 = (a * py + p1 * (r2 + 2.0 * py * py) + 2.0 * p2 * px * py) - ty
+        da = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+        j11 = a + 2.0 * px * px * da + 2.0 * p1 * py + 6.0 * p2 * px
+        j12 = 2.0 * px * py * da + 2.0 * p1 * px + 2.0 * p2 * py
+        j21 = 2.0 * px * py * da + 2.0 * p1 * px + 2.0 * p2 * py
+        j22 = a + 2.0 * py * py * da + 6.0 * p1 * py + 2.0 * p2 * px
         det = j11 * j22 - j12 * j21
-        dx = (j22 * f[:, 0] - j12 * f[:, 1]) / det
-        dy = (-j21 * f[:, 0] + j11 * f[:, 1]) / det
-        p[:, 0] -= dx
-        p[:, 1] -= dy
-        if np.max(np.abs(f)) < tol:
+        dx = (j22 * f0 - j12 * f1) / det
+        dy = (-j21 * f0 + j11 * f1) / det
+        if idx is None:
+            x -= dx
+            y -= dy
+            if not per_point:
+                if np.max(np.abs(np.stack([f0, f1], axis=-1))) < tol:
+                    break
+                continue
+            idx = np.arange(len(x))
+        else:
+            x[idx] = px - dx
+            y[idx] = py - dy
+        # np.max over a point's two residuals, as a one-point call tests it (NaN keeps going)
+        idx = idx[~(np.maximum(np.abs(f0), np.abs(f1)) < tol)]
+        if not idx.size:
             break
-    return p.reshape(shape)
+    return np.stack([x, y], axis=-1).reshape(shape)
 
 
 def distortion_problem(fx: float, fy: float, cx: float, cy: float, width: int, height: int, dist) -> str | None:
@@ -221,12 +253,13 @@ class Camera:
             raise SimError(f"the drawn calibration error of camera.distortion {why} (lower camera.calib_distortion_sigma)")
         return cal
 
-    def pixel_to_normalized(self, x, y) -> np.ndarray:
-        """Image pixels (x = column, y = row) -> ideal normalized coordinates (n, 2), undistorted."""
+    def pixel_to_normalized(self, x, y, per_point: bool = False) -> np.ndarray:
+        """Image pixels (x = column, y = row) -> ideal normalized coordinates (n, 2), undistorted
+        (``per_point``: see :func:`undistort`)."""
         x = np.atleast_1d(np.asarray(x, dtype=np.float64))
         y = np.atleast_1d(np.asarray(y, dtype=np.float64))
         xy = np.stack([(x - self.cx) / self.fx, (y - self.cy) / self.fy], axis=-1)
-        return undistort(xy, self.dist) if self.distorted else xy
+        return undistort(xy, self.dist, per_point=per_point) if self.distorted else xy
 
     def normalized_to_pixel(self, xy) -> np.ndarray:
         """Ideal normalized coordinates (n, 2) -> image pixels (n, 2) (x = column, y = row), distorted."""
@@ -369,11 +402,17 @@ def rectify_maps(cal: Camera) -> tuple[np.ndarray, np.ndarray]:
             np.ascontiguousarray(uv[:, 1].reshape(cal.height, cal.width), dtype=np.float32))
 
 
-def measured_pixels(true_cam: Camera, cal: Camera, p_inC) -> np.ndarray:
+def measured_pixels(true_cam: Camera, cal: Camera, p_inC, per_point: bool = False) -> np.ndarray:
     """Where the front end, working in ``cal``'s rectified pinhole image, sees points ``p_inC``
     (n, 3) of the true camera frame: the true lens maps the ray to a pixel of the raw image, the
     calibrated model undistorts it, the calibrated intrinsics make it a pinhole pixel (n, 2).
-    ``cal is true_cam``: the plain pinhole projection. Points with Z <= 0 give NaN."""
+    ``cal is true_cam`` without distortion: the plain pinhole projection. Points with Z <= 0 give
+    NaN. ``per_point=True``: each row is, bit for bit, what a call with that row alone gives (the
+    undistortion's Newton stops per point, :func:`undistort`), so one-point calls can be batched.
+
+    With a distorted lens and ``cal is true_cam`` the round trip is kept although its exact
+    value is the pinhole pixel: Newton's result differs from it by up to ~2e-13 px in a third of
+    the coordinates, and the descents' results are kept bit for bit."""
     p = np.atleast_2d(np.asarray(p_inC, dtype=np.float64))
     out = np.full((len(p), 2), np.nan)
     ok = p[:, 2] > 0.0
@@ -382,7 +421,7 @@ def measured_pixels(true_cam: Camera, cal: Camera, p_inC) -> np.ndarray:
         out[ok, 1] = true_cam.fy * p[ok, 1] / p[ok, 2] + true_cam.cy
         return out
     raw = true_cam.normalized_to_pixel(p[ok, :2] / p[ok, 2:3])
-    xy = cal.pixel_to_normalized(raw[:, 0], raw[:, 1])
+    xy = cal.pixel_to_normalized(raw[:, 0], raw[:, 1], per_point=per_point)
     out[ok, 0] = cal.fx * xy[:, 0] + cal.cx
     out[ok, 1] = cal.fy * xy[:, 1] + cal.cy
     return out

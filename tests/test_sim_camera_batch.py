@@ -1,0 +1,99 @@
+"""The batched lens round trip gives the one-point computation's values bit for bit.
+
+``undistort`` and ``measured_pixels`` were rewritten for speed (no per-iteration stacking, and a
+``per_point`` mode so the oracle projects all of an image's OF tracks in one call). The descents'
+results must not move by a bit, so these compare with ``np.array_equal`` against the previous
+implementation, kept here verbatim as the reference.
+"""
+
+import numpy as np
+import pytest
+
+from sim.camera import Camera, _distort_jacobian, distort, measured_pixels, undistort
+from sim.config import scenario_config
+
+
+def _undistort_ref(xy_d, dist, iterations=20, tol=1e-13):
+    # the implementation before the batching change, verbatim
+    xy_d = np.asarray(xy_d, dtype=np.float64)
+    shape = xy_d.shape
+    xd = xy_d.reshape(-1, 2)
+    p = xd.copy()
+    for _ in range(iterations):
+        f = distort(p, dist) - xd
+        j11, j12, j21, j22 = _distort_jacobian(p[:, 0], p[:, 1], dist)
+        det = j11 * j22 - j12 * j21
+        dx = (j22 * f[:, 0] - j12 * f[:, 1]) / det
+        dy = (-j21 * f[:, 0] + j11 * f[:, 1]) / det
+        p[:, 0] -= dx
+        p[:, 1] -= dy
+        if np.max(np.abs(f)) < tol:
+            break
+    return p.reshape(shape)
+
+
+def _measured_ref(true_cam, cal, p_inC):
+    # measured_pixels before the change, on the reference undistortion
+    p = np.atleast_2d(np.asarray(p_inC, dtype=np.float64))
+    out = np.full((len(p), 2), np.nan)
+    ok = p[:, 2] > 0.0
+    if not ok.any():
+        return out  # (the old code raised on an empty batch; the new one returns NaN rows)
+    raw = true_cam.normalized_to_pixel(p[ok, :2] / p[ok, 2:3])
+    xy = np.stack([(raw[:, 0] - cal.cx) / cal.fx, (raw[:, 1] - cal.cy) / cal.fy], axis=-1)
+    if cal.distorted:
+        xy = _undistort_ref(xy, cal.dist)
+    out[ok, 0] = cal.fx * xy[:, 0] + cal.cx
+    out[ok, 1] = cal.fy * xy[:, 1] + cal.cy
+    return out
+
+
+LENSES = [(-0.061, 0.0, 0.0, 0.0, 0.0), (-0.05, 0.012, 3e-4, -2e-4, 0.001), (0.03, -0.01, 0.0, 1e-4, 0.0)]
+
+
+def _points(rng, n):
+    xy = rng.uniform(-0.45, 0.45, (n, 2))
+    z = rng.uniform(5.0, 4000.0, n)
+    return np.c_[xy * z[:, None], z]
+
+
+@pytest.mark.parametrize("dist", LENSES)
+def test_undistort_batch_and_per_point_equal_reference(dist):
+    rng = np.random.default_rng(7)
+    xd = rng.uniform(-0.45, 0.45, (3000, 2))
+    assert np.array_equal(undistort(xd, dist), _undistort_ref(xd, dist))
+    one = np.array([_undistort_ref(q[None], dist)[0] for q in xd[:600]])
+    got = undistort(xd[:600], dist, per_point=True)
+    assert np.array_equal(got, one)
+    # the batch and the per-point results do differ somewhere (else per_point would test nothing)
+    assert not np.array_equal(undistort(xd[:600], dist), one)
+
+
+def test_measured_pixels_equals_reference_paper_and_calibrated_camera():
+    cfg = scenario_config("realistic")
+    cam = Camera.from_config(cfg.camera)
+    cal = cam.calibrated(np.random.default_rng(3), cfg.camera.calib_focal_sigma,
+                         cfg.camera.calib_principal_point_sigma_px, cfg.camera.calib_distortion_sigma)
+    assert cam.distorted and cal is not cam
+    rng = np.random.default_rng(11)
+    p = _points(rng, 2000)
+    p[::97, 2] = -1.0  # behind the camera: NaN rows
+    for c in (cam, cal):   # cal is cam: the paper scenario's case (round trip of the true lens)
+        ref = _measured_ref(cam, c, p)
+        assert np.array_equal(measured_pixels(cam, c, p), ref, equal_nan=True)
+        one = np.array([_measured_ref(cam, c, q[None])[0] for q in p[:500]])
+        assert np.array_equal(measured_pixels(cam, c, p[:500], per_point=True), one, equal_nan=True)
+
+
+def test_undistort_of_no_points():
+    assert undistort(np.zeros((0, 2)), LENSES[0]).shape == (0, 2)
+    assert undistort(np.zeros((0, 2)), LENSES[0], per_point=True).shape == (0, 2)
+
+
+def test_normal_draws_batch_as_single_rows():
+    # the oracle's OF noise: one (n, 2) draw must be the n (1, 2) draws of the per-track loop
+    a, b = np.random.default_rng(5), np.random.default_rng(5)
+    rows = np.concatenate([a.standard_normal((1, 2)) for _ in range(37)])
+    a.standard_normal((0, 2))
+    assert np.array_equal(rows, b.standard_normal((37, 2)))
+    assert a.random() == b.random()
