@@ -135,6 +135,33 @@ def _load_albedo_image(source: str) -> np.ndarray:
     return (img - img.mean()) / img.std()
 
 
+def _base_rasters(dem_source: str, albedo_source: str, rng: np.random.Generator):
+    """The normalized real relief and albedo image and the relief at the albedo posts (the
+    height coupling): ``(z, img, zr)``. They depend on the two source names only (and the
+    libraries that load and smooth them), so they come from the disk cache of
+    :mod:`sim.mapcache` when it has them: loading them costs ~1 s of imports and filtering."""
+
+    def build():
+        z = _load_relief(dem_source, rng)
+        img = _load_albedo_image(albedo_source)
+        # height coupling: sample the normalized relief at the albedo posts
+        rr = np.linspace(0, z.shape[0] - 1, img.shape[0])
+        cc = np.linspace(0, z.shape[1] - 1, img.shape[1])
+        from scipy.ndimage import map_coordinates
+
+        R, Cc = np.meshgrid(rr, cc, indexing="ij")
+        return {"z": z, "img": img, "zr": map_coordinates(z, [R, Cc], order=1, mode="nearest")}, {}
+
+    from importlib.metadata import version
+
+    from .mapcache import cached_arrays
+
+    libs = {n: version(n) for n in ("scipy", "matplotlib", "scikit-image")}
+    arrays, _ = cached_arrays("surface-inputs", {"dem_source": dem_source, "albedo_source": albedo_source,
+                                                  "libraries": libs}, ("z", "img", "zr"), build)
+    return arrays["z"], arrays["img"], arrays["zr"]
+
+
 def build_surface(terrain_cfg, site_elevation: float, rng: np.random.Generator) -> Surface:
     """The true terrain for a :class:`sim.config.TerrainConfig`, centred on the site.
 
@@ -142,20 +169,12 @@ def build_surface(terrain_cfg, site_elevation: float, rng: np.random.Generator) 
     """
     c = terrain_cfg
     half_n, half_e = 0.5 * c.size_north, 0.5 * c.size_east
-    z = _load_relief(c.dem_source, rng)
+    z, img, zr = _base_rasters(c.dem_source, c.albedo_source, rng)
     base_h = site_elevation + c.relief * z
     Hb, Wb = base_h.shape
     bh_geo = np.array([half_n, -half_e, c.size_north / (Hb - 1), c.size_east / (Wb - 1)])
-    img = _load_albedo_image(c.albedo_source)
     Ha, Wa = img.shape
     la_geo = np.array([half_n, -half_e, c.size_north / (Ha - 1), c.size_east / (Wa - 1)])
-    # height coupling: sample the normalized relief at the albedo posts
-    rr = np.linspace(0, Hb - 1, Ha)
-    cc = np.linspace(0, Wb - 1, Wa)
-    from scipy.ndimage import map_coordinates
-
-    R, Cc = np.meshgrid(rr, cc, indexing="ij")
-    zr = map_coordinates(z, [R, Cc], order=1, mode="nearest")
     zstd = float(z.std()) or 1.0
     base_la = (np.log(c.albedo_mean) + c.albedo_contrast * img + c.albedo_height_coupling * zr / zstd)
     hoct = octave_table(rng, make_octaves(rng, c.detail_max_spacing, c.detail_min_spacing, c.detail_amplitude,

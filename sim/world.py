@@ -81,16 +81,28 @@ class World:
     @functools.cached_property
     def terrain(self) -> Map:
         """The map of the whole footprint at ``terrain.map_m_per_px`` (paper: 7x8 km at ~7 m/px)."""
-        return footprint_map(self.surface, self.local, self.map_shading, self.config.terrain.map_m_per_px,
-                             self.map_product)
+        m = self.config.terrain.map_m_per_px
+        return self._cached_map("coarse", {"m_per_px": m}, lambda: footprint_map(
+            self.surface, self.local, self.map_shading, m, self.map_product))
 
     @functools.cached_property
     def fine_map(self) -> Map:
         """The second ML phase's map (paper: 2x2 km at 1 m/px) around the ground track below 1600 m."""
         c = self.config.terrain
         size = int(round(c.fine_size / c.fine_m_per_px))
-        return make_map(self.surface, self.local, self.map_shading, c.fine_m_per_px, self.fine_center_ne, size,
-                        self.map_product)
+        return self._cached_map("fine", {"m_per_px": c.fine_m_per_px, "center_ne": self.fine_center_ne, "size": size},
+                                lambda: make_map(self.surface, self.local, self.map_shading, c.fine_m_per_px,
+                                                 self.fine_center_ne, size, self.map_product))
+
+    def _cached_map(self, kind: str, args: dict, build) -> Map:
+        # a map is the same bytes for one (config, seed): made once, then read from the disk cache
+        # (sim.mapcache: keyed by the whole config, the seed and the map-making code; verified)
+        from fixedpoint.settings import to_dict
+
+        from .mapcache import cached_map
+
+        return cached_map(to_dict(self.config), self.seed, kind, args, build, self.local, self.surface,
+                          self.map_shading, self.map_product)
 
     def map_registration_covariance(self) -> np.ndarray:
         """The map product's specified registration covariance ((5, 5), block
