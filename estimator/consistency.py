@@ -8,8 +8,9 @@ So the two-sided 95 % band of the average NEES is ``[χ²_{Rn}(0.025)/R, χ²_{R
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-import scipy.stats
 
 from .quaternion import quat_error_angle
 
@@ -63,6 +64,21 @@ def nees_band(dof: int, runs: int, confidence: float = 0.95) -> tuple[float, flo
         raise ValueError(f"nees_band: need dof >= 1, runs >= 1, 0 < confidence < 1; "
                          f"got {dof}, {runs}, {confidence}")
     k = dof * runs
-    lo = scipy.stats.chi2.ppf((1 - confidence) / 2, k) / runs
-    hi = scipy.stats.chi2.ppf((1 + confidence) / 2, k) / runs
+    lo = chi2_ppf((1 - confidence) / 2, k) / runs
+    hi = chi2_ppf((1 + confidence) / 2, k) / runs
     return float(lo), float(hi)
+
+
+def chi2_ppf(q: float, dof: float) -> float:
+    """``scipy.stats.chi2.ppf(q, dof)``, bit for bit, without importing ``scipy.stats`` (~2.5 s
+    of a landing's start): for 0 < q < 1 and dof > 0 that is its own formula,
+    ``2 gammaincinv(dof / 2, q)`` (``tests/test_estimator_consistency_chi2.py`` checks the
+    identity); the edge cases go to scipy.stats."""
+    q, dof = float(q), float(dof)
+    if 0.0 < q < 1.0 and dof > 0.0 and math.isfinite(dof):
+        from scipy.special import gammaincinv
+
+        return float(2 * gammaincinv(dof / 2, q))
+    import scipy.stats
+
+    return float(scipy.stats.chi2.ppf(q, dof))

@@ -21,7 +21,6 @@ from functools import lru_cache
 from typing import Any, Iterable, Sequence
 
 import numpy as np
-import scipy.stats
 
 from ._blas import single_threaded_blas
 from .errors import EstimatorError, ImuGapError, ImuOrderError, ImuValueError, UnknownCloneError
@@ -43,7 +42,9 @@ _TIME_EPS = 1e-9  # s: two times closer than this are the same instant
 
 @lru_cache(maxsize=512)
 def _chi2_threshold(confidence: float, dof: int) -> float:
-    return float(scipy.stats.chi2.ppf(confidence, dof))
+    from .consistency import chi2_ppf  # scipy.stats.chi2.ppf bit for bit, without importing scipy.stats
+
+    return chi2_ppf(confidence, dof)
 
 
 @dataclass

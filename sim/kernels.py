@@ -796,3 +796,13 @@ def octave_field(n, e, tab, salt):
     for i in numba.prange(n.shape[0]):
         out[i] = octave_sum(n[i], e[i], tab, salt, 0.0, np.inf)
     return out
+
+
+@numba.njit(cache=True)
+def octave_field_serial(n, e, tab, salt):
+    """:func:`octave_field` on one thread, the same values bit for bit: for the few points of
+    one image (a parallel launch costs ~10 ms, the points ~0.05 ms)."""
+    out = np.empty(n.shape[0], dtype=np.float64)
+    for i in range(n.shape[0]):
+        out[i] = octave_sum(n[i], e[i], tab, salt, 0.0, np.inf)
+    return out

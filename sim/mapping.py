@@ -43,7 +43,7 @@ import numpy as np
 from .config import MapProductConfig
 from .errors import SimError
 from .frames import LocalFrame
-from .kernels import octave_field
+from .kernels import octave_field, octave_field_serial
 from .noise import Octaves, make_octaves, octave_table
 from .shading import shade_grid_float
 from .surface import Surface
@@ -251,7 +251,9 @@ class MapProduct:
         n, e = np.broadcast_arrays(np.asarray(n, np.float64), np.asarray(e, np.float64))
         if sigma == 0.0:
             return np.zeros(n.shape)
-        v = octave_field(np.ascontiguousarray(n).ravel(), np.ascontiguousarray(e).ravel(), tab.table, tab.salt)
+        # few points (one image's landmarks): one thread, the same values (threads cost more)
+        kernel = octave_field if n.size > 2000 else octave_field_serial
+        v = kernel(np.ascontiguousarray(n).ravel(), np.ascontiguousarray(e).ravel(), tab.table, tab.salt)
         return (sigma * norm * v).reshape(n.shape)
 
     def dem_error_field(self, n, e) -> np.ndarray:

@@ -10,7 +10,6 @@ from fixedpoint.settings import from_dict, load_toml
 
 from .descend import TRAJECTORY_COLUMNS, DescendConfig, run_descent
 from .io import write_csv_atomic, write_json_atomic
-from .plots import write_descent_figures
 
 IMAGE_COLUMNS = ["t", "alt", "ml_measured", "ml_used", "ml_rejected", "ml_outliers", "of_ended", "of_used",
                  "of_rejected"]
@@ -37,6 +36,8 @@ def write_descent(out, scenario="paper", frontend="oracle", seed=0, config=None,
     if imgs:
         write_csv_atomic(out / "images.csv", IMAGE_COLUMNS, np.array([[i[c] for c in IMAGE_COLUMNS] for i in imgs]))
     if figures:
+        from .plots import write_descent_figures  # matplotlib only when figures are written
+
         tr = {c: run["trajectory"][:, i] for i, c in enumerate(TRAJECTORY_COLUMNS)}
         ml = [(i["alt"], i["ml_used"]) for i in imgs if i["ml_measured"] or i["ml_used"]]
         paths = write_descent_figures(out, tr, res["phases"], [a for a, _ in ml], [n for _, n in ml])

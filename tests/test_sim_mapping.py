@@ -214,3 +214,16 @@ def test_cli_refuses_a_bad_map_product_in_one_line(tmp_path):
     assert r.returncode == 2
     assert "map_product.rect_dem_rmse_m" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_serial_octave_field_equals_the_parallel_one_bit_for_bit(world):
+    # the product's error fields at one image's few landmarks use the one-thread kernel
+    from sim.kernels import octave_field, octave_field_serial
+
+    p = _product(world, rect_dem_rmse_m=2.0)
+    tab = p._rect_field
+    rng = np.random.default_rng(4)
+    n, e = rng.uniform(-3000, 3000, 5000), rng.uniform(-3000, 3000, 5000)
+    a = octave_field(n, e, tab.table, tab.salt)
+    assert np.array_equal(a, octave_field_serial(n, e, tab.table, tab.salt))
+    assert np.array_equal(p._field("rect", n[:50], e[:50]), p._field("rect", n, e)[:50])
