@@ -88,49 +88,16 @@ def undistort(xy_d, dist, iterations: int = 20, tol: float = 1e-13, per_point: b
     own residual instead, so every point gets, bit for bit, what a call with that point alone
     gives (callers batch what were one-point calls without changing a bit).
     """
+    from .kernels import undistort_newton  # (compiled: the numpy loop cost ~2 s of a landing)
+
     xy_d = np.asarray(xy_d, dtype=np.float64)
     shape = xy_d.shape
     xd = xy_d.reshape(-1, 2)
-    x0, y0 = xd[:, 0].copy(), xd[:, 1].copy()
-    k1, k2, p1, p2, k3 = (float(v) for v in dist)
+    x0, y0 = np.ascontiguousarray(xd[:, 0]), np.ascontiguousarray(xd[:, 1])
     x, y = x0.copy(), y0.copy()
-    if not len(x):
-        return np.stack([x, y], axis=-1).reshape(shape)
-    idx = None  # per_point: the indices still iterating (None: all)
-    for _ in range(iterations):
-        if idx is None:
-            px, py, tx, ty = x, y, x0, y0
-        else:
-            px, py, tx, ty = x[idx], y[idx], x0[idx], y0[idx]
-        # the arithmetic of distort() and _distort_jacobian(), term for term in the same order
-        # (so the result is theirs bit for bit), without their per-call stacking
-        r2 = px * px + py * py
-        a = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-        f0 = (a * px + 2.0 * p1 * px * py + p2 * (r2 + 2.0 * px * px)) - tx
-        f1 = (a * py + p1 * (r2 + 2.0 * py * py) + 2.0 * p2 * px * py) - ty
-        da = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
-        j11 = a + 2.0 * px * px * da + 2.0 * p1 * py + 6.0 * p2 * px
-        j12 = 2.0 * px * py * da + 2.0 * p1 * px + 2.0 * p2 * py
-        j21 = 2.0 * px * py * da + 2.0 * p1 * px + 2.0 * p2 * py
-        j22 = a + 2.0 * py * py * da + 6.0 * p1 * py + 2.0 * p2 * px
-        det = j11 * j22 - j12 * j21
-        dx = (j22 * f0 - j12 * f1) / det
-        dy = (-j21 * f0 + j11 * f1) / det
-        if idx is None:
-            x -= dx
-            y -= dy
-            if not per_point:
-                if np.max(np.abs(np.stack([f0, f1], axis=-1))) < tol:
-                    break
-                continue
-            idx = np.arange(len(x))
-        else:
-            x[idx] = px - dx
-            y[idx] = py - dy
-        # np.max over a point's two residuals, as a one-point call tests it (NaN keeps going)
-        idx = idx[~(np.maximum(np.abs(f0), np.abs(f1)) < tol)]
-        if not idx.size:
-            break
+    if len(x):
+        k1, k2, p1, p2, k3 = (float(v) for v in dist)
+        undistort_newton(x, y, x0, y0, k1, k2, p1, p2, k3, int(iterations), float(tol), bool(per_point))
     return np.stack([x, y], axis=-1).reshape(shape)
 
 

@@ -806,3 +806,55 @@ def octave_field_serial(n, e, tab, salt):
     for i in range(n.shape[0]):
         out[i] = octave_sum(n[i], e[i], tab, salt, 0.0, np.inf)
     return out
+
+
+@numba.njit(cache=True)
+def undistort_newton(x, y, x0, y0, k1, k2, p1, p2, k3, iterations, tol, per_point):
+    """Newton's inversion of the Brown-Conrady lens (:func:`sim.camera.undistort`) in place on
+    ``x, y`` (started at the distorted ``x0, y0``). The arithmetic is :func:`sim.camera.distort`'s
+    and its Jacobian's, term for term in numpy's order (no fastmath: bit for bit the same); the
+    batch stops when its largest residual is below ``tol`` (NaN: never), or with ``per_point``
+    each point on its own residual."""
+    n = x.shape[0]
+    active = np.ones(n, dtype=np.bool_)
+    for _ in range(iterations):
+        worst = 0.0
+        nan = False
+        left = 0
+        for i in range(n):
+            if not active[i]:
+                continue
+            px = x[i]
+            py = y[i]
+            r2 = px * px + py * py
+            a = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            f0 = (a * px + 2.0 * p1 * px * py + p2 * (r2 + 2.0 * px * px)) - x0[i]
+            f1 = (a * py + p1 * (r2 + 2.0 * py * py) + 2.0 * p2 * px * py) - y0[i]
+            da = k1 + r2 * (2.0 * k2 + 3.0 * k3 * r2)
+            j11 = a + 2.0 * px * px * da + 2.0 * p1 * py + 6.0 * p2 * px
+            j12 = 2.0 * px * py * da + 2.0 * p1 * px + 2.0 * p2 * py
+            j21 = 2.0 * px * py * da + 2.0 * p1 * px + 2.0 * p2 * py
+            j22 = a + 2.0 * py * py * da + 6.0 * p1 * py + 2.0 * p2 * px
+            det = j11 * j22 - j12 * j21
+            x[i] = px - (j22 * f0 - j12 * f1) / det
+            y[i] = py - (-j21 * f0 + j11 * f1) / det
+            a0 = abs(f0)
+            a1 = abs(f1)
+            if per_point:
+                # np.max of the point's two residuals < tol (a NaN keeps it going)
+                if a0 < tol and a1 < tol:
+                    active[i] = False
+                else:
+                    left += 1
+            else:
+                if a0 != a0 or a1 != a1:
+                    nan = True
+                if a0 > worst:
+                    worst = a0
+                if a1 > worst:
+                    worst = a1
+        if per_point:
+            if left == 0:
+                break
+        elif not nan and worst < tol:
+            break
