@@ -100,6 +100,8 @@ class Planet:
         ``g = -GM p / r^3 - k [ (1 - 5 z^2/r^2) p + 2 z e_z ] / r^5``, ``k = 3/2 J2 GM a^2``.
         """
         p = np.asarray(p_inG, dtype=np.float64)
+        if p.shape == (3,):
+            return self._gravity_one(p)
         r2 = np.sum(p * p, axis=-1, keepdims=True)
         r = np.sqrt(r2)
         z = p[..., 2:3]
@@ -107,6 +109,21 @@ class Planet:
         ez = np.zeros_like(p)
         ez[..., 2] = 1.0
         return -self.GM * p / (r2 * r) - k * ((1.0 - 5.0 * z**2 / r2) * p + 2.0 * z * ez) / (r2**2 * r)
+
+    def _gravity_one(self, p: np.ndarray) -> np.ndarray:
+        # one point (the filter's every IMU step): the array formula above in Python floats, term
+        # for term (sum of squares left to right as numpy's 3-element sum, x**2 as x*x as numpy's
+        # square), so bit for bit the same value at a tenth of the numpy call overhead
+        x, y, z = float(p[0]), float(p[1]), float(p[2])
+        r2 = x * x + y * y + z * z
+        r = math.sqrt(r2)
+        k = 1.5 * self.J2 * self.GM * self.a**2
+        c = 1.0 - 5.0 * (z * z) / r2
+        d = (r2 * r2) * r
+        zz = 2.0 * z
+        return np.array([-self.GM * x / (r2 * r) - k * (c * x + zz * 0.0) / d,
+                         -self.GM * y / (r2 * r) - k * (c * y + zz * 0.0) / d,
+                         -self.GM * z / (r2 * r) - k * (c * z + zz * 1.0) / d])
 
     def gravity_gradient(self, p_inG) -> np.ndarray:
         """Jacobian ``dg/dp`` of :meth:`gravity` (..., 3) -> (..., 3, 3), 1/s^2 (symmetric).

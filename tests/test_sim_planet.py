@@ -49,3 +49,14 @@ def test_mars_surface_gravity_and_unknown_planet():
     assert MARS.omega_G[2] == pytest.approx(7.088218e-5)
     with pytest.raises(UnknownNameError):
         get_planet("venus")
+
+
+def test_gravity_of_one_point_is_the_array_formula_bit_for_bit():
+    # the filter calls gravity on one point per IMU step: its float path must be the array's
+    rng = np.random.default_rng(1)
+    for P in (EARTH, MARS):
+        u = rng.standard_normal((5000, 3))
+        pts = u / np.linalg.norm(u, axis=1)[:, None] * (P.a + rng.uniform(-9000.0, 50000.0, (5000, 1)))
+        one = np.array([P.gravity(q) for q in pts])
+        assert np.array_equal(one, np.array([P.gravity(q[None])[0] for q in pts]))
+        assert np.array_equal(one, P.gravity(pts))
