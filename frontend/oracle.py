@@ -139,8 +139,9 @@ class OracleFrontend:
                           "fine": self.cfg.map_bias_m * bias_rng.standard_normal(3)}
 
     # -- geometry ---------------------------------------------------------------------------------
-    def _candidates(self, m, R_GtoC, p_CinG, alt, spacing):
-        """Map grid points inside the image: (keys, landmark lookups in G (n, 3), pixels (n, 2)).
+    def _candidates(self, m, R_GtoC, p_CinG, alt, spacing, want_keys: bool = True):
+        """Map grid points inside the image: (keys, landmark lookups in G (n, 3), pixels (n, 2));
+        keys None unless ``want_keys`` (the MLs need none: a Python tuple per point costs).
 
         Pixels here are those of the DEM points; :meth:`_truth` gives the true ground below the
         few that are picked (the DEM is band-limited, the ground is not: that is a map error).
@@ -164,7 +165,7 @@ class OracleFrontend:
             return None
         p_L = m.pixel_to_G(rows, cols)                    # what the map says (DEM lookup)
         uv, inside = self._project(R_GtoC, p_CinG, p_L)
-        keys = [(id(m), int(r), int(c)) for r, c in zip(rows[inside], cols[inside])]
+        keys = [(id(m), int(r), int(c)) for r, c in zip(rows[inside], cols[inside])] if want_keys else None
         return keys, p_L[inside], uv[inside]
 
     def _project(self, R_GtoC, p_CinG, p_inG):
@@ -230,9 +231,9 @@ class OracleFrontend:
         """The ML measurements of image ``event`` (a :class:`sim.ImageEvent` with ``ml`` set)."""
         (R_GtoC, p_CinG), alt = self._true_pose(event.t)
         m = self.ml_map(event)
-        c = self._candidates(m, R_GtoC, p_CinG, alt, self.cfg.ml_spacing_px)
+        c = self._candidates(m, R_GtoC, p_CinG, alt, self.cfg.ml_spacing_px, want_keys=False)
         sigma = self._ml_sigma(m, alt)
-        if c is None or not len(c[0]):
+        if c is None or not len(c[1]):
             z = np.zeros((0, 2))
             return MlMeasurement(z, np.zeros((0, 3)), z, np.zeros(0, bool), sigma)
         _, p_L, uv_dem = c

@@ -25,22 +25,38 @@ def load_descend_config(path_or_dict) -> DescendConfig:
 
 
 def write_descent(out, scenario="paper", frontend="oracle", seed=0, config=None, figures=True,
-                  image_frontend=None, progress=None) -> dict:
-    """Run one descent and write its files into ``out``; returns the results dict."""
+                  image_frontend=None, progress=None, figure_workers: bool = False) -> dict:
+    """Run one descent and write its files into ``out``; returns the results dict.
+
+    ``figure_workers``: draw the figures in two processes started now, which import matplotlib
+    while the landing flies (:mod:`studies.figure_workers`; the same files): for a single
+    landing from the command line, not for runs that already fill the cores."""
     out = Path(out)
     cfg = config if isinstance(config, DescendConfig) else load_descend_config(config)
-    run = run_descent(scenario, frontend, seed, cfg, image_frontend=image_frontend, progress=progress)
-    res = run["results"]
-    write_csv_atomic(out / "trajectory.csv", TRAJECTORY_COLUMNS, run["trajectory"])
-    imgs = run["images"]
-    if imgs:
-        write_csv_atomic(out / "images.csv", IMAGE_COLUMNS, np.array([[i[c] for c in IMAGE_COLUMNS] for i in imgs]))
-    if figures:
-        from .plots import write_descent_figures  # matplotlib only when figures are written
+    workers = None
+    if figures and figure_workers:
+        from .figure_workers import FigureWorkers
 
-        tr = {c: run["trajectory"][:, i] for i, c in enumerate(TRAJECTORY_COLUMNS)}
-        ml = [(i["alt"], i["ml_used"]) for i in imgs if i["ml_measured"] or i["ml_used"]]
-        paths = write_descent_figures(out, tr, res["phases"], [a for a, _ in ml], [n for _, n in ml])
-        res["figures"] = [p.name for p in paths]
+        workers = FigureWorkers()
+    try:
+        run = run_descent(scenario, frontend, seed, cfg, image_frontend=image_frontend, progress=progress)
+        res = run["results"]
+        write_csv_atomic(out / "trajectory.csv", TRAJECTORY_COLUMNS, run["trajectory"])
+        imgs = run["images"]
+        if imgs:
+            write_csv_atomic(out / "images.csv", IMAGE_COLUMNS, np.array([[i[c] for c in IMAGE_COLUMNS] for i in imgs]))
+        if figures:
+            tr = {c: run["trajectory"][:, i] for i, c in enumerate(TRAJECTORY_COLUMNS)}
+            ml = [(i["alt"], i["ml_used"]) for i in imgs if i["ml_measured"] or i["ml_used"]]
+            if workers is not None:
+                paths = workers.write(out, tr, res["phases"], [a for a, _ in ml], [n for _, n in ml])
+            else:
+                from .plots import write_descent_figures  # matplotlib only when figures are written
+
+                paths = write_descent_figures(out, tr, res["phases"], [a for a, _ in ml], [n for _, n in ml])
+            res["figures"] = [p.name for p in paths]
+    finally:
+        if workers is not None:
+            workers.close()
     write_json_atomic(out / "results.json", res)
     return res

@@ -10,13 +10,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .io import savefig_atomic
 
-from .io import savefig_atomic  # noqa: E402
+
+def _plt():
+    # matplotlib (~1.2 s to import) only where a figure is drawn: figure_specs() and the figure
+    # workers' parent (studies.figure_workers) do without it
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
 
 AXES = ("n", "e", "d")
 LABELS = {"n": "x (North)", "e": "y (East)", "d": "z (Down)"}
@@ -35,6 +43,7 @@ def error_figure(tr: dict, kind: str, title: str, zoom_alt: float | None = None,
     err, sig = _errors(tr, kind)
     sel = np.ones_like(t, dtype=bool) if zoom_alt is None else alt <= zoom_alt
     unit = "m" if kind == "p" else "m/s"
+    plt = _plt()
     fig, axs = plt.subplots(3, 1, figsize=(7.5, 7.0), sharex=True)
     for i, a in enumerate(AXES):
         ax = axs[i]
@@ -64,7 +73,7 @@ def error_figure(tr: dict, kind: str, title: str, zoom_alt: float | None = None,
 
 
 def ml_count_figure(image_alt, ml_counts, title="Number of detected MLs vs. altitude"):
-    fig, ax = plt.subplots(figsize=(7.0, 3.2))
+    fig, ax = _plt().subplots(figsize=(7.0, 3.2))
     ax.plot(image_alt, ml_counts, "b.", ms=4)
     ax.set_xlabel("altitude (m)")
     ax.set_ylabel("MLs per image")
@@ -75,22 +84,38 @@ def ml_count_figure(image_alt, ml_counts, title="Number of detected MLs vs. alti
     return fig
 
 
-def write_descent_figures(out: str | Path, tr: dict, phases=None, image_alt=None, ml_counts=None) -> list[Path]:
-    """Write fig5..fig8 (and fig4 when ML counts are given) as PNG into ``out``."""
+ML_FIGURE = "fig4_mls_per_image.png"
+_ERROR_SPECS = [("fig5_velocity_error.png", "v", "Velocity error in NED (blue) and 3σ bounds (red dashed)", None),
+                ("fig6_velocity_error_final300m.png", "v", "Velocity error, final 300 m before touchdown", 300.0),
+                ("fig7_position_error.png", "p", "Position error in NED (blue) and 3σ bounds (red dashed)", None),
+                ("fig8_position_error_final300m.png", "p", "Position error, final 300 m before touchdown", 300.0)]
+
+
+def figure_names(tr: dict, ml_counts=None) -> list[str]:
+    """The files :func:`write_descent_figures` writes for these inputs, in its order."""
+    names = [name for name, _, _, zoom in _ERROR_SPECS if zoom is None or np.any(tr["alt"] <= zoom)]
+    return names + ([ML_FIGURE] if ml_counts is not None and len(ml_counts) else [])
+
+
+def write_descent_figures(out: str | Path, tr: dict, phases=None, image_alt=None, ml_counts=None,
+                          only=None) -> list[Path]:
+    """Write fig5..fig8 (and fig4 when ML counts are given) as PNG into ``out``; ``only``: just
+    those of these file names (the figure workers share the figures out)."""
     out = Path(out)
     paths = []
-    specs = [("fig5_velocity_error.png", "v", "Velocity error in NED (blue) and 3σ bounds (red dashed)", None),
-             ("fig6_velocity_error_final300m.png", "v", "Velocity error, final 300 m before touchdown", 300.0),
-             ("fig7_position_error.png", "p", "Position error in NED (blue) and 3σ bounds (red dashed)", None),
-             ("fig8_position_error_final300m.png", "p", "Position error, final 300 m before touchdown", 300.0)]
-    for name, kind, title, zoom in specs:
-        if zoom is not None and not np.any(tr["alt"] <= zoom):
+    names = figure_names(tr, ml_counts)
+    want = set(names if only is None else only) & set(names)
+    if not want:
+        return paths
+    plt = _plt()
+    for name, kind, title, zoom in _ERROR_SPECS:
+        if name not in want:
             continue
         fig = error_figure(tr, kind, title, zoom, phases)
         paths.append(savefig_atomic(fig, out / name))
         plt.close(fig)
-    if ml_counts is not None and len(ml_counts):
+    if ML_FIGURE in want:
         fig = ml_count_figure(image_alt, ml_counts)
-        paths.append(savefig_atomic(fig, out / "fig4_mls_per_image.png"))
+        paths.append(savefig_atomic(fig, out / ML_FIGURE))
         plt.close(fig)
     return paths

@@ -226,7 +226,7 @@ def _single(args, cfg, image_frontend):
     try:
         with staged_dir(args.out, "descend") as tmp:
             res = write_descent(tmp, args.scenario, args.frontend, args.seed, cfg, image_frontend=image_frontend,
-                                progress=progress)
+                                progress=progress, figure_workers=True)
             if image_frontend is not None:
                 write_frontend_files(tmp, image_frontend)
     finally:
