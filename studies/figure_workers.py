@@ -67,14 +67,12 @@ class FigureWorkers:
         jobs = []
         for proc, share in zip(self._procs, _SHARES):
             only = sorted(share & left)
-            if proc.poll() is not None:
-                continue   # died early: its share is drawn in-process below
             try:
                 # (communicate() below closes stdin; the worker reads one pickle, not to EOF)
                 proc.stdin.write(pickle.dumps((str(out), tr, phases, image_alt, ml_counts, only)))
                 proc.stdin.flush()
             except OSError:
-                continue
+                pass   # it died early: communicate() tells why, its share is drawn here
             jobs.append((proc, only))
         for proc, only in jobs:
             stdout, stderr = proc.communicate()
