@@ -14,7 +14,8 @@ the command line reads it instead. Correctness rules:
   writers of one key write the same content, and a reader sees one whole file or none.
 
 Location: ``$VISINAV_CACHE`` (``off``, ``0`` or empty: no cache), else ``~/.cache/visinav``;
-maps go under ``maps/``. Only the rasters (DEM, orthoimage, log-albedo) and the georeference are
+maps go under ``maps/``. Size: a realistic ``paper`` world's maps are ~67 MB; past
+``$VISINAV_CACHE_MAX_MB`` (default 2048) the least recently used files are deleted after a write. Only the rasters (DEM, orthoimage, log-albedo) and the georeference are
 stored; the :class:`sim.terrain.Map` is rebuilt around the live world's surface, frame, shading
 and product objects.
 """
@@ -107,6 +108,25 @@ def _read(path: Path, key: str, names):
     return arrays, meta
 
 
+def _prune(d: Path, keep: Path) -> None:
+    # least recently used first (a hit touches its file) until the directory fits the limit
+    try:
+        limit = float(os.environ.get("VISINAV_CACHE_MAX_MB", "2048")) * 1e6
+    except ValueError:
+        limit = 2048e6
+    try:
+        files = [(p.stat().st_mtime, p.stat().st_size, p) for p in d.glob("*.npz")]
+    except OSError:
+        return
+    total = sum(f[1] for f in files)
+    for _, size, p in sorted(files, key=lambda f: f[0]):
+        if total <= limit:
+            break
+        if p != keep:
+            p.unlink(missing_ok=True)
+            total -= size
+
+
 def _write(path: Path, key: str, arrays: dict, meta: dict) -> None:
     buf = io.BytesIO()
     np.savez(buf, **arrays, meta=np.frombuffer(json.dumps({**meta, "key": key}).encode(), dtype=np.uint8))
@@ -125,6 +145,7 @@ def _write(path: Path, key: str, arrays: dict, meta: dict) -> None:
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
+        _prune(path.parent, path)
     except OSError as e:  # a read-only or full disk costs the next run a rebuild, not this one its map
         _warn(f"cannot write {path} ({e})")
 
@@ -141,6 +162,10 @@ def cached_arrays(kind: str, inputs: dict, names, build):
     path = d / f"{kind}-{key[:32]}.npz"
     got = _read(path, key, names)
     if got is not None:
+        try:
+            os.utime(path)  # recently used: pruned last
+        except OSError:
+            pass
         for a in got[0].values():
             a.setflags(write=False)
         return got

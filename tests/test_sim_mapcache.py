@@ -119,3 +119,25 @@ def test_cache_off_writes_nothing(tmp_path, monkeypatch):
     monkeypatch.setenv("HOME", str(tmp_path))
     _maps()
     assert not any(tmp_path.iterdir())
+
+
+def test_cache_is_pruned_least_recently_used_first(tmp_path, monkeypatch):
+    import os
+
+    for i, name in enumerate(["a.npz", "b.npz", "c.npz", "d.npz"]):
+        (tmp_path / name).write_bytes(b"x" * 100)
+        os.utime(tmp_path / name, (10 + i, 10 + i))
+    os.utime(tmp_path / "a.npz", (50, 50))       # used last: kept
+    monkeypatch.setenv("VISINAV_CACHE_MAX_MB", str(250 / 1e6))
+    mapcache._prune(tmp_path, keep=tmp_path / "b.npz")   # b: just written, never deleted
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz", "b.npz"]
+
+
+def test_a_cache_hit_marks_the_file_used(cache):
+    import os
+
+    _maps()
+    for p in cache.iterdir():
+        os.utime(p, (1, 1))
+    _maps()
+    assert all(p.stat().st_mtime > 1e9 for p in cache.iterdir())
