@@ -1,4 +1,6 @@
-"""An on-disk cache of the world's maps (the coarse footprint map and the fine map).
+"""An on-disk cache of the world's maps (the coarse footprint map and the fine map), and of the
+two other costly pure functions of a world's (config, seed): the surface's real-data inputs and
+the start time of ML phase 2 (where the fine map is centred).
 
 A realistic map product costs seconds to make (truth sampling, error fields, shading, resampling,
 JPEG) and is the same bytes every time for one (scenario configuration, seed), so a landing from
@@ -38,7 +40,7 @@ __all__ = ["cache_dir", "cached_arrays", "cached_map", "map_key"]
 _MAGIC = b"visinav-map-cache/1"
 #: the modules whose code is in a map's bytes (a change to any of them invalidates every map)
 _MAP_MODULES = ("world", "terrain", "mapping", "surface", "kernels", "noise", "shading", "frames", "planet", "config",
-                "mapcache")
+                "trajectory", "jet", "mapcache")
 _ARRAYS = ("dem", "ortho", "log_albedo")
 
 

@@ -66,7 +66,7 @@ class World:
                                       config.terrain.ambient, config.terrain.exposure)
         # the fine (1 m/px) map and render raster: centred on the ground track of ML phase 2
         tr = self.trajectory
-        t_a = tr.time_at_altitude(config.schedule.ml2_start_alt, whole_descent=True)
+        t_a = self._ml2_start_time()
         ends = tr._eval(np.array([t_a, tr.t_end])).p_N  # noqa: SLF001
         self.fine_center_ne = (float(ends[:, 0].mean()), float(ends[:, 1].mean()))
         self.touchdown_ne = (float(ends[1, 0]), float(ends[1, 1]))
@@ -76,6 +76,18 @@ class World:
             MapProduct(mp, self.surface, self.local, np.random.default_rng(s_map)) if mp.scale > 0 else None)
         self.caster = RayCaster(self.surface, self.local, self.camera, config.terrain, config.camera,
                                 self.fine_center_ne, self.touchdown_ne, prnu_seed=self._prnu_seed)
+
+    def _ml2_start_time(self) -> float:
+        # the bisection for the ML phase 2 start costs ~0.5 s of trajectory jets, and is a pure
+        # function of (config, seed): kept in the disk cache of the maps (sim.mapcache)
+        from fixedpoint.settings import to_dict
+
+        from .mapcache import cached_arrays
+
+        tr, alt = self.trajectory, self.config.schedule.ml2_start_alt
+        arrays, _ = cached_arrays("ml2-start", {"config": to_dict(self.config), "seed": self.seed}, ("t",),
+                                  lambda: ({"t": np.array([tr.time_at_altitude(alt, whole_descent=True)])}, {}))
+        return float(arrays["t"][0])
 
     # -- maps --------------------------------------------------------------------------------------
     @functools.cached_property

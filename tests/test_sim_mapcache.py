@@ -49,7 +49,7 @@ def _no_build(monkeypatch):
 def test_cached_world_equals_a_freshly_built_one_bit_for_bit(fresh, cache, monkeypatch, capsys):
     w1, built = _maps()
     files = sorted(p.name for p in cache.iterdir())
-    assert [f.split("-")[0] for f in files] == ["coarse", "fine", "surface"]
+    assert [f.split("-")[0] for f in files] == ["coarse", "fine", "ml2", "surface"]
     _no_build(monkeypatch)
     w2, read = _maps()
     for a, b, c in zip(fresh, built, read):
@@ -59,6 +59,10 @@ def test_cached_world_equals_a_freshly_built_one_bit_for_bit(fresh, cache, monke
     assert not read[0].dem.flags.writeable
     assert capsys.readouterr().err == ""
     assert not [p for p in cache.iterdir() if p.name.startswith(".")]  # no temporary left behind
+    # the cached ML phase 2 start: the same fine-map centre as without the cache
+    monkeypatch.setenv("VISINAV_CACHE", "off")
+    w0 = sim.World(CFG, 3)
+    assert w0.fine_center_ne == w1.fine_center_ne == w2.fine_center_ne
 
 
 @pytest.mark.parametrize("damage", ["flip", "truncate", "foreign", "empty"])
