@@ -16,9 +16,18 @@ from pathlib import Path
 
 import numpy as np
 
-from fixedpoint.outdir import (  # noqa: F401 - re-exported: the one output-directory helper
-    MARKER, OutputError, Terminated, check_replaceable, open_run_dir, signals_as_exceptions, staged_dir,
-)
+# re-exported: the one output-directory helper, imported on first use (``fixedpoint`` pulls in
+# numba, ~1 s, which the figure workers of studies.figure_workers have no use for)
+_OUTDIR = ("MARKER", "OutputError", "Terminated", "check_replaceable", "open_run_dir", "signals_as_exceptions",
+           "staged_dir")
+
+
+def __getattr__(name):
+    if name in _OUTDIR:
+        import fixedpoint.outdir
+
+        return getattr(fixedpoint.outdir, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
