@@ -138,11 +138,10 @@ def _write(path: Path, key: str, arrays: dict, meta: dict) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         try:
+            # no fsync: a file torn by a crash fails its hash on read and is rebuilt
             with os.fdopen(fd, "wb") as f:
                 f.write(head)
                 f.write(payload)
-                f.flush()
-                os.fsync(f.fileno())
             os.replace(tmp, path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
