@@ -78,28 +78,27 @@ def _distort_jacobian(x, y, dist):
     return j11, j12, j21, j22
 
 
-def undistort(xy_d, dist, iterations: int = 20, tol: float = 1e-13) -> np.ndarray:
+def undistort(xy_d, dist, iterations: int = 20, tol: float = 1e-13, per_point: bool = False) -> np.ndarray:
     """Distorted normalized coordinates (n, 2) -> ideal normalized coordinates (n, 2).
 
     Newton's method on :func:`distort` from ``x = x_d`` (quadratic convergence: a few steps reach
     1e-13 in normalized units, ~1e-10 px, for any lens the config accepts, whose distortion map
-    is monotonic over the image, see :func:`distortion_problem`).
+    is monotonic over the image, see :func:`distortion_problem`). The iteration stops when the
+    largest residual of the batch is below ``tol``; ``per_point=True`` stops each point on its
+    own residual instead, so every point gets, bit for bit, what a call with that point alone
+    gives (callers batch what were one-point calls without changing a bit).
     """
+    from .kernels import undistort_newton  # (compiled: the numpy loop cost ~2 s of a landing)
+
     xy_d = np.asarray(xy_d, dtype=np.float64)
     shape = xy_d.shape
     xd = xy_d.reshape(-1, 2)
-    p = xd.copy()
-    for _ in range(iterations):
-        f = distort(p, dist) - xd
-        j11, j12, j21, j22 = _distort_jacobian(p[:, 0], p[:, 1], dist)
-        det = j11 * j22 - j12 * j21
-        dx = (j22 * f[:, 0] - j12 * f[:, 1]) / det
-        dy = (-j21 * f[:, 0] + j11 * f[:, 1]) / det
-        p[:, 0] -= dx
-        p[:, 1] -= dy
-        if np.max(np.abs(f)) < tol:
-            break
-    return p.reshape(shape)
+    x0, y0 = np.ascontiguousarray(xd[:, 0]), np.ascontiguousarray(xd[:, 1])
+    x, y = x0.copy(), y0.copy()
+    if len(x):
+        k1, k2, p1, p2, k3 = (float(v) for v in dist)
+        undistort_newton(x, y, x0, y0, k1, k2, p1, p2, k3, int(iterations), float(tol), bool(per_point))
+    return np.stack([x, y], axis=-1).reshape(shape)
 
 
 def distortion_problem(fx: float, fy: float, cx: float, cy: float, width: int, height: int, dist) -> str | None:
@@ -221,12 +220,13 @@ class Camera:
             raise SimError(f"the drawn calibration error of camera.distortion {why} (lower camera.calib_distortion_sigma)")
         return cal
 
-    def pixel_to_normalized(self, x, y) -> np.ndarray:
-        """Image pixels (x = column, y = row) -> ideal normalized coordinates (n, 2), undistorted."""
+    def pixel_to_normalized(self, x, y, per_point: bool = False) -> np.ndarray:
+        """Image pixels (x = column, y = row) -> ideal normalized coordinates (n, 2), undistorted
+        (``per_point``: see :func:`undistort`)."""
         x = np.atleast_1d(np.asarray(x, dtype=np.float64))
         y = np.atleast_1d(np.asarray(y, dtype=np.float64))
         xy = np.stack([(x - self.cx) / self.fx, (y - self.cy) / self.fy], axis=-1)
-        return undistort(xy, self.dist) if self.distorted else xy
+        return undistort(xy, self.dist, per_point=per_point) if self.distorted else xy
 
     def normalized_to_pixel(self, xy) -> np.ndarray:
         """Ideal normalized coordinates (n, 2) -> image pixels (n, 2) (x = column, y = row), distorted."""
@@ -369,11 +369,17 @@ def rectify_maps(cal: Camera) -> tuple[np.ndarray, np.ndarray]:
             np.ascontiguousarray(uv[:, 1].reshape(cal.height, cal.width), dtype=np.float32))
 
 
-def measured_pixels(true_cam: Camera, cal: Camera, p_inC) -> np.ndarray:
+def measured_pixels(true_cam: Camera, cal: Camera, p_inC, per_point: bool = False) -> np.ndarray:
     """Where the front end, working in ``cal``'s rectified pinhole image, sees points ``p_inC``
     (n, 3) of the true camera frame: the true lens maps the ray to a pixel of the raw image, the
     calibrated model undistorts it, the calibrated intrinsics make it a pinhole pixel (n, 2).
-    ``cal is true_cam``: the plain pinhole projection. Points with Z <= 0 give NaN."""
+    ``cal is true_cam`` without distortion: the plain pinhole projection. Points with Z <= 0 give
+    NaN. ``per_point=True``: each row is, bit for bit, what a call with that row alone gives (the
+    undistortion's Newton stops per point, :func:`undistort`), so one-point calls can be batched.
+
+    With a distorted lens and ``cal is true_cam`` the round trip is kept although its exact
+    value is the pinhole pixel: Newton's result differs from it by up to ~2e-13 px in a third of
+    the coordinates, and the descents' results are kept bit for bit."""
     p = np.atleast_2d(np.asarray(p_inC, dtype=np.float64))
     out = np.full((len(p), 2), np.nan)
     ok = p[:, 2] > 0.0
@@ -382,7 +388,7 @@ def measured_pixels(true_cam: Camera, cal: Camera, p_inC) -> np.ndarray:
         out[ok, 1] = true_cam.fy * p[ok, 1] / p[ok, 2] + true_cam.cy
         return out
     raw = true_cam.normalized_to_pixel(p[ok, :2] / p[ok, 2:3])
-    xy = cal.pixel_to_normalized(raw[:, 0], raw[:, 1])
+    xy = cal.pixel_to_normalized(raw[:, 0], raw[:, 1], per_point=per_point)
     out[ok, 0] = cal.fx * xy[:, 0] + cal.cx
     out[ok, 1] = cal.fy * xy[:, 1] + cal.cy
     return out

@@ -66,7 +66,7 @@ class World:
                                       config.terrain.ambient, config.terrain.exposure)
         # the fine (1 m/px) map and render raster: centred on the ground track of ML phase 2
         tr = self.trajectory
-        t_a = tr.time_at_altitude(config.schedule.ml2_start_alt, whole_descent=True)
+        t_a = self._ml2_start_time()
         ends = tr._eval(np.array([t_a, tr.t_end])).p_N  # noqa: SLF001
         self.fine_center_ne = (float(ends[:, 0].mean()), float(ends[:, 1].mean()))
         self.touchdown_ne = (float(ends[1, 0]), float(ends[1, 1]))
@@ -77,20 +77,44 @@ class World:
         self.caster = RayCaster(self.surface, self.local, self.camera, config.terrain, config.camera,
                                 self.fine_center_ne, self.touchdown_ne, prnu_seed=self._prnu_seed)
 
+    def _ml2_start_time(self) -> float:
+        # the bisection for the ML phase 2 start costs ~0.5 s of trajectory jets, and is a pure
+        # function of (config, seed): kept in the disk cache of the maps (sim.mapcache)
+        from fixedpoint.settings import to_dict
+
+        from .mapcache import cached_arrays
+
+        tr, alt = self.trajectory, self.config.schedule.ml2_start_alt
+        arrays, _ = cached_arrays("ml2-start", {"config": to_dict(self.config), "seed": self.seed}, ("t",),
+                                  lambda: ({"t": np.array([tr.time_at_altitude(alt, whole_descent=True)])}, {}))
+        return float(arrays["t"][0])
+
     # -- maps --------------------------------------------------------------------------------------
     @functools.cached_property
     def terrain(self) -> Map:
         """The map of the whole footprint at ``terrain.map_m_per_px`` (paper: 7x8 km at ~7 m/px)."""
-        return footprint_map(self.surface, self.local, self.map_shading, self.config.terrain.map_m_per_px,
-                             self.map_product)
+        m = self.config.terrain.map_m_per_px
+        return self._cached_map("coarse", {"m_per_px": m}, lambda: footprint_map(
+            self.surface, self.local, self.map_shading, m, self.map_product))
 
     @functools.cached_property
     def fine_map(self) -> Map:
         """The second ML phase's map (paper: 2x2 km at 1 m/px) around the ground track below 1600 m."""
         c = self.config.terrain
         size = int(round(c.fine_size / c.fine_m_per_px))
-        return make_map(self.surface, self.local, self.map_shading, c.fine_m_per_px, self.fine_center_ne, size,
-                        self.map_product)
+        return self._cached_map("fine", {"m_per_px": c.fine_m_per_px, "center_ne": self.fine_center_ne, "size": size},
+                                lambda: make_map(self.surface, self.local, self.map_shading, c.fine_m_per_px,
+                                                 self.fine_center_ne, size, self.map_product))
+
+    def _cached_map(self, kind: str, args: dict, build) -> Map:
+        # a map is the same bytes for one (config, seed): made once, then read from the disk cache
+        # (sim.mapcache: keyed by the whole config, the seed and the map-making code; verified)
+        from fixedpoint.settings import to_dict
+
+        from .mapcache import cached_map
+
+        return cached_map(to_dict(self.config), self.seed, kind, args, build, self.local, self.surface,
+                          self.map_shading, self.map_product)
 
     def map_registration_covariance(self) -> np.ndarray:
         """The map product's specified registration covariance ((5, 5), block
