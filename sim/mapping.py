@@ -142,7 +142,7 @@ def registration_jacobian_ned(ne: np.ndarray, grad_ne: np.ndarray, center_ne=(0.
 
 
 def landmark_covariance_ned(cfg: MapProductConfig, grad_ne: np.ndarray, dist_m: np.ndarray,
-                            dem_field: bool = True) -> np.ndarray:
+                            dem_field: bool = True, rect: bool = True) -> np.ndarray:
     """The specification's covariance of each landmark's own map error (m², NED, (K, 3, 3)): what
     the registration block does not describe.
 
@@ -150,13 +150,14 @@ def landmark_covariance_ned(cfg: MapProductConfig, grad_ne: np.ndarray, dist_m: 
     photo nadirs and the landmark's distance ``dist_m`` (K,) from the map centre), with its down
     component through the local slope ``grad_ne`` (K, 2). Vertical: the DEM's relative error
     (left out with ``dem_field=False``, for a filter that carries that field on nodes); the
-    DEM's own shift is in the registration block.
+    DEM's own shift is in the registration block. ``rect=False`` leaves the rectification
+    displacement out (for a filter that carries it as fields).
     """
     k = cfg.scale
     grad = np.atleast_2d(np.asarray(grad_ne, dtype=np.float64))
     d = np.atleast_1d(np.asarray(dist_m, dtype=np.float64))
     r2 = 0.5 * cfg.photo_nadir_spread_m ** 2 + d ** 2
-    s_d2 = (k * cfg.rect_dem_rmse_m / cfg.photo_height_m) ** 2 * r2
+    s_d2 = (k * cfg.rect_dem_rmse_m / cfg.photo_height_m) ** 2 * r2 if rect else np.zeros_like(r2)
     s_rel = k * cfg.dem_rel_le90_m / LE90_PER_SIGMA if dem_field else 0.0
     g2 = np.sum(grad ** 2, axis=1)
     out = np.zeros((len(d), 3, 3))

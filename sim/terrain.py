@@ -159,31 +159,37 @@ class Map:
         return self.local.from_ned(self._true_ned_ne(ned[:, 0], ned[:, 1]))
 
     # -- what the map's specification says of its errors (a lander knows these) ------------------
-    def landmark_errors_G(self, p_inG, dem_field: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    def landmark_errors_G(self, p_inG, dem_field: bool = True,
+                          rect: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """The specification's error model at landmarks ``p_inG`` (K, 3) as this map gives them:
         ``(J (K, 3, 5), cov (K, 3, 3))`` in G: the Jacobian of the true point with respect to the
         registration block (:func:`sim.mapping.registration_jacobian_ned`) and each landmark's own
         error covariance (:func:`sim.mapping.landmark_covariance_ned`, m²), both with the slope of
-        this map's DEM there; ``dem_field=False`` leaves the DEM's correlated relative error out
-        of the covariance (for a filter that carries that field itself). A pristine map has
-        neither: ``(None, None)``."""
+        this map's DEM there; ``dem_field=False`` / ``rect=False`` leave the DEM's correlated
+        relative error / the orthorectification displacement out of the covariance (for a
+        filter that carries those fields itself). A pristine map has neither: ``(None, None)``."""
         if self.product is None:
             return None, None
         from .mapping import landmark_covariance_ned, registration_jacobian_ned
 
         p = np.atleast_2d(np.asarray(p_inG, dtype=np.float64))
-        rc = self.G_to_pixel(p)
+        grad = self.slope_ne(p)
+        ned = np.atleast_2d(self.local.to_ned(p))
+        J = registration_jacobian_ned(ned[:, :2], grad, self.product.errors.center_ne)
+        cov = landmark_covariance_ned(self.product.cfg, grad, np.hypot(ned[:, 0], ned[:, 1]), dem_field, rect)
+        R = self.local.R_GtoN  # NED -> G is R^T
+        return np.einsum("ji,kjl->kil", R, J), np.einsum("ji,kjl,lm->kim", R, cov, R)
+
+    def slope_ne(self, p_inG) -> np.ndarray:
+        """This map's DEM slope (∂h/∂north, ∂h/∂east) at the ground below ``p_inG`` (K, 3): (K, 2),
+        central differences of the bilinear DEM one pixel either side."""
+        rc = self.G_to_pixel(np.atleast_2d(np.asarray(p_inG, dtype=np.float64)))
         H, W = self.dem.shape
         r = np.clip(rc[:, 0], 1, H - 2)
         c = np.clip(rc[:, 1], 1, W - 2)
         m = self.m_per_px
-        grad = np.stack([-(bilinear(self.dem, r + 1, c) - bilinear(self.dem, r - 1, c)) / (2 * m),
+        return np.stack([-(bilinear(self.dem, r + 1, c) - bilinear(self.dem, r - 1, c)) / (2 * m),
                          (bilinear(self.dem, r, c + 1) - bilinear(self.dem, r, c - 1)) / (2 * m)], axis=1)
-        ned = np.atleast_2d(self.local.to_ned(p))
-        J = registration_jacobian_ned(ned[:, :2], grad, self.product.errors.center_ne)
-        cov = landmark_covariance_ned(self.product.cfg, grad, np.hypot(ned[:, 0], ned[:, 1]), dem_field)
-        R = self.local.R_GtoN  # NED -> G is R^T
-        return np.einsum("ji,kjl->kil", R, J), np.einsum("ji,kjl,lm->kim", R, cov, R)
 
     def G_to_pixel(self, p_inG) -> np.ndarray:
         """Global points (n, 3) -> fractional map (row, col) (n, 2) below them (the map is a vertical

@@ -196,53 +196,26 @@ class _Recorder:
         return e
 
 
-class _MapErrorModel:
-    """What the filter is told of its maps' errors (``DescendConfig.map_errors = "consider"``),
-    from the map product's specification (:mod:`sim.mapping`), never from the drawn errors.
+class _NodeField:
+    """One scalar error field of the map product carried on nodes (consider block ``name``).
 
-    Three Schmidt consider blocks (:meth:`estimator.Ekf.add_map_consider`), never estimated:
-
-    1. ``"map"`` — the registration common to every landmark of the product (both maps are
-       resolutions of one product): georeference shift, DEM offset, rotation, scale (5 numbers,
-       :func:`sim.mapping.registration_covariance`), with each landmark's Jacobian.
-    2. ``"map_field"`` — the DEM's correlated relative error (the largest error that varies over
-       the map, 6 m over ~500 m) on nodes of a grid of spacing ``L / sqrt(2)``; a landmark's error
-       is the simple-kriging interpolation of its cell's four nodes, plus the kriging residual in
-       its own noise. Landmarks seen again in later images, and their neighbours, see the same
-       nodes, so the filter cannot average the field away over images. Nodes join when the
-       footprint reaches them, conditioned on the nodes carried
-       (:meth:`estimator.Ekf.extend_consider`), and leave when it is far
-       (:meth:`estimator.Ekf.shrink_consider`).
-    3. ``"map_local"`` — what one image's landmarks share of the rest of their own errors
-       (rectification, slope-coupled shifts; :func:`sim.mapping.split_footprint_covariance`),
-       a Gauss–Markov step per image over the distance the footprint moved
-       (:meth:`estimator.Ekf.decay_consider`).
-
-    What is left of each landmark's own error goes into its measurement noise (``MlBatch.p_cov``).
-    The obvious alternative, every landmark's map error as independent measurement noise, lets
-    80 landmarks in hundreds of images average away errors they share: measured here, the filter
-    then holds its attitude to a fifth of its error after ML phase 1, and the velocity drifts
-    from there (``docs/estimator.md``).
+    The field (σ ``sigma``, correlation :func:`sim.mapping.field_correlation` over ``L``) lives on
+    the nodes of a grid of spacing ``L / sqrt(2)``; a landmark's value is the simple-kriging
+    interpolation of its cell's four nodes, plus the kriging residual in its own noise. Landmarks
+    seen again in later images, and their neighbours, see the same nodes, so the filter cannot
+    average the field away over images. Nodes join when the footprint reaches them, conditioned
+    on the nodes carried (:meth:`estimator.Ekf.extend_consider`), and leave when it is far
+    (:meth:`estimator.Ekf.shrink_consider`). What a unit of the field does to a landmark is the
+    caller's: a direction (K, 3) in G per landmark.
     """
 
-    def __init__(self, world, ekf):
-        from sim.mapping import LE90_PER_SIGMA, field_correlation, split_footprint_covariance
-
-        self.world, self.ekf = world, ekf
-        mp = world.config.map_product
-        self._corr, self._split = field_correlation, split_footprint_covariance
-        self.L = mp.dem_correlation_m
-        self.sigma_f = mp.scale * mp.dem_rel_le90_m / LE90_PER_SIGMA
+    def __init__(self, ekf, name: str, sigma: float, L: float, corr):
+        self.ekf, self.name, self.sigma, self.L, self._corr = ekf, name, float(sigma), float(L), corr
         self.step = self.L / math.sqrt(2.0)
-        self.down_G = world.local.R_GtoN[2]           # the NED down axis in G
-        ekf.add_map_consider("map", world.map_registration_covariance())
-        self.field = self.sigma_f > 0
-        if self.field:
-            ekf.add_map_consider("map_field", np.zeros((0, 0)))
         self.nodes: list[tuple[int, int]] = []        # node (i, j) at (i step, j step) NE, in block order
-        self._center = None
         cell = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], float) * self.step
         self._C4inv = np.linalg.inv(self._cov(cell, cell) + 1e-9 * np.eye(4))
+        ekf.add_map_consider(name, np.zeros((0, 0)))
 
     def _cov(self, a, b):
         """Field correlation between ground points a (m, 2) and b (n, 2)."""
@@ -260,12 +233,12 @@ class _MapErrorModel:
             keep = np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]) <= radius + 3.0 * self.L
             keep |= np.array([n in needed for n in self.nodes])
             if not keep.all():
-                ekf.shrink_consider("map_field", keep)
+                ekf.shrink_consider(self.name, keep)
                 self.nodes = [n for n, k in zip(self.nodes, keep) if k]
         new = sorted(needed.difference(self.nodes))
         if not new:
             return
-        s2 = self.sigma_f ** 2
+        s2 = self.sigma ** 2
         ne_new = self._node_ne(new)
         C_nn = s2 * self._cov(ne_new, ne_new)
         if self.nodes:
@@ -277,18 +250,112 @@ class _MapErrorModel:
         else:
             B = np.zeros((len(new), 0))
             P_cond = C_nn
-        ekf.extend_consider("map_field", B, P_cond + 1e-6 * s2 * np.eye(len(new)))
+        ekf.extend_consider(self.name, B, P_cond + 1e-6 * s2 * np.eye(len(new)))
         self.nodes.extend(new)
+
+    def rows(self, ne, direction):
+        """Landmarks at ground ``ne`` (K, 2) whose point moves by ``direction`` (K, 3) per unit of
+        the field: (kriging-residual covariance (K, 3, 3), Jacobian (K, 3, d) over the nodes)."""
+        ij0 = np.floor(ne / self.step).astype(np.int64)
+        offs = np.array([[0, 0], [1, 0], [0, 1], [1, 1]])
+        cells = ij0[:, None, :] + offs[None, :, :]                  # (K, 4, 2)
+        c = self._corr(np.hypot(*(ne[:, None, :] - cells * self.step).transpose(2, 0, 1)), self.L)  # (K, 4)
+        wts = c @ self._C4inv                                       # C4 is symmetric
+        resid = np.maximum(1.0 - np.sum(wts * c, axis=1), 0.0) * self.sigma ** 2
+        center = ne.mean(axis=0)
+        radius = float(np.max(np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]))) if len(ne) else 0.0
+        self._update_nodes({(int(a), int(b)) for a, b in cells.reshape(-1, 2)}, center, radius)
+        index = {n: i for i, n in enumerate(self.nodes)}
+        Jf = np.zeros((len(ne), 3, len(self.nodes)))
+        for q in range(4):
+            col = np.array([index[(int(a), int(b))] for a, b in cells[:, q]])
+            Jf[np.arange(len(ne)), :, col] += wts[:, q:q + 1] * direction
+        return resid[:, None, None] * np.einsum("ki,kj->kij", direction, direction), Jf
+
+
+class _MapErrorModel:
+    """What the filter is told of its maps' errors (``DescendConfig.map_errors = "consider"``),
+    from the map product's specification (:mod:`sim.mapping`), never from the drawn errors.
+
+    Schmidt consider blocks (:meth:`estimator.Ekf.add_map_consider`), never estimated:
+
+    1. ``"map"`` — the registration common to every landmark of the product (both maps are
+       resolutions of one product): georeference shift, DEM offset, rotation, scale (5 numbers,
+       :func:`sim.mapping.registration_covariance`), with each landmark's Jacobian.
+    2. ``"map_field"`` — the DEM's correlated relative error (6 m over ~500 m), a
+       :class:`_NodeField` along the down axis.
+    3. ``"map_rect"``, ``"map_rect_n"``, ``"map_rect_e"`` — the orthorectification error: the
+       photo was rectified on a DEM off by a field ``dz_r`` (7 m RMS over ~500 m), which moves
+       the content radially from the photo's nadir by ``dz_r (p − nadir) / H``. The nadir is
+       known only to lie within ``photo_nadir_spread_m`` of the map centre ``c``, so the
+       displacement is ``dz_r (p − c) / H`` (field ``map_rect``, σ of ``dz_r``) plus
+       ``g = dz_r (c − nadir) / H`` (fields ``map_rect_n`` / ``_e``, σ = σ_dz R / (2 H) per axis
+       for a nadir uniform in a disc of radius R), each with its down component through the
+       DEM's slope where the landmark's height is read. The same content is displaced the same
+       in every image that sees it, which an independent per-landmark noise (the earlier model)
+       lets the filter average away: seed 2 of ``paper``, oracle, averaged a NEES of 20–30 with
+       it, and 3 / 8 / 12 (p / v / att) with the rectification error removed from the world.
+    4. ``"map_local"`` — what one image's landmarks share of the rest of their own errors
+       (slope-coupled shifts; :func:`sim.mapping.split_footprint_covariance`), a Gauss–Markov
+       step per image over the distance the footprint moved (:meth:`estimator.Ekf.decay_consider`).
+
+    What is left of each landmark's own error goes into its measurement noise (``MlBatch.p_cov``).
+    The obvious alternative, every landmark's map error as independent measurement noise, lets
+    80 landmarks in hundreds of images average away errors they share: measured here, the filter
+    then holds its attitude to a fifth of its error after ML phase 1, and the velocity drifts
+    from there (``docs/estimator.md``).
+    """
+
+    def __init__(self, world, ekf):
+        from sim.mapping import LE90_PER_SIGMA, field_correlation, split_footprint_covariance
+
+        self.world, self.ekf = world, ekf
+        mp = world.config.map_product
+        self._corr, self._split = field_correlation, split_footprint_covariance
+        self.L = mp.dem_correlation_m
+        self.R_GtoN = world.local.R_GtoN
+        ekf.add_map_consider("map", world.map_registration_covariance())
+        self.fields = []                                # (_NodeField, kind)
+        sigma_f = mp.scale * mp.dem_rel_le90_m / LE90_PER_SIGMA
+        if sigma_f > 0:
+            self.fields.append((_NodeField(ekf, "map_field", sigma_f, mp.dem_correlation_m, field_correlation), "dem"))
+        sigma_r = mp.scale * mp.rect_dem_rmse_m
+        self.rect = sigma_r > 0
+        if self.rect:
+            H, R = mp.photo_height_m, mp.photo_nadir_spread_m
+            self.H = H
+            self.center_ne = np.asarray(world.map_product.errors.center_ne, float)
+            self.fields.append((_NodeField(ekf, "map_rect", sigma_r, mp.rect_correlation_m, field_correlation), "rect"))
+            if R > 0:
+                for axis in ("n", "e"):
+                    self.fields.append((_NodeField(ekf, f"map_rect_{axis}", sigma_r * R / (2.0 * H),
+                                                   mp.rect_correlation_m, field_correlation), f"rect_{axis}"))
+        self._center = None
+
+    def _directions(self, kind, ne, grad):
+        """A unit of field ``kind`` moves each landmark by (K, 3) in G."""
+        d = np.zeros((len(ne), 3))                     # NED
+        if kind == "dem":
+            d[:, 2] = 1.0
+        else:
+            if kind == "rect":
+                d[:, :2] = (ne - self.center_ne) / self.H
+            else:
+                d[:, 0 if kind == "rect_n" else 1] = 1.0
+            d[:, 2] = -np.sum(grad * d[:, :2], axis=1)   # its height is read where it moved to
+        return d @ self.R_GtoN                          # NED -> G: R_GtoNᵀ d
 
     def batch(self, cid, ev, uv, p_LinG) -> MlBatch:
         w = self.world
         mp = w.terrain if ev.phase == "ml1" else w.fine_map
-        J, cov = mp.landmark_errors_G(p_LinG, dem_field=False)
+        J, cov = mp.landmark_errors_G(p_LinG, dem_field=False, rect=not self.rect)
         ne = np.atleast_2d(w.local.to_ned(p_LinG))[:, :2]
+        grad = mp.slope_ne(p_LinG) if self.rect else None
         blocks, jacs = ["map"], [J]
-        if self.field:
-            cov, Jf = self._field_rows(ne, cov)
-            blocks.append("map_field")
+        for field, kind in self.fields:
+            c, Jf = field.rows(ne, self._directions(kind, ne, grad))
+            cov = cov + c
+            blocks.append(field.name)
             jacs.append(Jf)
         # the rest: shared over the footprint (decaying as it moves) and each landmark's own
         shared, own, _, center = self._split(cov, ne, self.L)
@@ -299,25 +366,6 @@ class _MapErrorModel:
                                     shared)
         self._center = center
         return MlBatch(cid, uv, p_LinG, (*blocks, "map_local"), own, (*jacs, None))
-
-    def _field_rows(self, ne, cov):
-        """The DEM field on nodes: each landmark's cell, its kriging weights, the kriging residual
-        into its own covariance. Returns (covariance (K, 3, 3), field Jacobian (K, 3, d))."""
-        ij0 = np.floor(ne / self.step).astype(np.int64)
-        offs = np.array([[0, 0], [1, 0], [0, 1], [1, 1]])
-        cells = ij0[:, None, :] + offs[None, :, :]                  # (K, 4, 2)
-        c = self._corr(np.hypot(*(ne[:, None, :] - cells * self.step).transpose(2, 0, 1)), self.L)  # (K, 4)
-        wts = c @ self._C4inv                                       # C4 is symmetric
-        resid = np.maximum(1.0 - np.sum(wts * c, axis=1), 0.0) * self.sigma_f ** 2
-        center = ne.mean(axis=0)
-        radius = float(np.max(np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]))) if len(ne) else 0.0
-        self._update_nodes({(int(a), int(b)) for a, b in cells.reshape(-1, 2)}, center, radius)
-        index = {n: i for i, n in enumerate(self.nodes)}
-        Jf = np.zeros((len(ne), 3, len(self.nodes)))
-        for q in range(4):
-            col = np.array([index[(int(a), int(b))] for a, b in cells[:, q]])
-            Jf[np.arange(len(ne)), :, col] += wts[:, q:q + 1] * self.down_G[None, :]
-        return cov + resid[:, None, None] * np.outer(self.down_G, self.down_G)[None], Jf
 
 
 def _add_camera_consider(ekf, cal, cc, estimate: bool) -> None:

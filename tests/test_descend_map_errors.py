@@ -37,3 +37,52 @@ def test_a_pristine_map_gets_no_consider_blocks():
 def test_unknown_map_errors_mode_is_refused():
     with pytest.raises(ConfigError, match="map_errors"):
         DescendConfig(map_errors="estimate")
+
+
+def test_the_rectification_error_is_carried_as_fields_shared_between_images():
+    """Two landmarks 150 m apart, seen in different images: the rectification displacement the
+    filter carries for them (fields map_rect, map_rect_n, map_rect_e) has the specification's
+    variance at each, and their covariance is the field's correlation at 150 m (what independent
+    per-landmark noise, the earlier model, set to zero)."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    import sim
+    from sim.mapping import field_correlation
+    from studies.descend import _MapErrorModel
+    from tests.test_estimator_synth import SynthWorld, make_filter
+
+    world = sim.load_world("paper", seed=0)
+    ekf = make_filter(SynthWorld())
+    model = _MapErrorModel(world, ekf)
+    mp = world.config.map_product
+    ev = SimpleNamespace(phase="ml2")
+    ne = np.array([[600.0, -300.0], [600.0, -150.0]])
+    fm = world.fine_map
+    p = [world.local.from_ned(np.array([n, e, -float(fm.height_at(*fm.ned_to_pixel(n, e)[0])[0])])) for n, e in ne]
+    # one landmark per image (a second image, so nothing is shared through one batch)
+    b = [model.batch(1, ev, np.zeros((1, 2)), pk.reshape(1, 3)) for pk in p]
+    st = ekf.state
+    names = ("map_rect", "map_rect_n", "map_rect_e")
+
+    def rect_rows(batch):  # (3, n) rows of the landmark's displacement over the state, rect fields only
+        rows = np.zeros((3, st.n))
+        for name, J in zip(batch.map_block, batch.map_jac):
+            if name in names:
+                sl = st.block_slice(name)
+                rows[:, sl] = J[0][:, :sl.stop - sl.start]
+        return rows
+
+    RA, RB = rect_rows(b[0]), rect_rows(b[1])
+    R = world.local.R_GtoN
+    cov_AA = R @ RA @ st.P @ RA.T @ R.T          # NED
+    cov_AB = R @ RA @ st.P @ RB.T @ R.T
+    H, sig, Rn = mp.photo_height_m, mp.rect_dem_rmse_m, mp.photo_nadir_spread_m
+    for k, axis in enumerate((0, 1)):
+        spec = sig ** 2 * ((ne[0, axis] / H) ** 2 + Rn ** 2 / (4 * H ** 2))   # E[(dz (p - nadir)/H)²]
+        assert 0.85 * spec < cov_AA[axis, axis] <= 1.0001 * spec          # the kriging residual is the rest
+    rho = float(field_correlation(150.0, mp.rect_correlation_m))
+    expect = sig ** 2 * rho * (ne[0] * ne[1] / H ** 2 + Rn ** 2 / (4 * H ** 2))
+    np.testing.assert_allclose(np.diag(cov_AB)[:2], expect, rtol=0.2)
+    assert np.all(np.diag(cov_AB)[:2] > 0.5 * np.diag(cov_AA)[:2])
