@@ -250,16 +250,16 @@ def requant_resources(res: "Resources", block: str, in_w: int, in_signed: bool, 
 
 
 def butterfly_resources(res: "Resources", block: str, w_in: int, t: int, w_out: int, rounding: int = 2,
-                        overflow: int = 1, a: int = 25, b: int = 18, *, conj_full_width: bool = True,
+                        overflow: int = 1, a: int = 25, b: int = 18, *, conj_full_width: bool = False,
                         fabric: bool = True, what: str = "butterfly") -> None:
     """One radix-2 butterfly with its complex multiply (fp_butterfly.v).
 
-    DSP: b_re W_re and b_im W_re are w_in x t products. W'_im = inverse ? -W_im : W_im is negated
-    at the sum width SW = w_in + t + 2 in fp_butterfly.v, and synthesis cannot narrow a negation
-    (it does not know -W_im fits t + 1 bits), so with ``conj_full_width`` (the RTL as written) the
-    two b W'_im products are w_in x SW and split across DSPs. A core that conjugates by subtracting
-    b W_im in the DSP post-adder (ALUMODE) instead (``conj_full_width=False``, the stage model's
-    core) keeps four w_in x t products (a t + 1-bit -W_im would need 2 DSPs once w_in > 18).
+    DSP: four w_in x t products (b_re W_re, b_im W_re, b_re W_im, b_im W_im): fp_butterfly.v takes
+    conj(W) for the inverse by subtracting b W_im instead of adding it (the DSP post-adder's sign),
+    so W_im stays t bits. ``conj_full_width`` models a core that negates W_im at the sum width
+    SW = w_in + t + 2 instead (as fp_butterfly.v did before): synthesis cannot narrow a negation
+    (it does not know -W_im fits t + 1 bits), so the two b W'_im products become w_in x SW and
+    split across DSPs (6 DSP48E1 at 18 x 18, Yosys 0.71).
     LUT: the four sums a 2**F +- P in fabric carry chains (4 SW: the products leave the DSPs
     separately), per sum four fp_requant at shifts F..F+3 and the 4:1 shift multiplexer
     (w_out), and the magnitude OR (2 LUTs per bit: four XORs and an OR of 8 inputs).

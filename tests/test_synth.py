@@ -36,11 +36,8 @@ SETS = {
 
 #: (block, params) -> {figure: reason}: disagreements that are synthesis' (or still open), not tolerance
 KNOWN = {
-    ("fp_butterfly", (("T", 18), ("W_IN", 18), ("W_OUT", 18))): {
-        "dsp": "Yosys 0.71 gives 5 DSP48E1 where the split products give 6 (2 x 18x18 + 2 x 18x38), but its "
-               "netlist differs from the RTL under iverilog with Yosys' DSP48E1 model (730 of 1500 random vectors; "
-               "one DSP48E1 has B = 0; the bilinear netlist, as a control, matches 20000 of 20000): a mapping "
-               "error, not a figure to fit"},
+    # (the butterfly's 18x18 DSP entry is gone: fp_butterfly.v subtracts b W_im for conj(W) now,
+    # four DSP48E1 as the model counts, where negating W_im at the sum width gave 5-6)
 }
 
 

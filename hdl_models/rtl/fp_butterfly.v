@@ -2,10 +2,13 @@
 // complex multiply, exactly as hdl_models/fft.py specifies it (fft_kernels._bfly):
 //
 //   W       = w_re + j w_im            the twiddle ROM words, s{T}.{T-1} (C[k] = Q(cos), S[k] = Q(-sin))
-//   W'      = inverse ? conj(W) : W    the inverse transform multiplies by conj(W) (w_im negated,
-//                                      so W' needs T+1 bits: -S[N/4] = +2**(T-1))
+//   W'      = inverse ? conj(W) : W    the inverse transform multiplies by conj(W)
 //   P       = b W'                     P_re = b_re W'_re - b_im W'_im, P_im = b_re W'_im + b_im W'_re,
-//                                      exact (no rounding of the product)
+//                                      exact (no rounding of the product); conj(W) is taken by
+//                                      adding / subtracting the b W_im products (the DSP post-adder's
+//                                      sign), not by negating W_im: -S[N/4] = +2**(T-1) needs T + 1
+//                                      bits, and a negation at the sum width would split the
+//                                      products over two DSP48s each
 //   A       = a * 2**F                 a aligned to the binary point of P, F = T - 1
 //   x       = fit(rho(A + P, F + shift), W_OUT)      (re and im separately)
 //   y       = fit(rho(A - P, F + shift), W_OUT)
@@ -47,17 +50,23 @@ module fp_butterfly #(
     // exact sums: |A| < 2**(W_IN-1+F), |P| <= 2 * 2**(W_IN-1) * 2**F: W_IN + T + 1 bits; one spare
     localparam integer SW = W_IN + T + 2;
 
-    // operands sign-extended to SW bits, so that every product and sum below is exact in SW bits
-    wire signed [SW-1:0] br = {{(SW-W_IN){b_re[W_IN-1]}}, b_re};
-    wire signed [SW-1:0] bi = {{(SW-W_IN){b_im[W_IN-1]}}, b_im};
-    wire signed [SW-1:0] wr = {{(SW-T){w_re[T-1]}}, w_re};
-    wire signed [SW-1:0] ws = {{(SW-T){w_im[T-1]}}, w_im};
-    wire signed [SW-1:0] wi = inverse ? -ws : ws;
+    localparam integer PW = W_IN + T;  // a W_IN x T signed product, exact
+
+    // the four W_IN x T products at their own width (one DSP48 each), then sign-extended to SW
+    wire signed [PW-1:0] m_rr = $signed(b_re) * $signed(w_re);
+    wire signed [PW-1:0] m_ir = $signed(b_im) * $signed(w_re);
+    wire signed [PW-1:0] m_ri = $signed(b_re) * $signed(w_im);
+    wire signed [PW-1:0] m_ii = $signed(b_im) * $signed(w_im);
+    wire signed [SW-1:0] brwr = {{(SW-PW){m_rr[PW-1]}}, m_rr};
+    wire signed [SW-1:0] biwr = {{(SW-PW){m_ir[PW-1]}}, m_ir};
+    wire signed [SW-1:0] brwi = {{(SW-PW){m_ri[PW-1]}}, m_ri};
+    wire signed [SW-1:0] biwi = {{(SW-PW){m_ii[PW-1]}}, m_ii};
     wire signed [SW-1:0] ar = {{(SW-W_IN){a_re[W_IN-1]}}, a_re};
     wire signed [SW-1:0] ai = {{(SW-W_IN){a_im[W_IN-1]}}, a_im};
 
-    wire signed [SW-1:0] p_re = br * wr - bi * wi;
-    wire signed [SW-1:0] p_im = br * wi + bi * wr;
+    // W' = conj(W) when inverse: the b W_im products change sign (subtracted instead of added)
+    wire signed [SW-1:0] p_re = inverse ? brwr + biwi : brwr - biwi;
+    wire signed [SW-1:0] p_im = inverse ? biwr - brwi : biwr + brwi;
     wire signed [SW-1:0] al_re = ar <<< F;
     wire signed [SW-1:0] al_im = ai <<< F;
 
