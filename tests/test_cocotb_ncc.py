@@ -25,9 +25,7 @@ from cocotb_tools.runner import get_runner  # noqa: E402
 from fixedpoint import Format, Overflow, Rounding  # noqa: E402
 from fixedpoint.settings import from_dict  # noqa: E402
 from hdl_models.ncc import NCCConfig  # noqa: E402
-from vectors.rtl_replay import RTL_DIR, have_iverilog  # noqa: E402
-
-from .test_rtl_ncc import write_lut  # noqa: E402
+from vectors.rtl_replay import RTL_DIR, have_iverilog, write_lut  # noqa: E402
 
 if not have_iverilog():
     if os.environ.get("CI"):

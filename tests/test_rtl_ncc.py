@@ -2,9 +2,10 @@
 
 Every output word of the engine is compared by tb_ncc_engine.v: per-position scores and exact
 intermediates, per-case sums, flat count, integer peak, peak score and the 3x3 neighbourhood the
-subpixel step reads. The three committed golden sets are replayed (and the cycle count measured
-against the documented one), then real-image cases emitted from the model here (photographs of
-scikit-image, shipped with the installed package); edited golden words must fail, handshake
+subpixel step reads. The three committed golden sets are replayed by tests/test_rtl.py (the same
+bench, vectors.rtl_replay's, which also measures the cycle count against the documented one); here
+real-image cases emitted from the model (photographs of scikit-image, shipped with the installed
+package) are replayed; edited golden words must fail, handshake
 stalls must not matter; the rsqrt unit alone is replayed under five more configurations. The
 rsqrt seed ROM is written from hdl_models.rsqrt (the model's own table) beside the compiled bench.
 """
@@ -21,15 +22,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fixedpoint import Format, Overflow, Rounding
+from fixedpoint import Rounding
 from fixedpoint.settings import from_dict
 from hdl_models.config import FrontendConfig, design_to_dict
 from hdl_models.ncc import exact_bits
-from hdl_models.rsqrt import rsqrt_lut
 from vectors.emit import emit_vector_set
 from vectors.format import read_vector_set
-from vectors.golden import GOLDEN_DIR
-from vectors.rtl_replay import RTL_DIR, _validate_for_replay, have_iverilog
+from vectors.golden import GOLDEN_DIR, golden_specs
+from vectors.rtl_replay import (RTL_DIR, have_iverilog, ncc_cycles_formula, ncc_expected_words, replay, replayable,
+                                write_lut)
 
 if not have_iverilog():
     if os.environ.get("CI"):
@@ -42,101 +43,28 @@ RTL_FILES = ["fp_requant.v", "ncc_rsqrt.v", "ncc_engine.v", "tb/tb_ncc_engine.v"
 GOLDEN_NCC = ["ncc_small_parabola", "ncc_small_quadratic", "ncc_default"]
 
 
-def write_lut(path: Path, lut_bits: int, frac: int) -> Path:
-    """The seed ROM of hdl_models.rsqrt as a $readmemh file (one word of frac + 1 bits a line)."""
-    lut = rsqrt_lut(lut_bits, frac)
-    assert lut.min() >= 0 and int(lut.max()) < (1 << (frac + 1)), "seed ROM words exceed F + 1 bits"
-    digits = (frac + 1 + 3) // 4
-    path.write_text("".join(format(int(v), f"0{digits}x") + "\n" for v in lut))
-    return path
+def run_bench(set_dir: Path, stall: bool = False, timeout: float = 300.0) -> dict:
+    """One set through vectors.rtl_replay.replay (the library's ncc bench: widths, word count and,
+    unstalled, the documented cycle count are checked there); errors, words, cycles, mismatches."""
+    res = replay(set_dir, timeout, stall=stall)
+    return {"errors": res.errors, "words": res.words, "cycles_per_case": res.cycles_per_case,
+            "mismatches": res.mismatches, "log": res.log,
+            "manifest": json.loads((Path(set_dir) / "manifest.json").read_text())}
 
 
-def bench_params(manifest: dict, lut_file: Path, stall: bool = False) -> dict:
-    """tb_ncc_engine parameters from a vector set's manifest (sizes from the port shapes)."""
-    cfg = manifest["config"]
-    ports = {p["name"]: p for p in manifest["ports"]}
-    t = ports["template"]["shape"][1]
-    w = ports["window"]["shape"][1]
-    # The engine is built for one template and window size and derives its port widths from T
-    # (exact_bits(T*T), as the stage does from template_size): $readmemh would silently drop
-    # bits of a wider word, so the set's sizes and words must be exactly those.
-    assert t == cfg["template_size"] and w == cfg["window_size"], "cases smaller than the design"
-    b = exact_bits(t * t)
-    want = {"sum_t": b["sum"], "sum_w": b["sum"], "sum_tt": b["sum_sq"], "sum_ww": b["sum_sq"],
-            "sum_tw": b["sum_sq"], "den_t": b["den"], "den_w": b["den"], "num": b["num"]}
-    for name, (signed, bits) in want.items():
-        assert (ports[name]["signed"], ports[name]["word"]) == (signed, bits), name
-    assert ports["peak"]["word"] == max(1, (w - 1).bit_length())
-    rs = cfg["rsqrt"]
-    sf = Format.parse(cfg["score_fmt"])
-    return {"CASES": manifest["cases"], "T": t, "W": w, "RS_L": rs["lut_bits"], "RS_STEPS": rs["newton_steps"],
-            "RS_F": rs["frac"], "RS_ROUND": int(Rounding[rs["rounding"]]),
-            "NORM_ROUND": int(Rounding[cfg["norm_rounding"]]), "SCORE_W": sf.word, "SCORE_FRAC": sf.frac,
-            "SCORE_ROUND": int(Rounding[cfg["score_rounding"]]),
-            "SCORE_OVF": int(Overflow[cfg["score_overflow"]]), "LUT_FILE": f'"{lut_file}"', "STALL": int(stall)}
-
-
-def run_bench(set_dir: Path, work: Path, stall: bool = False, timeout: float = 300.0) -> dict:
-    """Compile and run the bench on one set; returns errors, words, cycles per case and the log."""
-    vs = read_vector_set(set_dir)  # sha256 and formats verified before any simulation
-    _validate_for_replay(vs)  # the formats the stage gives under the set's configuration
-    manifest = json.loads((set_dir / "manifest.json").read_text())
-    rs = manifest["config"]["rsqrt"]
-    lut = write_lut(work / f"rsqrt_lut_{rs['lut_bits']}_{rs['frac']}.hex", rs["lut_bits"], rs["frac"])
-    params = bench_params(manifest, lut, stall)
-    exe = work / "tb_ncc_engine.vvp"
-    cmd = ["iverilog", "-g2005", "-Wall", "-s", "tb_ncc_engine", "-o", str(exe)]
-    cmd += [f"-Ptb_ncc_engine.{k}={v}" for k, v in params.items()]
-    cmd += [str(RTL_DIR / f) for f in RTL_FILES]
-    comp = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
-    assert comp.returncode == 0, comp.stderr
-    run = subprocess.run(["vvp", "-n", str(exe), f"+dir={set_dir.resolve()}"], capture_output=True, text=True,
-                         timeout=timeout)
-    log = run.stdout + run.stderr
-    m = re.search(r"RESULT errors=(\d+) words=(\d+)", log)
-    assert m, f"no RESULT line: {log[-500:]}"
-    cyc = re.search(r"CYCLES total=(\d+) per_case=(\d+)", log)
-    # the widths the engine derived from T must be the set's words (the bench's own copies of
-    # them could agree with a wrong engine and truncate both sides alike)
-    wid = re.search(r"WIDTHS sum=(\d+) sq=(\d+) den=(\d+) num=(\d+) peak=(\d+)", log)
-    assert wid, log[-500:]
-    ports = {p["name"]: p["word"] for p in manifest["ports"]}
-    assert tuple(int(v) for v in wid.groups()) == (ports["sum_t"], ports["sum_tt"], ports["den_t"], ports["num"],
-                                                   ports["peak"]), wid.group(0)
-    return {"errors": int(m.group(1)), "words": int(m.group(2)), "timeout": "timeout" in log,
-            "cycles_per_case": int(cyc.group(2)) if cyc else None,
-            "mismatches": [ln for ln in log.splitlines() if ln.startswith("MISMATCH")], "log": log,
-            "manifest": manifest}
-
-
-def expected_words(manifest: dict) -> int:
-    """Words the bench must compare: 8 per position, 19 per case (see tb_ncc_engine.v)."""
-    ports = {p["name"]: p for p in manifest["ports"]}
-    n, r = ports["score"]["shape"][0], ports["score"]["shape"][1]
-    return n * (8 * r * r + 19)
-
-
-def cycles_formula(t: int, w: int, steps: int) -> int:
-    """Cycles per case of ncc_engine's header comment (in_valid and pos_ready held high)."""
-    rs = 2 + 4 * steps
-    r = w - t + 1
-    return t * t + 1 + (rs + 2) + w * w + r * r * (t + 1 + 1 + (rs + 2) + 4) + 10 + 1
-
-
-@pytest.mark.parametrize("name", GOLDEN_NCC)
-def test_golden_ncc_set_replays_bit_exact(name, tmp_path):
-    res = run_bench(GOLDEN_DIR / name, tmp_path)
-    assert not res["timeout"]
-    assert res["errors"] == 0, res["mismatches"][:5]
-    assert res["words"] == expected_words(res["manifest"])  # nothing skipped
-    cfg = res["manifest"]["config"]
-    assert res["cycles_per_case"] == cycles_formula(cfg["template_size"], cfg["window_size"],
-                                                    cfg["rsqrt"]["newton_steps"])
+def test_every_golden_ncc_set_is_replayed():
+    """The golden ncc sets (ncc_default the heavy one, 6400 positions a case) are replayed once,
+    by tests/test_rtl.py, which replays every golden set of a stage in rtl_replay.BENCHES through
+    this same bench; rtl_replay checks there, besides every word, the engine's widths, that no
+    word was skipped and the documented cycle count."""
+    assert "ncc" in replayable()
+    names = {s.name for s in golden_specs() if s.stage == "ncc"}
+    assert names == set(GOLDEN_NCC), names
 
 
 def test_documented_cycle_counts():
-    assert cycles_formula(21, 100, 1) == 234461  # the header comment of ncc_engine.v
-    assert cycles_formula(9, 24, 1) == 6565
+    assert ncc_cycles_formula(21, 100, 1) == 234461  # the header comment of ncc_engine.v
+    assert ncc_cycles_formula(9, 24, 1) == 6565
 
 
 def _rewrite(d: Path, m: dict, entry: dict, lines: list) -> None:
@@ -166,10 +94,10 @@ def _subset(tmp_path, name: str, cases: int) -> Path:
 
 def test_replay_with_stalls(tmp_path):
     """in_valid gaps and pos_ready back-pressure (seeded) do not change a word."""
-    res = run_bench(_subset(tmp_path, "ncc_small_parabola", 8), tmp_path, stall=True)
+    res = run_bench(_subset(tmp_path, "ncc_small_parabola", 8), stall=True)
     assert res["errors"] == 0, res["mismatches"][:5]
-    assert res["words"] == expected_words(res["manifest"])
-    assert res["cycles_per_case"] > cycles_formula(9, 24, 1)  # the stalls did happen
+    assert res["words"] == ncc_expected_words(res["manifest"])
+    assert res["cycles_per_case"] > ncc_cycles_formula(9, 24, 1)  # the stalls did happen
 
 
 @pytest.mark.parametrize("port,case,index", [("score", 1, 17), ("den_t", 2, 0), ("num", 0, 255)])
@@ -183,7 +111,7 @@ def test_one_changed_word_fails_the_replay(tmp_path, port, case, index):
     i = case * per_case + index
     lines[i] = format(int(lines[i], 16) ^ 1, f"0{(entry['word'] + 3) // 4}x")
     _rewrite(d, m, entry, lines)
-    res = run_bench(d, tmp_path)
+    res = run_bench(d)
     assert res["errors"] >= 1
     assert any(f"port {port} case {case} index {index} " in ln for ln in res["mismatches"]), res["mismatches"]
 
@@ -278,12 +206,11 @@ def test_real_image_cases_cover_the_corners(real_sets):
 
 @pytest.mark.parametrize("name", list(REAL_CONFIGS))
 def test_real_image_cases_replay_bit_exact(real_sets, name, tmp_path):
-    res = run_bench(real_sets[name][0], tmp_path)
-    assert not res["timeout"]
+    res = run_bench(real_sets[name][0])
     assert res["errors"] == 0, res["mismatches"][:5]
-    assert res["words"] == expected_words(res["manifest"])
+    assert res["words"] == ncc_expected_words(res["manifest"])
     steps = res["manifest"]["config"]["rsqrt"]["newton_steps"]
-    assert res["cycles_per_case"] == cycles_formula(REAL_T, REAL_W, steps)
+    assert res["cycles_per_case"] == ncc_cycles_formula(REAL_T, REAL_W, steps)
 
 
 # ---------------------------------------------------------------------------------------------

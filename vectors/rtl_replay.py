@@ -33,6 +33,8 @@ class ReplayResult:
     words: int
     mismatches: list = field(default_factory=list)
     log: str = ""
+    #: clocks per case when the bench reports them (ncc: ``CYCLES ... per_case=``), else None
+    cycles_per_case: int | None = None
 
     @property
     def ok(self) -> bool:
@@ -43,7 +45,7 @@ def have_iverilog() -> bool:
     return shutil.which("iverilog") is not None and shutil.which("vvp") is not None
 
 
-def _requantize_bench(vs):
+def _requantize_bench(vs, work=None):
     cfg = vs.manifest["config"]
     src, dst = Format.parse(cfg["src"]), Format.parse(cfg["dst"])
     shape = vs.ports["x"].shape
@@ -53,7 +55,7 @@ def _requantize_bench(vs):
     return "tb_requant", ["fp_requant.v", "tb/tb_requant.v"], params
 
 
-def _butterfly_bench(vs):
+def _butterfly_bench(vs, work=None):
     from hdl_models.fft_config import FFTScaling
 
     cfg = vs.manifest["config"]
@@ -67,7 +69,7 @@ def _butterfly_bench(vs):
     return "tb_butterfly", ["fp_requant.v", "fp_butterfly.v", "tb/tb_butterfly.v"], params
 
 
-def _bilinear_bench(vs):
+def _bilinear_bench(vs, work=None):
     cfg = vs.manifest["config"]
     params = {"CASES": vs.manifest["cases"], "F": int(cfg["coord_frac"]), "C": int(cfg["coef_bits"]),
               "TABLE": 0 if cfg["weight_table"] == "OPENCV" else 1,
@@ -75,8 +77,109 @@ def _bilinear_bench(vs):
     return "tb_bilinear", ["fp_requant.v", "fp_bilinear.v", "tb/tb_bilinear.v"], params
 
 
-#: stage name -> function(vector set) -> (top module, RTL files relative to RTL_DIR, parameters)
-BENCHES = {"requantize": _requantize_bench, "fft_butterfly": _butterfly_bench, "bilinear": _bilinear_bench}
+def rsqrt_lut_text(lut_bits: int, frac: int) -> str:
+    """ncc_rsqrt's seed ROM as $readmemh text: hdl_models.rsqrt.rsqrt_lut (the model's own table),
+    one word of frac + 1 bits a line. (Built from the model, not committed: its words are rounded
+    floats, and the synthesis flow writes the same text.)"""
+    from hdl_models.rsqrt import rsqrt_lut
+
+    lut = rsqrt_lut(lut_bits, frac)
+    if lut.min() < 0 or int(lut.max()) >= (1 << (frac + 1)):
+        raise RtlError(f"rsqrt seed ROM ({lut_bits}, {frac}) has words beyond F + 1 bits")
+    digits = (frac + 1 + 3) // 4
+    return "".join(format(int(v), f"0{digits}x") + "\n" for v in lut)
+
+
+def write_lut(path: Path, lut_bits: int, frac: int) -> Path:
+    """The seed ROM of hdl_models.rsqrt as a $readmemh file (:func:`rsqrt_lut_text`)."""
+    path = Path(path)
+    path.write_text(rsqrt_lut_text(lut_bits, frac))
+    return path
+
+
+def ncc_bench_params(manifest: dict, lut_file: Path, stall: bool = False) -> dict:
+    """tb_ncc_engine parameters from an ncc set's manifest (sizes from the port shapes)."""
+    from hdl_models.ncc import exact_bits
+
+    cfg = manifest["config"]
+    ports = {p["name"]: p for p in manifest["ports"]}
+    t = ports["template"]["shape"][1]
+    w = ports["window"]["shape"][1]
+    # The engine is built for one template and window size and derives its port widths from T
+    # (exact_bits(T*T), as the stage does from template_size): $readmemh would silently drop
+    # bits of a wider word, so the set's sizes and words must be exactly those.
+    if (t, w) != (cfg["template_size"], cfg["window_size"]):
+        raise RtlError(f"ncc cases {t}/{w} are not the design's sizes {cfg['template_size']}/{cfg['window_size']}")
+    b = exact_bits(t * t)
+    want = {"sum_t": b["sum"], "sum_w": b["sum"], "sum_tt": b["sum_sq"], "sum_ww": b["sum_sq"],
+            "sum_tw": b["sum_sq"], "den_t": b["den"], "den_w": b["den"], "num": b["num"]}
+    for name, (signed, bits) in want.items():
+        if (ports[name]["signed"], ports[name]["word"]) != (signed, bits):
+            raise RtlError(f"ncc port {name} is not {bits} bits (signed {signed}) as the engine derives it")
+    if ports["peak"]["word"] != max(1, (w - 1).bit_length()):
+        raise RtlError("ncc port peak is not the engine's PEAK_W")
+    rs = cfg["rsqrt"]
+    sf = Format.parse(cfg["score_fmt"])
+    return {"CASES": manifest["cases"], "T": t, "W": w, "RS_L": rs["lut_bits"], "RS_STEPS": rs["newton_steps"],
+            "RS_F": rs["frac"], "RS_ROUND": int(Rounding[rs["rounding"]]),
+            "NORM_ROUND": int(Rounding[cfg["norm_rounding"]]), "SCORE_W": sf.word, "SCORE_FRAC": sf.frac,
+            "SCORE_ROUND": int(Rounding[cfg["score_rounding"]]),
+            "SCORE_OVF": int(Overflow[cfg["score_overflow"]]), "LUT_FILE": f'"{lut_file}"', "STALL": int(stall)}
+
+
+def ncc_expected_words(manifest: dict) -> int:
+    """Words tb_ncc_engine must compare: 8 per position, 19 per case (see tb_ncc_engine.v)."""
+    ports = {p["name"]: p for p in manifest["ports"]}
+    n, r = ports["score"]["shape"][0], ports["score"]["shape"][1]
+    return n * (8 * r * r + 19)
+
+
+def ncc_cycles_formula(t: int, w: int, steps: int) -> int:
+    """Cycles per case of ncc_engine's header comment (in_valid and pos_ready held high)."""
+    rs = 2 + 4 * steps
+    r = w - t + 1
+    return t * t + 1 + (rs + 2) + w * w + r * r * (t + 1 + 1 + (rs + 2) + 4) + 10 + 1
+
+
+def _ncc_bench(vs, work, stall: bool = False):
+    rs = vs.manifest["config"]["rsqrt"]
+    lut = write_lut(Path(work) / f"rsqrt_lut_{rs['lut_bits']}_{rs['frac']}.hex", rs["lut_bits"], rs["frac"])
+    params = ncc_bench_params(vs.manifest, lut, stall)
+    return "tb_ncc_engine", ["fp_requant.v", "ncc_rsqrt.v", "ncc_engine.v", "tb/tb_ncc_engine.v"], params
+
+
+def _ncc_check(vs, log: str, res: "ReplayResult", stall: bool) -> None:
+    """What the word comparison cannot see: the widths the engine derived from T must be the
+    set's words (the bench's own copies of them could agree with a wrong engine and truncate both
+    sides alike), every word was compared, and, unstalled, the documented cycle count."""
+    wid = re.search(r"WIDTHS sum=(\d+) sq=(\d+) den=(\d+) num=(\d+) peak=(\d+)", log)
+    if not wid:
+        raise RtlError(f"{vs.path}: tb_ncc_engine printed no WIDTHS line: {log.strip()[-300:]}")
+    ports = {p["name"]: p["word"] for p in vs.manifest["ports"]}
+    want = (ports["sum_t"], ports["sum_tt"], ports["den_t"], ports["num"], ports["peak"])
+    if tuple(int(v) for v in wid.groups()) != want:
+        raise RtlError(f"{vs.path}: engine widths {wid.group(0)} are not the set's {want}")
+    if "timeout" in log:
+        raise RtlError(f"{vs.path}: tb_ncc_engine timed out: {log.strip()[-300:]}")
+    cyc = re.search(r"CYCLES total=(\d+) per_case=(\d+)", log)
+    res.cycles_per_case = int(cyc.group(2)) if cyc else None
+    if res.errors == 0 and res.words != ncc_expected_words(vs.manifest):
+        raise RtlError(f"{vs.path}: {res.words} words compared, {ncc_expected_words(vs.manifest)} expected")
+    cfg = vs.manifest["config"]
+    doc = ncc_cycles_formula(cfg["template_size"], cfg["window_size"], cfg["rsqrt"]["newton_steps"])
+    if not stall and res.cycles_per_case != doc:
+        raise RtlError(f"{vs.path}: {res.cycles_per_case} clocks per case, ncc_engine.v documents {doc}")
+
+
+#: stage name -> function(vector set, work folder) -> (top module, RTL files relative to RTL_DIR,
+#: parameters); the work folder holds data files a bench writes (the ncc seed ROM; the others
+#: write none and vectors.testbench calls them with the set alone)
+BENCHES = {"requantize": _requantize_bench, "fft_butterfly": _butterfly_bench, "bilinear": _bilinear_bench,
+           "ncc": _ncc_bench}
+#: stage name -> function(vector set, log, ReplayResult, stall): checks beyond the word comparison
+_CHECKS = {"ncc": _ncc_check}
+#: stages whose bench takes STALL (seeded in_valid gaps and output back-pressure)
+_STALLABLE = {"ncc"}
 
 
 def _validate_for_replay(vs) -> None:
@@ -98,16 +201,22 @@ def replayable() -> list[str]:
     return sorted(BENCHES)
 
 
-def replay(path: str | Path, timeout: float = 300.0) -> ReplayResult:
-    """Compile the stage's testbench with the set's parameters, run it, return the comparison."""
+def replay(path: str | Path, timeout: float = 300.0, *, stall: bool = False) -> ReplayResult:
+    """Compile the stage's testbench with the set's parameters, run it, return the comparison.
+
+    ``stall``: handshake stalls in the bench (stages in ``_STALLABLE`` only); the words must not change.
+    """
     vs = read_vector_set(path)  # verifies sha256 and formats before any simulation
     if vs.stage not in BENCHES:
         raise RtlError(f"no RTL testbench for stage {vs.stage!r} (have: {', '.join(replayable())})")
+    if stall and vs.stage not in _STALLABLE:
+        raise RtlError(f"the {vs.stage} testbench has no stall mode")
     _validate_for_replay(vs)  # a set the stage does not allow is refused, simulator or not
     if not have_iverilog():
         raise RtlError("iverilog/vvp not found on PATH (install the Debian package iverilog)")
-    top, files, params = BENCHES[vs.stage](vs)
     with tempfile.TemporaryDirectory() as tmp:
+        bench = BENCHES[vs.stage]
+        top, files, params = bench(vs, tmp, stall) if stall else bench(vs, tmp)
         exe = Path(tmp) / "sim.vvp"
         cmd = ["iverilog", "-g2012", "-s", top, "-o", str(exe)]
         cmd += [f"-P{top}.{k}={v}" for k, v in params.items()]
@@ -122,4 +231,7 @@ def replay(path: str | Path, timeout: float = 300.0) -> ReplayResult:
     if not m:
         raise RtlError(f"RTL simulation of {path} printed no RESULT line: {log.strip()[-300:]}")
     mism = [ln for ln in log.splitlines() if ln.startswith("MISMATCH")]
-    return ReplayResult(vs.stage, int(m.group(1)), int(m.group(2)), mism, log)
+    res = ReplayResult(vs.stage, int(m.group(1)), int(m.group(2)), mism, log)
+    if vs.stage in _CHECKS:
+        _CHECKS[vs.stage](vs, log, res, stall)
+    return res
