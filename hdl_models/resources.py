@@ -333,6 +333,126 @@ def bilinear_resources(res: "Resources", block: str, F: int, C: int, table: int 
     requant_resources(res, block, C + 10, False, 8, False, C, oround, 1, what=f"{what}: output requantizer")
 
 
+def mul2dsp_dsp(wa: int, wb: int, a: int = 25, b: int = 18) -> int:
+    """DSP48E1 for one signed wa x wb product as Yosys' mul2dsp tiles it (synth_xilinx, xc7).
+
+    The wider operand goes on A (swapped once, at the top level only); A beyond ``a`` bits is cut
+    into (b - 1)-bit unsigned slices plus the rest, each slice's product then cut again on B beyond
+    ``b``: ceil-chunks(A) x ceil-chunks(B). :func:`dsp_per_product` (Vivado's best orientation)
+    can be fewer: 26 x 23 is 4 here, 2 there (ncc_rsqrt's m * t).
+    """
+    wa, wb = max(wa, wb), min(wa, wb)
+
+    def chunks(x, m):
+        return 1 + (math.ceil((x - m) / (b - 1)) if x > m else 0)
+
+    return chunks(wa, a) * chunks(wb, b)
+
+
+def _bitlen(v: int) -> int:
+    return int(v).bit_length()
+
+
+def ncc_engine_resources(res: "Resources", block: str, p, a: int = 25, b: int = 18) -> None:
+    """ncc_engine.v (with its ncc_rsqrt) at the RTL parameters ``p(name)``, by its architecture.
+
+    Widths are the RTL's (exact_bits(T*T) and the derived localparams); products are counted as
+    Yosys tiles them (:func:`mul2dsp_dsp`; unsigned operands take one more bit), at the widths the
+    RTL declares: the rsqrt unit's operands are all YW = F + 6 signed (synthesis does not narrow
+    a register by the values it holds). Multiplying by the constants N = T*T and R is a shift when
+    they are powers of two, else a product of their own bits.
+    """
+    T, W = p("T"), p("W")
+    L, F = p("RS_L"), p("RS_F")  # RS_STEPS: one datapath, stepped in time (no resources)
+    SW_ = p("SCORE_W")
+    N, R = T * T, W - T + 1
+    SUM_W, SQ_W, DEN_W = _bitlen(255 * N), _bitlen(65025 * N), _bitlen(65025 * N * N)
+    NUM_W = DEN_W + 1
+    PEAK_W = max(_bitlen(W - 1), 1)
+    KMAX = (DEN_W - 1) // 2
+    C_W = F + 3
+    P_W = NUM_W + C_W
+    PS_W = P_W + 2 * KMAX
+    SA_W = max(_bitlen(R * R - 1), 1)
+    IX_W = _bitlen(W) + 1
+    YW, PW = F + 6, 2 * (F + 6)
+    pow2 = lambda v: v & (v - 1) == 0  # noqa: E731
+
+    def mul(what, wa, wb, count=1, unsigned=True):
+        k = mul2dsp_dsp(wa + unsigned, wb + unsigned, a, b)
+        res.add(Item(block, what, dsp=count * k, formula=f"{count} x {wa}x{wb}{'u' if unsigned else 's'} x {k} DSP"))
+
+    # ---- DSP: the row MAC's T products t*p and T squares p*p (8 x 8 unsigned), then the scalar
+    # products of S_TIN / S_DENT / S_NUM / S_RSW / S_PROD, and the rsqrt unit's three per step
+    mul("row MAC: t*p and p*p", 8, 8, 2 * T)
+    mul("S_TIN: pixel**2", 8, 8)
+    mul("S_DENT: St**2", SUM_W, SUM_W)
+    mul("S_NUM: St*Sp, Sp**2", SUM_W, SUM_W, 2)
+    if not pow2(N):  # Stt*N, Stp*N, Spp*N
+        mul("S_DENT/S_NUM: sums * N", SQ_W, _bitlen(N), 3)
+    mul("S_RSW: yt*yw", F + 2, F + 2)
+    mul("S_PROD: num*c", NUM_W, C_W, unsigned=False)
+    mul("rsqrt: y*y, m*t", YW, YW, 2, unsigned=False)
+    mul("rsqrt: y*(3 - u)", YW, YW + 1, unsigned=False)
+    # neighbour address nr * R + nc: a product only when R is no power of two and the address is
+    # wide enough for a DSP (Yosys maps products of >= 9 result bits)
+    if not pow2(R) and SA_W >= DSP_MIN_PRODUCT_BITS:
+        mul("neighbour address nr * R", IX_W + 2, _bitlen(R), unsigned=False)
+
+    # ---- memories (synchronous read): <= 64 words in distributed RAM (RAM32M: 32 x 6, RAM64M:
+    # 64 x 3, four LUTs each), deeper in BRAM18. The seed ROM is read into yr, which the Newton
+    # step also writes: its read register cannot move into a BRAM, so it is a LUT ROM.
+    for what, depth, width in (("template rows", T, 8 * T), ("window rows", W, 8 * W), ("score map", R * R, SW_)):
+        if depth <= 32:
+            res.add(Item(block, f"{what} RAM", lut=4 * math.ceil(width / 6), formula=f"{depth}x{width}: RAM32M"))
+        elif depth <= 64:
+            res.add(Item(block, f"{what} RAM", lut=4 * math.ceil(width / 3), formula=f"{depth}x{width}: RAM64M"))
+        else:
+            res.add(Item(block, f"{what} RAM", bram18=bram18_for(depth, width), formula=f"bram18({depth}x{width})"))
+    rom_n = 3 * (1 << (L - 2))
+    res.logic(block, "rsqrt seed ROM in LUTs", (F + 1) * math.ceil(rom_n / 64), f"{F + 1} bits x ceil({rom_n}/64) LUT6")
+
+    # ---- registers (every reg of the two modules at its declared width)
+    ff = {"RAM read registers t_q, w_q, s_q": 8 * T + 8 * W + SW_,
+          "row buffer": 8 * W,
+          "FSM, counters in_r in_c pi pj ta nk, flags": 4 + 5 * IX_W + 4 + 4 + SA_W + 8,
+          "St, Stt, Sp, Spp, Stp accumulators": 2 * SUM_W + 3 * SQ_W,
+          "rs_x, yt, kt, kw, num_r, den_r, c_r": DEN_W + (F + 2) + 16 + NUM_W + DEN_W + C_W,
+          "yy_r, ps_r": 2 * F + 6 + PS_W,
+          "peak: best, bi, bj": SW_ + 2 * PEAK_W,
+          "position outputs": 1 + 2 * PEAK_W + SW_ + SUM_W + 2 * SQ_W + NUM_W + DEN_W,
+          "case outputs": 1 + SUM_W + SQ_W + DEN_W + 16 + 2 * PEAK_W + SW_ + 9 * SW_ + 2,
+          "rsqrt: y, k, done, st, step, zero, ra, m, yr, pr, py": (F + 2) + 8 + 1 + 3 + 8 + 1 + L + 2 * YW + 2 * PW}
+    for what, n in ff.items():
+        res.logic(block, f"FF: {what}", 0, f"{n} FF", ff=n)
+
+    # ---- fabric logic (LUTs)
+    lut = {
+        # three adder trees of T operands (T - 1 adders each) and the three accumulators
+        "row MAC adder trees": (T - 1) * (SUM_W + 2 * SQ_W), "accumulators": SUM_W + 2 * SQ_W + SUM_W + SQ_W,
+        # the T window pixels from column pj, w_q >> 8 pj: a barrel shifter of the whole 8W-bit
+        # row, one 2:1 stage per bit of pj (IX_W: synthesis does not know pj < R), two stages a LUT6
+        "window segment shift": 8 * W * IX_W // 2,
+        "num, den_w, den_t subtractions": 3 * (NUM_W + 1),
+        # rsqrt: leading-one detector, normalizing shift (F + 2 bits, log2 XW stages of 2:1),
+        # 3 * 2**F - u, and the two step rounders
+        "rsqrt normalize": DEN_W + (F + 2) * _bitlen(DEN_W), "rsqrt 3 - u": YW,
+        # the exact left shift of num * c by 2 KMAX - kt - kw (P_W bits into PS_W, log stages)
+        "score shift": PS_W * _bitlen(2 * KMAX),
+        "peak compare, score RAM, nbr capture": SW_ // 2 + 9 * SW_,
+        "FSM and counters": 8 * IX_W + 2 * SA_W + 20,
+    }
+    for what, n in lut.items():
+        res.logic(block, what, n, f"{n} LUT")
+    for what, args in (("rsqrt rounder >> F", (PW, True, YW, True, F, p("RS_ROUND"), 0)),
+                       ("rsqrt rounder >> F + 1", (PW, True, YW, True, F + 1, p("RS_ROUND"), 0)),
+                       ("norm rounder", (2 * F + 6, True, C_W, True, F, p("NORM_ROUND"), 1)),
+                       ("score rounder", (PS_W, True, SW_, True, F + 2 * KMAX - p("SCORE_FRAC"),
+                                          p("SCORE_ROUND"), p("SCORE_OVF")))):
+        n, f = requant_luts(*args)
+        res.logic(block, what, n, f)
+
+
 def _rtl_param(params: dict, name: str, defaults: dict) -> int:
     return int(params.get(name, defaults[name]))
 
@@ -354,7 +474,9 @@ def rtl_block_resources(block: str, params: dict, a: int = 25, b: int = 18) -> "
         butterfly_resources(res, block, p("W_IN"), p("T"), p("W_OUT"), p("ROUNDING"), p("OVERFLOW"), a, b)
     elif block == "fp_bilinear":
         bilinear_resources(res, block, p("F"), p("C"), p("TABLE"), p("WROUND"), p("OROUND"), a, b)
+    elif block == "ncc_engine":
+        ncc_engine_resources(res, block, p, a, b)
     else:
         raise KeyError(f"no resource model for RTL block {block!r}")
-    # every block in rtl/ is combinational today: no registers (a pipelined block adds its FFs here)
+    # fp_* blocks are combinational (no registers); ncc_engine counts its own FFs
     return res

@@ -20,7 +20,8 @@ test puts every block in one run (``one_run``), paying the library reading once.
 cached on disk; results are memoized in this process only, keyed by the RTL files' contents, the
 parameters and the Yosys command line.
 
-Adding an RTL block (e.g. an NCC engine) is one :data:`BLOCKS` entry here (top module, files),
+Adding an RTL block (as ncc_engine was) is one :data:`BLOCKS` entry here (top module, files,
+data files it reads such as a seed ROM),
 plus its prediction in :func:`hdl_models.resources.rtl_block_resources`, its design parameters
 in :func:`design_params` and its parameter sets in tests/test_synth.py.
 """
@@ -53,6 +54,27 @@ class Block:
     module: str
     files: tuple
     what: str = ""
+    #: ``params -> {file name: text}`` of data files the block reads at elaboration ($readmemh),
+    #: written beside the RTL, and ``params -> {parameter: value}`` naming them (None: none)
+    data: object = None
+
+
+def _ncc_lut_name(params: dict) -> tuple:
+    d = rtl_defaults("ncc_engine")
+    lb, fr = int(params.get("RS_L", d["RS_L"])), int(params.get("RS_F", d["RS_F"]))
+    return lb, fr, f"ncc_rsqrt_lut_{lb}_{fr}.hex"
+
+
+def _ncc_data(params: dict) -> tuple:
+    """ncc_engine's rsqrt seed ROM (hdl_models.rsqrt.rsqrt_lut, the model's table): the ROM's
+    contents decide what synthesis keeps of it, so it is the real table, not a placeholder."""
+    from vectors.rtl_replay import rsqrt_lut_text
+
+    lb, fr, name = _ncc_lut_name(params)
+    d = rtl_defaults("ncc_engine")
+    # read_verilog elaborates the module at its defaults (LUT_FILE's default name) before chparam
+    files = {"ncc_rsqrt_lut.hex": rsqrt_lut_text(d["RS_L"], d["RS_F"]), name: rsqrt_lut_text(lb, fr)}
+    return files, {"LUT_FILE": name}
 
 
 #: The RTL blocks that are checked against synthesis. A new block is one entry here (and its
@@ -63,6 +85,8 @@ BLOCKS = {
                           "radix-2 FFT butterfly with its complex multiply"),
     "fp_bilinear": Block("fp_bilinear", ("fp_requant.v", "fp_bilinear.v"),
                          "bilinear interpolation of one warp pixel"),
+    "ncc_engine": Block("ncc_engine", ("fp_requant.v", "ncc_rsqrt.v", "ncc_engine.v"),
+                        "NCC correlator (row MAC, rsqrt unit, row and score RAMs)", data=_ncc_data),
 }
 
 
@@ -110,20 +134,30 @@ class YosysMissing(RuntimeError):
 
 
 _FF_CELLS = ("FDRE", "FDSE", "FDCE", "FDPE", "LDCE", "LDPE")
+#: LUT6s per 7-series distributed-RAM primitive (UG953: the M and D forms span 4 / 2 LUTs)
+_LUTRAM_LUTS = {"RAM32X1S": 1, "RAM64X1S": 1, "RAM128X1S": 2, "RAM256X1S": 4, "RAM32X1D": 2, "RAM64X1D": 2,
+                "RAM128X1D": 4, "RAM32M": 4, "RAM64M": 4, "RAM32M16": 8, "RAM64M8": 8, "RAM32X16DR8": 8,
+                "RAM64X8SW": 8, "RAM512X1S": 8}
 
 
 def counts_from_cells(cells: dict) -> Counts:
     """DSP48E1, BRAM18 (RAMB36E1 = 2), LUT and FF counts from a ``stat -json`` cell dictionary.
 
     LUT is LUT1..LUT6 plus INV (a 7-series INV is a LUT1: UG953), plus LUTs used as shift
-    registers or distributed RAM (SRL*, RAM*M/RAM*S/RAM*X*), as Vivado's "Slice LUTs" counts them.
+    registers or distributed RAM, as Vivado's "Slice LUTs" counts them: an SRL is one LUT, a
+    distributed-RAM primitive the LUT6s it occupies (:data:`_LUTRAM_LUTS`: RAM32M / RAM64M are
+    four, UG953), not one per cell.
     """
     c = {k: int(v) for k, v in cells.items() if not k.startswith("$")}
     dsp = sum(v for k, v in c.items() if k.startswith("DSP48"))
     bram = c.get("RAMB18E1", 0) + 2 * c.get("RAMB36E1", 0)
     lut = sum(c.get(f"LUT{i}", 0) for i in range(1, 7)) + c.get("INV", 0)
     lut += sum(v for k, v in c.items() if k.startswith("SRL"))
-    lut += sum(v for k, v in c.items() if k.startswith("RAM") and not k.startswith("RAMB"))
+    for k, v in c.items():
+        if k.startswith("RAM") and not k.startswith("RAMB"):
+            if k not in _LUTRAM_LUTS:
+                raise ValueError(f"distributed RAM cell {k} has no LUT count in _LUTRAM_LUTS")
+            lut += v * _LUTRAM_LUTS[k]
     ff = sum(c.get(k, 0) for k in _FF_CELLS)
     return Counts(dsp, bram, lut, ff, c)
 
@@ -157,6 +191,8 @@ def yosys_version() -> str:
 def _vparam(v) -> str:
     if isinstance(v, bool):
         return str(int(v))
+    if isinstance(v, str):  # a file name (LUT_FILE): chparam takes a string in quotes
+        return f'"{v}"'
     if isinstance(v, int):
         # chparam reads a Verilog constant and no "-2": a negative integer is its 32-bit pattern, signed
         return str(v) if v >= 0 else f"32'sh{v & 0xFFFFFFFF:08x}"
@@ -170,6 +206,8 @@ def _script(jobs: list, wrapper: Path, stat: Path) -> str:
     lines = [f"read_verilog {f}" for f in files]
     for i, (blk, ps) in enumerate(jobs):
         lines.append(f"copy {blk.module} job{i}")
+        if blk.data is not None:
+            ps = {**ps, **blk.data(ps)[1]}
         if ps:
             sets = " ".join(f"-set {k} {_vparam(v)}" for k, v in sorted(ps.items()))
             lines.append(f"chparam {sets} job{i}")
@@ -203,6 +241,10 @@ def _run_jobs(jobs: list, argv: list, timeout: float) -> None:
             f"  (* keep, keep_hierarchy *) job{i} u{i} ();\n" for i in range(len(jobs))) + "endmodule\n")
         for f in dict.fromkeys(f for name, _ in jobs for f in BLOCKS[name].files):
             shutil.copyfile(RTL_DIR / f, tmp / f)
+        for name, ps in jobs:
+            if BLOCKS[name].data is not None:
+                for f, text in BLOCKS[name].data(ps)[0].items():
+                    (tmp / f).write_text(text)
         script.write_text(_script([(BLOCKS[name], ps) for name, ps in jobs], wrapper, stat))
         log = tmp / "yosys.log"
         t0 = time.perf_counter()
@@ -298,6 +340,8 @@ def design_params(design) -> dict:
     fp_butterfly: each FFT core's widest stage (input, twiddle, output word, rounding, overflow);
     fp_requant: that butterfly's rounding at shift F = t - 1 and the warp's output rounding;
     fp_bilinear: the warp's coord_frac, coef_bits and weight table.
+    ncc_engine: none (an empty list): at the design's 21 x 21 / 100 x 100 its 800-bit row shifter
+    and RAMs make a long synthesis; tests/test_synth.py checks it at small T and W.
     """
     from .timing_fft import _stage_inputs
     from .warp import WeightTable

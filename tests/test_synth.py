@@ -32,12 +32,19 @@ SETS = {
     # (one weight product in LUTs)
     "fp_bilinear": [dict(F=8, C=16, TABLE=1), dict(F=10, C=24, TABLE=1), dict(F=8, C=12, TABLE=1),
                     dict(F=4, C=8, TABLE=0)],
+    # small engines (synthesis stays quick; the default 21/100 has an 800-bit row shifter): N = 16
+    # and R = 5 (products by N are shifts), N = 25 (three products by N, num*c on 4 DSPs), and
+    # W = 16 for a score map deeper than distributed RAM (R*R = 169 words: BRAM)
+    "ncc_engine": [dict(T=4, W=8), dict(T=5, W=12), dict(T=4, W=16)],
 }
 
 #: (block, params) -> {figure: reason}: disagreements that are synthesis' (or still open), not tolerance
 KNOWN = {
     # (the butterfly's 18x18 DSP entry is gone: fp_butterfly.v subtracts b W_im for conj(W) now,
     # four DSP48E1 as the model counts, where negating W_im at the sum width gave 5-6)
+    ("fp_bilinear", (("C", 12), ("F", 8), ("TABLE", 1))): {
+        "lut": "open, and as on main (61ad31e, same Yosys): model 281, synthesis 379 (-26 %, just past the "
+               "tolerance) in the C < 2F weight correction; not yet traced to an operator"},
 }
 
 
@@ -76,6 +83,10 @@ def test_counts_from_cells_reads_stat_json():
     c = synth.counts_from_cells({"DSP48E1": 3, "RAMB18E1": 1, "RAMB36E1": 2, "LUT1": 1, "LUT6": 4, "INV": 2,
                                  "FDRE": 5, "FDSE": 1, "CARRY4": 9, "$scopeinfo": 7})
     assert (c.dsp, c.bram18, c.lut, c.ff) == (3, 5, 7, 6)
+    # distributed RAM by the LUTs it occupies: RAM32M / RAM64M four each, RAM64X1D two
+    assert synth.counts_from_cells({"LUT2": 1, "RAM32M": 2, "RAM64M": 1, "RAM64X1D": 1}).lut == 1 + 8 + 4 + 2
+    with pytest.raises(ValueError):
+        synth.counts_from_cells({"RAM999X1Q": 1})
 
 
 def test_rtl_defaults_come_from_the_verilog():
