@@ -249,8 +249,8 @@ def _butterfly(res: Resources, block: str, what: str, cfg: FFTConfig, w_in: int,
     """The DSP products of one radix-2 butterfly: the RTL block's formula (resources.butterfly_resources).
 
     The core takes conj(W) for the inverse transform by subtracting b W_im in the DSP post-adder
-    (conj_full_width False: four w x t products), not as fp_butterfly.v is written, which negates
-    W_im at the full sum width and takes 2 more DSP48E1 at 18 x 18 (``visinav rate --synth``).
+    (conj_full_width False: four w x t products), as fp_butterfly.v does; ``visinav rate --synth``
+    holds the count against Yosys.
     """
     butterfly_resources(res, block, w_in, cfg.twiddle_width, w_out, int(cfg.rounding), int(cfg.overflow),
                         dev.dsp_a, dev.dsp_b, conj_full_width=False, fabric=False, what=what)
