@@ -67,6 +67,7 @@ def test_engine_matches_the_live_model_on_random_cases(tmp_path):
            "NCC_COCOTB_SEED": str(SEED),
            "PYTHONPATH": os.pathsep.join([root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
     results = runner.test(hdl_toplevel="ncc_engine", test_module="tests.cocotb_ncc.ncc_engine_cocotb",
+                          testcase="random_cases_match_the_model",
                           build_dir=build, test_dir=tmp_path, extra_env=env, seed=SEED)
     tests, failed = get_results(Path(results))
     log = ""
@@ -74,3 +75,67 @@ def test_engine_matches_the_live_model_on_random_cases(tmp_path):
         log += f.read_text(errors="replace")
     assert tests == 1 and failed == 0, f"{failed} of {tests} cocotb tests failed"
     shutil.rmtree(build, ignore_errors=True)
+
+
+# ------------------------------------------------------------------------------------------------
+# the small ncc golden sets through the engine, one build: both have the same engine parameters
+# (they differ in the subpixel step only, after the engine); ncc_default (T=21, W=100) is left to
+# the $readmemh bench of tests/test_rtl.py, whose simulation of it is the fast one
+
+from vectors.golden import GOLDEN_DIR  # noqa: E402
+from vectors.testbench import load_vectors, run_cocotb  # noqa: E402
+
+from tests.cocotb_ncc.ncc_duts import NCC_ENGINE, NCC_RSQRT, rsqrt_parameters  # noqa: E402
+
+BENCH_DIR = Path(__file__).resolve().parent / "cocotb_ncc"
+GOLDEN_SETS = ["ncc_small_parabola", "ncc_small_quadratic"]
+
+
+def golden_groups() -> dict:
+    """Engine parameters -> the golden sets that need them (the build of each group is shared)."""
+    groups: dict = {}
+    for name in GOLDEN_SETS:
+        vs = load_vectors(GOLDEN_DIR / name, stage="ncc")
+        key = tuple(sorted(vs.dut_parameters().items()))
+        groups.setdefault(key, []).append(name)
+    return groups
+
+
+@pytest.mark.parametrize("group", list(golden_groups().values()), ids=lambda g: "+".join(g))
+def test_engine_replays_the_small_golden_sets(tmp_path, group):
+    vs = load_vectors(GOLDEN_DIR / group[0], stage="ncc")
+    rs = vs.config["rsqrt"]
+    lut = write_lut(tmp_path / "rsqrt_lut.hex", rs["lut_bits"], rs["frac"])
+    res = run_cocotb(test_module="ncc_engine_cocotb", module_dir=BENCH_DIR, build_dir=tmp_path / "build",
+                     dut=NCC_ENGINE, parameters={**vs.dut_parameters(), "LUT_FILE": f'"{lut}"'},
+                     testcase="golden_replay", seed=SEED, extra_env={"NCC_COCOTB_SEED": str(SEED)},
+                     request={"sets": [str(GOLDEN_DIR / n) for n in group]})
+    assert res.tests == 1 and res.ok
+    log = res.log.read_text(errors="replace")
+    for name in group:
+        assert f"NCC_GOLDEN {name}: cases=" in log, log[-2000:]
+    shutil.rmtree(tmp_path / "build", ignore_errors=True)
+
+
+# ------------------------------------------------------------------------------------------------
+# ncc_rsqrt alone against hdl_models.rsqrt.rsqrt, live: the default unit (XW = 34: the default
+# design's den words) and another (6-bit ROM, 2 Newton steps, 24 fractional bits, HALF_EVEN, XW =
+# 29: the small golden sets' den words)
+
+RSQRT_RUNS = {
+    "default": (34, {"lut_bits": 10, "newton_steps": 1, "frac": 20, "rounding": "HALF_UP"}),
+    "l6_s2_f24_half_even": (29, {"lut_bits": 6, "newton_steps": 2, "frac": 24, "rounding": "HALF_EVEN"}),
+}
+RSQRT_RANDOM = 1024
+
+
+@pytest.mark.parametrize("name", list(RSQRT_RUNS))
+def test_rsqrt_unit_matches_the_live_model(tmp_path, name):
+    xw, rs = RSQRT_RUNS[name]
+    lut = write_lut(tmp_path / "rsqrt_lut.hex", rs["lut_bits"], rs["frac"])
+    res = run_cocotb(test_module="ncc_rsqrt_cocotb", module_dir=BENCH_DIR, build_dir=tmp_path / "build",
+                     dut=NCC_RSQRT, parameters={**rsqrt_parameters(xw, rs), "LUT_FILE": f'"{lut}"'}, seed=SEED,
+                     request={"runs": [{"name": name, "xw": xw, "rsqrt": rs, "random": RSQRT_RANDOM, "seed": SEED}]})
+    assert res.tests == 1 and res.ok
+    assert f"NCC_RSQRT {name}: inputs=" in res.log.read_text(errors="replace")
+    shutil.rmtree(tmp_path / "build", ignore_errors=True)

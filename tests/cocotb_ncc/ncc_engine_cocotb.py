@@ -21,7 +21,7 @@ import numpy as np
 
 import cocotb
 from cocotb.clock import Clock
-from cocotb.triggers import FallingEdge, ReadOnly, RisingEdge
+from cocotb.triggers import FallingEdge, First, ReadOnly, RisingEdge
 
 from fixedpoint.settings import from_dict
 from hdl_models.ncc import NCCConfig, ncc
@@ -180,3 +180,85 @@ async def random_cases_match_the_model(dut):
     assert words == cases * (8 * R * R + 18)  # 8 per beat, 18 per case
     # the corners were exercised, not just the easy middle
     assert min(seen.values()) >= cases // 16, seen
+
+
+# ------------------------------------------------------------------------------------------------
+# golden sets: the request of vectors.testbench.run_cocotb names the sets of one parameter set
+
+
+def _golden_sets():
+    from vectors.testbench import bench_request, load_vectors
+
+    return [load_vectors(p, stage="ncc") for p in bench_request().get("sets", [])]
+
+
+@cocotb.test()
+async def golden_replay(dut):
+    """Every word of the requested ncc golden sets, through the engine built from their manifest
+    (vectors.testbench's scoreboard: port, case, index and the first difference)."""
+    from fixedpoint import Format
+    from vectors.rtl_replay import ncc_expected_words
+    from vectors.testbench import read_parameters
+
+    from tests.cocotb_ncc.ncc_duts import ENGINE_PARAMS
+
+    sets = _golden_sets()
+    assert sets, "no golden set requested"
+    cocotb.start_soon(Clock(dut.clk, 10, unit="ns").start())
+    dut.rst.value = 1
+    dut.in_valid.value = 0
+    dut.pos_ready.value = 1
+    for _ in range(3):
+        await RisingEdge(dut.clk)
+    dut.rst.value = 0
+    rng = np.random.default_rng(int(os.environ.get("NCC_COCOTB_SEED", "1")))
+    per_pos = ("score", "sum_w", "sum_ww", "sum_tw", "num", "den_w")
+    per_case = ("sum_t", "sum_tt", "den_t", "flat", "peak_score")
+    t0 = time.process_time()
+    for vs in sets:
+        vs.check_parameters(read_parameters(dut, ENGINE_PARAMS))  # the DUT is built for this set
+        for name in per_pos + per_case + ("peak",):
+            vs.require(name, word=len(getattr(dut, name if name != "peak" else "peak_row")))
+        T, W = int(vs.config["template_size"]), int(vs.config["window_size"])
+        R = W - T + 1
+        sfmt = vs.port("score").fmt
+        pfmt = vs.port("peak").fmt
+        u1 = Format(1, 0, False)
+        board = vs.scoreboard([n for n in vs.outputs if n != "subpixel"])  # the engine stops at the peak
+        board.formats.update({"pos_row": pfmt, "pos_col": pfmt, "beats": Format(16, 0, False), "nbr": sfmt,
+                              "nbr_row_ok": u1, "nbr_col_ok": u1})
+        out = {n: vs.port(n).raw for n in per_pos + per_case + ("peak",)}
+        for case in vs:
+            c = case.index
+            await drive_case(dut, rng, case["template"].astype(np.uint8), case["window"].astype(np.uint8))
+            for b in range(R * R):
+                await RisingEdge(dut.pos_valid)
+                await ReadOnly()
+                i, j = divmod(b, R)
+                board.check("pos_row", c, i, dut.pos_row.value.to_unsigned(), index=b)
+                board.check("pos_col", c, j, dut.pos_col.value.to_unsigned(), index=b)
+                for n in per_pos:
+                    board.check(n, c, out[n][c, i, j], getattr(dut, n).value.to_unsigned(), index=(i, j))
+            # done next, not another beat (pos_valid falls between beats: each rise is one beat)
+            extra = 0
+            while (await First(RisingEdge(dut.done), RisingEdge(dut.pos_valid))) is not None and not dut.done.value:
+                extra += 1
+            await ReadOnly()
+            board.check("beats", c, R * R, R * R + extra)
+            for n in per_case:
+                board.check(n, c, out[n][c], getattr(dut, n).value.to_unsigned())
+            pr, pc = (int(v) for v in out["peak"][c])
+            board.check("peak", c, pr, dut.peak_row.value.to_unsigned(), index=0)
+            board.check("peak", c, pc, dut.peak_col.value.to_unsigned(), index=1)
+            board.check("nbr_row_ok", c, int(0 < pr < R - 1), int(dut.nbr_row_ok.value))
+            board.check("nbr_col_ok", c, int(0 < pc < R - 1), int(dut.nbr_col_ok.value))
+            nbr = dut.nbr.value.to_unsigned()
+            for q in range(9):
+                rr, cc = pr + q // 3 - 1, pc + q % 3 - 1
+                e = case["score"][rr, cc] if 0 <= rr < R and 0 <= cc < R else 0
+                board.check("nbr", c, e, (nbr >> (q * sfmt.word)) & ((1 << sfmt.word) - 1), index=q)
+        board.assert_ok(f"ncc_engine on {vs.path.name}")
+        words = sum(board.words.values())
+        assert words == ncc_expected_words(vs.manifest), (words, ncc_expected_words(vs.manifest))
+        dut._log.info("NCC_GOLDEN %s: cases=%d words=%d mismatches=0 cpu_s=%.1f", vs.path.name, vs.cases, words,
+                      time.process_time() - t0)
