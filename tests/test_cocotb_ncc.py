@@ -139,3 +139,21 @@ def test_rsqrt_unit_matches_the_live_model(tmp_path, name):
     assert res.tests == 1 and res.ok
     assert f"NCC_RSQRT {name}: inputs=" in res.log.read_text(errors="replace")
     shutil.rmtree(tmp_path / "build", ignore_errors=True)
+
+
+def test_rsqrt_bench_catches_a_wrong_unit(tmp_path):
+    """The default unit with one seed ROM word one LSB high (address 300 of 768): the bench
+    names the y word that differs; the parameters the run checks are unchanged."""
+    from vectors.rtl_replay import rsqrt_lut_text
+
+    xw, rs = RSQRT_RUNS["default"]
+    words = rsqrt_lut_text(rs["lut_bits"], rs["frac"]).splitlines()
+    words[300] = format(int(words[300], 16) + 1, f"0{len(words[300])}x")
+    lut = tmp_path / "bad_lut.hex"
+    lut.write_text("\n".join(words) + "\n")
+    res = run_cocotb(test_module="ncc_rsqrt_cocotb", module_dir=BENCH_DIR, build_dir=tmp_path / "build",
+                     dut=NCC_RSQRT, parameters={**rsqrt_parameters(xw, rs), "LUT_FILE": f'"{lut}"'}, seed=SEED,
+                     check=False, request={"runs": [{"name": "bad_rom", "xw": xw, "rsqrt": rs,
+                                                     "random": RSQRT_RANDOM, "seed": SEED}]})
+    msg = res.failures.get("random_vs_model/run=bad_rom", "")
+    assert "FAIL y" in msg and "first difference: port y case " in msg, res.failures
