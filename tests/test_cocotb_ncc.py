@@ -7,6 +7,13 @@ simulation short: 0, 2, 3 and 4 steps are replayed by test_rtl_ncc.py's rsqrt-un
 truncating norm and a s12.10 score rounded half away from zero. Each case is about 560 clocks. The cocotb bench
 (tests/cocotb_ncc/ncc_engine_cocotb.py) streams the cases with random input gaps and output
 back-pressure and compares every word with hdl_models.ncc run on the same case.
+
+Also here: the two small ncc golden sets (ncc_small_parabola, ncc_small_quadratic: one build, the
+engine parameters from their manifests via vectors.testbench.register_dut) replayed through the
+engine with vectors.testbench's scoreboard, 19 words per case and 8 per position as the $readmemh
+bench compares (the `subpixel` port excepted: the engine stops at the peak); and ncc_rsqrt.v alone
+(tests/cocotb_ncc/ncc_rsqrt_cocotb.py) against hdl_models.rsqrt.rsqrt called live on its edge
+inputs and 1,024 seeded random ones, at two unit configurations, plus a broken seed ROM that must fail.
 """
 
 from __future__ import annotations

@@ -9,6 +9,10 @@ sum_tt, den_t, flat, peak, peak_score and the 3x3 neighbourhood with its edge fl
 Configured by the runner (tests/test_cocotb_ncc.py) through the environment:
 NCC_COCOTB_CONFIG (the ncc section as JSON, the same one the Verilog parameters come from),
 NCC_COCOTB_CASES, NCC_COCOTB_SEED.
+
+``golden_replay`` replays the vector sets that vectors.testbench.run_cocotb's request names
+(``{"sets": [...]}``, one engine parameter set) with in_valid gaps and compares every word with
+the sets' own (vectors.testbench scoreboard, the first difference named).
 """
 
 from __future__ import annotations
