@@ -39,7 +39,10 @@ module ncc_rsqrt #(
     initial $readmemh(LUT_FILE, rom);
 
     // ---- normalize: leading-one detector + barrel shift (combinational from x)
+    // bit 0 of the msb index goes unread: only k = p >> 1 is needed (4**k normalization)
+    /* verilator lint_off UNUSEDSIGNAL */
     reg [7:0] p;
+    /* verilator lint_on UNUSEDSIGNAL */
     integer i;
     always @* begin
         p = 8'd0;
@@ -47,7 +50,11 @@ module ncc_rsqrt #(
             if (x[i]) p = i[7:0];
     end
     wire [7:0]      kn   = {1'b0, p[7:1]};
-    wire [XW+F-1:0] xs   = {x, {F{1'b0}}} >> {kn, 1'b0};  // floor(x * 2**F / 4**k)
+    // floor(x * 2**F / 4**k) < 2**(F+2) (x < 2**(p+1), 4**k >= 2**(p-1)): the bits above F + 1
+    // are zero by construction and go unread
+    /* verilator lint_off UNUSEDSIGNAL */
+    wire [XW+F-1:0] xs   = {x, {F{1'b0}}} >> {kn, 1'b0};
+    /* verilator lint_on UNUSEDSIGNAL */
     wire [F+1:0]    mn   = xs[F+1:0];
     wire [L-1:0]    addr = mn[F+1:F+2-L] - (1 << (L - 2));
 
@@ -65,10 +72,21 @@ module ncc_rsqrt #(
     reg  signed [PW-1:0] pr, py;
     wire signed [YW-1:0] three = 3 <<< F;
     wire signed [YW-1:0] r_f, r_f1;
+    // YW leaves ample headroom (the rounded t, u, y fit): the overflow flags go unread
+    /* verilator lint_off UNUSEDSIGNAL */
+    wire                 ovf_f, ovf_f1;
+    /* verilator lint_on UNUSEDSIGNAL */
     fp_requant #(.IN_W(PW), .IN_SIGNED(1), .OUT_W(YW), .OUT_SIGNED(1), .SHIFT(F),
-                 .ROUNDING(ROUND), .OVERFLOW(0)) rq_f  (.x(pr), .y(r_f),  .ovf());
+                 .ROUNDING(ROUND), .OVERFLOW(0)) rq_f  (.x(pr), .y(r_f),  .ovf(ovf_f));
     fp_requant #(.IN_W(PW), .IN_SIGNED(1), .OUT_W(YW), .OUT_SIGNED(1), .SHIFT(F + 1),
-                 .ROUNDING(ROUND), .OVERFLOW(0)) rq_f1 (.x(py), .y(r_f1), .ovf());
+                 .ROUNDING(ROUND), .OVERFLOW(0)) rq_f1 (.x(py), .y(r_f1), .ovf(ovf_f1));
+    // 3*2**F - u at the product width PW, both operands sign-extended explicitly (as the PW-bit
+    // context of the product did implicitly)
+    wire signed [PW-1:0] three_w = {{YW{three[YW-1]}}, three};
+    wire signed [PW-1:0] r_f_w   = {{YW{r_f[YW-1]}}, r_f};
+    // the step counter is 8 bits (STEPS < 256): STEPS compared at that width
+    localparam integer   STEPS_I = STEPS;
+    localparam [7:0]     STEPS8  = STEPS_I[7:0];
 
     always @(posedge clk) begin
         done <= 1'b0;
@@ -92,16 +110,16 @@ module ncc_rsqrt #(
                 end
                 P_YY: begin pr <= yr * yr;                 st <= P_MT; end
                 P_MT: begin pr <= m * r_f;               st <= P_YU; end  // t = r_f
-                P_YU: begin py <= yr * (three - r_f);    st <= P_Y; end  // u = r_f
+                P_YU: begin py <= yr * (three_w - r_f_w);    st <= P_Y; end  // u = r_f
                 P_Y: begin
-                    if (step == STEPS) begin  // all steps done (or none asked): yr is the result
+                    if (step == STEPS8) begin  // all steps done (or none asked): yr is the result
                         y    <= zero ? {(F+2){1'b0}} : yr[F+1:0];
                         done <= 1'b1;
                         st   <= IDLE;
                     end else begin
                         yr   <= r_f1;
-                        step <= step + 1;
-                        st   <= (step + 1 == STEPS) ? P_Y : P_YY;
+                        step <= step + 8'd1;
+                        st   <= (step + 8'd1 == STEPS8) ? P_Y : P_YY;
                     end
                 end
                 default: st <= IDLE;
