@@ -71,7 +71,7 @@ module ncc_engine #(
     parameter integer SQ_W        = bitlen(65025 * N),
     parameter integer DEN_W       = bitlen(65025 * N * N),
     parameter integer NUM_W       = DEN_W + 1,
-    parameter integer PEAK_W      = (bitlen(W - 1) > 1) ? bitlen(W - 1) : 1
+    parameter integer PEAK_W      = (bitlen32(W - 1) > 1) ? bitlen32(W - 1) : 1
 ) (
     input  wire                   clk,
     input  wire                   rst,
@@ -113,6 +113,13 @@ module ncc_engine #(
                 if (v[b]) bitlen = b + 1;
         end
     endfunction
+    // the same for a 32-bit argument (W, T and their differences), zero-extended to 64 bits
+    function integer bitlen32;
+        input [31:0] v;
+        begin
+            bitlen32 = bitlen({32'd0, v});
+        end
+    endfunction
 
     localparam integer F     = RS_F;
     localparam integer KMAX  = (DEN_W - 1) / 2;        // largest rsqrt exponent of a denominator
@@ -121,7 +128,20 @@ module ncc_engine #(
     localparam integer PS_W  = P_W + 2 * KMAX;         // num * c << (2 KMAX - kt - kw)
     localparam integer SSHIFT = F + 2 * KMAX - SCORE_FRAC;
     localparam integer SA_W  = bitlen(R * R - 1) > 0 ? bitlen(R * R - 1) : 1;
-    localparam integer IX_W  = bitlen(W) + 1;          // loop counters up to W
+    localparam integer IX_W  = bitlen32(W) + 1;  // loop counters up to W
+    localparam integer TA_W  = (T > 1) ? bitlen32(T - 1) : 1;  // template row address
+    localparam integer WA_W  = (W > 1) ? bitlen32(W - 1) : 1;  // window row address
+    // loop bounds at the counter widths (T <= W < 2**IX_W, R - 1 < 2**PEAK_W)
+    localparam integer TM1   = T - 1;
+    localparam integer WM1   = W - 1;
+    localparam integer RM1   = R - 1;
+    localparam integer KMAX2 = 2 * KMAX;               // <= 63: DEN_W <= 64
+    localparam [IX_W-1:0]   T_I    = T[IX_W-1:0];
+    localparam [IX_W-1:0]   TM1_I  = TM1[IX_W-1:0];
+    localparam [IX_W-1:0]   WM1_I  = WM1[IX_W-1:0];
+    localparam [IX_W-1:0]   RM1_I  = RM1[IX_W-1:0];
+    localparam [PEAK_W-1:0] RM1_P  = RM1[PEAK_W-1:0];
+    localparam [7:0]        KMAX2_8 = KMAX2[7:0];
 
     // ---- memories, one image row per word (synchronous read): a template row and a window row
     // per clock feed the T multipliers of the row MAC
@@ -131,8 +151,8 @@ module ncc_engine #(
     reg [8*T-1:0]     t_q;
     reg [8*W-1:0]     w_q;
     reg [SCORE_W-1:0] s_q;
-    wire [IX_W-1:0]   t_ra;                // read addresses, from the loop counters below
-    wire [IX_W-1:0]   w_ra;
+    wire [TA_W-1:0]   t_ra;                // read addresses, from the loop counters below
+    wire [WA_W-1:0]   w_ra;
     wire [SA_W-1:0]   s_ra;
     wire              tw_en;               // read enables (the FSM's read states)
     wire              s_en;
@@ -161,7 +181,10 @@ module ncc_engine #(
     assign in_ready = (st == S_TIN) || (st == S_WIN);
 
     reg [IX_W-1:0] in_r, in_c;             // row and column of the next pixel in
-    reg [8*W-1:0]  rowbuf;                 // the row being received, shifted in from the top
+    // the row being received, shifted in from the top (its oldest byte shifts out unread)
+    /* verilator lint_off UNUSEDSIGNAL */
+    reg [8*W-1:0]  rowbuf;
+    /* verilator lint_on UNUSEDSIGNAL */
     wire [8*W-1:0] rowbuf_n = {in_pixel, rowbuf[8*W-1:8]};  // after k shifts pixel 0 is byte W-k
     reg [SUM_W-1:0] st_acc;
     reg [SQ_W-1:0]  stt_acc;
@@ -183,7 +206,10 @@ module ncc_engine #(
 
     // num = n Stp - St Sp, den_w = n Spp - Sp**2, den_t = n Stt - St**2 (S_NUM, S_DENT): exact in
     // NUM_W + 1 signed bits (each product < 2**DEN_W)
+    // (num fits NUM_W bits: the top bit of num_v, the shared width, goes unread)
+    /* verilator lint_off UNUSEDSIGNAL */
     reg signed [NUM_W:0] num_v, den_v;
+    /* verilator lint_on UNUSEDSIGNAL */
     // the unsigned sums as non-negative signed operands (a zero sign bit prepended)
     wire signed [SUM_W:0]  st_s  = {1'b0, st_acc};
     wire signed [SQ_W:0]   stt_s = {1'b0, stt_acc};
@@ -210,7 +236,7 @@ module ncc_engine #(
             for (j = 0; j < T; j = j + 1) begin
                 pw = wseg[8 * j +: 8];
                 pt = trow[8 * j +: 8];
-                s1 = s1 + pw;
+                s1 = s1 + {{(SUM_W-8){1'b0}}, pw};  // zero-extended pixel
                 s2 = s2 + pw * pw;
                 s3 = s3 + pt * pw;
             end
@@ -222,15 +248,19 @@ module ncc_engine #(
     // (S_RSW), c_w read in S_NORM
     reg  signed [2*F+5:0] yy_r;
     wire [C_W-1:0] c_w;
+    // the overflow flags of the two rounders go unread (saturation or wrap is all that matters)
+    /* verilator lint_off UNUSEDSIGNAL */
+    wire           norm_ovf, score_ovf;
+    /* verilator lint_on UNUSEDSIGNAL */
     fp_requant #(.IN_W(2*F+6), .IN_SIGNED(1), .OUT_W(C_W), .OUT_SIGNED(1), .SHIFT(F),
-                 .ROUNDING(NORM_ROUND), .OVERFLOW(1)) rq_norm (.x(yy_r), .y(c_w), .ovf());
+                 .ROUNDING(NORM_ROUND), .OVERFLOW(1)) rq_norm (.x(yy_r), .y(c_w), .ovf(norm_ovf));
 
     // score = requant((num * c) << (2 KMAX - kt - kw), F + 2 KMAX - S, score format): ps_r is
     // registered in S_PROD, s_w read in S_SCORE
     reg  signed [PS_W-1:0] ps_r;
     wire [SCORE_W-1:0] s_w;
     fp_requant #(.IN_W(PS_W), .IN_SIGNED(1), .OUT_W(SCORE_W), .OUT_SIGNED(1), .SHIFT(SSHIFT),
-                 .ROUNDING(SCORE_ROUND), .OVERFLOW(SCORE_OVF)) rq_score (.x(ps_r), .y(s_w), .ovf());
+                 .ROUNDING(SCORE_ROUND), .OVERFLOW(SCORE_OVF)) rq_score (.x(ps_r), .y(s_w), .ovf(score_ovf));
 
     // peak tracking and neighbour read-back
     reg [SCORE_W-1:0] best;
@@ -243,25 +273,47 @@ module ncc_engine #(
     reg               nin_q;                // the neighbour read lies inside the map
     wire [3:0] nk_r = nk / 4'd3;            // neighbour row offset + 1
     wire [3:0] nk_c = nk % 4'd3;            // neighbour column offset + 1
-    wire signed [4:0] nk_rs = {1'b0, nk_r};
-    wire signed [4:0] nk_cs = {1'b0, nk_c};
-    wire signed [IX_W+1:0] bi_s = {2'b00, bi};
-    wire signed [IX_W+1:0] bj_s = {2'b00, bj};
-    wire signed [IX_W+1:0] nr   = bi_s + nk_rs - 1;
-    wire signed [IX_W+1:0] nc_  = bj_s + nk_cs - 1;
-    wire nin = (nr >= 0) && (nr < R) && (nc_ >= 0) && (nc_ < R);
-    wire signed [2*IX_W+3:0] nra = nr * R + nc_;
+    // signed neighbour coordinates at IX_W + 2 bits (non-negative operands zero-extended)
+    localparam integer NW = IX_W + 2;
+    localparam integer AW = 2 * IX_W + 4;
+    localparam integer ONE = 1;
+    localparam signed [NW-1:0] ONE_N = ONE[NW-1:0];
+    localparam signed [NW-1:0] R_N   = R[NW-1:0];
+    localparam signed [AW-1:0] R_A   = R[AW-1:0];
+    wire signed [NW-1:0] nk_rs = {{(NW-4){1'b0}}, nk_r};
+    wire signed [NW-1:0] nk_cs = {{(NW-4){1'b0}}, nk_c};
+    wire signed [NW-1:0] bi_s = {{(NW-PEAK_W){1'b0}}, bi};
+    wire signed [NW-1:0] bj_s = {{(NW-PEAK_W){1'b0}}, bj};
+    wire signed [NW-1:0] nr   = bi_s + nk_rs - ONE_N;
+    wire signed [NW-1:0] nc_  = bj_s + nk_cs - ONE_N;
+    wire nin = (nr >= 0) && (nr < R_N) && (nc_ >= 0) && (nc_ < R_N);
+    wire signed [AW-1:0] nr_a = {{(AW-NW){nr[NW-1]}}, nr};    // sign-extended
+    wire signed [AW-1:0] nc_a = {{(AW-NW){nc_[NW-1]}}, nc_};
+    // only the low SA_W bits address the score map (nra is in [0, R*R) when nin): the rest,
+    // headroom of the signed product, goes unread
+    /* verilator lint_off UNUSEDSIGNAL */
+    wire signed [AW-1:0] nra = nr_a * R_A + nc_a;
+    /* verilator lint_on UNUSEDSIGNAL */
 
-    assign tw_en = (st == S_MAC) && (ta < T);
+    assign tw_en = (st == S_MAC) && (ta < T_I);
     assign s_en  = (st == S_NBR) && (nk < 9);
-    assign t_ra = ta;
-    assign w_ra = pi + ta;
+    // read addresses truncated to the RAM depths: in range whenever tw_en (ta < T, pi + ta < W)
+    // (the counters' top bits are zero there and go unread)
+    /* verilator lint_off UNUSEDSIGNAL */
+    wire [IX_W-1:0] w_ra_full = pi + ta;
+    wire [IX_W-1:0] ta_full   = ta;
+    /* verilator lint_on UNUSEDSIGNAL */
+    assign t_ra = ta_full[TA_W-1:0];
+    assign w_ra = w_ra_full[WA_W-1:0];
     assign s_ra = nra[SA_W-1:0];
 
     integer q;
     reg [SUM_W-1:0] row_s;                  // row MAC results (blocking temporaries in S_MAC)
     reg [SQ_W-1:0]  row_ss, row_st;
+    // w_q shifted down to column pj: only its low T pixels feed the row MAC
+    /* verilator lint_off UNUSEDSIGNAL */
     reg [8*W-1:0]   w_seg;
+    /* verilator lint_on UNUSEDSIGNAL */
     always @(posedge clk) begin
         rs_start <= 1'b0;
         done     <= 1'b0;
@@ -281,16 +333,16 @@ module ncc_engine #(
                 S_TIN: if (in_valid) begin
                     rowbuf <= rowbuf_n;
                     if (in_r == 0 && in_c == 0) begin  // a new case: clear the accumulators
-                        st_acc  <= in_pixel;
+                        st_acc  <= {{(SUM_W-8){1'b0}}, in_pixel};
                         stt_acc <= in_pixel * in_pixel;
                     end else begin
-                        st_acc  <= st_acc + in_pixel;
+                        st_acc  <= st_acc + {{(SUM_W-8){1'b0}}, in_pixel};
                         stt_acc <= stt_acc + in_pixel * in_pixel;
                     end
-                    if (in_c == T - 1) begin
-                        tmem[in_r] <= rowbuf_n[8*W-1 -: 8*T];
+                    if (in_c == TM1_I) begin
+                        tmem[in_r[TA_W-1:0]] <= rowbuf_n[8*W-1 -: 8*T];  // in_r < T
                         in_c <= 0;
-                        if (in_r == T - 1) begin
+                        if (in_r == TM1_I) begin
                             in_r <= 0;
                             st   <= S_DENT;
                         end else
@@ -299,7 +351,10 @@ module ncc_engine #(
                         in_c <= in_c + 1;
                 end
                 S_DENT: begin
+                    // blocking temporary of this clock (read in the same state only)
+                    /* verilator lint_off BLKSEQ */
                     den_v     = stt_s * N - st_s * st_s;
+                    /* verilator lint_on BLKSEQ */
                     sum_t    <= st_acc;
                     sum_tt   <= stt_acc;
                     den_t    <= den_v[DEN_W-1:0];
@@ -316,10 +371,10 @@ module ncc_engine #(
                 // window pixels in, stored a row at a time
                 S_WIN: if (in_valid) begin
                     rowbuf <= rowbuf_n;
-                    if (in_c == W - 1) begin
-                        wmem[in_r] <= rowbuf_n;
+                    if (in_c == WM1_I) begin
+                        wmem[in_r[WA_W-1:0]] <= rowbuf_n;  // in_r < W
                         in_c <= 0;
-                        if (in_r == W - 1) begin
+                        if (in_r == WM1_I) begin
                             in_r <= 0;
                             pi <= 0; pj <= 0; ta <= 0; sad <= 0;
                             sp <= 0; spp <= 0; stp <= 0;
@@ -332,14 +387,17 @@ module ncc_engine #(
                 end
                 // T row reads of (template row ta, window row pi + ta); row MAC one clock later
                 S_MAC: begin
-                    if (ta < T) begin  // the RAMs read row ta at this edge
+                    if (ta < T_I) begin  // the RAMs read row ta at this edge
                         rd_v    <= 1'b1;
-                        rd_last <= (ta == T - 1);
+                        rd_last <= (ta == TM1_I);
                         ta      <= ta + 1;
                     end
                     if (rd_v) begin
+                        // blocking temporaries of this clock (combinational row MAC)
+                        /* verilator lint_off BLKSEQ */
                         w_seg = w_q >> (8 * pj);  // the T pixels from column pj (a barrel shift)
                         {row_s, row_ss, row_st} = row_mac(t_q, w_seg[8*T-1:0]);  // combinational
+                        /* verilator lint_on BLKSEQ */
                         sp  <= sp + row_s;
                         spp <= spp + row_ss;
                         stp <= stp + row_st;
@@ -347,8 +405,11 @@ module ncc_engine #(
                     end
                 end
                 S_NUM: begin
+                    // blocking temporaries of this clock
+                    /* verilator lint_off BLKSEQ */
                     num_v     = stp_s * N - st_s * sp_s;
                     den_v     = spp_s * N - sp_s * sp_s;
+                    /* verilator lint_on BLKSEQ */
                     num_r    <= num_v[NUM_W-1:0];
                     den_r    <= den_v[DEN_W-1:0];
                     rs_x     <= (den_v > 0) ? den_v[DEN_W-1:0] : {{(DEN_W-1){1'b0}}, 1'b1};
@@ -365,7 +426,7 @@ module ncc_engine #(
                     st  <= S_PROD;
                 end
                 S_PROD: begin  // num * c (P_W bits), sign-extended and shifted left exactly
-                    ps_r <= (num_r * c_r) <<< (2 * KMAX - kt - kw);
+                    ps_r <= (num_r * c_r) <<< (KMAX2_8 - kt - kw);
                     st   <= S_SCORE;
                 end
                 S_SCORE: begin
@@ -392,9 +453,9 @@ module ncc_engine #(
                     sp <= 0; spp <= 0; stp <= 0;
                     ta <= 0;
                     sad <= sad + 1;
-                    if (pj == R - 1) begin
+                    if (pj == RM1_I) begin
                         pj <= 0;
-                        if (pi == R - 1) begin
+                        if (pi == RM1_I) begin
                             nk <= 0;
                             st <= S_NBR;
                         end else begin
@@ -416,7 +477,7 @@ module ncc_engine #(
                     end
                     if (nrd_v) begin
                         for (q = 0; q < 9; q = q + 1)
-                            if (q == nk_q)
+                            if (q[3:0] == nk_q)
                                 nbr[q*SCORE_W +: SCORE_W] <= nin_q ? s_q : {SCORE_W{1'b0}};
                         if (nk_q == 8) st <= S_DONE;
                     end
@@ -425,8 +486,8 @@ module ncc_engine #(
                     peak_row   <= bi;
                     peak_col   <= bj;
                     peak_score <= best;
-                    nbr_row_ok <= (bi > 0) && (bi < R - 1);
-                    nbr_col_ok <= (bj > 0) && (bj < R - 1);
+                    nbr_row_ok <= (bi > 0) && (bi < RM1_P);
+                    nbr_col_ok <= (bj > 0) && (bj < RM1_P);
                     done       <= 1'b1;
                     st         <= S_TIN;
                 end
