@@ -210,6 +210,11 @@ module ncc_engine #(
     /* verilator lint_off UNUSEDSIGNAL */
     reg signed [NUM_W:0] num_v, den_v;
     /* verilator lint_on UNUSEDSIGNAL */
+    // n at that width (zero-extended through 64 bits): the products by n are computed modulo
+    // 2**(NUM_W+1) at every T, as the 32-bit integer operand did at the default (NUM_W + 1 > 32)
+    localparam [31:0]          N32 = N;
+    localparam [63:0]          N64 = {32'd0, N32};
+    localparam signed [NUM_W:0] N_S = N64[NUM_W:0];
     // the unsigned sums as non-negative signed operands (a zero sign bit prepended)
     wire signed [SUM_W:0]  st_s  = {1'b0, st_acc};
     wire signed [SQ_W:0]   stt_s = {1'b0, stt_acc};
@@ -353,7 +358,7 @@ module ncc_engine #(
                 S_DENT: begin
                     // blocking temporary of this clock (read in the same state only)
                     /* verilator lint_off BLKSEQ */
-                    den_v     = stt_s * N - st_s * st_s;
+                    den_v     = stt_s * N_S - st_s * st_s;
                     /* verilator lint_on BLKSEQ */
                     sum_t    <= st_acc;
                     sum_tt   <= stt_acc;
@@ -407,8 +412,8 @@ module ncc_engine #(
                 S_NUM: begin
                     // blocking temporaries of this clock
                     /* verilator lint_off BLKSEQ */
-                    num_v     = stp_s * N - st_s * sp_s;
-                    den_v     = spp_s * N - sp_s * sp_s;
+                    num_v     = stp_s * N_S - st_s * sp_s;
+                    den_v     = spp_s * N_S - sp_s * sp_s;
                     /* verilator lint_on BLKSEQ */
                     num_r    <= num_v[NUM_W-1:0];
                     den_r    <= den_v[DEN_W-1:0];
