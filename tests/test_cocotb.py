@@ -183,9 +183,9 @@ LINT_STAGE = {"fp_requant.v": "requantize", "fp_butterfly.v": "fft_butterfly", "
 
 
 def _lint(path, params):
-    files = [str(path)] + ([str(RTL_DIR / "fp_requant.v")] if path.name != "fp_requant.v" else [])
-    cmd = ["verilator", "--lint-only", "-Wall", "--top-module", path.stem, *[f"-G{k}={v}" for k, v in params.items()],
-           *files]
+    # submodules (fp_requant, ncc_rsqrt, ...) are found in the RTL directory by module name
+    cmd = ["verilator", "--lint-only", "-Wall", "-y", str(RTL_DIR), "--top-module", path.stem,
+           *[f"-G{k}={v}" for k, v in params.items()], str(path)]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
 
 
