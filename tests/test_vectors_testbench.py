@@ -172,14 +172,15 @@ def test_bad_sets_are_vector_errors(tmp_path):
 def test_dut_registry_and_request(monkeypatch):
     assert dut_for("fft_butterfly").source_paths()[-1].name == "fp_butterfly.v"
     assert all(p.exists() for s in ("requantize", "fft_butterfly", "bilinear") for p in dut_for(s).source_paths())
-    with pytest.raises(VectorError, match="no DUT registered for stage 'ncc'"):
-        dut_for("ncc")
+    # a stage no bench registers (tests/cocotb_ncc registers "ncc" in the same process)
+    with pytest.raises(VectorError, match="no DUT registered for stage 'my_stage'"):
+        dut_for("my_stage")
     spec = DutSpec("my_engine", ("my_engine.v",), lambda vs: {"N": vs.manifest["cases"]})
-    monkeypatch.setitem(__import__("vectors.testbench", fromlist=["DUTS"]).DUTS, "ncc", spec)
-    register_dut("ncc", spec)
-    assert dut_for("ncc") is spec
+    monkeypatch.setitem(__import__("vectors.testbench", fromlist=["DUTS"]).DUTS, "my_stage", spec)
+    register_dut("my_stage", spec)
+    assert dut_for("my_stage") is spec
     with pytest.raises(VectorError, match="expected a DutSpec"):
-        register_dut("ncc", object())
+        register_dut("my_stage", object())
     monkeypatch.setenv(REQUEST_ENV, json.dumps({"sets": ["a"], "seed": 3}))
     assert bench_request() == {"sets": ["a"], "seed": 3}
     monkeypatch.setenv(REQUEST_ENV, "{")
