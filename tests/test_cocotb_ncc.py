@@ -25,6 +25,8 @@ from pathlib import Path
 
 import pytest
 
+from tests._tools import require_tool
+
 pytest.importorskip("cocotb", reason="cocotb is not installed (pip install cocotb)")
 from cocotb_tools.check_results import get_results  # noqa: E402
 from cocotb_tools.runner import get_runner  # noqa: E402
@@ -34,10 +36,7 @@ from fixedpoint.settings import from_dict  # noqa: E402
 from hdl_models.ncc import NCCConfig  # noqa: E402
 from vectors.rtl_replay import RTL_DIR, have_iverilog, write_lut  # noqa: E402
 
-if not have_iverilog():
-    if os.environ.get("CI"):
-        pytest.fail("iverilog is not installed on this CI machine (.ci/run installs it)", pytrace=False)
-    pytest.skip("iverilog not installed (apt-get install iverilog)", allow_module_level=True)
+require_tool(have_iverilog(), "iverilog", "apt-get install iverilog")
 
 pytestmark = pytest.mark.rtl
 

@@ -5,18 +5,16 @@ failure, not a skip.
 """
 
 import json
-import os
 import shutil
 
 import pytest
 
+from tests._tools import require_tool
+
 from vectors.golden import GOLDEN_DIR, golden_specs
 from vectors.rtl_replay import have_iverilog, replay, replayable
 
-if not have_iverilog():
-    if os.environ.get("CI"):
-        pytest.fail("iverilog is not installed on this CI machine (.ci/run installs it)", pytrace=False)
-    pytest.skip("iverilog not installed (apt-get install iverilog)", allow_module_level=True)
+require_tool(have_iverilog(), "iverilog", "apt-get install iverilog")
 
 pytestmark = pytest.mark.rtl
 SPECS = [s for s in golden_specs() if s.stage in replayable()]

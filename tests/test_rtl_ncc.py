@@ -13,7 +13,6 @@ rsqrt seed ROM is written from hdl_models.rsqrt (the model's own table) beside t
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -21,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from tests._tools import require_tool
 
 from fixedpoint import Rounding
 from fixedpoint.settings import from_dict
@@ -32,10 +33,7 @@ from vectors.golden import GOLDEN_DIR, golden_specs
 from vectors.rtl_replay import (RTL_DIR, have_iverilog, ncc_cycles_formula, ncc_expected_words, replay, replayable,
                                 write_lut)
 
-if not have_iverilog():
-    if os.environ.get("CI"):
-        pytest.fail("iverilog is not installed on this CI machine (.ci/run installs it)", pytrace=False)
-    pytest.skip("iverilog not installed (apt-get install iverilog)", allow_module_level=True)
+require_tool(have_iverilog(), "iverilog", "apt-get install iverilog")
 
 pytestmark = pytest.mark.rtl
 

@@ -8,19 +8,17 @@ for, or of the stage model, must fail. Under CI a missing simulator is a failure
 
 import hashlib
 import json
-import os
 import shutil
 
 import numpy as np
 import pytest
 
+from tests._tools import require_tool
+
 from vectors.golden import GOLDEN_DIR, golden_specs, verify
 from vectors.rtl_replay import have_iverilog, replay
 
-if not have_iverilog():
-    if os.environ.get("CI"):
-        pytest.fail("iverilog is not installed on this CI machine (.ci/run installs it)", pytrace=False)
-    pytest.skip("iverilog not installed (apt-get install iverilog)", allow_module_level=True)
+require_tool(have_iverilog(), "iverilog", "apt-get install iverilog")
 
 pytestmark = pytest.mark.rtl
 SPECS = [s for s in golden_specs() if s.stage in ("fft_butterfly", "bilinear")]
