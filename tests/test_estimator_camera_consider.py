@@ -10,7 +10,7 @@ import pytest
 
 from estimator import EstimatorError, FilterParams, MlBatch, OfTrack
 from sim.camera import CALIBRATION_PARAMETERS, Camera, calibration_errors, calibration_jacobian, measured_pixels
-from tests.test_estimator_synth import DT_IMU, SynthWorld, make_filter, true_state
+from tests.test_estimator_synth import DT_IMU, SynthWorld, fly_of_window, make_filter, true_state
 
 P0 = np.diag(np.repeat([math.radians(0.05), 1e-6, 0.05, 1e-4, 30.0], 3) ** 2)
 SIG = np.array([0.002, 0.002, 1.0, 1.0])   # focal 0.2 %, principal point 1 px (REALISTIC_CAMERA's)
@@ -121,18 +121,7 @@ def test_the_camera_block_is_never_corrected_and_enters_of_rows():
     ekf.add_camera_consider("camera", np.diag(SIG ** 2), _synth_jacobian(world))
     sl = ekf.state.block_slice("camera")
     L = world.landmarks(rng, 400, t_span=(0.0, 0.6), spread=40)
-    obs = {i: [] for i in range(len(L))}
-    t = 0.0
-    for k in range(31):
-        w, a = world.imu_exact(t)
-        ekf.propagate(t, w, a)
-        if k % 10 == 0 and k:
-            cid = ekf.augment()
-            uv, vis = world.project(t, L, rng, 0.3)
-            for i in np.flatnonzero(vis)[:30]:
-                obs[i].append((cid, tuple(uv[i])))
-        t = round(t + DT_IMU, 10)
-    tracks = [OfTrack(o) for o in obs.values() if len(o) == 3]
+    tracks, _, _ = fly_of_window(world, ekf, rng, L)
     assert len(tracks) >= 10
     rep = ekf.update(of=tracks, sigma_px=0.3)
     assert rep.applied and rep.of_used > 0

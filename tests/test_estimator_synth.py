@@ -257,3 +257,24 @@ def make_filter(world, params=None, t0=0.0, P0=None, x0=None):
     params = params or FilterParams()
     x0 = true_state(world, t0) if x0 is None else x0
     return Ekf(params, world, world, t0, x0[0:4], x0[13:16], x0[7:10], x0[4:7], x0[10:13], P0)
+
+
+def fly_of_window(world, ekf, rng, L, steps=31, every=10, per_image=30, sigma_px=0.3):
+    """Propagate ``ekf`` over ``steps`` IMU samples of ``world``, cloning every ``every``-th and
+    observing up to ``per_image`` visible landmarks ``L`` there. Returns (tracks seen in every
+    clone as ``OfTrack``, the last clone id, the time after the last sample)."""
+    from estimator import OfTrack
+
+    obs = {i: [] for i in range(len(L))}
+    t, cid = 0.0, None
+    for k in range(steps):
+        w, a = world.imu_exact(t)
+        ekf.propagate(t, w, a)
+        if k % every == 0 and k:
+            cid = ekf.augment()
+            uv, vis = world.project(t, L, rng, sigma_px)
+            for i in np.flatnonzero(vis)[:per_image]:
+                obs[i].append((cid, tuple(uv[i])))
+        t = round(t + DT_IMU, 10)
+    n = (steps - 1) // every
+    return [OfTrack(o) for o in obs.values() if len(o) == n], cid, t

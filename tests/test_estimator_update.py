@@ -202,8 +202,8 @@ def test_an_iterated_update_with_of_rows_converges_to_the_ekf_solution_in_the_li
     with a prior small enough for the models to be linear, IEKF and EKF agree."""
     import copy
 
-    from estimator import FilterParams, MlBatch, OfTrack
-    from tests.test_estimator_synth import DT_IMU, SynthWorld, make_filter
+    from estimator import FilterParams, MlBatch
+    from tests.test_estimator_synth import DT_IMU, SynthWorld, fly_of_window, make_filter
 
     world = SynthWorld()
     rng = np.random.default_rng(7)
@@ -211,18 +211,7 @@ def test_an_iterated_update_with_of_rows_converges_to_the_ekf_solution_in_the_li
     ekf = make_filter(world, FilterParams(marginalize_after_update=False), P0=P0)
     ekf.state.x[13:16] += rng.multivariate_normal(np.zeros(3), P0[12:15, 12:15])
     L = world.landmarks(rng, 400, t_span=(0.0, 0.6), spread=40)
-    obs = {i: [] for i in range(len(L))}
-    t, cid = 0.0, None
-    for k in range(31):
-        w, a = world.imu_exact(t)
-        ekf.propagate(t, w, a)
-        if k % 10 == 0 and k:
-            cid = ekf.augment()
-            uv, vis = world.project(t, L, rng, 0.3)
-            for i in np.flatnonzero(vis)[:30]:
-                obs[i].append((cid, tuple(uv[i])))
-        t = round(t + DT_IMU, 10)
-    tracks = [OfTrack(o) for o in obs.values() if len(o) == 3]
+    tracks, cid, t = fly_of_window(world, ekf, rng, L)
     uv, vis = world.project(round(t - DT_IMU, 10), L, rng, 0.3)
     ml = MlBatch(cid, uv[vis][100:140], L[vis][100:140])
     assert len(tracks) >= 10
