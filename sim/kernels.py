@@ -788,6 +788,34 @@ def sensor_kernel(img, dn, offmap, fill, add_noise, noise_seed, read2, shot, ele
             img[y, x] = np.uint8(q)
 
 
+@numba.njit(cache=True)
+def fourier_sum(n, e, wave_ne, phase):
+    """``sqrt(2 / M) sum_m cos(k_m . (n, e) + phase_m)`` at one ground point (m): the random-
+    Fourier-feature field of :func:`sim.mapping.gaussian_field` (``wave_ne`` (M, 2) rad/m)."""
+    s = 0.0
+    for m in range(wave_ne.shape[0]):
+        s += math.cos(wave_ne[m, 0] * n + wave_ne[m, 1] * e + phase[m])
+    return s * math.sqrt(2.0 / wave_ne.shape[0])
+
+
+@numba.njit(cache=True, parallel=True)
+def fourier_field(n, e, wave_ne, phase):
+    """:func:`fourier_sum` at ground points (n, e) (N,) -> (N,)."""
+    out = np.empty(n.shape[0], dtype=np.float64)
+    for i in numba.prange(n.shape[0]):
+        out[i] = fourier_sum(n[i], e[i], wave_ne, phase)
+    return out
+
+
+@numba.njit(cache=True)
+def fourier_field_serial(n, e, wave_ne, phase):
+    """:func:`fourier_field` on one thread, the same values bit for bit (one image's landmarks)."""
+    out = np.empty(n.shape[0], dtype=np.float64)
+    for i in range(n.shape[0]):
+        out[i] = fourier_sum(n[i], e[i], wave_ne, phase)
+    return out
+
+
 @numba.njit(cache=True, parallel=True)
 def octave_field(n, e, tab, salt):
     """Sum of every octave of ``tab`` at ground points (n, e) (m) (N,) -> (N,): a seeded random

@@ -43,14 +43,14 @@ import numpy as np
 from .config import MapProductConfig
 from .errors import SimError
 from .frames import LocalFrame
-from .kernels import octave_field, octave_field_serial
+from .kernels import fourier_field, fourier_field_serial, octave_field, octave_field_serial
 from .noise import Octaves, make_octaves, octave_table
 from .shading import shade_grid_float
 from .surface import Surface
 
 __all__ = ["MapErrors", "MapProduct", "CE90_PER_SIGMA", "LE90_PER_SIGMA", "REGISTRATION_DIM",
            "registration_covariance", "registration_jacobian_ned", "landmark_covariance_ned", "field_correlation",
-           "split_footprint_covariance"]
+           "split_footprint_covariance", "FIELD_WAVES", "GaussianField", "gaussian_field"]
 
 CE90_PER_SIGMA = 2.1460  # circular error at 90 % of a circular bivariate normal, in sigmas per axis
 LE90_PER_SIGMA = 1.6449  # linear error at 90 % of a normal, in sigmas
@@ -86,10 +86,12 @@ class MapErrors:
 
 
 def _unit_field(rng: np.random.Generator, correlation_m: float, extent, n_probe: int = 4096) -> tuple[Octaves, float]:
-    """A seeded field of unit RMS over the footprint, of correlation ``≈ exp(-(d / L)²)`` at
-    distance ``d`` (:func:`field_correlation`; ``L = correlation_m``): octaves of value noise from
-    ``2.5 L`` down to ``L / 4`` (Hurst 1: the coarsest lattice carries ~3/4 of the variance), and
-    its normalizer (the RMS measured on ``n_probe`` seeded points of the footprint)."""
+    """A seeded field of unit RMS over the footprint from octaves of value noise from
+    ``2.5 L`` down to ``L / 4`` (Hurst 1; ``L = correlation_m``), and its normalizer (the RMS
+    measured on ``n_probe`` seeded points of the footprint). Its correlation is only roughly
+    Gaussian: at lags below ``L / 5`` its structure function is 1.7-2.1x that of
+    ``exp(-(d / L)²)`` (rougher). Used for the albedo change, which no filter models; the error
+    fields a filter is told of are :func:`gaussian_field`."""
     tab = octave_table(rng, make_octaves(rng, 2.5 * correlation_m, 0.25 * correlation_m, 1.0, 1.0))
     n_min, n_max, e_min, e_max = extent
     pn = rng.uniform(n_min, n_max, n_probe)
@@ -97,6 +99,46 @@ def _unit_field(rng: np.random.Generator, correlation_m: float, extent, n_probe:
     v = octave_field(pn, pe, tab.table, tab.salt)
     rms = float(np.sqrt(np.mean((v - v.mean()) ** 2)))
     return tab, (1.0 / rms if rms > 0 else 0.0)
+
+
+#: random Fourier features per error field: the realized correlation is within ~1/sqrt(M) = 4 %
+#: of the ensemble's at every lag
+FIELD_WAVES = 640
+
+
+@dataclasses.dataclass(frozen=True)
+class GaussianField:
+    """A stationary random field of unit variance whose correlation is
+    :func:`field_correlation`, ``exp(-(d / L)²)``, at every lag (ensemble): ``M`` random Fourier
+    features (Rahimi & Recht 2007), ``f(p) = sqrt(2 / M) sum_m cos(k_m . p + phi_m)`` with
+    ``k_m ~ N(0, (2 / L²) I)`` (the Gaussian kernel's spectrum) and ``phi_m`` uniform.
+    ``wave_ne`` (M, 2) rad/m, ``phase`` (M,) rad."""
+
+    wave_ne: np.ndarray
+    phase: np.ndarray
+
+    def __call__(self, n: np.ndarray, e: np.ndarray) -> np.ndarray:
+        n = np.ascontiguousarray(n, dtype=np.float64).ravel()
+        e = np.ascontiguousarray(e, dtype=np.float64).ravel()
+        # few points (one image's landmarks): one thread, the same values (threads cost more)
+        kernel = fourier_field if n.size > 2000 else fourier_field_serial
+        return kernel(n, e, self.wave_ne, self.phase)
+
+
+def gaussian_field(rng: np.random.Generator, correlation_m: float, n_waves: int = FIELD_WAVES) -> GaussianField:
+    """Draw a :class:`GaussianField` of correlation length ``correlation_m`` (m) from ``rng``.
+
+    The error fields of the map product are drawn with the very correlation the lander's model
+    assumes (:func:`field_correlation`): the specification gives their size, not their shape, and
+    one shape serves both. An earlier octave generator (:func:`_unit_field`) was rougher than
+    that shape at short lags, and the filter, told the smoother one, read the extra tilt of the
+    DEM error under a small footprint as attitude: oracle, ``paper``, seed 2, the mean attitude
+    NEES of ML phase 2 fell from 16.7 to 6.4 with this field (``docs/world.md``)."""
+    wave = rng.standard_normal((int(n_waves), 2)) * (math.sqrt(2.0) / float(correlation_m))
+    phase = rng.uniform(0.0, 2.0 * math.pi, int(n_waves))
+    wave.setflags(write=False)
+    phase.setflags(write=False)
+    return GaussianField(wave, phase)
 
 
 REGISTRATION_DIM = 7
@@ -234,8 +276,8 @@ class MapProduct:
         r = cfg.photo_nadir_spread_m * math.sqrt(rng.random())
         a = rng.uniform(0.0, 2.0 * math.pi)
         nadir = (r * math.cos(a), r * math.sin(a))
-        self._dem_field, self._dem_norm = _unit_field(rng, cfg.dem_correlation_m, surface.extent)
-        self._rect_field, self._rect_norm = _unit_field(rng, cfg.rect_correlation_m, surface.extent)
+        self._dem_field = gaussian_field(rng, cfg.dem_correlation_m)
+        self._rect_field = gaussian_field(rng, cfg.rect_correlation_m)
         self._alb_field, self._alb_norm = _unit_field(rng, cfg.albedo_change_correlation_m, surface.extent)
         self.errors = MapErrors(shift_ne=(float(shift[0]), float(shift[1])), rotation_rad=float(rot),
                                 scale=float(scl), center_ne=(0.0, 0.0),
@@ -246,16 +288,20 @@ class MapProduct:
 
     # -- error fields (functions of the claimed ground position) ----------------------------------
     def _field(self, which: str, n, e) -> np.ndarray:
-        tab, norm, sigma = {"dem": (self._dem_field, self._dem_norm, self.errors.dem_field_sigma_m),
-                            "rect": (self._rect_field, self._rect_norm, self.errors.rect_sigma_m),
-                            "albedo": (self._alb_field, self._alb_norm, self.errors.albedo_change_sigma)}[which]
         n, e = np.broadcast_arrays(np.asarray(n, np.float64), np.asarray(e, np.float64))
+        if which == "albedo":
+            sigma = self.errors.albedo_change_sigma
+            if sigma == 0.0:
+                return np.zeros(n.shape)
+            tab = self._alb_field
+            kernel = octave_field if n.size > 2000 else octave_field_serial
+            v = kernel(np.ascontiguousarray(n).ravel(), np.ascontiguousarray(e).ravel(), tab.table, tab.salt)
+            return (sigma * self._alb_norm * v).reshape(n.shape)
+        field, sigma = {"dem": (self._dem_field, self.errors.dem_field_sigma_m),
+                        "rect": (self._rect_field, self.errors.rect_sigma_m)}[which]
         if sigma == 0.0:
             return np.zeros(n.shape)
-        # few points (one image's landmarks): one thread, the same values (threads cost more)
-        kernel = octave_field if n.size > 2000 else octave_field_serial
-        v = kernel(np.ascontiguousarray(n).ravel(), np.ascontiguousarray(e).ravel(), tab.table, tab.salt)
-        return (sigma * norm * v).reshape(n.shape)
+        return (sigma * field(n, e)).reshape(n.shape)
 
     def dem_error_field(self, n, e) -> np.ndarray:
         """The correlated part of the DEM's vertical error at claimed points (m) (the offset is
@@ -312,9 +358,10 @@ class MapProduct:
         H, W = shape
         n_c = north0 - m_per_px * np.arange(H)
         e_c = east0 + m_per_px * np.arange(W)
-        # the source coordinates on a coarse lattice (the error fields are smooth at the map's
-        # pixel scale), bilinear to every pixel
-        step = max(1, int(8.0 / m_per_px))
+        # the source coordinates on a 32 m lattice, bilinear to every pixel: the georeference is
+        # linear, and the rectification field has no power below ~L / 3 (Gaussian spectrum), so
+        # bilinear over 32 m is off by (32² / 8) |f''| ~ 1 cm of dz_r, < 1 cm on the ground
+        step = max(1, int(32.0 / m_per_px))
         rs, cs = np.arange(0, H + step, step).clip(max=H - 1), np.arange(0, W + step, step).clip(max=W - 1)
         rs, cs = np.unique(rs), np.unique(cs)
         CN, CE = np.meshgrid(n_c[rs], e_c[cs], indexing="ij")

@@ -216,14 +216,46 @@ def test_cli_refuses_a_bad_map_product_in_one_line(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1
 
 
-def test_serial_octave_field_equals_the_parallel_one_bit_for_bit(world):
+def test_serial_field_kernel_equals_the_parallel_one_bit_for_bit(world):
     # the product's error fields at one image's few landmarks use the one-thread kernel
-    from sim.kernels import octave_field, octave_field_serial
+    from sim.kernels import fourier_field, fourier_field_serial
 
     p = _product(world, rect_dem_rmse_m=2.0)
-    tab = p._rect_field
+    f = p._rect_field
     rng = np.random.default_rng(4)
     n, e = rng.uniform(-3000, 3000, 5000), rng.uniform(-3000, 3000, 5000)
-    a = octave_field(n, e, tab.table, tab.salt)
-    assert np.array_equal(a, octave_field_serial(n, e, tab.table, tab.salt))
+    a = fourier_field(n, e, f.wave_ne, f.phase)
+    assert np.array_equal(a, fourier_field_serial(n, e, f.wave_ne, f.phase))
     assert np.array_equal(p._field("rect", n[:50], e[:50]), p._field("rect", n, e)[:50])
+
+
+def test_error_fields_have_the_assumed_correlation_at_short_lags_too(world):
+    # what a small footprint sees of a field is its tilt: the structure function at short lags,
+    # 2 sigma² (1 - rho(d)). The filter is told rho = field_correlation; the octave generator of
+    # earlier versions was 1.7-2.1x rougher there, and the filter read that tilt as attitude.
+    from sim.mapping import gaussian_field
+
+    L = 500.0
+    rng = np.random.default_rng(11)
+    n, e = rng.uniform(-3000, 3000, 4000), rng.uniform(-3000, 3000, 4000)
+    ratios = {d: [] for d in (20.0, 100.0, 300.0, 1000.0)}
+    var = []
+    for k in range(40):  # one realization's variance over 6 km spreads by 15 %: an ensemble
+        f = gaussian_field(np.random.default_rng(k), L)
+        v = f(n, e)
+        var.append(np.mean(v ** 2))
+        for d in ratios:
+            a = rng.uniform(0, 2 * np.pi, n.size)
+            dv = f(n + d * np.cos(a), e + d * np.sin(a)) - v
+            ratios[d].append(np.mean(dv ** 2) / (2.0 * (1.0 - float(field_correlation(d, L)))))
+    assert np.mean(var) == pytest.approx(1.0, rel=0.1)
+    for d, r in ratios.items():
+        assert np.mean(r) == pytest.approx(1.0, rel=0.12), (d, np.mean(r))
+    # and the product draws its DEM and rectification fields so
+    mp = _product(world, seed=5, rect_dem_rmse_m=7.0)
+    s = mp.errors.rect_sigma_m
+    n, e = rng.uniform(-3000, 3000, 20000), rng.uniform(-3000, 3000, 20000)
+    v = mp._field("rect", n, e)
+    dv = mp._field("rect", n + 50.0, e) - v
+    assert np.mean(dv ** 2) / (2 * s ** 2 * (1 - float(field_correlation(50.0, mp.cfg.rect_correlation_m)))) \
+        == pytest.approx(1.0, rel=0.35)
