@@ -201,7 +201,12 @@ class _NodeField:
 
     The field (σ ``sigma``, correlation :func:`sim.mapping.field_correlation` over ``L``) lives on
     the nodes of a grid of spacing ``L / sqrt(2)``; a landmark's value is the simple-kriging
-    interpolation of its cell's four nodes, plus the kriging residual in its own noise. Landmarks
+    interpolation of the 4 × 4 nodes around its cell, plus the kriging residual in its own noise.
+    Why 16 and not the cell's 4: what a small footprint sees of the field is its tilt, and
+    kriging from 4 nodes leaves 18 % of the field's structure function at 50 m in the residual
+    (3 % of its variance), which the residual's noise cannot carry as a tilt; from 16 nodes, 6 %
+    (1 %). Under the tilt the filter read the DEM field's slope along the track as vertical
+    velocity (oracle, ``paper``, ML phase 2). Landmarks
     seen again in later images, and their neighbours, see the same nodes, so the filter cannot
     average the field away over images. Nodes join when the footprint reaches them, conditioned
     on the nodes carried (:meth:`estimator.Ekf.extend_consider`), and leave when it is far
@@ -213,8 +218,10 @@ class _NodeField:
         self.ekf, self.name, self.sigma, self.L, self._corr = ekf, name, float(sigma), float(L), corr
         self.step = self.L / math.sqrt(2.0)
         self.nodes: list[tuple[int, int]] = []        # node (i, j) at (i step, j step) NE, in block order
-        cell = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], float) * self.step
-        self._C4inv = np.linalg.inv(self._cov(cell, cell) + 1e-9 * np.eye(4))
+        # the 4 x 4 kriging support around a landmark's cell (i0 - 1 .. i0 + 2, j0 - 1 .. j0 + 2)
+        self._offs = np.array([[a, b] for a in range(-1, 3) for b in range(-1, 3)])
+        sup = self._offs.astype(float) * self.step
+        self._Cinv = np.linalg.inv(self._cov(sup, sup) + 1e-9 * np.eye(len(sup)))
         ekf.add_map_consider(name, np.zeros((0, 0)))
 
     def _cov(self, a, b):
@@ -257,17 +264,16 @@ class _NodeField:
         """Landmarks at ground ``ne`` (K, 2) whose point moves by ``direction`` (K, 3) per unit of
         the field: (kriging-residual covariance (K, 3, 3), Jacobian (K, 3, d) over the nodes)."""
         ij0 = np.floor(ne / self.step).astype(np.int64)
-        offs = np.array([[0, 0], [1, 0], [0, 1], [1, 1]])
-        cells = ij0[:, None, :] + offs[None, :, :]                  # (K, 4, 2)
-        c = self._corr(np.hypot(*(ne[:, None, :] - cells * self.step).transpose(2, 0, 1)), self.L)  # (K, 4)
-        wts = c @ self._C4inv                                       # C4 is symmetric
+        cells = ij0[:, None, :] + self._offs[None, :, :]            # (K, 16, 2)
+        c = self._corr(np.hypot(*(ne[:, None, :] - cells * self.step).transpose(2, 0, 1)), self.L)  # (K, 16)
+        wts = c @ self._Cinv                                        # the support's covariance is symmetric
         resid = np.maximum(1.0 - np.sum(wts * c, axis=1), 0.0) * self.sigma ** 2
         center = ne.mean(axis=0)
         radius = float(np.max(np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]))) if len(ne) else 0.0
         self._update_nodes({(int(a), int(b)) for a, b in cells.reshape(-1, 2)}, center, radius)
         index = {n: i for i, n in enumerate(self.nodes)}
         Jf = np.zeros((len(ne), 3, len(self.nodes)))
-        for q in range(4):
+        for q in range(cells.shape[1]):
             col = np.array([index[(int(a), int(b))] for a, b in cells[:, q]])
             Jf[np.arange(len(ne)), :, col] += wts[:, q:q + 1] * direction
         return resid[:, None, None] * np.einsum("ki,kj->kij", direction, direction), Jf
