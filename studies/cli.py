@@ -14,7 +14,14 @@ import os
 import pkgutil
 import sys
 
-from fixedpoint.errors import WorkbenchError
+# One BLAS thread per process (before numpy loads; ``VISINAV_BLAS_THREADS`` or the library's own
+# variable overrides). The filter's matrices are small (≲ 1000 rows) and a study runs one
+# landing per core: a threaded BLAS gains nothing there, and on a loaded 2-core machine its
+# spinning threads made a 160 × 160 solve 178 ms instead of 0.56 ms. Workers inherit it.
+for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, os.environ.get("VISINAV_BLAS_THREADS", "1"))
+
+from fixedpoint.errors import WorkbenchError  # noqa: E402 - after the BLAS setting
 
 PROG = "visinav"
 
