@@ -132,8 +132,9 @@ def gaussian_field(rng: np.random.Generator, correlation_m: float, n_waves: int 
     assumes (:func:`field_correlation`): the specification gives their size, not their shape, and
     one shape serves both. An earlier octave generator (:func:`_unit_field`) was rougher than
     that shape at short lags, and the filter, told the smoother one, read the extra tilt of the
-    DEM error under a small footprint as attitude: oracle, ``paper``, seed 2, the mean attitude
-    NEES of ML phase 2 fell from 16.7 to 6.4 with this field (``docs/world.md``)."""
+    DEM error under a small footprint as velocity and attitude: oracle, ``paper``, seeds 0-9,
+    the mean NEES p / v / att went from 3.72 / 7.52 / 6.58 to 4.22 / 4.99 / 4.46 with this
+    field (``docs/world.md``)."""
     wave = rng.standard_normal((int(n_waves), 2)) * (math.sqrt(2.0) / float(correlation_m))
     phase = rng.uniform(0.0, 2.0 * math.pi, int(n_waves))
     wave.setflags(write=False)
