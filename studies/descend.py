@@ -270,12 +270,17 @@ class _NodeField:
         resid = np.maximum(1.0 - np.sum(wts * c, axis=1), 0.0) * self.sigma ** 2
         center = ne.mean(axis=0)
         radius = float(np.max(np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]))) if len(ne) else 0.0
-        self._update_nodes({(int(a), int(b)) for a, b in cells.reshape(-1, 2)}, center, radius)
-        index = {n: i for i, n in enumerate(self.nodes)}
+        needed = np.unique(cells.reshape(-1, 2), axis=0)
+        self._update_nodes(set(map(tuple, needed.tolist())), center, radius)
+        # each support node's column in the block: node keys sorted once, looked up vectorized
+        key = lambda ij: ij[..., 0] * (1 << 32) + ij[..., 1]      # noqa: E731 - node (i, j) -> int64
+        nodes = np.asarray(self.nodes, dtype=np.int64).reshape(-1, 2)
+        order = np.argsort(key(nodes))
+        col = order[np.searchsorted(key(nodes)[order], key(cells))]  # (K, 16)
         Jf = np.zeros((len(ne), 3, len(self.nodes)))
-        for q in range(cells.shape[1]):
-            col = np.array([index[(int(a), int(b))] for a, b in cells[:, q]])
-            Jf[np.arange(len(ne)), :, col] += wts[:, q:q + 1] * direction
+        rows = np.arange(len(ne))
+        for q in range(cells.shape[1]):  # the 16 nodes of one landmark are distinct columns
+            Jf[rows, :, col[:, q]] += wts[:, q:q + 1] * direction
         return resid[:, None, None] * np.einsum("ki,kj->kij", direction, direction), Jf
 
 
