@@ -302,12 +302,21 @@ def bilinear_resources(res: "Resources", block: str, F: int, C: int, table: int 
     (by1 = ay and bx1 = ax have no 2**F term), each on a DSP when its result has >= 9 bits; the
     four taps p w are u8 x weight (:func:`bilinear_weight_bits`). ``weight_products`` False: the
     weights come from a ROM (the stage's OPENCV table), not products.
-    LUT: the output requantizer (C + 10 -> 8 bits); with C > 2F the tap products have different
-    stripped LSBs so their sum leaves the DSP cascade: 3 fabric adders of 2F + 10 bits; with C < 2F
-    every operator of the RTL's weight correction: four weight requantizers (2F+1 -> C+1), the
-    residual 2**C - sum (4 adders of C + 4 bits), the max tree (3 compares of C + 1 bits, ~ (C+1)/2
-    each, and 3 muxes), the first-max flags (3 equalities) and four conditional adds (C + 1 each).
-    The complements 2**F - a are inverters (2 F).
+    LUT (as Yosys 0.71 synth_xilinx maps fp_bilinear.v, operator by operator; tests/test_synth.py):
+    the output requantizer (C + 10 -> 8 bits) and the complements 2**F - a (2 F inverters).
+    Tap sum: a DSP48E1 adds C + A*B in its post-adder (OPMODE 0x35) only for a product whose
+    output is not shifted; a weight with C - 2F stripped zero LSBs (C > 2F, see
+    :func:`bilinear_weight_bits`) gives a shifted product, so each of the three additions
+    needs one unshifted product to stay in the DSPs, the rest are fabric adders of 2F + 10 bits:
+    3 with TABLE = 1 (all four shifted), 1 with OpenCV's table (w00 and w11 fill every bit).
+    OpenCV's table at C >= 2F: z, the 2F-bit zero test (ceil(2F / 6) LUT6), and w00 - z, w11 + z
+    (the decrement's C inverters; the increment rides the carry chain with no LUT).
+    C < 2F, every operator of the RTL's weight correction, cw = C + 1: four weight requantizers
+    (2F+1 -> cw), the residual 2**C - sum (4 adders of C + 4 bits), the max tree (3 compares
+    and 3 cw-bit muxes), the first-max flags (3 cw-bit equalities and their chain) and four
+    conditional adds s ? r + res : r (an adder and a 2:1 mux per bit: 2 cw each; Yosys does not
+    fold the select into the adder's operand). A cw-bit compare (>=, ==) is a carry chain with
+    two LUTs per three bit pairs, 2 ceil(cw / 3).
     """
     if weight_products:
         for name, wa, wb in (("by0 bx0", F + 1, F + 1), ("by0 bx1", F + 1, F), ("by1 bx0", F, F + 1),
@@ -321,15 +330,26 @@ def bilinear_resources(res: "Resources", block: str, F: int, C: int, table: int 
         return
     res.logic(block, f"{what}: complements 2**F - a", 2 * F, f"2 x {F} inverters")
     if C > 2 * F:
-        res.logic(block, f"{what}: tap sum in fabric", 3 * (2 * F + 10), f"3 x {2 * F + 10}-bit adders")
+        # products whose output is not shifted (weights with no stripped LSBs) add in DSPs
+        unshifted = sum(wbits == C + 1 for wbits in bits)
+        adders = max(3 - unshifted, 0)
+        if adders:
+            res.logic(block, f"{what}: tap sum in fabric", adders * (2 * F + 10),
+                      f"{adders} x {2 * F + 10}-bit adders (3 additions, {unshifted} in DSP post-adders)")
+    if C >= 2 * F and table == 0:
+        zl = math.ceil(2 * F / 6)
+        res.logic(block, f"{what}: OpenCV table's z, w00 - z, w11 + z", C + zl,
+                  f"{C} inverters (decrement) + {zl} LUT6 (2F-bit zero test)")
     if C < 2 * F:
         rq, fq = requant_luts(2 * F + 1, False, C + 1, False, 2 * F - C, wround, 1)
         res.logic(block, f"{what}: 4 weight requantizers", 4 * rq, f"4 x ({fq})")
         cw = C + 1
+        cmp = 2 * math.ceil(cw / 3)
         res.logic(block, f"{what}: residual 2**C - sum", 4 * (C + 4), f"4 x {C + 4}-bit adders (3 sum, 1 subtract)")
-        res.logic(block, f"{what}: max tree", 3 * (math.ceil(cw / 2) + cw), f"3 x (compare {math.ceil(cw / 2)} + mux {cw})")
-        res.logic(block, f"{what}: first-max select", 3 * math.ceil(cw / 3), f"3 x {cw}-bit equality (3 bit pairs a LUT)")
-        res.logic(block, f"{what}: residual added to one weight", 4 * cw, f"4 x {cw}-bit conditional adders")
+        res.logic(block, f"{what}: max tree", 3 * (cmp + cw), f"3 x (compare {cmp} + mux {cw})")
+        res.logic(block, f"{what}: first-max select", 3 * cmp + 2, f"3 x {cw}-bit equality ({cmp}) + 2 for the chain")
+        res.logic(block, f"{what}: residual added to one weight", 4 * 2 * cw,
+                  f"4 x {cw}-bit conditional adders (adder {cw} + mux {cw})")
     requant_resources(res, block, C + 10, False, 8, False, C, oround, 1, what=f"{what}: output requantizer")
 
 

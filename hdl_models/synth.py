@@ -334,14 +334,50 @@ def _version_cached() -> str:
     return _VERSION[0]
 
 
-def design_params(design) -> dict:
+#: The agreement the test and ``visinav rate --synth`` hold the model to: DSP48E1 and BRAM18
+#: exact, LUT and FF within this fraction of synthesis.
+LUT_FF_TOL = 0.25
+
+#: ncc_engine's template and window sides in ``visinav rate --synth``: the test's first set
+#: (tests/test_synth.py), with the design's arithmetic (rsqrt unit, norm and score formats).
+#: At the design's own 21 / 100 synthesis is quick (~35 s wall, YoWASP 0.71) but the model is
+#: not yet right there (README: "Which resource figures are held against synthesis"), so that
+#: size is printed only with ``ncc_design_size`` and is held by no test.
+NCC_SMALL = dict(T=4, W=8)
+
+
+def disagreements(model, synthesized, tol: float = LUT_FF_TOL) -> list:
+    """The figures (dsp, bram18, lut, ff) where ``model`` parts from ``synthesized`` (either a
+    Resources / Counts or a dict of the four)."""
+    get = (lambda o, k: o[k]) if isinstance(model, dict) else getattr
+    gets = (lambda o, k: o[k]) if isinstance(synthesized, dict) else getattr
+    out = []
+    for fig in ("dsp", "bram18", "lut", "ff"):
+        m, s = int(get(model, fig)), int(gets(synthesized, fig))
+        exact = fig in ("dsp", "bram18") or s == 0
+        if (m != s) if exact else abs(m - s) > tol * s:
+            out.append(fig)
+    return out
+
+
+def ncc_engine_params(ncc, T: int | None = None, W: int | None = None) -> dict:
+    """ncc_engine's integer RTL parameters for an :class:`hdl_models.ncc.NCCConfig` (sides T, W
+    instead of the configuration's when given)."""
+    rs = ncc.rsqrt
+    return {"T": int(T if T is not None else ncc.template_size), "W": int(W if W is not None else ncc.window_size),
+            "RS_L": rs.lut_bits, "RS_STEPS": rs.newton_steps, "RS_F": rs.frac, "RS_ROUND": int(rs.rounding),
+            "NORM_ROUND": int(ncc.norm_rounding), "SCORE_W": ncc.score_fmt.word, "SCORE_FRAC": ncc.score_fmt.frac,
+            "SCORE_ROUND": int(ncc.score_rounding), "SCORE_OVF": int(ncc.score_overflow)}
+
+
+def design_params(design, *, ncc_design_size: bool = False) -> dict:
     """``{block: [params, ...]}``: every RTL block at the parameters a design uses it with.
 
     fp_butterfly: each FFT core's widest stage (input, twiddle, output word, rounding, overflow);
     fp_requant: that butterfly's rounding at shift F = t - 1 and the warp's output rounding;
     fp_bilinear: the warp's coord_frac, coef_bits and weight table.
-    ncc_engine: none (an empty list): at the design's 21 x 21 / 100 x 100 its 800-bit row shifter
-    and RAMs make a long synthesis; tests/test_synth.py checks it at small T and W.
+    ncc_engine: the design's NCC arithmetic at the small sides :data:`NCC_SMALL` (T = 4, W = 8),
+    and with ``ncc_design_size`` also at the design's template_size / window_size.
     """
     from .timing_fft import _stage_inputs
     from .warp import WeightTable
@@ -366,6 +402,9 @@ def design_params(design) -> dict:
                             OROUND=int(w.out_rounding)))
     add("fp_requant", dict(IN_W=w.coef_bits + 10, IN_SIGNED=0, OUT_W=8, OUT_SIGNED=0, SHIFT=w.coef_bits,
                            ROUNDING=int(w.out_rounding), OVERFLOW=1))
+    add("ncc_engine", ncc_engine_params(design.ncc, **NCC_SMALL))
+    if ncc_design_size:
+        add("ncc_engine", ncc_engine_params(design.ncc))
     return out
 
 
@@ -382,5 +421,6 @@ def compare(jobs: dict, *, parallel: int | None = None, device_ports: tuple = (2
                          "model": {"dsp": m.dsp, "bram18": m.bram18, "lut": m.lut, "ff": m.ff},
                          "synth": {"dsp": r.counts.dsp, "bram18": r.counts.bram18, "lut": r.counts.lut,
                                    "ff": r.counts.ff},
+                         "differs": disagreements(m, r.counts),
                          "seconds": r.seconds, "cpu_seconds": r.cpu_seconds, "yosys": r.yosys})
     return rows

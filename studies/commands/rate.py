@@ -21,7 +21,11 @@ def add_arguments(p):
                    help="also compare the models with published FPGA/ASIC figures")
     p.add_argument("--synth", action="store_true",
                    help="also synthesize every RTL block (hdl_models/rtl) at the design's parameters with Yosys "
-                        "for Xilinx 7-series and print the model's DSP/BRAM18/LUT/FF beside synthesis'")
+                        "for Xilinx 7-series and print the model's DSP/BRAM18/LUT/FF beside synthesis' (the NCC "
+                        "engine at T = 4, W = 8 with the design's arithmetic)")
+    p.add_argument("--synth-ncc-design-size", action="store_true",
+                   help="with --synth, also synthesize the NCC engine at the design's template and window sides "
+                        "(~35 s more; the model is not yet held there by a test)")
 
 
 def _n(v: int) -> str:
@@ -118,17 +122,29 @@ def _non_finite(obj, where=""):
 
 
 def format_synth(rows) -> str:
-    """Model vs synthesis, one line per RTL block and parameter set."""
-    head = (f"{'block':<13} {'parameters':<74} {'DSP m/s':>8} {'BRAM m/s':>8} {'LUT m/s':>10} {'FF m/s':>8} "
-            f"{'wall s':>7} {'CPU s':>6}")
+    """Model vs synthesis, one line per RTL block and parameter set, with the figures that part
+    (DSP, BRAM exact; LUT, FF beyond hdl_models.synth.LUT_FF_TOL)."""
+    from hdl_models.synth import LUT_FF_TOL, NCC_SMALL
+
+    pw = max([len("parameters")] + [len(" ".join(f"{k}={v}" for k, v in r["params"].items())) for r in rows])
+    head = (f"{'block':<13} {'parameters':<{pw}} {'DSP m/s':>8} {'BRAM m/s':>8} {'LUT m/s':>11} {'FF m/s':>11} "
+            f"{'agree':<21} {'wall s':>7} {'CPU s':>6}")
     out = ["RTL blocks, model / Yosys synth_xilinx -family xc7" + (f" ({rows[0]['yosys'].split(' (')[0]})" if rows else ""),
            head, "-" * len(head)]
     for r in rows:
         m, s = r["model"], r["synth"]
         ps = " ".join(f"{k}={v}" for k, v in r["params"].items())
-        out.append(f"{r['block']:<13} {ps:<74} {m['dsp']:>3}/{s['dsp']:<4} {m['bram18']:>3}/{s['bram18']:<4} "
-                   f"{m['lut']:>4}/{s['lut']:<5} {m['ff']:>3}/{s['ff']:<4} {r['seconds']:>7.1f} {r['cpu_seconds']:>6.1f}")
-    out.append("m/s: model / synthesis; wall s, CPU s: the block's Yosys run (all its parameter sets in one run)")
+        differs = r.get("differs", [])
+        agree = "yes" if not differs else "NO: " + ",".join(differs)
+        out.append(f"{r['block']:<13} {ps:<{pw}} {m['dsp']:>3}/{s['dsp']:<4} {m['bram18']:>3}/{s['bram18']:<4} "
+                   f"{m['lut']:>5}/{s['lut']:<5} {m['ff']:>5}/{s['ff']:<5} {agree:<21} {r['seconds']:>7.1f} "
+                   f"{r['cpu_seconds']:>6.1f}")
+    out.append("m/s: model / synthesis; agree: DSP and BRAM18 equal, LUT and FF within "
+               f"{100 * LUT_FF_TOL:.0f} % (tests/test_synth.py holds the same); wall s, CPU s: the block's Yosys "
+               "run (all its parameter sets in one run)")
+    small = " ".join(f"{k} = {v}" for k, v in NCC_SMALL.items())
+    out.append(f"ncc_engine: at {small} (the design's rsqrt, norm and score arithmetic), not the design's sides, "
+               "unless --synth-ncc-design-size; at the design's sides the model is not yet right (README)")
     return "\n".join(out)
 
 
@@ -151,7 +167,8 @@ def run(args):
                   file=sys.stderr)
             return 2
         try:
-            synth_rows = synth.compare(synth.design_params(design), device_ports=(design.platform.spec.dsp_a,
+            jobs = synth.design_params(design, ncc_design_size=getattr(args, "synth_ncc_design_size", False))
+            synth_rows = synth.compare(jobs, device_ports=(design.platform.spec.dsp_a,
                                                                                   design.platform.spec.dsp_b))
         except RuntimeError as e:  # a Yosys that fails or times out: one line, not a traceback
             raise WorkbenchError(f"rate --synth: {e}") from None
