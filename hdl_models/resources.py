@@ -422,18 +422,23 @@ def ncc_engine_resources(res: "Resources", block: str, p, a: int = 25, b: int = 
     # ---- memories (synchronous read): <= 64 words in distributed RAM (RAM32M: 32 x 6, RAM64M:
     # 64 x 3, four LUTs each), deeper in BRAM18. The seed ROM is read into yr, which the Newton
     # step also writes: its read register cannot move into a BRAM, so it is a LUT ROM.
+    # A RAM's synchronous read register (t_q, w_q, s_q) is fabric FFs behind distributed RAM, but
+    # the BRAM's own output latch in a block RAM (Yosys folds it in): no FFs then.
+    read_ff = 0
     for what, depth, width in (("template rows", T, 8 * T), ("window rows", W, 8 * W), ("score map", R * R, SW_)):
         if depth <= 32:
             res.add(Item(block, f"{what} RAM", lut=4 * math.ceil(width / 6), formula=f"{depth}x{width}: RAM32M"))
+            read_ff += width
         elif depth <= 64:
             res.add(Item(block, f"{what} RAM", lut=4 * math.ceil(width / 3), formula=f"{depth}x{width}: RAM64M"))
+            read_ff += width
         else:
             res.add(Item(block, f"{what} RAM", bram18=bram18_for(depth, width), formula=f"bram18({depth}x{width})"))
     rom_n = 3 * (1 << (L - 2))
     res.logic(block, "rsqrt seed ROM in LUTs", (F + 1) * math.ceil(rom_n / 64), f"{F + 1} bits x ceil({rom_n}/64) LUT6")
 
     # ---- registers (every reg of the two modules at its declared width)
-    ff = {"RAM read registers t_q, w_q, s_q": 8 * T + 8 * W + SW_,
+    ff = {"RAM read registers t_q, w_q, s_q (of distributed RAMs)": read_ff,
           "row buffer": 8 * W,
           "FSM, counters in_r in_c pi pj ta nk, flags": 4 + 5 * IX_W + 4 + 4 + SA_W + 8,
           "St, Stt, Sp, Spp, Stp accumulators": 2 * SUM_W + 3 * SQ_W,

@@ -338,14 +338,6 @@ def _version_cached() -> str:
 #: exact, LUT and FF within this fraction of synthesis.
 LUT_FF_TOL = 0.25
 
-#: ncc_engine's template and window sides in ``visinav rate --synth``: the test's first set
-#: (tests/test_synth.py), with the design's arithmetic (rsqrt unit, norm and score formats).
-#: At the design's own 21 / 100 synthesis is quick (~35 s wall, YoWASP 0.71) but the model is
-#: not yet right there (README: "Which resource figures are held against synthesis"), so that
-#: size is printed only with ``ncc_design_size`` and is held by no test.
-NCC_SMALL = dict(T=4, W=8)
-
-
 def disagreements(model, synthesized, tol: float = LUT_FF_TOL) -> list:
     """The figures (dsp, bram18, lut, ff) where ``model`` parts from ``synthesized`` (either a
     Resources / Counts or a dict of the four)."""
@@ -370,14 +362,14 @@ def ncc_engine_params(ncc, T: int | None = None, W: int | None = None) -> dict:
             "SCORE_ROUND": int(ncc.score_rounding), "SCORE_OVF": int(ncc.score_overflow)}
 
 
-def design_params(design, *, ncc_design_size: bool = False) -> dict:
+def design_params(design) -> dict:
     """``{block: [params, ...]}``: every RTL block at the parameters a design uses it with.
 
     fp_butterfly: each FFT core's widest stage (input, twiddle, output word, rounding, overflow);
     fp_requant: that butterfly's rounding at shift F = t - 1 and the warp's output rounding;
     fp_bilinear: the warp's coord_frac, coef_bits and weight table.
-    ncc_engine: the design's NCC arithmetic at the small sides :data:`NCC_SMALL` (T = 4, W = 8),
-    and with ``ncc_design_size`` also at the design's template_size / window_size.
+    ncc_engine: the design's ncc section (template and window sides, rsqrt unit, norm and score
+    arithmetic): at the default 21 / 100 ~30 s of Yosys CPU.
     """
     from .timing_fft import _stage_inputs
     from .warp import WeightTable
@@ -402,17 +394,16 @@ def design_params(design, *, ncc_design_size: bool = False) -> dict:
                             OROUND=int(w.out_rounding)))
     add("fp_requant", dict(IN_W=w.coef_bits + 10, IN_SIGNED=0, OUT_W=8, OUT_SIGNED=0, SHIFT=w.coef_bits,
                            ROUNDING=int(w.out_rounding), OVERFLOW=1))
-    add("ncc_engine", ncc_engine_params(design.ncc, **NCC_SMALL))
-    if ncc_design_size:
-        add("ncc_engine", ncc_engine_params(design.ncc))
+    add("ncc_engine", ncc_engine_params(design.ncc))
     return out
 
 
-def compare(jobs: dict, *, parallel: int | None = None, device_ports: tuple = (25, 18)) -> list:
-    """Model vs synthesis for ``{block: [params, ...]}``: one dict per block and parameter set."""
+def compare(jobs: dict, *, parallel: int | None = None, one_run: bool = False, device_ports: tuple = (25, 18)) -> list:
+    """Model vs synthesis for ``{block: [params, ...]}``: one dict per block and parameter set,
+    ``differs`` naming the figures that part (:func:`disagreements`)."""
     from .resources import rtl_block_resources
 
-    synth = synthesize(jobs, parallel=parallel)
+    synth = synthesize(jobs, parallel=parallel, one_run=one_run)
     rows = []
     for name, results in synth.items():
         for r in results:

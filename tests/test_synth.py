@@ -36,28 +36,9 @@ SETS = {
                     dict(F=4, C=8, TABLE=0), dict(F=5, C=15, TABLE=0), dict(F=8, C=16, TABLE=0)],
     # small engines: N = 16 and R = 5 (products by N are shifts), N = 25 (three products by N,
     # num*c on 4 DSPs), and W = 16 for a score map deeper than distributed RAM (R*R = 169 words:
-    # BRAM). The design's 21 / 100 synthesizes in ~35 s, but the model is not right there yet
-    # (README, "Which resource figures are held against synthesis"): not held here
+    # BRAM); the design's 21 / 100 is held by the test of what rate --synth prints
     "ncc_engine": [dict(T=4, W=8), dict(T=5, W=12), dict(T=4, W=16)],
 }
-
-
-def _jobs():
-    """SETS plus every row ``visinav rate --synth`` prints for the default design, so that what the
-    command prints is what this test holds (a row already in SETS, defaults filled in, is not
-    synthesized twice)."""
-    from hdl_models.config import load_design
-
-    def full(block, ps):
-        return {**synth.rtl_defaults(block), **ps}
-
-    jobs = {b: list(v) for b, v in SETS.items()}
-    for block, sets in synth.design_params(load_design(None)).items():
-        assert sets, f"visinav rate --synth prints no row for {block}"
-        for ps in sets:
-            if all(full(block, ps) != full(block, q) for q in jobs.setdefault(block, [])):
-                jobs[block].append(ps)
-    return jobs
 
 
 def test_model_matches_synthesis_for_every_block():
@@ -65,7 +46,25 @@ def test_model_matches_synthesis_for_every_block():
     # pytest-xdist cannot split it over two workers that would each synthesize everything
     missing = [b for b in synth.BLOCKS if len(SETS.get(b, [])) < 2]
     assert not missing, f"give >= 2 parameter sets in SETS for {missing}"
-    results = synth.synthesize(_jobs(), one_run=True)
+    _assert_agree(synth.synthesize(SETS, one_run=True))
+
+
+def test_what_rate_synth_prints_for_the_default_design_agrees():
+    """Every row of ``visinav rate --synth`` for the default design (every block at the design's
+    parameters, the NCC engine at 21 / 100): one more Yosys run (~40 s of CPU, most of it the
+    engine), a test of its own so that pytest-xdist runs it beside the one above."""
+    from hdl_models.config import load_design
+
+    jobs = synth.design_params(load_design(None))
+    assert sorted(jobs) == sorted(synth.BLOCKS) and all(jobs.values()), jobs
+    assert jobs["ncc_engine"][0]["T"] == 21 and jobs["ncc_engine"][0]["W"] == 100
+    rows = synth.compare(jobs, one_run=True)
+    assert all(not r["differs"] for r in rows), [(r["block"], r["params"], r["model"], r["synth"]) for r in rows
+                                                 if r["differs"]]
+    _assert_agree(synth.synthesize(jobs))  # the same figures, through the test's own check
+
+
+def _assert_agree(results):
     problems = []
     for block, rs in results.items():
         for r in rs:

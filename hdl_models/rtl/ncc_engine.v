@@ -64,12 +64,16 @@ module ncc_engine #(
     parameter integer SCORE_ROUND = 2,    // ncc.score_rounding
     parameter integer SCORE_OVF   = 1,    // ncc.score_overflow (0 WRAP 1 SATURATE)
     parameter         LUT_FILE    = "ncc_rsqrt_lut.hex",  // rsqrt_lut(RS_L, RS_F), one word a line
-    // derived widths (do not override): the exact formats of hdl_models.ncc.exact_bits(T*T)
+    // derived widths (do not override): the exact formats of hdl_models.ncc.exact_bits(T*T).
+    // The products are 64-bit by their first operand: 65025 N**2 passes 2**32 from T = 17 on,
+    // and a tool that evaluates the argument in 32 bits (Yosys 0.71 does; Icarus widens it to
+    // bitlen's 64-bit input) would size DEN_W from a wrapped, negative value (64 bits) and
+    // synthesize an engine whose scores are constant 0.
     parameter integer N           = T * T,
     parameter integer R           = W - T + 1,
-    parameter integer SUM_W       = bitlen(255 * N),
-    parameter integer SQ_W        = bitlen(65025 * N),
-    parameter integer DEN_W       = bitlen(65025 * N * N),
+    parameter integer SUM_W       = bitlen(64'd255 * N),
+    parameter integer SQ_W        = bitlen(64'd65025 * N),
+    parameter integer DEN_W       = bitlen(64'd65025 * N * N),
     parameter integer NUM_W       = DEN_W + 1,
     parameter integer PEAK_W      = (bitlen32(W - 1) > 1) ? bitlen32(W - 1) : 1
 ) (

@@ -21,11 +21,7 @@ def add_arguments(p):
                    help="also compare the models with published FPGA/ASIC figures")
     p.add_argument("--synth", action="store_true",
                    help="also synthesize every RTL block (hdl_models/rtl) at the design's parameters with Yosys "
-                        "for Xilinx 7-series and print the model's DSP/BRAM18/LUT/FF beside synthesis' (the NCC "
-                        "engine at T = 4, W = 8 with the design's arithmetic)")
-    p.add_argument("--synth-ncc-design-size", action="store_true",
-                   help="with --synth, also synthesize the NCC engine at the design's template and window sides "
-                        "(~35 s more; the model is not yet held there by a test)")
+                        "for Xilinx 7-series and print the model's DSP/BRAM18/LUT/FF beside synthesis'")
 
 
 def _n(v: int) -> str:
@@ -124,7 +120,7 @@ def _non_finite(obj, where=""):
 def format_synth(rows) -> str:
     """Model vs synthesis, one line per RTL block and parameter set, with the figures that part
     (DSP, BRAM exact; LUT, FF beyond hdl_models.synth.LUT_FF_TOL)."""
-    from hdl_models.synth import LUT_FF_TOL, NCC_SMALL
+    from hdl_models.synth import LUT_FF_TOL
 
     pw = max([len("parameters")] + [len(" ".join(f"{k}={v}" for k, v in r["params"].items())) for r in rows])
     head = (f"{'block':<13} {'parameters':<{pw}} {'DSP m/s':>8} {'BRAM m/s':>8} {'LUT m/s':>11} {'FF m/s':>11} "
@@ -142,9 +138,6 @@ def format_synth(rows) -> str:
     out.append("m/s: model / synthesis; agree: DSP and BRAM18 equal, LUT and FF within "
                f"{100 * LUT_FF_TOL:.0f} % (tests/test_synth.py holds the same); wall s, CPU s: the block's Yosys "
                "run (all its parameter sets in one run)")
-    small = " ".join(f"{k} = {v}" for k, v in NCC_SMALL.items())
-    out.append(f"ncc_engine: at {small} (the design's rsqrt, norm and score arithmetic), not the design's sides, "
-               "unless --synth-ncc-design-size; at the design's sides the model is not yet right (README)")
     return "\n".join(out)
 
 
@@ -167,8 +160,7 @@ def run(args):
                   file=sys.stderr)
             return 2
         try:
-            jobs = synth.design_params(design, ncc_design_size=getattr(args, "synth_ncc_design_size", False))
-            synth_rows = synth.compare(jobs, device_ports=(design.platform.spec.dsp_a,
+            synth_rows = synth.compare(synth.design_params(design), device_ports=(design.platform.spec.dsp_a,
                                                                                   design.platform.spec.dsp_b))
         except RuntimeError as e:  # a Yosys that fails or times out: one line, not a traceback
             raise WorkbenchError(f"rate --synth: {e}") from None
