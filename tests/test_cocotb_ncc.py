@@ -33,7 +33,7 @@ from cocotb_tools.runner import get_runner  # noqa: E402
 
 from fixedpoint import Format, Overflow, Rounding  # noqa: E402
 from fixedpoint.settings import from_dict  # noqa: E402
-from hdl_models.ncc import NCCConfig  # noqa: E402
+from hdl_models.ncc import NCCConfig, ncc  # noqa: E402
 from vectors.rtl_replay import RTL_DIR, have_iverilog, write_lut  # noqa: E402
 
 require_tool(have_iverilog(), "iverilog", "apt-get install iverilog")
@@ -163,3 +163,116 @@ def test_rsqrt_bench_catches_a_wrong_unit(tmp_path):
                                                      "random": RSQRT_RANDOM, "seed": SEED}]})
     msg = res.failures.get("random_vs_model/run=bad_rom", "")
     assert "FAIL y" in msg and "first difference: port y case " in msg, res.failures
+
+
+# ------------------------------------------------------------------------------------------------
+# real-image cases and the seed-ROM cover, through the bench's listed_cases_match_the_model (every
+# word against the live model, as the random cases)
+
+import functools  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from tests.cocotb_ncc.ncc_cases import moon_cases, rom_cover_cases, rom_index  # noqa: E402
+
+
+def run_listed(tmp_path, section: dict, ts, ws, name: str, lut: Path | None = None, check: bool = True):
+    """Build ncc_engine from the ncc ``section`` (seed ROM ``lut``, else the model's) and run the
+    cases ``ts``/``ws`` through it against the live model."""
+    cfg = from_dict(NCCConfig, section, "ncc")
+    if lut is None:
+        lut = write_lut(tmp_path / "rsqrt_lut.hex", cfg.rsqrt.lut_bits, cfg.rsqrt.frac)
+    cases = tmp_path / "cases.npz"
+    np.savez(cases, template=np.asarray(ts, np.uint8), window=np.asarray(ws, np.uint8))
+    res = run_cocotb(test_module="ncc_engine_cocotb", module_dir=BENCH_DIR, build_dir=tmp_path / "build",
+                     dut=NCC_ENGINE, parameters=engine_parameters(cfg, lut), testcase="listed_cases_match_the_model",
+                     seed=SEED, check=check, request={"config": section, "cases": str(cases), "name": name,
+                                                      "seed": SEED})
+    if check:
+        assert res.tests == 1 and res.ok
+        assert f"NCC_LISTED {name}: cases={len(ts)} " in res.log.read_text(errors="replace")
+        shutil.rmtree(tmp_path / "build", ignore_errors=True)
+    return res
+
+
+#: real-image cases at the design's own engine: the default ncc section (T = 21, W = 100, the
+#: default rsqrt unit and score format), 234,461 clocks and ~15 s of simulation a case: two (a
+#: subpixel-shifted, noisy patch and an exact one) keep the test under a minute; the random cases
+#: have real texture crops too (every 8th) at T = 4, W = 8
+MOON_CASES = int(os.environ.get("NCC_COCOTB_MOON_CASES", "2"))
+
+
+def test_engine_matches_the_model_on_real_image_cases(tmp_path):
+    section = {}  # the default design's ncc section
+    cfg = from_dict(NCCConfig, section, "ncc")
+    ts, ws = moon_cases(SEED, MOON_CASES, cfg.template_size, cfg.window_size)
+    # real texture, not flat: every window and template has contrast, and the exact cut-out peaks at 1.0
+    assert ts.std(axis=(1, 2)).min() > 5 and ws.std(axis=(1, 2)).min() > 5, (ts.std(axis=(1, 2)), ws.std(axis=(1, 2)))
+    res = ncc(ts, ws, cfg)
+    assert int(res.peak_score[1]) == 1 << cfg.score_fmt.frac  # the exact patch
+    assert 0.5 < float(res.peak_score[0]) * 2.0 ** -cfg.score_fmt.frac < 1  # the shifted, noisy one
+    run_listed(tmp_path, section, ts, ws, "moon")
+
+
+#: the seed ROM seen at the engine's ports: the default design's ROM (L = 10, F = 20, HALF_UP:
+#: the same 768 words) with no Newton step, so that y is the ROM word itself, and a score format
+#: with 22 fractional bits, finer than y's 2**-20: a ROM word one LSB off moves c = yt yw by one
+#: LSB and so the scores of |score| >= 0.25 by an LSB or more. (After a Newton step a one-LSB
+#: seed error is squared away in all but a few inputs: the design's arithmetic below reads every
+#: word too, but only the rsqrt-alone test and this configuration see such an error.)
+ROM_VISIBLE = {"template_size": 4, "window_size": 8,
+               "rsqrt": {"lut_bits": 10, "newton_steps": 0, "frac": 20, "rounding": "HALF_UP"},
+               "score_fmt": "s24.22"}
+#: the default design's arithmetic (one Newton step, s16.14) at T = 4, W = 8
+ROM_DESIGN = {"template_size": 4, "window_size": 8}
+ROM_SEED = 5
+#: the ROM word the negative test corrupts (as test_rsqrt_bench_catches_a_wrong_unit)
+BAD_WORD = 300
+
+
+@functools.lru_cache(maxsize=None)
+def _rom_cover_of(name: str):
+    """The cover cases of ROM_VISIBLE / ROM_DESIGN (~15 s to pick: made once per process)."""
+    return _rom_cover({"visible": ROM_VISIBLE, "design": ROM_DESIGN}[name])
+
+
+def _rom_cover(section):
+    from hdl_models.rsqrt import rsqrt_lut
+
+    cfg = from_dict(NCCConfig, section, "ncc")
+    ts, ws, covered = rom_cover_cases(cfg, ROM_SEED)
+    rs = cfg.rsqrt
+    assert covered.size == 3 * (1 << (rs.lut_bits - 2)) and covered.all()
+    # rom_index is the unit's own addressing: with no Newton step y is the word it names
+    from hdl_models.rsqrt import RsqrtConfig, rsqrt
+
+    den = ncc(ts, ws, cfg, keep_sums=True).sums["den_w"].ravel()
+    y0, _ = rsqrt(np.maximum(den, 1), 0, RsqrtConfig(rs.lut_bits, 0, rs.frac, rs.rounding))
+    assert np.array_equal(rsqrt_lut(rs.lut_bits, rs.frac)[rom_index(den, rs.lut_bits, rs.frac)], y0)
+    return ts, ws
+
+
+@pytest.mark.parametrize("name", ["visible", "design"])
+def test_engine_reads_every_seed_rom_word(tmp_path, name):
+    """Directed cases whose den_w (>= 2 positions of |score| >= 0.25 each) or den_t read every one
+    of the 768 seed ROM words, through the engine against the live model."""
+    section = ROM_VISIBLE if name == "visible" else ROM_DESIGN
+    ts, ws = _rom_cover_of(name)
+    run_listed(tmp_path, section, ts, ws, f"rom_cover_{name}")
+
+
+def test_rom_cover_catches_a_wrong_rom_word(tmp_path):
+    """The engine built with seed ROM word BAD_WORD one LSB high, the model with the right ROM:
+    the ROM cover must fail on a score (the small golden sets do not: only the rsqrt-alone test
+    did before)."""
+    from vectors.rtl_replay import rsqrt_lut_text
+
+    rs = ROM_VISIBLE["rsqrt"]
+    words = rsqrt_lut_text(rs["lut_bits"], rs["frac"]).splitlines()
+    words[BAD_WORD] = format(int(words[BAD_WORD], 16) + 1, f"0{len(words[BAD_WORD])}x")
+    lut = tmp_path / "bad_lut.hex"
+    lut.write_text("\n".join(words) + "\n")
+    ts, ws = _rom_cover_of("visible")
+    res = run_listed(tmp_path, ROM_VISIBLE, ts, ws, "rom_cover_bad", lut=lut, check=False)
+    msg = res.failures.get("listed_cases_match_the_model", "")
+    assert "mismatches, the first" in msg and " score[" in msg, res.failures

@@ -65,10 +65,10 @@ module ncc_engine #(
     parameter integer SCORE_OVF   = 1,    // ncc.score_overflow (0 WRAP 1 SATURATE)
     parameter         LUT_FILE    = "ncc_rsqrt_lut.hex",  // rsqrt_lut(RS_L, RS_F), one word a line
     // derived widths (do not override): the exact formats of hdl_models.ncc.exact_bits(T*T).
-    // The products are 64-bit by their first operand: 65025 N**2 passes 2**32 from T = 17 on,
-    // and a tool that evaluates the argument in 32 bits (Yosys 0.71 does; Icarus widens it to
-    // bitlen's 64-bit input) would size DEN_W from a wrapped, negative value (64 bits) and
-    // synthesize an engine whose scores are constant 0.
+    // The products are 64-bit by their first operand: 65025 N**2 passes 2**31 from T = 14 on,
+    // and a tool that evaluates the argument as a 32-bit integer (Yosys 0.71 does; Icarus widens
+    // it to bitlen's 64-bit input) sizes DEN_W from a wrapped value (64 at T = 14, 16 and 21, 31
+    // at T = 17) and synthesizes an engine whose scores are constant 0.
     parameter integer N           = T * T,
     parameter integer R           = W - T + 1,
     parameter integer SUM_W       = bitlen(64'd255 * N),

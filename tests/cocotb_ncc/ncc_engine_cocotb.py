@@ -90,24 +90,8 @@ async def drive_case(dut, rng, t: np.ndarray, w: np.ndarray) -> None:
     valid.value = 0
 
 
-@cocotb.test()
-async def random_cases_match_the_model(dut):
-    cfg = from_dict(NCCConfig, json.loads(os.environ["NCC_COCOTB_CONFIG"]), "ncc")
-    cases = int(os.environ.get("NCC_COCOTB_CASES", "1000"))
-    seed = int(os.environ.get("NCC_COCOTB_SEED", "1"))
-    T, W = cfg.template_size, cfg.window_size
-    R = W - T + 1
-    sw = cfg.score_fmt.word
-    assert int(dut.T.value) == T and int(dut.W.value) == W, "the engine was built for another size"
-
-    from vectors.stages.warp import textured_sources
-
-    t0 = time.process_time()
-    ncc(np.zeros((T, T), np.uint8), np.zeros((W, W), np.uint8), cfg)  # compile the model's kernel first
-    t_model = time.process_time() - t0
-    rng = np.random.default_rng(seed)
-    textures = textured_sources(rng, (cases + 7) // 8, W)
-    t0 = time.process_time()
+async def start(dut) -> None:
+    """Clock, reset, input idle and output ready."""
     cocotb.start_soon(Clock(dut.clk, 10, unit="ns").start())
     dut.rst.value = 1
     dut.in_valid.value = 0
@@ -116,21 +100,30 @@ async def random_cases_match_the_model(dut):
         await RisingEdge(dut.clk)
     dut.rst.value = 0
 
-    bad: list[str] = []  # the first 20 mismatches
-    words = 0
-    mismatches = 0
-    seen = {"flat_windows": 0, "flat_templates": 0, "edge_peaks": 0, "peak_one": 0}
 
-    def check(name, k, index, expected, got):
-        nonlocal words, mismatches
-        words += 1
+class LiveBoard:
+    """Every output word of a case against hdl_models.ncc run live on the same inputs; the first
+    20 mismatches kept, the corners seen counted."""
+
+    def __init__(self, cfg: NCCConfig):
+        self.cfg = cfg
+        self.words = self.mismatches = 0
+        self.bad: list[str] = []
+        self.seen = {"flat_windows": 0, "flat_templates": 0, "edge_peaks": 0, "peak_one": 0}
+
+    def check(self, name, k, index, expected, got):
+        self.words += 1
         if int(expected) != int(got):
-            mismatches += 1
-            if len(bad) < 20:
-                bad.append(f"case {k} {name}[{index}]: expected {int(expected)} got {int(got)}")
+            self.mismatches += 1
+            if len(self.bad) < 20:
+                self.bad.append(f"case {k} {name}[{index}]: expected {int(expected)} got {int(got)}")
 
-    for k in range(cases):
-        t, w = case_inputs(rng, k, T, W, textures)
+    async def case(self, dut, rng, k: int, t: np.ndarray, w: np.ndarray):
+        """Drive case k (random input gaps and pos_ready stalls) and compare every word."""
+        cfg, check = self.cfg, self.check
+        T, W = cfg.template_size, cfg.window_size
+        R = W - T + 1
+        sw = cfg.score_fmt.word
         await drive_case(dut, rng, t, w)
         res = ncc(t, w, cfg, keep_sums=True)  # the scoreboard: the bit-accurate model, live
         s = res.sums
@@ -173,17 +166,73 @@ async def random_cases_match_the_model(dut):
             rr, cc = pr + q // 3 - 1, pc + q % 3 - 1
             e = res.score[rr, cc] if 0 <= rr < R and 0 <= cc < R else 0
             check("nbr", k, q, e, _signed((nbr >> (q * sw)) & ((1 << sw) - 1), sw))
+        seen = self.seen
         seen["flat_windows"] += int(res.per_case["flat_windows"] > 0)
         seen["flat_templates"] += int(res.per_case["flat_templates"])
         seen["edge_peaks"] += int(not (0 < pr < R - 1 and 0 < pc < R - 1))
         seen["peak_one"] += int(res.peak_score >= (1 << cfg.score_fmt.frac) - 4)
+        return res
 
+    def assert_ok(self, cases: int):
+        R = self.cfg.window_size - self.cfg.template_size + 1
+        assert self.mismatches == 0, f"{self.mismatches} mismatches, the first:\n" + "\n".join(self.bad)
+        assert self.words == cases * (8 * R * R + 18)  # 8 per beat, 18 per case
+
+
+@cocotb.test()
+async def random_cases_match_the_model(dut):
+    cfg = from_dict(NCCConfig, json.loads(os.environ["NCC_COCOTB_CONFIG"]), "ncc")
+    cases = int(os.environ.get("NCC_COCOTB_CASES", "1000"))
+    seed = int(os.environ.get("NCC_COCOTB_SEED", "1"))
+    T, W = cfg.template_size, cfg.window_size
+    assert int(dut.T.value) == T and int(dut.W.value) == W, "the engine was built for another size"
+
+    from vectors.stages.warp import textured_sources
+
+    t0 = time.process_time()
+    ncc(np.zeros((T, T), np.uint8), np.zeros((W, W), np.uint8), cfg)  # compile the model's kernel first
+    t_model = time.process_time() - t0
+    rng = np.random.default_rng(seed)
+    textures = textured_sources(rng, (cases + 7) // 8, W)
+    t0 = time.process_time()
+    await start(dut)
+    board = LiveBoard(cfg)
+    for k in range(cases):
+        t, w = case_inputs(rng, k, T, W, textures)
+        await board.case(dut, rng, k, t, w)
     dut._log.info("NCC_COCOTB cases=%d words=%d mismatches=%d seen=%s cpu_s: model_compile=%.1f cases=%.1f",
-                  cases, words, mismatches, json.dumps(seen), t_model, time.process_time() - t0)
-    assert mismatches == 0, f"{mismatches} mismatches, the first:\n" + "\n".join(bad)
-    assert words == cases * (8 * R * R + 18)  # 8 per beat, 18 per case
+                  cases, board.words, board.mismatches, json.dumps(board.seen), t_model, time.process_time() - t0)
+    board.assert_ok(cases)
     # the corners were exercised, not just the easy middle
-    assert min(seen.values()) >= cases // 16, seen
+    assert min(board.seen.values()) >= cases // 16, board.seen
+
+
+@cocotb.test()
+async def listed_cases_match_the_model(dut):
+    """The cases of the request's ``cases`` file (npz: ``template`` [n, T, T], ``window`` [n, W, W],
+    uint8) under the request's ``config`` (the ncc section the engine was built from), every word
+    against the live model (real-image cases, the seed-ROM cover)."""
+    from vectors.testbench import bench_request
+
+    req = bench_request()
+    cfg = from_dict(NCCConfig, req["config"], "ncc")
+    T, W = cfg.template_size, cfg.window_size
+    assert int(dut.T.value) == T and int(dut.W.value) == W, "the engine was built for another size"
+    data = np.load(req["cases"])
+    ts, ws = data["template"], data["window"]
+    assert ts.shape[1:] == (T, T) and ws.shape[1:] == (W, W) and len(ts) == len(ws) > 0, (ts.shape, ws.shape)
+    rng = np.random.default_rng(int(req.get("seed", 1)))
+    ncc(ts[0], ws[0], cfg)  # compile the model's kernel before the clock runs
+    t0 = time.process_time()
+    await start(dut)
+    board = LiveBoard(cfg)
+    peaks = []
+    for k in range(len(ts)):
+        res = await board.case(dut, rng, k, ts[k], ws[k])
+        peaks.append(int(res.peak_score))
+    dut._log.info("NCC_LISTED %s: cases=%d words=%d mismatches=%d peak_scores=%s cpu_s=%.1f", req.get("name", "?"),
+                  len(ts), board.words, board.mismatches, peaks[:8], time.process_time() - t0)
+    board.assert_ok(len(ts))
 
 
 # ------------------------------------------------------------------------------------------------
@@ -208,13 +257,7 @@ async def golden_replay(dut):
 
     sets = _golden_sets()
     assert sets, "no golden set requested"
-    cocotb.start_soon(Clock(dut.clk, 10, unit="ns").start())
-    dut.rst.value = 1
-    dut.in_valid.value = 0
-    dut.pos_ready.value = 1
-    for _ in range(3):
-        await RisingEdge(dut.clk)
-    dut.rst.value = 0
+    await start(dut)
     rng = np.random.default_rng(int(os.environ.get("NCC_COCOTB_SEED", "1")))
     per_pos = ("score", "sum_w", "sum_ww", "sum_tw", "num", "den_w")
     per_case = ("sum_t", "sum_tt", "den_t", "flat", "peak_score")
