@@ -14,6 +14,12 @@ engine with vectors.testbench's scoreboard, 19 words per case and 8 per position
 bench compares (the `subpixel` port excepted: the engine stops at the peak); and ncc_rsqrt.v alone
 (tests/cocotb_ncc/ncc_rsqrt_cocotb.py) against hdl_models.rsqrt.rsqrt called live on its edge
 inputs and 1,024 seeded random ones, at two unit configurations, plus a broken seed ROM that must fail.
+
+And, through the bench's listed_cases_match_the_model (every word against the live model): real-image
+cases at the design's own engine (T = 21, W = 100: patches of scikit-image's lunar photograph in
+their windows, tests/cocotb_ncc/ncc_cases.py), and a seed-ROM cover whose denominators read every
+one of the 768 ROM words, at the design's arithmetic and where the ROM shows at the ports (no
+Newton step, s24.22 scores), where a ROM word one LSB high must fail the engine test.
 """
 
 from __future__ import annotations
