@@ -422,8 +422,9 @@ def ncc_engine_resources(res: "Resources", block: str, p, a: int = 25, b: int = 
     # ---- memories (synchronous read): <= 64 words in distributed RAM (RAM32M: 32 x 6, RAM64M:
     # 64 x 3, four LUTs each), deeper in BRAM18. The seed ROM is read into yr, which the Newton
     # step also writes: its read register cannot move into a BRAM, so it is a LUT ROM.
-    # A RAM's synchronous read register (t_q, w_q, s_q) is fabric FFs behind distributed RAM, but
-    # the BRAM's own output latch in a block RAM (Yosys folds it in): no FFs then.
+    # A RAM's synchronous read register (t_q, w_q, s_q) is fabric FFs behind distributed RAM; in a
+    # block RAM it is the BRAM's own output latch (Yosys folds it in), no fabric FFs (at 21 / 100
+    # the window's 800 and the score map's 16).
     read_ff = 0
     for what, depth, width in (("template rows", T, 8 * T), ("window rows", W, 8 * W), ("score map", R * R, SW_)):
         if depth <= 32:
