@@ -334,14 +334,42 @@ def _version_cached() -> str:
     return _VERSION[0]
 
 
+#: The agreement the test and ``visinav rate --synth`` hold the model to: DSP48E1 and BRAM18
+#: exact, LUT and FF within this fraction of synthesis.
+LUT_FF_TOL = 0.25
+
+def disagreements(model, synthesized, tol: float = LUT_FF_TOL) -> list:
+    """The figures (dsp, bram18, lut, ff) where ``model`` parts from ``synthesized`` (either a
+    Resources / Counts or a dict of the four)."""
+    get = (lambda o, k: o[k]) if isinstance(model, dict) else getattr
+    gets = (lambda o, k: o[k]) if isinstance(synthesized, dict) else getattr
+    out = []
+    for fig in ("dsp", "bram18", "lut", "ff"):
+        m, s = int(get(model, fig)), int(gets(synthesized, fig))
+        exact = fig in ("dsp", "bram18") or s == 0
+        if (m != s) if exact else abs(m - s) > tol * s:
+            out.append(fig)
+    return out
+
+
+def ncc_engine_params(ncc, T: int | None = None, W: int | None = None) -> dict:
+    """ncc_engine's integer RTL parameters for an :class:`hdl_models.ncc.NCCConfig` (sides T, W
+    instead of the configuration's when given)."""
+    rs = ncc.rsqrt
+    return {"T": int(T if T is not None else ncc.template_size), "W": int(W if W is not None else ncc.window_size),
+            "RS_L": rs.lut_bits, "RS_STEPS": rs.newton_steps, "RS_F": rs.frac, "RS_ROUND": int(rs.rounding),
+            "NORM_ROUND": int(ncc.norm_rounding), "SCORE_W": ncc.score_fmt.word, "SCORE_FRAC": ncc.score_fmt.frac,
+            "SCORE_ROUND": int(ncc.score_rounding), "SCORE_OVF": int(ncc.score_overflow)}
+
+
 def design_params(design) -> dict:
     """``{block: [params, ...]}``: every RTL block at the parameters a design uses it with.
 
     fp_butterfly: each FFT core's widest stage (input, twiddle, output word, rounding, overflow);
     fp_requant: that butterfly's rounding at shift F = t - 1 and the warp's output rounding;
     fp_bilinear: the warp's coord_frac, coef_bits and weight table.
-    ncc_engine: none (an empty list): at the design's 21 x 21 / 100 x 100 its 800-bit row shifter
-    and RAMs make a long synthesis; tests/test_synth.py checks it at small T and W.
+    ncc_engine: the design's ncc section (template and window sides, rsqrt unit, norm and score
+    arithmetic): at the default 21 / 100 ~30 s of Yosys CPU.
     """
     from .timing_fft import _stage_inputs
     from .warp import WeightTable
@@ -366,14 +394,16 @@ def design_params(design) -> dict:
                             OROUND=int(w.out_rounding)))
     add("fp_requant", dict(IN_W=w.coef_bits + 10, IN_SIGNED=0, OUT_W=8, OUT_SIGNED=0, SHIFT=w.coef_bits,
                            ROUNDING=int(w.out_rounding), OVERFLOW=1))
+    add("ncc_engine", ncc_engine_params(design.ncc))
     return out
 
 
-def compare(jobs: dict, *, parallel: int | None = None, device_ports: tuple = (25, 18)) -> list:
-    """Model vs synthesis for ``{block: [params, ...]}``: one dict per block and parameter set."""
+def compare(jobs: dict, *, parallel: int | None = None, one_run: bool = False, device_ports: tuple = (25, 18)) -> list:
+    """Model vs synthesis for ``{block: [params, ...]}``: one dict per block and parameter set,
+    ``differs`` naming the figures that part (:func:`disagreements`)."""
     from .resources import rtl_block_resources
 
-    synth = synthesize(jobs, parallel=parallel)
+    synth = synthesize(jobs, parallel=parallel, one_run=one_run)
     rows = []
     for name, results in synth.items():
         for r in results:
@@ -382,5 +412,6 @@ def compare(jobs: dict, *, parallel: int | None = None, device_ports: tuple = (2
                          "model": {"dsp": m.dsp, "bram18": m.bram18, "lut": m.lut, "ff": m.ff},
                          "synth": {"dsp": r.counts.dsp, "bram18": r.counts.bram18, "lut": r.counts.lut,
                                    "ff": r.counts.ff},
+                         "differs": disagreements(m, r.counts),
                          "seconds": r.seconds, "cpu_seconds": r.cpu_seconds, "yosys": r.yosys})
     return rows

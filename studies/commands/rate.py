@@ -118,17 +118,26 @@ def _non_finite(obj, where=""):
 
 
 def format_synth(rows) -> str:
-    """Model vs synthesis, one line per RTL block and parameter set."""
-    head = (f"{'block':<13} {'parameters':<74} {'DSP m/s':>8} {'BRAM m/s':>8} {'LUT m/s':>10} {'FF m/s':>8} "
-            f"{'wall s':>7} {'CPU s':>6}")
+    """Model vs synthesis, one line per RTL block and parameter set, with the figures that part
+    (DSP, BRAM exact; LUT, FF beyond hdl_models.synth.LUT_FF_TOL)."""
+    from hdl_models.synth import LUT_FF_TOL
+
+    pw = max([len("parameters")] + [len(" ".join(f"{k}={v}" for k, v in r["params"].items())) for r in rows])
+    head = (f"{'block':<13} {'parameters':<{pw}} {'DSP m/s':>8} {'BRAM m/s':>8} {'LUT m/s':>11} {'FF m/s':>11} "
+            f"{'agree':<21} {'wall s':>7} {'CPU s':>6}")
     out = ["RTL blocks, model / Yosys synth_xilinx -family xc7" + (f" ({rows[0]['yosys'].split(' (')[0]})" if rows else ""),
            head, "-" * len(head)]
     for r in rows:
         m, s = r["model"], r["synth"]
         ps = " ".join(f"{k}={v}" for k, v in r["params"].items())
-        out.append(f"{r['block']:<13} {ps:<74} {m['dsp']:>3}/{s['dsp']:<4} {m['bram18']:>3}/{s['bram18']:<4} "
-                   f"{m['lut']:>4}/{s['lut']:<5} {m['ff']:>3}/{s['ff']:<4} {r['seconds']:>7.1f} {r['cpu_seconds']:>6.1f}")
-    out.append("m/s: model / synthesis; wall s, CPU s: the block's Yosys run (all its parameter sets in one run)")
+        differs = r.get("differs", [])
+        agree = "yes" if not differs else "NO: " + ",".join(differs)
+        out.append(f"{r['block']:<13} {ps:<{pw}} {m['dsp']:>3}/{s['dsp']:<4} {m['bram18']:>3}/{s['bram18']:<4} "
+                   f"{m['lut']:>5}/{s['lut']:<5} {m['ff']:>5}/{s['ff']:<5} {agree:<21} {r['seconds']:>7.1f} "
+                   f"{r['cpu_seconds']:>6.1f}")
+    out.append("m/s: model / synthesis; agree: DSP and BRAM18 equal, LUT and FF within "
+               f"{100 * LUT_FF_TOL:.0f} % (tests/test_synth.py holds the same); wall s, CPU s: the block's Yosys "
+               "run (all its parameter sets in one run)")
     return "\n".join(out)
 
 
