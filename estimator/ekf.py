@@ -31,8 +31,8 @@ from .params import CameraModel, FilterParams, Planet
 from .propagation import _cov_kernel, _step_kernel
 from .quaternion import _qmul, _qnormalize, _quat_to_rot, _skew, _small_angle_quat
 from .state import CLONE_DIM, IMU_DIM, Clone, State
-from .state_helper import (add_consider, augment_clone, extend_consider, inject_correction, joseph_update,
-                           kalman_gain, schmidt_gain, shrink_consider)
+from .state_helper import (add_consider, augment_clone, extend_consider, gain_rows, inject_correction,
+                           joseph_update, kalman_gain, schmidt_gain, shrink_consider)
 from .state_helper import marginalize as _marginalize_clone
 
 __all__ = ["Ekf", "UpdateReport", "MlBatch", "OfTrack"]
@@ -1053,7 +1053,7 @@ class Ekf:
             result = solve(ml_blocks)
         Hc, K, delta, _ = result
         rep.rows_compressed = Hc.shape[0]
-        Pn = joseph_update(P, idx, Hc, K)
+        Pn = joseph_update(P, idx, Hc, K, rows=gain_rows(st))
         if not (np.isfinite(delta).all() and np.isfinite(Pn).all()):
             self.counts["updates_rejected_non_finite"] += 1
             self.health.record(HealthEvent(st.t, "non_finite", "update", float((~np.isfinite(Pn)).sum()),

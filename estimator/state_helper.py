@@ -29,6 +29,7 @@ __all__ = [
     "augment_clone",
     "kalman_gain",
     "joseph_update",
+    "gain_rows",
     "ekf_update",
     "inject_correction",
     "marginalize",
@@ -116,22 +117,46 @@ def kalman_gain(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, R: np.ndarray | 
 
 
 def joseph_update(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, K: np.ndarray,
-                  R: np.ndarray | None = None) -> np.ndarray:
+                  R: np.ndarray | None = None, rows: np.ndarray | None = None) -> np.ndarray:
     """Joseph form ``(I − KH) P (I − KH)ᵀ + K R Kᵀ`` with a compact H, in O(n² m).
 
     The factors are applied one after the other, as in the textbook form (not the algebraically
     equal ``P − K S Kᵀ``), so the result stays a sum of a congruence and a PSD term for any K:
     ``A = P − K (H P)``; ``B = A − (A Hᵀ) Kᵀ``; ``P⁺ = B + K R Kᵀ``.
+
+    ``rows`` (g,): the only rows where ``K`` may be non-zero (a Schmidt gain, :func:`gain_rows`);
+    the same products restricted to them, in O(n m (g + k)) instead of O(n² m): the other rows of
+    ``A`` are ``P``'s, and ``Kᵀ`` only reaches the columns ``rows``. ``None``: every row.
     """
-    HP = Hc @ P[idx, :]                 # (m, n)
-    A = P - K @ HP                      # (I − KH) P
-    AHt = A[:, idx] @ Hc.T              # (n, m)
-    B = A - AHt @ K.T                   # (I − KH) P (I − KH)ᵀ
-    if R is None:
-        B += K @ K.T
-    else:
-        B += K @ R @ K.T
+    if rows is None:
+        HP = Hc @ P[idx, :]                 # (m, n)
+        A = P - K @ HP                      # (I − KH) P
+        AHt = A[:, idx] @ Hc.T              # (n, m)
+        B = A - AHt @ K.T                   # (I − KH) P (I − KH)ᵀ
+        if R is None:
+            B += K @ K.T
+        else:
+            B += K @ R @ K.T
+        return B
+    Kg = K[rows]
+    B = P.copy()
+    B[rows, :] -= Kg @ (Hc @ P[idx, :])     # A: (I − KH) P, only the gain's rows change
+    AHt = B[:, idx] @ Hc.T                  # (n, m)
+    B[:, rows] -= AHt @ Kg.T                # (I − KH) P (I − KH)ᵀ: Kᵀ reaches the columns rows only
+    B[np.ix_(rows, rows)] += Kg @ Kg.T if R is None else Kg @ R @ Kg.T
     return B
+
+
+def gain_rows(state: State) -> np.ndarray | None:
+    """The rows :func:`schmidt_gain` leaves non-zero (the estimated state), or ``None`` when it
+    leaves all (no consider blocks)."""
+    if not state.consider:
+        return None
+    keep = np.ones(state.n, dtype=bool)
+    for name in state.consider:
+        if name not in state.estimated:
+            keep[state.block_slice(name)] = False
+    return np.flatnonzero(keep)
 
 
 def inject_correction(state: State, dx: np.ndarray) -> None:
@@ -271,7 +296,7 @@ def ekf_update(state: State, Hc: np.ndarray, r: np.ndarray, blocks: Sequence[Has
     K, _ = kalman_gain(state.P, idx, Hc, R)
     schmidt_gain(state, K)
     dx = K @ r
-    Pn = joseph_update(state.P, idx, Hc, K, R)
+    Pn = joseph_update(state.P, idx, Hc, K, R, rows=gain_rows(state))
     state.P = 0.5 * (Pn + Pn.T)
     inject_correction(state, dx)
     return dx

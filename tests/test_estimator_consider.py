@@ -117,3 +117,26 @@ def test_bad_consider_input_is_refused():
         ekf.update(ml=[MlBatch(cid, np.zeros((1, 2)), np.zeros((1, 3)), "other")])
     with pytest.raises(EstimatorError, match="p_cov"):
         ekf.update(ml=[MlBatch(cid, np.zeros((2, 2)), np.zeros((2, 3)), "map", np.zeros((3, 3, 3)))])
+
+
+def test_joseph_update_on_the_gain_rows_equals_the_full_form():
+    # a Schmidt gain is zero in the consider rows; the restricted Joseph form must give the
+    # full form's covariance (to rounding), consider-consider block untouched
+    from estimator.state_helper import joseph_update
+
+    rng = np.random.default_rng(3)
+    n, m = 40, 7
+    X = rng.standard_normal((n, 2 * n))
+    P = X @ X.T / n
+    idx = np.sort(rng.choice(n, 12, replace=False))
+    Hc = rng.standard_normal((m, idx.size))
+    K = rng.standard_normal((n, m))
+    rows = np.r_[0:15, 30:34]
+    K[np.setdiff1d(np.arange(n), rows)] = 0.0
+    R = np.diag(rng.uniform(0.5, 2.0, m))
+    for RR in (None, R):
+        full = joseph_update(P, idx, Hc, K, RR)
+        part = joseph_update(P, idx, Hc, K, RR, rows=rows)
+        assert np.allclose(part, full, rtol=1e-12, atol=1e-12 * np.abs(full).max())
+        other = np.setdiff1d(np.arange(n), rows)
+        assert np.array_equal(part[np.ix_(other, other)], P[np.ix_(other, other)])
