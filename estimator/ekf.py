@@ -819,7 +819,10 @@ class Ekf:
         if prm.gate_confidence > 0:
             ix = self.state.indices(blk.blocks())
             Pc = self.state.P[np.ix_(ix, ix)]
-            S = H @ Pc @ np.transpose(H, (0, 2, 1)) + np.eye(2)
+            # one (2K, k) x (k, k) product, then each landmark's 2 x 2 (a stacked matmul over K
+            # landmarks is not one BLAS call)
+            HP = (H.reshape(-1, H.shape[2]) @ Pc).reshape(H.shape)
+            S = np.einsum("kij,klj->kil", HP, H) + np.eye(2)
             det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
             g = (S[:, 1, 1] * r[:, 0] ** 2 - (S[:, 0, 1] + S[:, 1, 0]) * r[:, 0] * r[:, 1]
                  + S[:, 0, 0] * r[:, 1] ** 2) / det
