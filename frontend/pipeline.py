@@ -324,7 +324,7 @@ class ImageFrontend:
         self.ml_errors: list = []   # rows (alt, e_u, e_v, u, v) of accepted ML measurements
         self.of_errors: list = []   # rows (alt, e_u, e_v, u, v) of OF observations after the first
         self.ml_peaks: list = []    # rows (alt, NCC peak) of accepted ML measurements
-        self.ml_match_errors: list = []  # rows (alt, e_u, e_v): accepted MLs against what their map template shows
+        self.ml_match_errors: list = []  # rows (alt, e_u, e_v, u, v): accepted MLs against what their map template shows
         self._images: dict = {}
         self._marginalized = 0
         self._coarse_failures: dict = {}  # consecutive failed coarse alignments per ML phase
@@ -497,7 +497,7 @@ class ImageFrontend:
             # the matching alone: against the true point the map's template shows (a map product
             # puts it elsewhere than the landmark it gives; the difference is the map's error)
             em = uv - tv.project(m.true_G_of(p_L))
-            self.ml_match_errors.extend(np.column_stack([np.full(len(em), event.alt), em]).tolist())
+            self.ml_match_errors.extend(np.column_stack([np.full(len(em), event.alt), em, uv]).tolist())
             stats.update({f"ml_match_err_{k}": v for k, v in _err_stats(em).items() if k != "n"})
         return self._ml_done(row, stats, rej, t0, MlMeasurement(uv, p_L, uv_true, outlier, sigma), coarse)
 
@@ -597,7 +597,7 @@ class ImageFrontend:
         # the accepted MLs' NCC peaks and matching errors (against what the map shows) per band
         e = list(edges) if edges is not None else [0, 100, 230, 330, 600, 1000, 1600, 3000, 3500, 4000]
         pk = np.asarray(self.ml_peaks, float).reshape(-1, 2)
-        me = np.asarray(self.ml_match_errors, float).reshape(-1, 3)
+        me = np.asarray(self.ml_match_errors, float).reshape(-1, 5)
         out["ml_match_errors"] = _err_stats(me[:, 1:3])
         out["ml_peak_by_altitude"], out["ml_match_errors_by_altitude"] = [], []
         for lo, hi in zip(e[:-1], e[1:]):
@@ -624,8 +624,16 @@ class ImageFrontend:
     def error_table(self) -> dict:
         """The raw error rows (alt, e_u, e_v, u, v) for :mod:`frontend.characterize`: measured
         minus true pixel and the measured pixel, of every ML handed to the filter and every OF
-        observation after its track's first."""
-        return {"ml": np.asarray(self.ml_errors, float).reshape(-1, 5),
+        observation after its track's first.
+
+        An ML's true pixel is that of the point its map template shows (the matching's own
+        error): with a map product that point is not the landmark the map gives, and the
+        difference, the map's error, is the filter's to carry (its map-error consider blocks),
+        not the front end's σ. Measured against the landmark instead, a realistic map told the
+        filter σ of 12-21 px below 1100 m (map errors of metres at that range) on top of the
+        consider blocks that already hold them. In the pristine world the two differ by the
+        map DEM's interpolation (millimetres)."""
+        return {"ml": np.asarray(self.ml_match_errors, float).reshape(-1, 5),
                 "of": np.asarray(self.of_errors, float).reshape(-1, 5)}
 
 

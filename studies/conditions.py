@@ -290,7 +290,7 @@ def frames_task(task: dict) -> dict:
         # the matching's own error (against the true point the map's template shows) decides what
         # is an outlier: against the truth a map product's registration error (metres, the same for
         # every design) would make every ML of an image an "outlier" by the pipeline's rule
-        em = np.asarray(fe.ml_match_errors[n_match:], float).reshape(-1, 3)[:, 1:3]
+        em = np.asarray(fe.ml_match_errors[n_match:], float).reshape(-1, 5)[:, 1:3]
         e = np.asarray(fe.ml_errors[n_err:], float).reshape(-1, 5)[:, 1:3]
         row["outliers"] = 0
         row["outlier_rate"] = None
