@@ -3,7 +3,7 @@
 ``fft_match(template_u8, map_u8, cfg, map_spectrum=None)`` computes OpenCV's ``TM_CCOEFF_NORMED``
 surface in float64 the same way the hardware does - zero-mean template, cross-correlation through
 numpy FFTs of the M x M window, normalization by the window's exact box sums, OpenCV's rule for
-scores beyond 1 - and returns the same :class:`~hdl_models.fft_match.FFTMatchResult` (float
+scores beyond 1 - and returns the same :class:`~hdl_models.contracts.fft_match.FFTMatchResult` (float
 ``peak``/``second``/``score``, ``score_format = None``), so a pipeline reads ``offset``,
 ``peak_value`` and ``ambiguity`` identically from either implementation.
 """
@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hdl_models.fft_config import FFTMatchConfig
-from hdl_models.fft_match import FFTMatchResult, MapSpectrum, _check_cfg, _digest, check_map, match_inputs
-from hdl_models.fft_match_kernels import peaks
+from hdl_models.contracts.fft_match import (FFTMatchConfig, FFTMatchResult, MapSpectrum, check_cfg, check_map,
+                                            map_digest, match_inputs, peaks)
 
 __all__ = ["map_spectrum", "fft_match"]
 
@@ -32,7 +31,7 @@ def map_spectrum(map_u8, cfg: FFTMatchConfig) -> MapSpectrum:
     ``box_sum`` holds sums of the map itself (int64) and ``box_var`` the exact n Q - S**2 (int64),
     so that flat windows are recognized exactly, as in the hardware.
     """
-    cfg = _check_cfg(cfg)
+    cfg = check_cfg(cfg)
     return _map_spectrum(check_map(map_u8, cfg), cfg)
 
 
@@ -45,13 +44,13 @@ def _map_spectrum(I: np.ndarray, cfg: FFTMatchConfig) -> MapSpectrum:
     Q = _box(I * I, t)
     A = n * Q - S * S
     status = {"overflow": {}, "exponent": {}, "flat_windows": int(np.count_nonzero(A == 0))}
-    return MapSpectrum(F.real, F.imag, None, 0, mean, S, A, None, None, cfg, _digest(I), status)
+    return MapSpectrum(F.real, F.imag, None, 0, mean, S, A, None, None, cfg, map_digest(I), status)
 
 
 def fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum: MapSpectrum | None = None, *,
               trace: bool = False) -> FFTMatchResult:
     """Float64 FFT normalized cross-correlation (see :func:`hdl_models.fft_match.fft_match`)."""
-    cfg = _check_cfg(cfg)
+    cfg = check_cfg(cfg)
     Tm, ms = match_inputs(template_u8, map_u8, cfg, map_spectrum, _map_spectrum, fixed=False)
     M, t = cfg.map_size, cfg.template_size
     n = t * t

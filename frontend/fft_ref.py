@@ -1,7 +1,7 @@
 """Float reference of the FFT core: the ideal DFT of the same raw inputs, same signatures.
 
 ``frontend.fft_ref.fft2(re, im, cfg)`` takes exactly what :func:`hdl_models.fft.fft2` takes (raw
-integers in ``cfg.input``) and returns the same :class:`~hdl_models.fft.FFTResult`, with float64
+integers in ``cfg.input``) and returns the same :class:`~hdl_models.contracts.fft.FFTResult`, with float64
 values, ``fmt = None``, exponent 0 and no overflow, so a pipeline stage can switch between the
 float and the bit-accurate FFT without changing a line: read ``result.value()`` either way.
 The inverse is unnormalized (no 1/N), as the hardware's.
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from fixedpoint import to_float
-from hdl_models.fft import FFTConfig, FFTResult, _as_bool, _check_cfg, check_input, check_values
+from hdl_models.contracts.fft import FFTConfig, FFTResult, check_cfg, check_input, check_inverse, check_values
 
 __all__ = ["fft", "fft2"]
 
@@ -26,8 +26,8 @@ def _result(X: np.ndarray, batch: tuple, cfg: FFTConfig, inverse: bool) -> FFTRe
 
 def fft(re, im, cfg: FFTConfig, inverse: bool = False) -> FFTResult:
     """Float64 1-D DFT along the last axis of raw inputs in ``cfg.input`` (see :func:`hdl_models.fft.fft`)."""
-    cfg = _check_cfg(cfg)
-    inverse = _as_bool(inverse)
+    cfg = check_cfg(cfg)
+    inverse = check_inverse(inverse)
     xr, xi = check_input(re, im, cfg, 1)
     check_values(xr, xi, cfg)
     x = to_float(xr, cfg.input) + 1j * to_float(xi, cfg.input)
@@ -39,8 +39,8 @@ def fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False) 
     """Float64 2-D DFT over the last two axes of raw inputs in ``cfg.input`` (see
     :func:`hdl_models.fft.fft2`); ``trace`` is accepted for signature parity and adds the
     row-transform values."""
-    cfg = _check_cfg(cfg)
-    inverse = _as_bool(inverse)
+    cfg = check_cfg(cfg)
+    inverse = check_inverse(inverse)
     xr, xi = check_input(re, im, cfg, 2)
     check_values(xr, xi, cfg)
     x = to_float(xr, cfg.input) + 1j * to_float(xi, cfg.input)

@@ -89,83 +89,22 @@ import itertools
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
 
 import numba
 import numpy as np
 
 from fixedpoint import Format, Overflow, Rounding, quantize
-from fixedpoint.ops import as_raw
 
 from . import fft_kernels as K
 from . import scratch
-from .fft_config import FFTArch, FFTConfig, FFTError, FFTScaling
+from .contracts.fft import (FFTArch, FFTConfig, FFTError, FFTResult, FFTScaling, check_cfg, check_input,
+                             check_inverse, check_values)
 
 __all__ = ["FFTConfig", "FFTScaling", "FFTArch", "FFTError", "FFTResult", "fft", "fft2", "twiddle_rom",
            "twiddle_error"]
 
 _MODE = {FFTScaling.SCALED: K.SCALED, FFTScaling.UNSCALED: K.UNSCALED,
          FFTScaling.BLOCK_FLOATING_POINT: K.BFP}
-
-
-@dataclass
-class FFTResult:
-    """Output of an FFT model (fixed or float) with its status, AMD C-model style.
-
-    Attributes
-    ----------
-    re, im : ndarray
-        The transform, natural order, same shape as the input. Raw int64 in ``fmt`` for the
-        bit-accurate model; float64 values for the float reference.
-    fmt : Format or None
-        Static format of ``re``/``im`` (None for float results).
-    exponent : ndarray of int64, shape = batch shape
-        Block exponent of each transform (BFP); 0 otherwise and for float results.
-    overflow : ndarray of int64, shape = batch shape
-        Overflows counted in each transform (stage registers and the transpose memory).
-    status : dict
-        Totals for reports: ``overflow`` per block ({"row_pass", "transpose", "col_pass"}),
-        ``scaling``, ``size``, ``exponent`` min/max.
-    stage_shifts : ndarray or None
-        Right shift of every stage: [*batch, m] (1-D) or [*batch, N, m] (row pass of 2-D).
-    col_stage_shifts : ndarray or None
-        [*batch, N, m], column pass of 2-D.
-    row_exponent, col_exponent : ndarray or None
-        [*batch, N] exponents of the rows / columns of a 2-D transform before alignment.
-    trace : dict
-        With ``trace=True``: intermediate raw arrays (``row_re``, ``row_im``: row-pass output,
-        [*batch, N, N]; ``col_in_re``, ``col_in_im``: column-pass input U[c, r]) and their formats.
-    """
-
-    re: np.ndarray
-    im: np.ndarray
-    fmt: Format | None
-    exponent: np.ndarray
-    overflow: np.ndarray
-    status: dict = field(default_factory=dict)
-    stage_shifts: np.ndarray | None = None
-    col_stage_shifts: np.ndarray | None = None
-    row_exponent: np.ndarray | None = None
-    col_exponent: np.ndarray | None = None
-    trace: dict = field(default_factory=dict)
-
-    @property
-    def is_fixed(self) -> bool:
-        return self.fmt is not None
-
-    @property
-    def overflowed(self) -> np.ndarray:
-        """Per transform: did anything overflow (the IP's OVFLO flag)."""
-        return np.asarray(self.overflow) > 0
-
-    def value(self) -> np.ndarray:
-        """Complex values X = (re + j im) * 2**-frac * 2**exponent (float results: re + j im)."""
-        if self.fmt is None:
-            return np.asarray(self.re, dtype=np.float64) + 1j * np.asarray(self.im, dtype=np.float64)
-        nd = self.re.ndim - np.ndim(self.exponent)
-        e = np.asarray(self.exponent, dtype=np.int64).reshape(np.shape(self.exponent) + (1,) * nd)
-        scale = np.ldexp(1.0, (e - self.fmt.frac).astype(np.int64))
-        return (self.re.astype(np.float64) + 1j * self.im.astype(np.float64)) * scale
 
 
 # -- twiddle ROM ---------------------------------------------------------------------------------
@@ -276,59 +215,6 @@ def _storage(scaling: FFTScaling, w: int, m: int):
     widest = w + m + 1 if scaling == FFTScaling.UNSCALED else w
     return np.zeros(1, np.int32 if widest <= 32 else np.int64)
 
-
-# -- input checks --------------------------------------------------------------------------------
-def _check_cfg(cfg) -> FFTConfig:
-    if not isinstance(cfg, FFTConfig):
-        raise FFTError(f"cfg must be an FFTConfig, got {type(cfg).__name__}")
-    return cfg
-
-
-def check_input(re, im, cfg: FFTConfig, ndim: int) -> tuple[np.ndarray, np.ndarray]:
-    """Validate raw inputs of a 1-D (``ndim=1``) or 2-D transform; returns them as int64 arrays.
-
-    Both must be integer arrays of the same shape whose last ``ndim`` axes are ``cfg.size``. Their
-    values must lie inside ``cfg.input``; the transforms check that in their first pass and raise
-    :class:`FFTError` naming the count and the first offending index otherwise.
-    """
-    n = cfg.size
-    arrs = []
-    for name, a in (("re", re), ("im", im)):
-        a = np.asarray(a)
-        if a.dtype.kind not in "iu":
-            raise FFTError(f"fft input {name} must hold raw integers in {cfg.input}, got dtype {a.dtype}"
-                           + (" (quantize real values first)" if a.dtype.kind in "fc" else ""))
-        arrs.append(a)
-    if arrs[0].shape != arrs[1].shape:
-        raise FFTError(f"fft inputs re {arrs[0].shape} and im {arrs[1].shape} differ in shape")
-    shape = arrs[0].shape
-    if len(shape) < ndim or tuple(shape[len(shape) - ndim:]) != (n,) * ndim:
-        want = "N" if ndim == 1 else "N x N"
-        raise FFTError(f"fft{'2' if ndim == 2 else ''} input shape {shape}: the last axes must be {want} with "
-                       f"N = fft.size = {n}")
-    out = []
-    for name, a in zip(("re", "im"), arrs):
-        if a.dtype == np.uint64 and a.size and int(a.max()) > np.iinfo(np.int64).max:
-            _range_error(a, cfg, name)
-        # the values' range is checked by the transform's first pass (see _raise_if_out_of_range)
-        out.append(np.ascontiguousarray(a, dtype=np.int64))
-    return out[0], out[1]
-
-
-def check_values(re, im, cfg: FFTConfig) -> None:
-    """Raise :class:`FFTError` unless every value of ``re, im`` fits ``cfg.input`` (numpy min/max;
-    the bit-accurate transforms check it inside their first pass instead)."""
-    for name, a in (("re", re), ("im", im)):
-        if a.size and (int(a.min()) < cfg.input.min_raw or int(a.max()) > cfg.input.max_raw):
-            _range_error(a, cfg, name)
-
-
-def _range_error(a, cfg: FFTConfig, name: str):
-    try:  # as_raw's message names the count and the first offending index
-        as_raw(a, cfg.input, f"fft input {name}")
-    except Exception as exc:  # FixedPointError: re-raised as the stage's error
-        raise FFTError(str(exc)) from None
-    raise AssertionError("unreachable: a value was out of range")  # pragma: no cover
 
 
 def _raise_if_out_of_range(counts: np.ndarray, re, im, cfg: FFTConfig) -> None:
@@ -447,12 +333,6 @@ def _run_pass(re2d, im2d, cfg: FFTConfig, w: int, sched, inverse: bool):
     return counts, totals, shifts
 
 
-def _as_bool(inverse) -> bool:
-    if not isinstance(inverse, (bool, np.bool_)):
-        raise FFTError(f"inverse must be True or False, got {inverse!r}")
-    return bool(inverse)
-
-
 # -- public transforms ---------------------------------------------------------------------------
 def fft(re, im, cfg: FFTConfig, inverse: bool = False) -> FFTResult:
     """Bit-accurate 1-D FFT (or unnormalized inverse) along the last axis.
@@ -494,13 +374,13 @@ def fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False) 
     ``exponent`` (E_1 + E_2) and ``overflow`` per frame; row/column exponents and stage shifts.
     """
     with serial_below(int(np.size(re))):
-        return _fft2(re, im, cfg, inverse, trace=trace)
+        return fft2_core(re, im, cfg, inverse, trace=trace)
 
 
 def _fft(re, im, cfg: FFTConfig, inverse: bool = False) -> FFTResult:
     """The body of :func:`fft` (inputs not yet checked)."""
-    cfg = _check_cfg(cfg)
-    inverse = _as_bool(inverse)
+    cfg = check_cfg(cfg)
+    inverse = check_inverse(inverse)
     xr, xi = check_input(re, im, cfg, 1)
     shape = xr.shape
     n = cfg.size
@@ -519,18 +399,18 @@ def _fft(re, im, cfg: FFTConfig, inverse: bool = False) -> FFTResult:
                      stage_shifts=shifts.reshape(shape[:-1] + (cfg.stages,)))
 
 
-def _fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False, out_dtype=np.int64,
-          real_only: bool = False, raw: bool = False, rows: int | None = None) -> FFTResult:
-    """The body of :func:`fft2` (inputs not yet checked).
+def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False, out_dtype=np.int64,
+              real_only: bool = False, raw: bool = False, rows: int | None = None) -> FFTResult:
+    """The body of :func:`fft2` (inputs not yet checked), with storage options.
 
-    For callers inside the package (the matcher), bits unchanged: ``out_dtype`` int32 stores the
+    For the matcher (:mod:`hdl_models.fft_match`), bits unchanged: ``out_dtype`` int32 stores the
     outputs in 32-bit words (when ``cfg.output_format(2)`` fits them), ``real_only`` skips writing
     the imaginary output (``im`` is then an empty array), ``raw`` takes C-contiguous int32/int64
     inputs of the right shape as they are (no int64 copy; their range is still checked).
     ``rows`` (with ``raw``): the inputs are [..., rows, N], the first rows of frames whose other
     rows are zero (a template at the top of a zero frame; trace off)."""
-    cfg = _check_cfg(cfg)
-    inverse = _as_bool(inverse)
+    cfg = check_cfg(cfg)
+    inverse = check_inverse(inverse)
     if raw:
         xr, xi = re, im
     else:

@@ -67,16 +67,15 @@ n = T*T, M = 2**m, w = ``fft.input.word``, rho(x, k) = x / 2**k rounded by ``rou
 
 from __future__ import annotations
 
-import hashlib
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from fixedpoint import Format, Overflow, requantize
 
 from . import fft_match_kernels as MK
-from .fft import FFTResult, _fft2, fft2, run_blocks, serial_below
-from .fft_config import FFTConfig, FFTError, FFTMatchConfig
+from .fft import FFTResult, fft2, fft2_core, run_blocks, serial_below
+from .contracts.fft_match import (FFTError, FFTMatchConfig, FFTMatchResult, MapSpectrum, check_cfg, check_images,
+                                  check_map, check_template, map_digest, match_inputs)
+from .fft_config import FFTConfig
 
 __all__ = ["FFTMatchConfig", "FFTMatchResult", "MapSpectrum", "FFTError", "map_spectrum", "fft_match",
            "corr_format", "numerator_format", "box_var_format", "check_images", "check_template",
@@ -105,164 +104,6 @@ def box_var_format(cfg: FFTMatchConfig) -> Format:
     return Format.wide((n * n * 255 * 255).bit_length(), 0, signed=False)
 
 
-# -- results -------------------------------------------------------------------------------------
-@dataclass(eq=False)
-class MapSpectrum:
-    """What the matcher stores per map window: its spectrum and its normalization.
-
-    Attributes
-    ----------
-    re, im : ndarray [M, M]
-        Spectrum of the mean-removed map (raw int64 in ``fmt``; float64 for the float reference).
-    fmt : Format or None
-    exponent : int
-        Block exponent of the spectrum (0 for float).
-    mean : int
-        mu_I, the removed mean.
-    box_sum : ndarray [K, K] int64
-        S = sum of I - mu_I over the T x T window at each valid placement.
-    box_var : ndarray [K, K]
-        A_I = n Q - S**2 (int64, exact), n**2 times the window variance.
-    rsqrt_y, rsqrt_e : ndarray [K, K] int64 or None
-        Reciprocal square root of A_I (fixed only): 1/sqrt(A_I) ~= y 2**-(P + e/2); y = 0 flat.
-    config : FFTMatchConfig
-        The configuration it was computed under (a match refuses a spectrum of another one).
-    digest : str
-        sha256 of the map bytes, to refuse a spectrum of another map.
-    status : dict
-        Overflow counts and exponent of the map FFT.
-    """
-
-    re: np.ndarray
-    im: np.ndarray
-    fmt: Format | None
-    exponent: int
-    mean: int
-    box_sum: np.ndarray
-    box_var: np.ndarray
-    rsqrt_y: np.ndarray | None
-    rsqrt_e: np.ndarray | None
-    config: FFTMatchConfig
-    digest: str
-    status: dict = field(default_factory=dict)
-
-
-@dataclass(eq=False)
-class FFTMatchResult:
-    """Outcome of a match (fixed or float), read the same way either way.
-
-    Attributes
-    ----------
-    offset : tuple (row, col)
-        Top-left corner of the template in the map at the correlation peak, pixels.
-    peak, second : int or float
-        Peak score and best score outside the exclusion zone: raw in ``score_format`` (fixed) or
-        float (float reference). :attr:`peak_value`, :attr:`second_value` are floats either way.
-    score : ndarray [M-T+1, M-T+1]
-        The score surface (raw int64, or float64).
-    score_format : Format or None
-    status : dict
-        Overflow counts per block, exponents, shifts (AMD C-model style).
-    trace : dict
-        With ``trace=True``: intermediate arrays (spectra, cross power, correlation, sums).
-    """
-
-    offset: tuple
-    peak: int | float
-    second: int | float
-    score: np.ndarray
-    score_format: Format | None
-    status: dict = field(default_factory=dict)
-    trace: dict = field(default_factory=dict)
-
-    @property
-    def is_fixed(self) -> bool:
-        return self.score_format is not None
-
-    def _val(self, v) -> float:
-        return float(v) * self.score_format.lsb if self.score_format is not None else float(v)
-
-    @property
-    def peak_value(self) -> float:
-        return self._val(self.peak)
-
-    @property
-    def second_value(self) -> float:
-        return self._val(self.second)
-
-    @property
-    def ambiguity(self) -> float:
-        """second / peak, clipped to [0, 1]; 1.0 when the peak is not positive (no match)."""
-        p, s = self.peak_value, self.second_value
-        if p <= 0:
-            return 1.0
-        return float(min(max(s / p, 0.0), 1.0))
-
-    @property
-    def score_float(self) -> np.ndarray:
-        """The surface as float64 values."""
-        if self.score_format is None:
-            return np.asarray(self.score, dtype=np.float64)
-        return np.ldexp(self.score.astype(np.float64), -self.score_format.frac)
-
-
-# -- input checks --------------------------------------------------------------------------------
-def _check_cfg(cfg) -> FFTMatchConfig:
-    if not isinstance(cfg, FFTMatchConfig):
-        raise FFTError(f"cfg must be an FFTMatchConfig, got {type(cfg).__name__}")
-    return cfg
-
-
-def _u8(a, what: str) -> np.ndarray:
-    a = np.asarray(a)
-    if a.dtype.kind not in "iu" or a.dtype == np.bool_:
-        raise FFTError(f"{what} must be an 8-bit image of integers 0..255, got dtype {a.dtype}")
-    if a.ndim != 2:
-        raise FFTError(f"{what} must be a 2-D image, got shape {a.shape}")
-    if a.size and (int(a.min()) < 0 or int(a.max()) > 255):
-        raise FFTError(f"{what} values must lie in 0..255, got {int(a.min())}..{int(a.max())}")
-    return np.ascontiguousarray(a, dtype=np.int64)
-
-
-def check_map(map_u8, cfg: FFTMatchConfig) -> np.ndarray:
-    """The map window as int64 [M, M]; FFTError naming the problem otherwise."""
-    I = _u8(map_u8, "map")
-    M = cfg.map_size
-    if I.shape != (M, M):
-        raise FFTError(f"map window is {I.shape[0]} x {I.shape[1]}, the configuration's is {M} x {M} "
-                       f"(fft_match.fft.size)")
-    return I
-
-
-def check_template(template_u8, cfg: FFTMatchConfig, map_shape=None) -> np.ndarray:
-    """The template as int64 [T, T]; FFTError for a wrong size, a template larger than the map
-    window, or a flat template (its zero-mean normalization does not exist)."""
-    T = _u8(template_u8, "template")
-    M = cfg.map_size
-    mh, mw = map_shape if map_shape is not None else (M, M)
-    if T.shape[0] > mh or T.shape[1] > mw:
-        raise FFTError(f"template {T.shape[0]} x {T.shape[1]} is larger than the map window {mh} x {mw}")
-    t = cfg.template_size
-    if T.shape != (t, t):
-        raise FFTError(f"template is {T.shape[0]} x {T.shape[1]}, the configuration's is {t} x {t} "
-                       f"(fft_match.template_size)")
-    if int(T.max()) == int(T.min()):
-        raise FFTError(f"template is flat (every pixel {int(T.max())}): zero variance, no normalized "
-                       f"correlation exists")
-    return T
-
-
-def check_images(template_u8, map_u8, cfg: FFTMatchConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Both images checked (template against the map's actual shape first)."""
-    m = np.asarray(map_u8) if map_u8 is not None else None
-    T = check_template(template_u8, cfg, m.shape if m is not None and m.ndim == 2 else None)
-    return T, check_map(map_u8, cfg)
-
-
-def _digest(I: np.ndarray) -> str:
-    return hashlib.sha256(I.astype(np.uint8).tobytes()).hexdigest()
-
-
 def _to_fft_input(x9: np.ndarray, fft_cfg: FFTConfig, rounding) -> np.ndarray:
     """s9.0 samples MSB-aligned into the FFT's input word: s9.0 -> s{w}.{w-9} (the same values)."""
     w = fft_cfg.input.word
@@ -287,7 +128,7 @@ def map_spectrum(map_u8, cfg: FFTMatchConfig) -> MapSpectrum:
     -------
     MapSpectrum (raw integers).
     """
-    cfg = _check_cfg(cfg)
+    cfg = check_cfg(cfg)
     with serial_below(cfg.map_size ** 2):
         return _map_spectrum(check_map(map_u8, cfg), cfg)
 
@@ -310,19 +151,7 @@ def _map_spectrum(I: np.ndarray, cfg: FFTMatchConfig) -> MapSpectrum:
                e.reshape(-1), samples=M * M)
     status = {"overflow": {"map_fft": int(spec.overflow)}, "exponent": {"map": int(spec.exponent)},
               "flat_windows": int(np.count_nonzero(A == 0))}
-    return MapSpectrum(spec.re, spec.im, spec.fmt, int(spec.exponent), mean, S, A, y, e, cfg, _digest(I), status)
-
-
-def _check_spectrum(spec, cfg: FFTMatchConfig, I: np.ndarray | None, fixed: bool) -> None:
-    if not isinstance(spec, MapSpectrum):
-        raise FFTError(f"map_spectrum must be a MapSpectrum, got {type(spec).__name__}")
-    if spec.config != cfg:
-        raise FFTError("map_spectrum was computed under a different fft_match configuration")
-    if (spec.fmt is not None) != fixed:
-        raise FFTError("map_spectrum comes from the " + ("float reference" if spec.fmt is None else
-                       "bit-accurate model") + "; compute it with the same implementation as the match")
-    if I is not None and _digest(I) != spec.digest:
-        raise FFTError("map_spectrum was computed from a different map window than map_u8")
+    return MapSpectrum(spec.re, spec.im, spec.fmt, int(spec.exponent), mean, S, A, y, e, cfg, map_digest(I), status)
 
 
 # -- the match -----------------------------------------------------------------------------------
@@ -346,25 +175,9 @@ def fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum: MapSpectru
     FFTMatchResult: ``offset`` (row, col), ``peak``/``second`` raw in ``cfg.score``, the raw score
     surface [M-T+1, M-T+1], status.
     """
-    cfg = _check_cfg(cfg)
+    cfg = check_cfg(cfg)
     with serial_below(cfg.map_size ** 2):
         return _fft_match(template_u8, map_u8, cfg, map_spectrum, trace)
-
-
-def match_inputs(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, compute_spectrum, fixed: bool):
-    """The checked template (int64) and map spectrum of a match (the bit-accurate model's or the
-    float reference's: ``compute_spectrum(map, cfg)`` when none is given, ``fixed`` the kind a
-    given one must be)."""
-    if map_u8 is None and map_spectrum is None:
-        raise FFTError("fft_match needs map_u8, or a map_spectrum computed from it")
-    if map_u8 is not None:
-        Tm, I = check_images(template_u8, map_u8, cfg)
-    else:
-        Tm, I = check_template(template_u8, cfg), None
-    if map_spectrum is None:
-        return Tm, compute_spectrum(I, cfg)
-    _check_spectrum(map_spectrum, cfg, I, fixed=fixed)
-    return Tm, map_spectrum
 
 
 def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bool) -> FFTMatchResult:
@@ -388,7 +201,7 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     frame = np.zeros((M if trace else t, M), np.int64)
     with serial_below(t * t):  # (a parallel region for a template's samples costs more than it saves)
         frame[:t, :t] = _to_fft_input(Tm - mu_t, fc, cfg.rounding)
-    ft = _fft2(frame, np.zeros_like(frame), fc, out_dtype=np.int32 if narrow else np.int64, raw=True, rows=rows)
+    ft = fft2_core(frame, np.zeros_like(frame), fc, out_dtype=np.int32 if narrow else np.int64, raw=True, rows=rows)
     y_t, e_t = (int(v) for v in _rsqrt_scalar(a_t, cfg))
 
     # 7. cross power, block normalized into the FFT's input word
@@ -405,7 +218,7 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     # 8. inverse FFT
     pr = pr.reshape(M, M)
     pi = pi.reshape(M, M)
-    corr = _fft2(pr, pi, fc, inverse=True, real_only=not trace, raw=True)
+    corr = fft2_core(pr, pi, fc, inverse=True, real_only=not trace, raw=True)
     # 9. exponent of the correlation in integer units
     a = 9 - w
     E = _g(corr, fc) + s_p + _g(ft, fc) + (fc.input.frac - ms.fmt.frac + ms.exponent) + 2 * a - 2 * fc.stages

@@ -340,36 +340,10 @@ def sh_ok(k2, rbits, f_s):
 
 
 @njit(cache=True)
-def peaks(score, radius):
-    """(row, col, value) of the largest score (first in C order, as cv2.minMaxLoc), and the largest
-    value more than ``radius`` pixels (Chebyshev) from it; ``found`` is False when no pixel lies
-    outside (the caller then reports 0). Works on integer and float surfaces."""
-    K0, K1 = score.shape
-    best = score[0, 0]
-    br = 0
-    bc = 0
-    for y in range(K0):
-        for x in range(K1):
-            if score[y, x] > best:
-                best = score[y, x]
-                br = y
-                bc = x
-    found = False
-    second = score[0, 0]
-    for y in range(K0):
-        for x in range(K1):
-            if abs(y - br) > radius or abs(x - bc) > radius:
-                if not found or score[y, x] > second:
-                    second = score[y, x]
-                    found = True
-    return br, bc, best, second, found
-
-
-@njit(cache=True)
 def peaks_rows(score, row_max, row_arg, radius):
-    """:func:`peaks` of ``score`` from its per-row maxima and their first columns (as
-    :func:`scores_block` leaves them): the same five values, reading only the rows within
-    ``radius`` of the peak."""
+    """The contract's peak rule (:func:`hdl_models.contracts.fft_match.peaks`) on ``score``, from
+    its per-row maxima and their first columns (as :func:`scores_block` leaves them): the same
+    five values, reading only the rows within ``radius`` of the peak."""
     K0, K1 = score.shape
     br = 0
     for y in range(1, K0):

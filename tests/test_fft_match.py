@@ -226,10 +226,12 @@ def test_matcher_fast_path_equals_the_traced_datapath(fft_kw, rounding):
         assert fast.status == full.status
 
 
-def test_peaks_from_row_maxima_equal_the_full_scan():
-    """peaks_rows (what the matcher uses) against peaks (a plain scan): first maximum in C order,
-    second outside the exclusion radius, on surfaces with many ties and with no pixel outside."""
+def test_peaks_from_row_maxima_equal_the_contract_rule():
+    """peaks_rows (the model's kernel) against the contract's peak rule (plain numpy): first maximum
+    in C order, second outside the exclusion radius, on surfaces with many ties and with no pixel
+    outside."""
     from hdl_models import fft_match_kernels as MK
+    from hdl_models.contracts.fft_match import peaks
 
     rng = np.random.default_rng(4)
     for k in range(300):
@@ -239,7 +241,7 @@ def test_peaks_from_row_maxima_equal_the_full_scan():
         rmax = s.max(axis=1)
         rarg = s.argmax(axis=1)
         got = MK.peaks_rows(s, rmax, rarg, radius)
-        want = MK.peaks(s, radius)
+        want = peaks(s, radius)
         assert got[:3] == want[:3] and got[4] == want[4], (k, shape, radius)
         if want[4]:
             assert got[3] == want[3]
