@@ -7,8 +7,8 @@ exact too, so the score num / sqrt(den_t den_w) is the exact zero-mean NCC up to
 float64 rounding (a few 1e-16). A flat window (den_w = 0) scores 0, as does every position of a
 flat template; the peak is the first maximum in row-major order; the subpixel fit is the
 configuration's (``PARABOLA`` or ``QUADRATIC``) in float64, with the model's rules (edge or
-non-concave: 0; clamped to +-1 px). Input checks are the model's
-(:func:`hdl_models.ncc.check_inputs`).
+non-concave: 0; clamped to +-1 px). Input checks, the peak rule and the result are the stage
+contract's (:mod:`hdl_models.contracts.ncc`); the numbers are this module's own float64 code.
 """
 
 from __future__ import annotations
@@ -16,9 +16,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from hdl_models.ncc import (CASE_COUNTS, MACS_PER_THREAD, NCCConfig, NCCResult, Subpixel, assemble_result, first_max,
-                            check_inputs)
-from hdl_models.warp_threads import threads_for
+from fixedpoint.threads import threads_for
+from hdl_models.contracts.ncc import (CASE_COUNTS, NCCConfig, NCCResult, Subpixel, assemble_result, check_inputs,
+                                      first_max)
+
+#: Multiply-accumulates of float work that pay for waking a worker thread.
+MACS_PER_THREAD = 1 << 21
 
 
 @njit(cache=True)
@@ -32,7 +35,7 @@ def _axis(sm, s0, sp):
 
 
 @njit(cache=True, parallel=True)
-def _kernel(T, Wd, quadratic, keep, score, peak, sub, pscore, counts, sums_case, sums_pos):
+def _kernel(T, Wd, keep, score, counts, sums_case, sums_pos):
     N, th, tw = T.shape
     wh, ww = Wd.shape[1], Wd.shape[2]
     r1, r2 = wh - th + 1, ww - tw + 1
@@ -80,10 +83,22 @@ def _kernel(T, Wd, quadratic, keep, score, peak, sub, pscore, counts, sums_case,
                     score[k, i, j] = 0.0
                 else:
                     score[k, i, j] = num / np.sqrt(den_t * den_w)
-        best, bi, bj = first_max(score[k])  # the integer peak
-        peak[k, 0] = bi
-        peak[k, 1] = bj
-        pscore[k] = best
+        if keep:
+            sums_case[k, 0] = st
+            sums_case[k, 1] = stt
+            sums_case[k, 2] = den_t
+        counts[k, 0] = nflat
+        counts[k, 1] = 1 if den_t <= 0.0 else 0
+
+
+@njit(cache=True)
+def _subpixel(score, peak, quadratic, sub, counts):
+    """The subpixel fit around each integer peak (``peak`` [N, 2], by the contract's rule)."""
+    N, r1, r2 = score.shape
+    for k in range(N):
+        bi = peak[k, 0]
+        bj = peak[k, 1]
+        best = score[k, bi, bj]
         dr = 0.0
         dc = 0.0
         nedge = 0
@@ -133,12 +148,6 @@ def _kernel(T, Wd, quadratic, keep, score, peak, sub, pscore, counts, sums_case,
             nedge += 2
         sub[k, 0] = dr
         sub[k, 1] = dc
-        if keep:
-            sums_case[k, 0] = st
-            sums_case[k, 1] = stt
-            sums_case[k, 2] = den_t
-        counts[k, 0] = nflat
-        counts[k, 1] = 1 if den_t <= 0.0 else 0
         counts[k, 4] = nedge
         counts[k, 5] = ndeg
         counts[k, 6] = nclamp
@@ -157,11 +166,13 @@ def ncc(templates_u8, windows_u8, cfg: NCCConfig | None = None, *, keep_sums: bo
     score = np.empty((N, r1, r2))
     peak = np.empty((N, 2), np.int64)
     sub = np.empty((N, 2))
-    pscore = np.empty(N)
     counts = np.zeros((N, len(CASE_COUNTS)), np.int64)
     sums_case = np.zeros((N, 3) if keep_sums else (1, 3))
     sums_pos = np.zeros((N, 5, r1, r2) if keep_sums else (1, 5, 1, 1))
-    with threads_for(N * r1 * r2 * th * tw, MACS_PER_THREAD // 4):
-        _kernel(t, w, cfg.subpixel is Subpixel.QUADRATIC, keep_sums, score, peak, sub, pscore, counts, sums_case,
-                sums_pos)
+    with threads_for(N * r1 * r2 * th * tw, MACS_PER_THREAD):
+        _kernel(t, w, keep_sums, score, counts, sums_case, sums_pos)
+    pscore, rows, cols = first_max(score)  # the integer peak
+    peak[:, 0] = rows
+    peak[:, 1] = cols
+    _subpixel(score, peak, cfg.subpixel is Subpixel.QUADRATIC, sub, counts)
     return assemble_result(score, peak, sub, pscore, counts, sums_case, sums_pos, keep_sums, single, None, None)

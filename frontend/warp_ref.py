@@ -8,16 +8,17 @@ hardware approximates); the value is the bilinear interpolation of the four neig
 pixels, a neighbour outside the source reading ``cfg.border_value`` (as the model's taps do).
 ``border`` counts the pixels whose source point lies outside [0, cols-1] x [0, rows-1].
 
-Of the configuration only ``border_value`` is read; the homography checks are the model's
-(:func:`hdl_models.warp.normalize_homography`), so both refuse the same input.
+Of the configuration only ``border_value`` is read; the input checks are the stage contract's
+(:mod:`hdl_models.contracts.warp`, e.g. :func:`~hdl_models.contracts.warp.normalize_homography`),
+so both refuse the same input.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from hdl_models.warp import (WarpConfig, WarpError, WarpResult, _as_flag, broadcast_warps, check_out_shape,
-                             check_source, normalize_homography)
+from hdl_models.contracts.warp import (WarpConfig, WarpError, WarpResult, broadcast_warps, check_flag, check_out_shape,
+                                       check_source, normalize_homography)
 
 
 def source_points(H, out_shape) -> np.ndarray:
@@ -101,7 +102,7 @@ def warp(src_u8, H, out_shape, cfg: WarpConfig | None = None, *, keep_coords: bo
     border = outside.sum(axis=(1, 2)).astype(np.int64)
     status = {"overflow": {}, "border_pixels": int(border.sum()), "pixels": int(dst.size)}
     h = normalize_homography(hb, (ty, tx))
-    keep = _as_flag(keep_coords, "keep_coords")
+    keep = check_flag(keep_coords, "keep_coords")
     if single:
         return WarpResult(dst[0], pts[0] if keep else None, np.asarray(border[0]), h[0], None, None, None, status,
                           {"border": border[0]})

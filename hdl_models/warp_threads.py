@@ -1,39 +1,10 @@
-"""How many threads a model call uses: all of them for large work, one for small work.
+"""The warp model's shared-counter work pool (:func:`run_shared`, :func:`atomic_add`).
 
-A numba parallel region has to wake its worker threads; on a machine whose cores are busy with
-other work that takes a scheduler time slice (measured here: 4-8 ms for a region whose work is
-10 us), which dwarfs a small call such as warping 100 templates of 21x21 or quantizing nine
-homography coefficients. The warp and NCC models therefore run small calls on the calling thread
-alone. The choice never changes a result: the kernels are deterministic per element.
+(How many numba threads a call uses is :func:`fixedpoint.threads.threads_for`.)
 """
 
 from __future__ import annotations
 
-from contextlib import contextmanager
-
-import numba
-
-
-@contextmanager
-def threads_for(work: float, per_thread: float):
-    """Run the body with at most ``work / per_thread`` numba threads (at least one).
-
-    ``work`` and ``per_thread`` are in the caller's units (pixels, multiply-accumulates);
-    ``per_thread`` is the work that pays for waking a thread.
-    """
-    current = numba.get_num_threads()
-    want = int(max(1, min(current, work // per_thread)))
-    if want == current:
-        yield
-        return
-    numba.set_num_threads(want)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(current)
-
-
-# ---------------------------------------------------------------------------------------------
 # shared-counter work pool
 #
 # A numba parallel region splits its iterations statically: when a worker is descheduled (other
@@ -124,7 +95,7 @@ def run_shared(kernel, args: tuple, nchunks: int, threads: int | None = None) ->
     ``kernel`` is a nogil numba function that claims chunk ``atomic_add(ctl, 0, 1)`` until it
     gets one >= ``nchunks``, and does ``atomic_add(ctl, 1, 1)`` after finishing each chunk. This
     returns once all ``nchunks`` chunks are done (never waiting for a helper that has not claimed
-    one). ``threads`` defaults to numba's current thread count (see :func:`threads_for`).
+    one). ``threads`` defaults to numba's current thread count (see :func:`fixedpoint.threads.threads_for`).
     """
     import numba
 

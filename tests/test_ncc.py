@@ -222,6 +222,25 @@ def test_div_round_random():
         assert div_round(n, d, int(r)) == exact_round(Fraction(n, d), r)
 
 
+def test_kernel_first_max_is_the_contract_rule():
+    """The model's numba first_max (inside its kernel) against the contract's numpy rule: first
+    maximum in row-major order, on integer and float surfaces with many ties."""
+    from hdl_models.contracts.ncc import first_max as rule
+    from hdl_models.ncc import first_max as kernel
+
+    rng = np.random.default_rng(7)
+    for k in range(300):
+        shape = tuple(int(v) for v in rng.integers(1, 25, 2))
+        s = rng.integers(-3, 4, shape).astype(np.int64)
+        if k % 2:
+            s = s / 3.0
+        value, row, col = rule(s)
+        assert kernel(s) == (value, row, col), (k, shape)
+    batch = rng.integers(-3, 4, (5, 7, 9))
+    value, row, col = rule(batch)
+    assert [kernel(b) for b in batch] == list(zip(value, row, col))
+
+
 def test_bad_inputs():
     t = np.zeros((2, 9, 9), np.uint8)
     w = np.zeros((2, 20, 20), np.uint8)
