@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 
 from fixedpoint.errors import WorkbenchError
+from hdl_models.contracts.images import check_u8
 
 
 class FeatureError(WorkbenchError):
@@ -116,8 +117,4 @@ def spread_select(rows, cols, score, shape, grid, count) -> np.ndarray:
 
 
 def _check_image(image):
-    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 2:
-        raise FeatureError(
-            f"expected a 2-D uint8 image, got {getattr(image, 'dtype', type(image))} "
-            f"with shape {getattr(image, 'shape', None)}"
-        )
+    check_u8(image, "image", FeatureError, require_array=True)

@@ -34,6 +34,7 @@ import cv2
 import numpy as np
 
 from fixedpoint.errors import ConfigError, WorkbenchError
+from hdl_models.contracts.images import check_u8
 
 from . import geometry as G
 from .harris import select_corners
@@ -347,10 +348,7 @@ class Pyramid:
     pixel (2**L x, 2**L y)."""
 
     def __init__(self, image: np.ndarray):
-        if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 2:
-            raise MatchError(f"expected a 2-D uint8 image, got {getattr(image, 'dtype', type(image))} "
-                             f"{getattr(image, 'shape', '')}")
-        self.levels = [np.ascontiguousarray(image)]
+        self.levels = [check_u8(image, "image", MatchError, require_array=True)]
 
     def level(self, L: int) -> np.ndarray:
         while len(self.levels) <= L:

@@ -19,25 +19,27 @@ import numpy as np
 __all__ = ["check_u8", "stack_u8", "check_grey_levels"]
 
 
-def _shape_text(ndims: tuple[int, ...]) -> str:
-    return " or ".join({2: "[rows, cols]", 3: "[N, rows, cols]"}[n] for n in ndims)
+_KINDS = {(2,): "a 2-D uint8 image [rows, cols]", (3,): "uint8 images [N, rows, cols]",
+          (2, 3): "a 2-D uint8 image [rows, cols] or a batch of them [N, rows, cols]"}
 
 
 def check_u8(a, what: str, error: type[Exception], *, ndims: tuple[int, ...] = (2,), min_side: int = 1,
              require_array: bool = False) -> np.ndarray:
-    """``a`` as a C-contiguous uint8 array with ``a.ndim`` in ``ndims`` and every image side at least
-    ``min_side``; ``error`` naming the problem otherwise. ``require_array``: refuse anything that is
-    not already a numpy array (a list of rows is not an image)."""
+    """``a`` as a C-contiguous uint8 array with ``a.ndim`` in ``ndims`` (``(2,)``, ``(3,)`` or
+    ``(2, 3)``) and every image side at least ``min_side``; ``error`` naming the problem
+    otherwise. ``require_array``: refuse anything that is not a numpy array already (a list of
+    rows is not an image)."""
+    kind = _KINDS[tuple(ndims)]
     if require_array and not isinstance(a, np.ndarray):
-        raise error(f"{what} must be a {_shape_text(ndims)} uint8 image, got {type(a).__name__}")
+        raise error(f"{what} must be {kind}, got {type(a).__name__}")
     a = np.asarray(a)
     if a.dtype != np.uint8:
-        raise error(f"{what} must be uint8, got dtype {a.dtype}"
+        raise error(f"{what} must be {kind}, got dtype {a.dtype}"
                     + (" (convert grey levels with np.uint8 after checking their range)" if a.dtype.kind in "iuf"
                        else ""))
     if a.ndim not in ndims or min(a.shape[-2:], default=0) < min_side:
-        least = f" with at least {min_side}x{min_side} pixels" if min_side > 1 else " and not empty"
-        raise error(f"{what} must be {_shape_text(ndims)}{least}, got shape {a.shape}")
+        least = f" of at least {min_side}x{min_side} pixels" if min_side > 1 else ", not empty"
+        raise error(f"{what} must be {kind}{least}, got shape {a.shape}")
     return np.ascontiguousarray(a)
 
 
