@@ -42,7 +42,8 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM while a command was writing: handled like Ctrl-C (cleanup runs, the CLI exits 130)."""
 
 
-def _raise_terminated(signum, frame):
+def raise_terminated(signum, frame):
+    """The SIGTERM handler of the workbench: raise :class:`Terminated`."""
     raise Terminated()
 
 
@@ -53,7 +54,7 @@ def signals_as_exceptions():
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.signal(signal.SIGTERM, _raise_terminated)
+    old = signal.signal(signal.SIGTERM, raise_terminated)
     try:
         yield
     finally:

@@ -732,7 +732,8 @@ class MlMatches:
     rejected: dict = field(default_factory=dict)
 
 
-def _bump(d: dict, k: str, n: int = 1) -> None:
+def bump_count(d: dict, k: str, n: int = 1) -> None:
+    """Add ``n`` to the count ``d[k]`` (a rejection tally); a zero leaves ``d`` without the key."""
     if n:
         d[k] = d.get(k, 0) + int(n)
 
@@ -798,7 +799,7 @@ def match_templates(pyr: Pyramid, m, pred: Prediction, search_px: int, cfg: MlCo
     Hm, Wm = m.ortho.shape
     on_map = np.isfinite(mp).all(axis=1) & (origin_r >= 0) & (origin_c >= 0) & (origin_r + W <= Hm) \
         & (origin_c + W <= Wm)
-    _bump(rej, "off_map", int((~on_map).sum()))
+    bump_count(rej, "off_map", int((~on_map).sum()))
     keep = np.flatnonzero(on_map)
     if keep.size == 0:
         return empty
@@ -812,7 +813,7 @@ def match_templates(pyr: Pyramid, m, pred: Prediction, search_px: int, cfg: MlCo
     wres = stages.warp(lvl, Hs, (T, T), keep_coords=False)
     tpl = wres.image_u8()
     inside = np.asarray(wres.border).reshape(-1) == 0
-    _bump(rej, "template_border", int((~inside).sum()))
+    bump_count(rej, "template_border", int((~inside).sum()))
     # 4. the map windows and one NCC call for the batch
     idx_r = origin_r[:, None] + np.arange(W)[None, :]
     idx_c = origin_c[:, None] + np.arange(W)[None, :]
@@ -832,9 +833,9 @@ def match_templates(pyr: Pyramid, m, pred: Prediction, search_px: int, cfg: MlCo
     weak = top < cfg.min_score
     amb = ~weak & (ratio > cfg.max_peak_ratio)
     edge &= ~weak & ~amb
-    _bump(rej, "weak", int(weak.sum()))
-    _bump(rej, "ambiguous", int(amb.sum()))
-    _bump(rej, "edge", int(edge.sum()))
+    bump_count(rej, "weak", int(weak.sum()))
+    bump_count(rej, "ambiguous", int(amb.sum()))
+    bump_count(rej, "edge", int(edge.sum()))
     good = ~(weak | amb | edge)
     g = sel[good]
     # template centre at the found placement: the map point seen at the corner pixel

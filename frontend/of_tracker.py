@@ -31,7 +31,7 @@ from fixedpoint.errors import ConfigError
 
 from . import geometry as G
 from .harris import select_corners
-from .ml_matcher import Pyramid, _bump, peak_ratio
+from .ml_matcher import Pyramid, bump_count, peak_ratio
 
 #: Why a track ended in an image (keys of the per-image ``rejected`` counts); ``no_plane``: the
 #: estimate left no terrain plane to predict with.
@@ -189,13 +189,13 @@ class OfTracker:
             H_refk = S @ H_m2k @ np.linalg.inv(G.map_to_image(plane, K, *t.ref_pose)) @ Si
             q = G.apply(H_refk, t.ref_xy[None, :])[0]
             if not np.isfinite(q).all():
-                _bump(rej, "left_image")
+                bump_count(rej, "left_image")
                 ended.append(t)
                 continue
             r0 = int(round(q[1] - h - (R - 1) / 2))
             c0 = int(round(q[0] - h - (R - 1) / 2))
             if r0 < 0 or c0 < 0 or r0 + W > rows or c0 + W > cols:
-                _bump(rej, "left_image")
+                bump_count(rej, "left_image")
                 ended.append(t)
                 continue
             # template pixel (x, y) = new-level pixel (q - h + (x, y)) seen in the reference patch
@@ -211,7 +211,7 @@ class OfTracker:
             inside = np.asarray(wres.border).reshape(-1) == 0
             win = np.stack([img[r0:r0 + W, c0:c0 + W] for _, _, r0, c0 in pend])
             for k in np.flatnonzero(~inside):
-                _bump(rej, "template_border")
+                bump_count(rej, "template_border")
                 ended.append(pend[k][0])
             sel = np.flatnonzero(inside)
             if sel.size:
@@ -226,15 +226,15 @@ class OfTracker:
                 for j, k in enumerate(sel):
                     t, q, r0, c0 = pend[k]
                     if top[j] < cfg.min_score:
-                        _bump(rej, "weak")
+                        bump_count(rej, "weak")
                         ended.append(t)
                         continue
                     if ratio[j] > cfg.max_peak_ratio:
-                        _bump(rej, "ambiguous")
+                        bump_count(rej, "ambiguous")
                         ended.append(t)
                         continue
                     if edge[j]:
-                        _bump(rej, "edge")
+                        bump_count(rej, "edge")
                         ended.append(t)
                         continue
                     xy = np.array([c0 + loc[j, 1] + h, r0 + loc[j, 0] + h])
@@ -247,7 +247,7 @@ class OfTracker:
                         t.errors.append(e)
                         new_errs.append((e[0], e[1], u, v))
                     if len(t.obs) >= cfg.track_length:
-                        _bump(rej, "length")
+                        bump_count(rej, "length")
                         ended.append(t)
                     else:
                         alive.append(t)

@@ -154,7 +154,7 @@ def _zs(m: int) -> int:
 
 
 @functools.lru_cache(maxsize=64)
-def _tables(n: int, t: int, rounding: Rounding, inverse: bool):
+def twiddle_tables(n: int, t: int, rounding: Rounding, inverse: bool):
     """Twiddles of every butterfly of every stage in the kernel's loop order, and the bit reversal.
 
     Row s of the [m, N/2] tables is stage s (h = 2**s, D = N/2h): in z order (s < zs) block b of
@@ -188,7 +188,7 @@ def _ctables(n: int, t: int, rounding: Rounding, inverse: bool):
     """Compact twiddle tables of the fast stage loops: the h = 2**s distinct twiddles of stage s at
     [h - 1, 2h - 1) of one flat array (N - 1 words): in z order (s < zs) the twiddle of block b,
     W_{rev_s(b) D}, in y order that of butterfly j, W_{j D} (D = N/2h) - the values of the rows of
-    :func:`_tables`, each stored once. int32 when a (conjugated) twiddle fits it, so that the
+    :func:`twiddle_tables`, each stored once. int32 when a (conjugated) twiddle fits it, so that the
     multiplier is a 32 x 32 -> 64 bit product."""
     c, s = _rom(n, t, rounding)
     m = n.bit_length() - 1
@@ -320,7 +320,7 @@ def _align_args(sa: np.ndarray, rnd: int):
 def _run_pass(re2d, im2d, cfg: FFTConfig, w: int, sched, inverse: bool):
     """1-D transforms of every row of [frames, N] int64 arrays, in place. Returns (counts, totals, shifts)."""
     m = cfg.stages
-    twr, twi, rev = _tables(cfg.size, cfg.twiddle_width, cfg.twiddle_rounding, bool(inverse))
+    twr, twi, rev = twiddle_tables(cfg.size, cfg.twiddle_width, cfg.twiddle_rounding, bool(inverse))
     cwr, cwi = _ctables(cfg.size, cfg.twiddle_width, cfg.twiddle_rounding, bool(inverse))
     nf = re2d.shape[0]
     counts = np.zeros(nf, np.int64)
@@ -429,7 +429,7 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
     p1 = cfg.pass1_format()
     tfmt = cfg.transpose_format()
     d = cfg.transpose_width - p1.word
-    twr, twi, rev = _tables(n, cfg.twiddle_width, cfg.twiddle_rounding, inverse)
+    twr, twi, rev = twiddle_tables(n, cfg.twiddle_width, cfg.twiddle_rounding, inverse)
     cwr, cwi = _ctables(n, cfg.twiddle_width, cfg.twiddle_rounding, inverse)
     zs, F, mode = _zs(m), cfg.twiddle_width - 1, _MODE[cfg.scaling]
     x3r = xr.reshape(nf, xr.shape[-2], n)

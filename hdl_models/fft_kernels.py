@@ -23,7 +23,7 @@ Implementation notes that do not change a bit:
   tables; the stage loops are compiled for 512-bit vectors where the CPU has them.
 * The stages first run without per-value overflow handling; a frame in which a value left its
   register (scaled mode only) is re-run with every value fitted and counted by the reference loop
-  (:func:`_stages`, :func:`_stage_checked`) - the same bits, since fit() is the identity in range.
+  (:func:`_stages`, :func:`stage_checked`) - the same bits, since fit() is the identity in range.
 * An all-zero frame (e.g. the rows of a zero-padded template below the template) transforms to
   zeros with no shift in every mode; it is skipped, which is exact.
 * 2-D: the transpose memory and the column results live in panels of B columns (see
@@ -43,7 +43,7 @@ BFP_GUARD = 2
 
 
 @njit(cache=True, inline="always")
-def _mag(v):
+def ones_magnitude(v):
     """One's-complement magnitude (v, or ~v when negative): what an OR-reduction max detector sees."""
     return v ^ (v >> np.int64(63))
 
@@ -86,7 +86,7 @@ def _bfly(ar_, ai_, br_, bi_, j, wr, wi, F, sh, w, rnd, ovf, checked):
     ai_[j] = xi
     br_[j] = yr
     bi_[j] = yi
-    return c, _mag(xr) | _mag(xi) | _mag(yr) | _mag(yi)
+    return c, ones_magnitude(xr) | ones_magnitude(xi) | ones_magnitude(yr) | ones_magnitude(yi)
 
 
 @njit(cache=True, inline="always")
@@ -123,7 +123,7 @@ def _stage_half_even(xr, xi, L, nblk, twr, twi, F, sh, w):
 
 
 @njit(cache=True)
-def _stage_checked(xr, xi, L, nblk, twr, twi, F, sh, w, rnd, ovf):
+def stage_checked(xr, xi, L, nblk, twr, twi, F, sh, w, rnd, ovf):
     """The stage with every output fitted and counted (modes as run-time values)."""
     return _stage(xr, xi, L, nblk, twr, twi, F, sh, w, rnd, ovf, True)
 
@@ -181,7 +181,7 @@ def _stages(xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ov
         if rnd == HALF_EVEN and not checked:
             c, o = _stage_half_even(ar, ai, L, nblk, twr[s], twi[s], F, sh, ws)
         else:
-            c, o = _stage_checked(ar, ai, L, nblk, twr[s], twi[s], F, sh, ws, rnd, ovf)
+            c, o = stage_checked(ar, ai, L, nblk, twr[s], twi[s], F, sh, ws, rnd, ovf)
         if not checked and bitlen(o) > ws - 1:
             return cnt, total, False
         cnt += c
@@ -214,7 +214,7 @@ def frame(sr, si, xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, r
         b = si[k]
         tr[k] = a
         ti[k] = b
-        orm |= _mag(a) | _mag(b)
+        orm |= ones_magnitude(a) | ones_magnitude(b)
         nz |= a | b
     if bitlen(orm) > w - 1:  # an input outside the w-bit register: the caller reports it
         return np.int64(-1), np.int64(0)

@@ -12,7 +12,7 @@ from numba import njit
 
 from fixedpoint.kernels import HALF_EVEN, SATURATE, TRUNCATE, fit, requant, shift_round
 
-from .fft_kernels import _mag, bitlen
+from .fft_kernels import ones_magnitude, bitlen
 
 
 @njit(cache=True)
@@ -136,7 +136,7 @@ def cross_or_block(lo, hi, tr, ti, ir, ii, W, orm):
         o = np.int64(0)
         for k in range(row * W, (row + 1) * W):
             a, b = _cross(tr, ti, ir, ii, k)
-            o |= _mag(a) | _mag(b)
+            o |= ones_magnitude(a) | ones_magnitude(b)
         orm[row] = o
 
 

@@ -150,6 +150,17 @@ def rsqrt_lut(lut_bits: int = 10, frac: int = 20) -> np.ndarray:
     return np.round(seed * 2.0 ** frac).astype(np.int64)
 
 
+def rsqrt_lut_text(lut_bits: int, frac: int) -> str:
+    """The seed ROM as $readmemh text, one word of frac + 1 bits a line: what the RTL
+    (``rtl/ncc_rsqrt.v``) loads and the synthesis flow writes. (Built from the model, not
+    committed: its words are rounded floats.)"""
+    lut = rsqrt_lut(lut_bits, frac)
+    if lut.min() < 0 or int(lut.max()) >= (1 << (frac + 1)):
+        raise ConfigError(f"rsqrt seed ROM ({lut_bits}, {frac}) has words beyond F + 1 bits")
+    digits = (frac + 1 + 3) // 4
+    return "".join(format(int(v), f"0{digits}x") + "\n" for v in lut)
+
+
 _LUTS: dict = {}
 
 

@@ -68,7 +68,7 @@ def _ncc_lut_name(params: dict) -> tuple:
 def _ncc_data(params: dict) -> tuple:
     """ncc_engine's rsqrt seed ROM (hdl_models.rsqrt.rsqrt_lut, the model's table): the ROM's
     contents decide what synthesis keeps of it, so it is the real table, not a placeholder."""
-    from vectors.rtl_replay import rsqrt_lut_text
+    from .rsqrt import rsqrt_lut_text
 
     lb, fr, name = _ncc_lut_name(params)
     d = rtl_defaults("ncc_engine")
@@ -343,7 +343,7 @@ def design_params(design) -> dict:
     ncc_engine: none (an empty list): at the design's 21 x 21 / 100 x 100 its 800-bit row shifter
     and RAMs make a long synthesis; tests/test_synth.py checks it at small T and W.
     """
-    from .timing_fft import _stage_inputs
+    from .timing_fft import stage_words
     from .warp import WeightTable
 
     out = {name: [] for name in BLOCKS}
@@ -354,8 +354,8 @@ def design_params(design) -> dict:
 
     for core in (design.fft, design.fft_match.fft):
         words = [core.input.word, core.transpose_width]
-        ins = max(max(_stage_inputs(core, w)[0]) for w in words)
-        outs = max(max(_stage_inputs(core, w)[1]) for w in words)
+        ins = max(max(stage_words(core, w)[0]) for w in words)
+        outs = max(max(stage_words(core, w)[1]) for w in words)
         t = core.twiddle_width
         add("fp_butterfly", dict(W_IN=ins, T=t, W_OUT=outs, ROUNDING=int(core.rounding), OVERFLOW=int(core.overflow)))
         add("fp_requant", dict(IN_W=ins + t + 2, IN_SIGNED=1, OUT_W=outs, OUT_SIGNED=1, SHIFT=t - 1,

@@ -146,7 +146,7 @@ def _log2(n: int) -> int:
     return n.bit_length() - 1
 
 
-def _stage_inputs(cfg: FFTConfig, in_word: int) -> tuple[list[int], list[int]]:
+def stage_words(cfg: FFTConfig, in_word: int) -> tuple[list[int], list[int]]:
     """(input word, output word) of every radix-2 stage for a pass whose input is ``in_word`` bits."""
     outs = stage_widths(cfg.scaling, in_word, cfg.stages)
     ins = [in_word] + outs[:-1]
@@ -159,7 +159,7 @@ def check_butterfly_width(cfg: FFTConfig, plat: PlatformConfig, section: str) ->
     t = cfg.twiddle_width
     for what, field_name, w in (("input", "input", cfg.input.word),
                                 ("transpose", "transpose_width", cfg.transpose_width)):
-        ins, _ = _stage_inputs(cfg, w)
+        ins, _ = stage_words(cfg, w)
         widest = max(ins)
         need = widest + t + 1
         if need > acc:
@@ -194,8 +194,8 @@ def core_timing(cfg: FFTConfig, plat: PlatformConfig, arch: CoreArch | None = No
     lut = plat.lutram_max_depth
     words = [cfg.input.word, cfg.transpose_width] if in_word is None else [in_word]
     # the core serves both passes of a 2-D transform: size every stage for the wider input
-    ins = [max(v) for v in zip(*[_stage_inputs(cfg, w)[0] for w in words])]
-    outs = [max(v) for v in zip(*[_stage_inputs(cfg, w)[1] for w in words])]
+    ins = [max(v) for v in zip(*[stage_words(cfg, w)[0] for w in words])]
+    outs = [max(v) for v in zip(*[stage_words(cfg, w)[1] for w in words])]
     w0 = max(words)
     bfp = cfg.scaling == FFTScaling.BLOCK_FLOATING_POINT
     res = Resources()

@@ -65,7 +65,7 @@ def distort(xy, dist) -> np.ndarray:
     return np.stack([xd, yd], axis=-1)
 
 
-def _distort_jacobian(x, y, dist):
+def distort_jacobian(x, y, dist):
     # d(x_d, y_d) / d(x, y), each (n,)
     k1, k2, p1, p2, k3 = (float(v) for v in dist)
     r2 = x * x + y * y
@@ -136,7 +136,7 @@ def distortion_problem(fx: float, fy: float, cx: float, cy: float, width: int, h
     back = distort(xu, d)
     if not np.all(np.isfinite(xu)) or np.max(np.abs(back - xd) * max(fx, fy)) > 1e-6:
         return "folds the image: it cannot be inverted over the frame"
-    j11, j12, j21, j22 = _distort_jacobian(xu[:, 0], xu[:, 1], d)
+    j11, j12, j21, j22 = distort_jacobian(xu[:, 0], xu[:, 1], d)
     if np.any(j11 * j22 - j12 * j21 <= 0.0):
         return "folds the image: its Jacobian changes sign inside the frame"
     return None
@@ -350,7 +350,7 @@ def calibration_jacobian(cal: Camera, uv, which=None) -> np.ndarray:
     # K⁻¹, then D⁻¹ (the calibrated lens' undistortion), then K
     a = draw / np.array([cal.fx, cal.fy])[None, :, None]
     if cal.distorted:
-        j11, j12, j21, j22 = _distort_jacobian(x, y, cal.dist)
+        j11, j12, j21, j22 = distort_jacobian(x, y, cal.dist)
         det = j11 * j22 - j12 * j21
         a0 = (j22[:, None] * a[:, 0] - j12[:, None] * a[:, 1]) / det[:, None]
         a1 = (-j21[:, None] * a[:, 0] + j11[:, None] * a[:, 1]) / det[:, None]

@@ -146,7 +146,7 @@ def _octave(n, e, tab, k, salt):
 
 
 @numba.njit(cache=True)
-def _cover_mean(salt, count):
+def cover_mean(salt, count):
     # mean of the cover transform of value noise, from a fixed lattice of sample points
     s = 0.0
     m = int(np.sqrt(count))
@@ -282,7 +282,7 @@ def bicubic(grid, geo, n, e):
 
 
 @numba.njit(cache=True, parallel=True)
-def _sample_grid(n0, e0, res, H, W, bh, bhgeo, htab, hsalt, hmin_sp, bla, lageo, atab, asalt, amin_sp):
+def sample_grid_kernel(n0, e0, res, H, W, bh, bhgeo, htab, hsalt, hmin_sp, bla, lageo, atab, asalt, amin_sp):
     dem = np.empty((H, W), dtype=np.float64)
     la = np.empty((H, W), dtype=np.float32)
     for i in numba.prange(H):
@@ -295,7 +295,7 @@ def _sample_grid(n0, e0, res, H, W, bh, bhgeo, htab, hsalt, hmin_sp, bla, lageo,
 
 
 @numba.njit(cache=True, parallel=True)
-def _heights(n, e, bh, bhgeo, htab, hsalt):
+def heights_kernel(n, e, bh, bhgeo, htab, hsalt):
     out = np.empty(n.shape[0], dtype=np.float64)
     for i in numba.prange(n.shape[0]):
         out[i] = bicubic(bh, bhgeo, n[i], e[i]) + octave_sum(n[i], e[i], htab, hsalt, 0.0, np.inf)
@@ -303,8 +303,8 @@ def _heights(n, e, bh, bhgeo, htab, hsalt):
 
 
 @numba.njit(cache=True)
-def _heights_serial(n, e, bh, bhgeo, htab, hsalt):
-    """:func:`_heights` for a few points, where starting the thread pool costs more than the work."""
+def heights_kernel_serial(n, e, bh, bhgeo, htab, hsalt):
+    """:func:`heights_kernel` for a few points, where starting the thread pool costs more than the work."""
     out = np.empty(n.shape[0], dtype=np.float64)
     for i in range(n.shape[0]):
         out[i] = bicubic(bh, bhgeo, n[i], e[i]) + octave_sum(n[i], e[i], htab, hsalt, 0.0, np.inf)
@@ -322,7 +322,7 @@ def shade(log_albedo, dh_dn, dh_de, sun_n, sun_e, sun_d, ambient, exposure):
 
 
 @numba.njit(cache=True, parallel=True)
-def _shade_grid(la, gn, ge, sun, ambient, exposure):
+def shade_grid_kernel(la, gn, ge, sun, ambient, exposure):
     H, W = la.shape
     out = np.empty((H, W), dtype=np.float64)
     for i in numba.prange(H):

@@ -54,7 +54,7 @@ def cache_dir() -> Path | None:
 
 
 @functools.lru_cache(maxsize=1)
-def _code_version() -> str:
+def code_version() -> str:
     h = hashlib.sha256()
     here = Path(__file__).resolve().parent
     for name in _MAP_MODULES:
@@ -72,7 +72,7 @@ def map_key(config_dict: dict, seed: int, kind: str, args: dict) -> str:
 
 
 def _key(inputs: dict) -> str:
-    blob = json.dumps({**inputs, "code": _code_version()}, sort_keys=True, default=repr, allow_nan=True)
+    blob = json.dumps({**inputs, "code": code_version()}, sort_keys=True, default=repr, allow_nan=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -110,7 +110,7 @@ def _read(path: Path, key: str, names):
     return arrays, meta
 
 
-def _prune(d: Path, keep: Path) -> None:
+def prune_cache(d: Path, keep: Path) -> None:
     # least recently used first (a hit touches its file) until the directory fits the limit
     try:
         limit = float(os.environ.get("VISINAV_CACHE_MAX_MB", "2048")) * 1e6
@@ -146,7 +146,7 @@ def _write(path: Path, key: str, arrays: dict, meta: dict) -> None:
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise
-        _prune(path.parent, path)
+        prune_cache(path.parent, path)
     except OSError as e:  # a read-only or full disk costs the next run a rebuild, not this one its map
         _warn(f"cannot write {path} ({e})")
 

@@ -32,7 +32,7 @@ import dataclasses
 
 import numpy as np
 
-from .kernels import _cover_mean, lattice_value, octave_sum, octave_sum_faded, value_noise
+from .kernels import cover_mean, lattice_value, octave_sum, octave_sum_faded, value_noise
 
 __all__ = ["Octaves", "make_octaves", "octave_table", "octave_sum", "octave_sum_faded", "lattice_value", "value_noise"]
 
@@ -83,6 +83,6 @@ def octave_table(rng: np.random.Generator, *parts: np.ndarray) -> Octaves:
     salt = np.uint64(rng.integers(0, 2**63 - 1, dtype=np.int64))
     if np.any(tab[:, 6] == 1.0):
         # the transform is the same for every octave; its mean over the noise distribution too
-        tab[tab[:, 6] == 1.0, 7] = _cover_mean(np.uint64(12345), 250_000)
+        tab[tab[:, 6] == 1.0, 7] = cover_mean(np.uint64(12345), 250_000)
     tab.setflags(write=False)
     return Octaves(table=tab, salt=salt)

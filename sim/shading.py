@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from .kernels import _shade_grid, shade, shade_lit
+from .kernels import shade, shade_grid_kernel, shade_lit
 
 __all__ = ["sun_vector", "shade", "shade_lit", "shade_grid", "shade_grid_float", "height_gradient"]
 
@@ -42,7 +42,7 @@ def shade_grid_float(dem: np.ndarray, log_albedo: np.ndarray, m_per_px: float, s
                      exposure: float) -> np.ndarray:
     """:func:`shade` per pixel of a raster, before rounding (float DN, not clipped), shape of ``dem``."""
     gn, ge = height_gradient(dem, m_per_px)
-    return _shade_grid(np.asarray(log_albedo, dtype=np.float64), gn, ge, np.asarray(sun, dtype=np.float64),
+    return shade_grid_kernel(np.asarray(log_albedo, dtype=np.float64), gn, ge, np.asarray(sun, dtype=np.float64),
                        float(ambient), float(exposure))
 
 

@@ -32,7 +32,7 @@ import dataclasses
 import numpy as np
 
 from .errors import UnknownNameError
-from .kernels import _heights, _heights_serial, _sample_grid
+from .kernels import heights_kernel, heights_kernel_serial, sample_grid_kernel
 from .noise import Octaves, make_octaves, octave_table
 
 __all__ = ["Surface", "build_surface", "sample_grid", "surface_height"]
@@ -65,7 +65,7 @@ class Surface:
         """True terrain height (m) at ground points (n, e) (site NED, m); any matching shapes."""
         n, e = np.broadcast_arrays(np.asarray(n, dtype=np.float64), np.asarray(e, dtype=np.float64))
         shape = n.shape
-        kernel = _heights if n.size > 2000 else _heights_serial
+        kernel = heights_kernel if n.size > 2000 else heights_kernel_serial
         out = kernel(np.ascontiguousarray(n).ravel(), np.ascontiguousarray(e).ravel(), self.base_h,
                      self.base_h_geo, self.height_octaves.table, self.height_octaves.salt)
         return out.reshape(shape)
@@ -78,7 +78,7 @@ class Surface:
         spacings are left out (band limit of the raster).
         """
         H, W = int(shape[0]), int(shape[1])
-        return _sample_grid(float(n0), float(e0), float(res), H, W, self.base_h, self.base_h_geo,
+        return sample_grid_kernel(float(n0), float(e0), float(res), H, W, self.base_h, self.base_h_geo,
                             self.height_octaves.table, self.height_octaves.salt, float(height_min_spacing),
                             self.base_la, self.base_la_geo, self.albedo_octaves.table, self.albedo_octaves.salt,
                             float(albedo_min_spacing))

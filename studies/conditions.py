@@ -251,10 +251,10 @@ def frames_task(task: dict) -> dict:
 
     from .io import write_bytes_atomic
     from .montecarlo import task_dir
-    from .study import _spec
+    from .study import design_spec
 
     t0 = time.perf_counter()
-    spec = _spec(task["spec"])
+    spec = design_spec(task["spec"])
     design = spec.build() if spec.frontend == "fixed" else None
     # every frame is a trial of its own: the front end never gives a phase up here
     fe = make_frontend(spec.frontend, design=design,
@@ -378,7 +378,7 @@ def frame_arrays(frames: list[dict], n_units: int) -> dict:
 
 def landing_arrays(results_by_seed: dict, seeds: list[int]) -> dict:
     """Per-seed arrays of the landing statistics (NaN for a seed without a result)."""
-    from .study import _phase
+    from .study import phase_value
 
     out = {k: np.full(len(seeds), np.nan) for k in ("touchdown_pos_m", "touchdown_vel_mps", "nees_position",
                                                      "nees_velocity", "nees_attitude")}
@@ -386,8 +386,8 @@ def landing_arrays(results_by_seed: dict, seeds: list[int]) -> dict:
         r = results_by_seed.get(s)
         if r is None:
             continue
-        out["touchdown_pos_m"][j] = _phase(r, "touchdown", "pos_err")
-        out["touchdown_vel_mps"][j] = _phase(r, "touchdown", "vel_err")
+        out["touchdown_pos_m"][j] = phase_value(r, "touchdown", "pos_err")
+        out["touchdown_vel_mps"][j] = phase_value(r, "touchdown", "vel_err")
         for k in ("position", "velocity", "attitude"):
             out[f"nees_{k}"][j] = r["nees"][k]
     return out

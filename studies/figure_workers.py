@@ -28,7 +28,7 @@ def _serve() -> None:
     stdin: ``(out, tr, phases, image_alt, ml_counts, only)``) and print the names written."""
     from studies import plots
 
-    plt = plots._plt()
+    plt = plots.pyplot()
     fig = plt.figure(figsize=(1, 1))
     fig.text(0.5, 0.5, "±3σ (m/s)")   # load the fonts and glyphs before the job arrives
     fig.canvas.draw()

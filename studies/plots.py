@@ -15,7 +15,7 @@ import numpy as np
 from .io import savefig_atomic
 
 
-def _plt():
+def pyplot():
     # matplotlib (~1.2 s to import) only where a figure is drawn: figure_specs() and the figure
     # workers' parent (studies.figure_workers) do without it
     import matplotlib
@@ -43,7 +43,7 @@ def error_figure(tr: dict, kind: str, title: str, zoom_alt: float | None = None,
     err, sig = _errors(tr, kind)
     sel = np.ones_like(t, dtype=bool) if zoom_alt is None else alt <= zoom_alt
     unit = "m" if kind == "p" else "m/s"
-    plt = _plt()
+    plt = pyplot()
     fig, axs = plt.subplots(3, 1, figsize=(7.5, 7.0), sharex=True)
     for i, a in enumerate(AXES):
         ax = axs[i]
@@ -73,7 +73,7 @@ def error_figure(tr: dict, kind: str, title: str, zoom_alt: float | None = None,
 
 
 def ml_count_figure(image_alt, ml_counts, title="Number of detected MLs vs. altitude"):
-    fig, ax = _plt().subplots(figsize=(7.0, 3.2))
+    fig, ax = pyplot().subplots(figsize=(7.0, 3.2))
     ax.plot(image_alt, ml_counts, "b.", ms=4)
     ax.set_xlabel("altitude (m)")
     ax.set_ylabel("MLs per image")
@@ -107,7 +107,7 @@ def write_descent_figures(out: str | Path, tr: dict, phases=None, image_alt=None
     want = set(names if only is None else only) & set(names)
     if not want:
         return paths
-    plt = _plt()
+    plt = pyplot()
     for name, kind, title, zoom in _ERROR_SPECS:
         if name not in want:
             continue

@@ -52,7 +52,7 @@ def write_report(res: dict, out) -> list[Path]:
     """Write ``report.md`` and every figure into ``out``; returns the paths."""
     out = Path(out)
     paths = [_fig_wordlength(res, out), _fig_rate(res, out), _fig_pareto(res, out), _fig_stages(res, out),
-             _fig_nees(res, out), _fig_conditions(res, out)]
+             _fig_nees(res, out), fig_conditions(res, out)]
     paths = [p for p in paths if p is not None]
     md = render_markdown(res, [p.name for p in paths])
     paths.insert(0, write_bytes_atomic(out / "report.md", md.encode()))
@@ -86,7 +86,7 @@ def render_markdown(res: dict, figures: list[str]) -> str:
         L.append(f"No fixed design keeps the median touchdown error within {100 * v['tolerance']:.0f} % of "
                  f"`{v['reference']}` ({_f(ref, '{:.3f}')} m) in the cell {ref_cell}.\n")
     L.extend(_answer_uncertainty(v))
-    L.extend(_answer_conditions(res))
+    L.extend(answer_conditions(res))
     L.append(f"Pareto front of the fixed designs (touchdown error vs DSP): {', '.join(f'`{n}`' for n in res['pareto_dsp'])}; "
              f"vs BRAM18: {', '.join(f'`{n}`' for n in res['pareto_bram'])}.\n")
     if res.get("failed"):
@@ -127,7 +127,7 @@ def render_markdown(res: dict, figures: list[str]) -> str:
     if any(d.get("noise_error") for d in designs):
         L.append("")
 
-    L.extend(_conditions_section(res))
+    L.extend(conditions_section(res))
     L.append("## Stage statistics (bit-accurate vs float reference)\n")
     L.append("| design | FFT 1024² SQNR (dB) | FFT overflows | fft_match peak = float | warp ≤ 1 grey level | "
              "warp max err | NCC score max err | NCC peak = float | subpixel σ fixed / float (px) |")
@@ -392,7 +392,7 @@ _STAT_LABEL = {"lost": "lost (coarse alignment never held in a phase)", "ml_acce
                "nees_velocity": "velocity NEES", "nees_attitude": "attitude NEES"}
 
 
-def _answer_conditions(res: dict) -> list[str]:
+def answer_conditions(res: dict) -> list[str]:
     cd = res.get("conditions")
     if not cd or not cd.get("departures"):
         return []
@@ -408,7 +408,7 @@ def _answer_conditions(res: dict) -> list[str]:
     return ["\n".join(L) + "\n"]
 
 
-def _conditions_section(res: dict) -> list[str]:
+def conditions_section(res: dict) -> list[str]:
     cd = res.get("conditions")
     if not cd or not cd.get("designs"):
         return []
@@ -468,7 +468,7 @@ _COND_PANELS = (("ml_accept", "ML acceptance"), ("coarse_success", "coarse-align
                 ("ml_outlier_rate", "ML outlier rate"), ("touchdown_pos_m", "touchdown error (m)"))
 
 
-def _fig_conditions(res, out):
+def fig_conditions(res, out):
     cd = res.get("conditions")
     if not cd or not cd.get("designs"):
         return None

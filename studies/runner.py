@@ -227,7 +227,7 @@ def run_tasks(fn: Callable[[dict], dict], tasks: list[dict], out: str | Path | N
                 if rec["ok"] and _same_task(rec["task"], by_key[k]):
                     done[k] = rec
     todo = [t for t in tasks if t["key"] not in done]
-    bar = _bar(len(tasks), desc, progress, initial=len(done))
+    bar = progress_bar(len(tasks), desc, progress, initial=len(done))
 
     def keep(rec):
         done[rec["key"]] = rec
@@ -257,7 +257,7 @@ def run_tasks(fn: Callable[[dict], dict], tasks: list[dict], out: str | Path | N
     return [done[k] for k in keys if k in done]
 
 
-from fixedpoint.outdir import Terminated, _raise_terminated  # noqa: E402,F401 - one SIGTERM policy
+from fixedpoint.outdir import Terminated, raise_terminated  # noqa: E402,F401 - one SIGTERM policy
 
 
 def _run_local(fn, todo, workers, keep, root=None):
@@ -266,7 +266,7 @@ def _run_local(fn, todo, workers, keep, root=None):
     results kept so far stay, and the same command resumes."""
     ctx = mp.get_context("spawn")  # numba's worker threads and fork do not mix
     main = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGTERM, _raise_terminated) if main else None
+    old = signal.signal(signal.SIGTERM, raise_terminated) if main else None
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
     try:
         futs = {pool.submit(_call, fn, t, root): t for t in todo}
@@ -312,7 +312,7 @@ def _run_dask(fn, todo, scheduler, keep, root=None):
             client.close()
 
 
-def _bar(total, desc, progress, initial=0):
+def progress_bar(total, desc, progress, initial=0):
     if not progress:
         return None
     if not sys.stderr.isatty() and os.environ.get("VISINAV_PROGRESS") != "1":

@@ -60,7 +60,8 @@ def cell_key(design: str, rate, latency: float, seed: int) -> str:
 
 
 # -- task functions (module level: picklable for the process pool and Dask) ----------------------
-def _spec(d: dict) -> DesignSpec:
+def design_spec(d: dict) -> DesignSpec:
+    """The :class:`DesignSpec` of a task's ``spec`` dict (tasks carry plain dicts: picklable)."""
     return DesignSpec(**d)
 
 
@@ -70,7 +71,7 @@ def stage_task(task: dict) -> dict:
 
     from frontend import fft_stats, warp_ncc_stats
 
-    design = _spec(task["spec"]).build()
+    design = design_spec(task["spec"]).build()
     seed, n = int(task["seed"]), int(task["cases"])
     t0 = time.perf_counter()
     fcore = design.fft_match.fft
@@ -98,7 +99,7 @@ def loop_task(task: dict) -> dict:
     from .descend_cli import write_descent
     from .montecarlo import task_dir
 
-    spec = _spec(task["spec"])
+    spec = design_spec(task["spec"])
     design = spec.build() if spec.frontend == "fixed" else None
     fe = make_frontend(spec.frontend, design=design, config={"stages": dict(spec.stages)})
     out, rel = task_dir(task)
@@ -182,7 +183,8 @@ def _median(vals):
     return float(np.median(a)) if a.size else None
 
 
-def _phase(res, name, what):
+def phase_value(res, name, what):
+    """Field ``what`` of the phase row ``name`` of one landing's results (None without that row)."""
     for p in res["phases"]:
         if p["name"] == name:
             return p[what]
@@ -195,14 +197,14 @@ def summarize_runs(results: list[dict]) -> dict:
     if not results:
         return out
     for name in ("touchdown", "end_ml1", "end_ml2", "begin_ml2", "begin_of"):
-        out[f"{name}_pos_m"] = _median([_phase(r, name, "pos_err") for r in results])
-        out[f"{name}_vel_mps"] = _median([_phase(r, name, "vel_err") for r in results])
+        out[f"{name}_pos_m"] = _median([phase_value(r, name, "pos_err") for r in results])
+        out[f"{name}_vel_mps"] = _median([phase_value(r, name, "vel_err") for r in results])
     for k in ("position", "velocity", "attitude"):
         out[f"nees_{k}"] = float(np.mean([r["nees"][k] for r in results]))
-    out["touchdown_pos_each"] = [_phase(r, "touchdown", "pos_err") for r in results]
+    out["touchdown_pos_each"] = [phase_value(r, "touchdown", "pos_err") for r in results]
     # per seed, for the paired comparisons over common random numbers (studies.stats)
     out["seeds"] = [int(r["seed"]) for r in results]
-    out["touchdown_vel_each"] = [_phase(r, "touchdown", "vel_err") for r in results]
+    out["touchdown_vel_each"] = [phase_value(r, "touchdown", "vel_err") for r in results]
     out["ml_used"] = _median([r["counts"]["ml_used"] for r in results])
     return out
 

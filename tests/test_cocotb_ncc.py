@@ -150,7 +150,7 @@ def test_rsqrt_unit_matches_the_live_model(tmp_path, name):
 def test_rsqrt_bench_catches_a_wrong_unit(tmp_path):
     """The default unit with one seed ROM word one LSB high (address 300 of 768): the bench
     names the y word that differs; the parameters the run checks are unchanged."""
-    from vectors.rtl_replay import rsqrt_lut_text
+    from hdl_models.rsqrt import rsqrt_lut_text
 
     xw, rs = RSQRT_RUNS["default"]
     words = rsqrt_lut_text(rs["lut_bits"], rs["frac"]).splitlines()

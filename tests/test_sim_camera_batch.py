@@ -9,7 +9,7 @@ implementation, kept here verbatim as the reference.
 import numpy as np
 import pytest
 
-from sim.camera import Camera, _distort_jacobian, distort, measured_pixels, undistort
+from sim.camera import Camera, distort_jacobian, distort, measured_pixels, undistort
 from sim.config import scenario_config
 
 
@@ -21,7 +21,7 @@ def _undistort_ref(xy_d, dist, iterations=20, tol=1e-13):
     p = xd.copy()
     for _ in range(iterations):
         f = distort(p, dist) - xd
-        j11, j12, j21, j22 = _distort_jacobian(p[:, 0], p[:, 1], dist)
+        j11, j12, j21, j22 = distort_jacobian(p[:, 0], p[:, 1], dist)
         det = j11 * j22 - j12 * j21
         dx = (j22 * f[:, 0] - j12 * f[:, 1]) / det
         dy = (-j21 * f[:, 0] + j11 * f[:, 1]) / det

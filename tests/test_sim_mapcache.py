@@ -105,8 +105,8 @@ def test_a_payload_with_its_hash_recomputed_but_another_key_is_refused(cache, ca
 
 
 def test_key_follows_config_and_seed():
-    d = mapcache._code_version()
-    assert d == mapcache._code_version()
+    d = mapcache.code_version()
+    assert d == mapcache.code_version()
     from fixedpoint.settings import to_dict
 
     base = mapcache.map_key(to_dict(CFG), 3, "fine", {"size": 240})
@@ -133,7 +133,7 @@ def test_cache_is_pruned_least_recently_used_first(tmp_path, monkeypatch):
         os.utime(tmp_path / name, (10 + i, 10 + i))
     os.utime(tmp_path / "a.npz", (50, 50))       # used last: kept
     monkeypatch.setenv("VISINAV_CACHE_MAX_MB", str(250 / 1e6))
-    mapcache._prune(tmp_path, keep=tmp_path / "b.npz")   # b: just written, never deleted
+    mapcache.prune_cache(tmp_path, keep=tmp_path / "b.npz")   # b: just written, never deleted
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npz", "b.npz"]
 
 

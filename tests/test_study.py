@@ -164,7 +164,7 @@ def _toml(v):
     return json.dumps(v)
 
 
-def _tiny(tmp_path, **study):
+def tiny_study(tmp_path, **study):
     # one pristine condition, a frame per kind and one landing each: the conditions pass at its smallest
     s = {"scenario": "short", "seeds": 1, "sweep_seeds": 1, "closed_loop_seeds": 0, "rates_hz": [5], "latencies_s": [0.0],
          "stage_cases": 2, "conditions": [{"sun_elevation_deg": 55.0, "map_scale": 0.0}], "condition_frames": 1,
@@ -181,7 +181,7 @@ def _tiny(tmp_path, **study):
 def test_failed_run_is_reported_with_design_and_seed_and_resume_retries_it(tmp_path, monkeypatch):
     import studies.study as st
 
-    cfg = load_study(_tiny(tmp_path))
+    cfg = load_study(tiny_study(tmp_path))
     real = st.oracle_task
 
     def flaky(task):
@@ -207,7 +207,7 @@ def test_failed_run_is_reported_with_design_and_seed_and_resume_retries_it(tmp_p
 
 def test_study_on_a_dask_local_cluster(tmp_path):
     distributed = pytest.importorskip("dask.distributed")
-    cfg = load_study(_tiny(tmp_path, rates_hz=[1, 5]))
+    cfg = load_study(tiny_study(tmp_path, rates_hz=[1, 5]))
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
         res = run_study(cfg, tmp_path / "out", scheduler=client, progress=False)
@@ -226,7 +226,7 @@ def test_study_on_a_dask_local_cluster(tmp_path):
 def test_study_end_to_end_with_closed_loop_report_and_figures(tmp_path):
     """A reduced study through the CLI: closed-loop landings measure each design's noise, the
     Monte Carlo draws it, and the report names the cheapest design within tolerance."""
-    f = _tiny(tmp_path, closed_loop_seeds=1, conditions=[{"sun_elevation_deg": 55.0, "map_scale": 0.0},
+    f = tiny_study(tmp_path, closed_loop_seeds=1, conditions=[{"sun_elevation_deg": 55.0, "map_scale": 0.0},
                                                          {"sun_elevation_deg": 15.0, "map_scale": 0.0}],
               condition_frames=2, condition_seeds=2)
     out = tmp_path / "out"

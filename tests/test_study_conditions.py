@@ -190,7 +190,7 @@ def _cond_results():
 
 
 def test_conditions_report_section_and_figure(tmp_path):
-    from studies.report import _answer_conditions, _conditions_section, _fig_conditions
+    from studies.report import answer_conditions, conditions_section, fig_conditions
 
     cd = _cond_results()
     # a design the closed loop lost flies the easiest condition only: the harder ones are "not run"
@@ -200,14 +200,14 @@ def test_conditions_report_section_and_figure(tmp_path):
     res = {"conditions": cd}
     assert cd["departures"]["fixed-12"]["first"]["label"] == "sun 15°, map ×1"
     assert cd["departures"]["fixed-10-scaled"]["first"]["label"] == "sun 55°, map ×0"
-    md = "\n".join(_answer_conditions(res) + _conditions_section(res))
+    md = "\n".join(answer_conditions(res) + conditions_section(res))
     assert "`fixed-12`: **sun 15°, map ×1**, by ML σ" in md
     assert "`fixed-10-scaled`: **sun 55°, map ×0**, by lost" in md
     assert "| `fixed-10-scaled` | sun 55°, map ×0 |" in md and "**lost**" in md
     assert "| `fixed-10-scaled` | sun 15°, map ×1 | not run |" in md
     assert "nan" not in md.lower()
     assert "[" in md  # values carry their CIs
-    p = _fig_conditions(res, tmp_path)
+    p = fig_conditions(res, tmp_path)
     assert p.name == "conditions.png" and p.stat().st_size > 20_000
 
 

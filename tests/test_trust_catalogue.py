@@ -122,7 +122,7 @@ def test_a_record_of_another_task_under_the_same_key_is_not_reused(tmp_path):
 
 
 def test_study_into_an_out_of_another_study_is_refused(tmp_path, capsys):
-    from tests.test_study import _tiny
+    from tests.test_study import tiny_study
 
     d = tmp_path / "out"
     d.mkdir()
@@ -131,7 +131,7 @@ def test_study_into_an_out_of_another_study_is_refused(tmp_path, capsys):
 
     write_marker(d, "study", grows=True)
     claim_out(d, "identity.json", {"scenario": "paper"}, "study")
-    err = refused(capsys, "study", "--config", _tiny(tmp_path), "--workers", 1, "--out", d,
+    err = refused(capsys, "study", "--config", tiny_study(tmp_path), "--workers", 1, "--out", d,
                   match="holds a study of another configuration")
     assert "scenario: 'paper' -> 'short'" in err
 
@@ -474,11 +474,11 @@ def test_killed_worker_is_a_failed_run_and_the_others_are_kept(tmp_path):
 
 
 def test_progress_lines_without_a_terminal(monkeypatch, capsys):
-    from studies.runner import _bar
+    from studies.runner import progress_bar
 
     monkeypatch.setenv("VISINAV_PROGRESS_S", "0.05")
     monkeypatch.delenv("VISINAV_PROGRESS", raising=False)
-    bar = _bar(4, "Monte Carlo", True)
+    bar = progress_bar(4, "Monte Carlo", True)
     bar.update(1)
     time.sleep(0.2)
     bar.update(1)

@@ -77,21 +77,11 @@ def _bilinear_bench(vs, work=None):
     return "tb_bilinear", ["fp_requant.v", "fp_bilinear.v", "tb/tb_bilinear.v"], params
 
 
-def rsqrt_lut_text(lut_bits: int, frac: int) -> str:
-    """ncc_rsqrt's seed ROM as $readmemh text: hdl_models.rsqrt.rsqrt_lut (the model's own table),
-    one word of frac + 1 bits a line. (Built from the model, not committed: its words are rounded
-    floats, and the synthesis flow writes the same text.)"""
-    from hdl_models.rsqrt import rsqrt_lut
-
-    lut = rsqrt_lut(lut_bits, frac)
-    if lut.min() < 0 or int(lut.max()) >= (1 << (frac + 1)):
-        raise RtlError(f"rsqrt seed ROM ({lut_bits}, {frac}) has words beyond F + 1 bits")
-    digits = (frac + 1 + 3) // 4
-    return "".join(format(int(v), f"0{digits}x") + "\n" for v in lut)
-
-
 def write_lut(path: Path, lut_bits: int, frac: int) -> Path:
-    """The seed ROM of hdl_models.rsqrt as a $readmemh file (:func:`rsqrt_lut_text`)."""
+    """The seed ROM of hdl_models.rsqrt as a $readmemh file
+    (:func:`hdl_models.rsqrt.rsqrt_lut_text`)."""
+    from hdl_models.rsqrt import rsqrt_lut_text
+
     path = Path(path)
     path.write_text(rsqrt_lut_text(lut_bits, frac))
     return path

@@ -4,8 +4,8 @@
 ports on each step; ``random_vs_model`` drives seeded random butterflies (the fft_butterfly
 stage's generator: full-range, small and extreme operands, twiddles from the whole ROM, every
 shift of the scaling mode) and compares each step against the model called live: the stage loop
-of the bit-accurate FFT, hdl_models.fft_kernels._stage_checked on a two-point block with the
-multiplier operands from hdl_models.fft._tables - the call vectors/stages/fft_butterfly.py makes.
+of the bit-accurate FFT, hdl_models.fft_kernels.stage_checked on a two-point block with the
+multiplier operands from hdl_models.fft.twiddle_tables - the call vectors/stages/fft_butterfly.py makes.
 """
 
 import numpy as np
@@ -14,7 +14,7 @@ import cocotb
 from cocotb.triggers import Timer
 
 from hdl_models import fft_kernels as K
-from hdl_models.fft import _tables, twiddle_rom
+from hdl_models.fft import twiddle_rom, twiddle_tables
 from vectors.stages import get_stage
 from vectors.stages.fft_butterfly import widths
 from vectors.testbench import Scoreboard, bench_runs, dut_handle, load_vectors, read_parameters
@@ -52,7 +52,8 @@ class Model:
         self.rnd, self.ovf = int(cfg.rounding), int(cfg.overflow)
         c, s = twiddle_rom(cfg)
         self.index = {(int(x), int(y)): i for i, (x, y) in enumerate(zip(c, s))}
-        self.tables = {inv: _tables(cfg.size, cfg.twiddle_width, cfg.twiddle_rounding, bool(inv)) for inv in (0, 1)}
+        self.tables = {inv: twiddle_tables(cfg.size, cfg.twiddle_width, cfg.twiddle_rounding, bool(inv))
+                       for inv in (0, 1)}
         self.xr, self.xi = np.empty(2, np.int64), np.empty(2, np.int64)
         self.tr, self.ti = np.empty(1, np.int64), np.empty(1, np.int64)
 
@@ -62,7 +63,7 @@ class Model:
         self.tr[0], self.ti[0] = twr[self.m - 1][kk], twi[self.m - 1][kk]
         self.xr[0], self.xr[1] = v["a_re"], v["b_re"]
         self.xi[0], self.xi[1] = v["a_im"], v["b_im"]
-        cnt, orm = K._stage_checked(self.xr, self.xi, 1, 1, self.tr, self.ti, self.F, self.F + int(v["shift"]),
+        cnt, orm = K.stage_checked(self.xr, self.xi, 1, 1, self.tr, self.ti, self.F, self.F + int(v["shift"]),
                                     self.w_out, self.rnd, self.ovf)
         return {"x_re": int(self.xr[0]), "y_re": int(self.xr[1]), "x_im": int(self.xi[0]), "y_im": int(self.xi[1]),
                 "overflow": int(cnt), "mag_or": int(orm)}

@@ -22,11 +22,11 @@ overflow                    out  u3.0         out-of-range fits of the four outp
 mag_or                      out  u{W_OUT-1}.0 OR of the outputs' one's-complement magnitudes (BFP detector)
 ==========================  ===  ===========  ==============================================================
 
-The outputs come from the model's own stage loop (``fft_kernels._stage_checked`` on a two-point
+The outputs come from the model's own stage loop (``fft_kernels.stage_checked`` on a two-point
 block: one butterfly, every output fitted and counted - the path the core takes for every frame
 that overflows, and bit-identical to the fast path elsewhere), with the multiplier operands from
-the model's twiddle tables (``fft._tables``, conjugated for the inverse); the bit-accurate model
-has no public single-butterfly function, so this is the smallest entry point that isolates one.
+the model's twiddle tables (``fft.twiddle_tables``, conjugated for the inverse); the bit-accurate
+model has no single-butterfly function, so this is the smallest entry point that isolates one.
 
 Random cases: twiddles drawn from the whole ROM, always including k = 0 (cos 0 saturates to
 1 - 2**-(t-1)) and k = N/4 (-j, exact); operands full-range uniform, small Gaussian and the
@@ -40,7 +40,7 @@ import numpy as np
 
 from fixedpoint import Format
 from hdl_models import fft_kernels as K
-from hdl_models.fft import _tables, twiddle_rom
+from hdl_models.fft import twiddle_rom, twiddle_tables
 from hdl_models.fft_config import FFTScaling, stage_widths
 
 from ..format import VectorError
@@ -136,7 +136,8 @@ class FFTButterflyStage(Stage):
         index = {(int(x), int(y)): i for i, (x, y) in enumerate(zip(c, s))}
         # the multiplier's operands, as the model's stage loops use them: row m-1 of its tables
         # holds the twiddle of ROM index k at position k (conj(W) for the inverse)
-        tables = {inv: _tables(cfg.size, cfg.twiddle_width, cfg.twiddle_rounding, bool(inv)) for inv in (0, 1)}
+        tables = {inv: twiddle_tables(cfg.size, cfg.twiddle_width, cfg.twiddle_rounding, bool(inv))
+                  for inv in (0, 1)}
         n = inputs["a_re"].shape[0]
         out = {p: np.empty(n, np.int64) for p in ("x_re", "x_im", "y_re", "y_im", "overflow", "mag_or")}
         xr = np.empty(2, np.int64)
@@ -151,7 +152,7 @@ class FFTButterflyStage(Stage):
             ti[0] = twi[m - 1][kk]
             xr[0], xr[1] = inputs["a_re"][i], inputs["b_re"][i]
             xi[0], xi[1] = inputs["a_im"][i], inputs["b_im"][i]
-            cnt, orm = K._stage_checked(xr, xi, 1, 1, tr, ti, F, F + int(inputs["shift"][i]), w_out, rnd, ovf)
+            cnt, orm = K.stage_checked(xr, xi, 1, 1, tr, ti, F, F + int(inputs["shift"][i]), w_out, rnd, ovf)
             out["x_re"][i], out["y_re"][i] = xr[0], xr[1]
             out["x_im"][i], out["y_im"][i] = xi[0], xi[1]
             out["overflow"][i] = cnt

@@ -1,0 +1,172 @@
+"""The import rules of docs/architecture.md, checked on the source (every module's AST).
+
+1. Layers: a package imports only the packages below it (``LAYERS``).
+2. No module imports a private name (``_x``) of another module, nor uses one through a module it
+   imported (``mod._x``); a private *module* (``pkg/_tools.py``) serves its own package only.
+3. A float reference (``frontend/*_ref.py``) imports from ``hdl_models`` only the stage contracts
+   (``hdl_models.contracts``): its numbers come from its own float code.
+
+Function-local imports count as much as those at the top of a file.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("fixedpoint", "sim", "estimator", "hdl_models", "vectors", "frontend", "studies")
+SCANNED = PACKAGES + ("tests", "benchmarks")
+
+#: What each package may import of the others (docs/architecture.md, "Layers"); tests/ and
+#: benchmarks/ may import any of them.
+LAYERS = {
+    "fixedpoint": set(),
+    "sim": {"fixedpoint"},
+    "estimator": {"fixedpoint", "sim"},
+    "hdl_models": {"fixedpoint"},
+    "vectors": {"fixedpoint", "hdl_models"},
+    "frontend": {"fixedpoint", "sim", "estimator", "hdl_models", "vectors"},
+    "studies": {"fixedpoint", "sim", "estimator", "hdl_models", "vectors", "frontend"},
+}
+
+#: PENDING: estimator/ and studies/descend.py are being reworked by another change (issue 15,
+#: items 5 and 6); their private names (imported by them, or from them) are allowed until it
+#: lands. Remove these entries then; nothing else may be added here.
+PENDING = ("estimator", "studies.descend")
+
+
+def _modules():
+    for top in SCANNED:
+        for path in sorted((ROOT / top).rglob("*.py")):
+            rel = path.relative_to(ROOT)
+            parts = list(rel.with_suffix("").parts)
+            is_pkg = parts[-1] == "__init__"
+            if is_pkg:
+                parts = parts[:-1]
+            yield path, ".".join(parts), is_pkg
+
+
+def _is_module(dotted: str) -> bool:
+    p = ROOT.joinpath(*dotted.split("."))
+    return p.with_suffix(".py").is_file() or (p / "__init__.py").is_file()
+
+
+def _private(part: str) -> bool:
+    return part.startswith("_") and not (part.startswith("__") and part.endswith("__"))
+
+
+def _pending(module: str) -> bool:
+    return any(module == p or module.startswith(p + ".") for p in PENDING)
+
+
+def imports(tree: ast.AST, module: str, is_pkg: bool):
+    """(line, imported dotted name) of every import in ``tree``: ``a.b`` for ``import a.b`` and
+    ``a.b.c`` for ``from a.b import c`` (relative imports resolved against ``module``)."""
+    package = module.split(".") if is_pkg else module.split(".")[:-1]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                yield node.lineno, a.name
+        elif isinstance(node, ast.ImportFrom):
+            base = package[:len(package) - node.level + 1] if node.level else []
+            target = ".".join(base + ([node.module] if node.module else []))
+            for a in node.names:
+                if a.name != "*":
+                    yield node.lineno, f"{target}.{a.name}"
+
+
+def private_uses(tree: ast.AST, module: str, is_pkg: bool) -> list[tuple[int, str]]:
+    """Private names of other modules that ``module`` imports or reads (``mod._x``)."""
+    out = []
+    bound = {}  # local name -> dotted name of one of our modules
+    for line, name in imports(tree, module, is_pkg):
+        parts = name.split(".")
+        if parts[0] not in SCANNED:
+            continue
+        for i, part in enumerate(parts):
+            if not _private(part):
+                continue
+            owner = ".".join(parts[:i])  # the module (or package) that holds the private name
+            if i < len(parts) - 1 or _is_module(name):  # a private module: its own package may use it
+                if module == owner or module.startswith(owner + "."):
+                    continue
+            if not (_pending(module) or _pending(owner)):
+                out.append((line, name))
+            break
+    for node in ast.walk(tree):  # names an import binds to one of our modules
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            pairs = list(imports(ast.Module(body=[node], type_ignores=[]), module, is_pkg))
+            for a, (_, name) in zip(node.names, pairs):
+                local = a.asname or (a.name.split(".")[0] if isinstance(node, ast.Import) else a.name)
+                target = name if isinstance(node, ast.ImportFrom) or a.asname else local
+                if target.split(".")[0] in SCANNED and _is_module(target):
+                    bound[local] = target
+    for node in ast.walk(tree):
+        if not (isinstance(node, ast.Attribute) and _private(node.attr)):
+            continue
+        chain, v = [], node.value  # mod.sub._x: the dotted name the attribute is read from
+        while isinstance(v, ast.Attribute):
+            chain.insert(0, v.attr)
+            v = v.value
+        if not (isinstance(v, ast.Name) and v.id in bound):
+            continue
+        owner = ".".join([bound[v.id]] + chain)
+        if _is_module(owner) and owner != module and not (_pending(module) or _pending(owner)):
+            out.append((node.lineno, f"{owner}.{node.attr}"))
+    return out
+
+
+def _parse(path: Path) -> ast.AST:
+    return ast.parse(path.read_text(encoding="utf-8"), str(path))
+
+
+def test_no_module_uses_a_private_name_of_another():
+    bad = []
+    for path, module, is_pkg in _modules():
+        for line, name in private_uses(_parse(path), module, is_pkg):
+            bad.append(f"{path.relative_to(ROOT)}:{line}: {name}")
+    assert not bad, ("private names used across modules (make the name public where it is shared "
+                     "API, or move it):\n" + "\n".join(bad))
+
+
+def test_imports_point_down_the_layers():
+    bad = []
+    for path, module, is_pkg in _modules():
+        top = module.split(".")[0]
+        if top not in LAYERS:
+            continue
+        for line, name in imports(_parse(path), module, is_pkg):
+            other = name.split(".")[0]
+            if other in LAYERS and other != top and other not in LAYERS[top]:
+                bad.append(f"{path.relative_to(ROOT)}:{line}: {top} imports {name}")
+    assert not bad, "imports against the layers of docs/architecture.md:\n" + "\n".join(bad)
+
+
+def test_float_references_import_only_the_stage_contracts():
+    refs = sorted((ROOT / "frontend").glob("*_ref.py"))
+    assert len(refs) >= 4  # fft, fft_match, warp, ncc
+    bad = []
+    for path in refs:
+        module = f"frontend.{path.stem}"
+        for line, name in imports(_parse(path), module, False):
+            if name.split(".")[0] == "hdl_models" and not name.startswith("hdl_models.contracts."):
+                bad.append(f"{path.relative_to(ROOT)}:{line}: {name}")
+    assert not bad, ("a float reference imports from hdl_models more than the stage contracts "
+                     "(hdl_models.contracts):\n" + "\n".join(bad))
+
+
+@pytest.mark.parametrize("source,module,found", [
+    ("from hdl_models.fft import _tables", "vectors.x", ["hdl_models.fft._tables"]),
+    ("def f():\n    from .kernels import (a,\n        _b)\n", "sim.surface", ["sim.kernels._b"]),
+    ("from . import fft_kernels as K\nK._mag(1)", "hdl_models.fft_match", ["hdl_models.fft_kernels._mag"]),
+    ("import studies.plots\nstudies.plots._plt()", "studies.x", ["studies.plots._plt"]),
+    ("from tests._tools import require_tool", "tests.test_rtl", []),  # a private module, its own package
+    ("from estimator._blas import single_threaded_blas", "benchmarks.bench_estimator", []),  # pending
+    ("from .propagation import _cov_kernel", "estimator.ekf", []),  # pending
+    ("from __future__ import annotations\nfrom fixedpoint import Format", "sim.x", []),
+])
+def test_the_private_name_check_itself(source, module, found):
+    assert [name for _, name in private_uses(ast.parse(source), module, False)] == found
