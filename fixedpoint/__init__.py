@@ -1,6 +1,6 @@
 """The number system of the workbench: fixed-point formats, rounding and overflow.
 
-Contract 1 of docs/design.md. Values travel as raw two's-complement integers in ``int64`` numpy arrays;
+Contract 1 of docs/architecture.md. Values travel as raw two's-complement integers in ``int64`` numpy arrays;
 value = raw * 2**-frac. Every quantization point names its rounding and overflow mode, and every
 quantizing call counts its overflows. Scalar ``numba.njit`` primitives (``fixedpoint.kernels``) serve
 the stage kernels in ``hdl_models``.

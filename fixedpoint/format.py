@@ -1,4 +1,4 @@
-"""Fixed-point formats and the names of rounding and overflow modes (contract 1 of docs/design.md)."""
+"""Fixed-point formats and the names of rounding and overflow modes (contract 1 of docs/architecture.md)."""
 
 from __future__ import annotations
 

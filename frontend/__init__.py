@@ -2,5 +2,7 @@
 
 Each FPGA stage has a float64 reference here with the same signature as its bit-accurate model in
 ``hdl_models``, so the pipeline (Harris corners, the mapped-landmark matcher, the opportunistic
-feature tracker) can run either behind one interface.
+feature tracker) can run either behind one interface. A reference shares with its model only the
+stage contract (``hdl_models.contracts``: configuration, result type, input checks, peak rule);
+its numbers come from its own float code (docs/architecture.md).
 """

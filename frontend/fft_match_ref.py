@@ -3,9 +3,10 @@
 ``fft_match(template_u8, map_u8, cfg, map_spectrum=None)`` computes OpenCV's ``TM_CCOEFF_NORMED``
 surface in float64 the same way the hardware does - zero-mean template, cross-correlation through
 numpy FFTs of the M x M window, normalization by the window's exact box sums, OpenCV's rule for
-scores beyond 1 - and returns the same :class:`~hdl_models.contracts.fft_match.FFTMatchResult` (float
-``peak``/``second``/``score``, ``score_format = None``), so a pipeline reads ``offset``,
-``peak_value`` and ``ambiguity`` identically from either implementation.
+scores beyond 1, the contract's peak rule - and returns the same
+:class:`~hdl_models.contracts.fft_match.FFTMatchResult` (float ``peak``/``second``/``score``,
+``score_format = None``), so a pipeline reads ``offset``, ``peak_value`` and ``ambiguity``
+identically from either implementation.
 """
 
 from __future__ import annotations

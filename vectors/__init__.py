@@ -1,4 +1,4 @@
-"""HDL test-vector sets: write, read and check (contract 2 of docs/design.md).
+"""HDL test-vector sets: write, read and check (contract 2 of docs/architecture.md).
 
 A vector set is a directory holding ``manifest.json`` (schema ``visinav-vectors/1``) and one
 ``<port>.hex`` file per port. ``golden/`` holds the committed regression sets.

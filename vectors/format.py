@@ -1,6 +1,6 @@
 """The vector-set file format: ``manifest.json`` plus one ``<port>.hex`` per port.
 
-Contract 2 of docs/design.md. A ``.hex`` file holds one element per line: the two's complement raw value
+Contract 2 of docs/architecture.md. A ``.hex`` file holds one element per line: the two's complement raw value
 masked to ``word`` bits, lowercase hex, zero-padded to ceil(word/4) digits, elements in C order
 over the port's ``shape`` (first axis: the case). That is what Verilog's ``$readmemh`` reads.
 

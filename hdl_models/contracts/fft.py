@@ -82,6 +82,7 @@ class FFTResult:
 
 # -- input checks ---------------------------------------------------------------------------------
 def check_cfg(cfg) -> FFTConfig:
+    """``cfg`` if it is an FFTConfig; FFTError otherwise."""
     if not isinstance(cfg, FFTConfig):
         raise FFTError(f"cfg must be an FFTConfig, got {type(cfg).__name__}")
     return cfg
@@ -127,6 +128,8 @@ def check_values(re, im, cfg: FFTConfig) -> None:
 
 
 def range_error(a, cfg: FFTConfig, name: str):
+    """Raise the FFTError that names how many values of ``a`` lie outside ``cfg.input`` and the
+    first of them."""
     try:  # as_raw's message names the count and the first offending index
         as_raw(a, cfg.input, f"fft input {name}")
     except Exception as exc:  # FixedPointError: re-raised as the stage's error
@@ -135,6 +138,7 @@ def range_error(a, cfg: FFTConfig, name: str):
 
 
 def check_inverse(inverse) -> bool:
+    """The ``inverse`` flag as a bool; FFTError unless it is True or False."""
     if not isinstance(inverse, (bool, np.bool_)):
         raise FFTError(f"inverse must be True or False, got {inverse!r}")
     return bool(inverse)

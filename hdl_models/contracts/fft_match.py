@@ -125,6 +125,7 @@ class FFTMatchResult:
 
 # -- input checks --------------------------------------------------------------------------------
 def check_cfg(cfg) -> FFTMatchConfig:
+    """``cfg`` if it is an FFTMatchConfig; FFTError otherwise."""
     if not isinstance(cfg, FFTMatchConfig):
         raise FFTError(f"cfg must be an FFTMatchConfig, got {type(cfg).__name__}")
     return cfg
@@ -166,10 +167,13 @@ def check_images(template_u8, map_u8, cfg: FFTMatchConfig) -> tuple[np.ndarray, 
 
 
 def map_digest(I: np.ndarray) -> str:
+    """sha256 of a map window's bytes (a stored spectrum names the map it was computed from)."""
     return hashlib.sha256(I.astype(np.uint8).tobytes()).hexdigest()
 
 
 def check_spectrum(spec, cfg: FFTMatchConfig, I: np.ndarray | None, fixed: bool) -> None:
+    """FFTError unless ``spec`` is a MapSpectrum of this configuration, of the kind ``fixed``
+    says (bit-accurate or float) and, when the map ``I`` is given, of that map."""
     if not isinstance(spec, MapSpectrum):
         raise FFTError(f"map_spectrum must be a MapSpectrum, got {type(spec).__name__}")
     if spec.config != cfg:
@@ -210,7 +214,10 @@ def peaks(score, radius: int):
     s = np.asarray(score)
     k0, k1 = s.shape
     row, col = divmod(int(np.argmax(s)), k1)
-    far = (np.abs(np.arange(k0) - row) > radius)[:, None] | (np.abs(np.arange(k1) - col) > radius)[None, :]
-    found = bool(far.any())
-    second = s[far].max() if found else s[0, 0]
+    lo, hi = max(row - radius, 0), row + radius + 1  # the rows within the radius
+    left, right = max(col - radius, 0), col + radius + 1
+    # outside the zone: the rows above and below it (whole), the columns left and right of it
+    parts = [p for p in (s[:lo], s[hi:], s[lo:hi, :left], s[lo:hi, right:]) if p.size]
+    found = bool(parts)
+    second = max(p.max() for p in parts) if found else s[0, 0]
     return row, col, s[row, col], second, found

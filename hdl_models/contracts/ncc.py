@@ -241,7 +241,7 @@ class NCCResult:
 
 #: Per-case counters of a correlation (``NCCResult.per_case``), in kernel column order.
 CASE_COUNTS = ("flat_windows", "flat_templates", "score_overflow", "norm_overflow", "subpixel_edge",
-           "subpixel_degenerate", "subpixel_clamped", "subpixel_overflow")
+               "subpixel_degenerate", "subpixel_clamped", "subpixel_overflow")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -249,6 +249,7 @@ CASE_COUNTS = ("flat_windows", "flat_templates", "score_overflow", "norm_overflo
 
 
 def check_cfg(cfg) -> NCCConfig:
+    """``cfg``, or the default design's section for None; NCCError for anything else."""
     if cfg is None:
         return NCCConfig()
     if not isinstance(cfg, NCCConfig):

@@ -260,6 +260,7 @@ class WarpResult:
 
 # -- input checks ----------------------------------------------------------------------------------
 def check_cfg(cfg) -> WarpConfig:
+    """``cfg``, or the default design's section for None; WarpError for anything else."""
     if cfg is None:
         return WarpConfig()
     if not isinstance(cfg, WarpConfig):
@@ -304,6 +305,7 @@ def broadcast_warps(src: np.ndarray, H: np.ndarray, what: str):
 
 
 def output_corners(ty, tx):
+    """(x, y) of the four corner pixels of a ty x tx output, float64 [4, 2]."""
     return np.array([[0, 0], [tx - 1, 0], [0, ty - 1], [tx - 1, ty - 1]], dtype=np.float64)
 
 
@@ -359,6 +361,7 @@ def normalize_homography(H, out_shape) -> np.ndarray:
 
 
 def check_flag(v, name: str) -> bool:
+    """A keyword flag (``keep_coords``) as a bool; WarpError unless it is True or False."""
     if not isinstance(v, (bool, np.bool_)):
         raise WarpError(f"{name} must be True or False, got {v!r}")
     return bool(v)

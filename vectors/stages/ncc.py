@@ -1,6 +1,6 @@
 """The NCC correlator as a vector stage: ``template`` and ``window`` in, scores and peak out.
 
-Ports (contract 2 of docs/design.md, first axis the case; T, W the template and window sides, at most
+Ports (contract 2 of docs/architecture.md, first axis the case; T, W the template and window sides, at most
 ``ncc.template_size`` and ``ncc.window_size``; R = W - T + 1):
 
 - in  ``template`` [N, T, T] u8.0, ``window`` [N, W, W] u8.0.

@@ -1,6 +1,6 @@
 """The template warp as a vector stage: ``src`` and ``H`` in, ``dst``, ``coords``, ``border`` out.
 
-Ports (contract 2 of docs/design.md, first axis the case; S = the source side, T = ``warp.out_size``):
+Ports (contract 2 of docs/architecture.md, first axis the case; S = the source side, T = ``warp.out_size``):
 
 - in  ``src`` [N, S, S] u8.0: the source image.
 - in  ``H`` [N, 3, 3] in ``warp.h_fmt``: the raw homography coefficients (output pixel (x, y, 1)
