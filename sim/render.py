@@ -392,7 +392,7 @@ class RayCaster:
             a = r @ M.T
             lam = (d_plane - n_inC0 @ c) / np.maximum(a @ n_inC0, 1e-9)
             P = c[None, :] + lam[:, None] * a
-            uv.append(cam.project(P) if np.all(P[:, 2] > 0) else np.zeros((len(xs), 2)))
+            uv.append(cam.project(P) if np.all(P[:, 2] > 0) else np.zeros((len(r), 2)))
         return float(np.max(np.linalg.norm(uv[1] - uv[0], axis=1)))
 
 
