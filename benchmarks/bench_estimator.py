@@ -26,7 +26,7 @@ import scipy.linalg
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from estimator import CameraModel, Ekf, FilterParams, OfTrack, Planet  # noqa: E402
-from estimator._blas import single_threaded_blas  # noqa: E402
+from estimator.blas import single_threaded_blas  # noqa: E402
 from estimator.quaternion import quat_to_rot, rot_to_quat  # noqa: E402
 
 DESCENT_S = 376.0

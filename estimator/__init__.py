@@ -42,7 +42,7 @@ spinning body frame: at 360 °/s that would cost 20× more drift); Φ's attitude
 eq. 11 and its velocity/position rows the linearized RK4 of the estimate, so Φ is the derivative
 of the propagated estimate; the gravity gradient is re-evaluated every
 ``params.gravity_gradient_every`` steps; the filter's small LAPACK calls run single-threaded on
-the calling thread (``estimator._blas``), because threaded OpenBLAS on a loaded machine made them
+the calling thread (``estimator.blas``), because threaded OpenBLAS on a loaded machine made them
 20–40× slower. Not implemented: first-estimates Jacobians (FEJ).
 
 Lower level (OpenVINS ``StateHelper`` style): ``State``/``Clone`` (passive container) and

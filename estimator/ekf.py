@@ -22,14 +22,14 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from ._blas import single_threaded_blas
+from .blas import single_threaded_blas
 from .errors import EstimatorError, ImuGapError, ImuOrderError, ImuValueError, UnknownCloneError
 from .health import HealthEvent, HealthMonitor, check_and_repair
 from .measurements import (TRI_BEHIND, TRI_OK, nullspace_project, project_jacobians, qr_compress,
                            triangulate)
 from .params import CameraModel, FilterParams, Planet
-from .propagation import _cov_kernel, _step_kernel
-from .quaternion import _qmul, _qnormalize, _quat_to_rot, _skew, _small_angle_quat
+from .propagation import cov_kernel, step_kernel
+from .quaternion import qmul_kernel, qnormalize_kernel, quat_to_rot_kernel, skew_kernel, small_angle_quat_kernel
 from .state import CLONE_DIM, IMU_DIM, Clone, State
 from .state_helper import (add_consider, augment_clone, extend_consider, gain_rows, inject_correction,
                            joseph_update, kalman_gain, schmidt_gain, shrink_consider)
@@ -215,7 +215,7 @@ class Ekf:
         q = np.asarray(q_GtoB, dtype=np.float64).reshape(-1)
         if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) < 1e-9:
             raise EstimatorError(f"q_GtoB must be a finite non-zero 4-vector, got {q_GtoB}")
-        x[0:4] = _qnormalize(q)
+        x[0:4] = qnormalize_kernel(q)
         for sl, val, name in ((slice(4, 7), b_g, "b_g"), (slice(7, 10), v_BinG, "v_BinG"),
                               (slice(10, 13), b_a, "b_a"), (slice(13, 16), p_BinG, "p_BinG")):
             if val is not None:
@@ -385,14 +385,14 @@ class Ekf:
                 self._gg_age = 0
             self._gg_age += 1
             Gg = self._Gg
-            finite = _step_kernel(st.x, ws, as_, w1, a1, dt, self._omega_G, g0, Gg, self._psd,
+            finite = step_kernel(st.x, ws, as_, w1, a1, dt, self._omega_G, g0, Gg, self._psd,
                                   self._x_new, self._Phi, self._Qd)
             if not finite:
                 raise EstimatorError(
                     f"propagation to t={t1} produced a non-finite state (gravity callable returned "
                     f"{g0}); the estimate was {st.x}")
             st.x[:] = self._x_new
-            ok = _cov_kernel(st.P, self._Phi, self._Qd)
+            ok = cov_kernel(st.P, self._Phi, self._Qd)
             st.t = t1
             self.counts["propagation_steps"] += 1
             self._steps_since_check += 1
@@ -465,12 +465,12 @@ class Ekf:
     def _make_clone(self, cid: int, t: float) -> None:
         st = self.state
         q = st.x[0:4]
-        C = _quat_to_rot(q)
-        q_GtoC = _qnormalize(_qmul(self._q_BtoC, q))          # eq. 12
+        C = quat_to_rot_kernel(q)
+        q_GtoC = qnormalize_kernel(qmul_kernel(self._q_BtoC, q))          # eq. 12
         p_CinG = st.x[13:16] + C.T @ self._p_CinB             # eq. 13
         J = np.zeros((CLONE_DIM, IMU_DIM))
         J[0:3, 0:3] = self._R_BtoC
-        J[3:6, 0:3] = -C.T @ _skew(self._p_CinB)
+        J[3:6, 0:3] = -C.T @ skew_kernel(self._p_CinB)
         J[3:6, 12:15] = np.eye(3)
         while len(st.clones) >= self.params.window:
             self.marginalize(st.clone_ids[0])
@@ -726,7 +726,7 @@ class Ekf:
         ``σ² I + Hp Σ_L Hpᵀ`` (the landmark's own map error seen in the image).
         """
         cam = self.camera
-        R = _quat_to_rot(q_GtoC)
+        R = quat_to_rot_kernel(q_GtoC)
         uv_hat, Hth, Hp, pc = project_jacobians(R, p_CinG, p_LinG, cam.fx, cam.fy, cam.cx, cam.cy)
         parts = [Hth, Hp] + [-Hp if J is None else -Hp @ J for _, J in maps] + [J for _, J in pix]
         H = np.concatenate(parts, axis=2)
@@ -839,7 +839,7 @@ class Ekf:
     def _clone_cache(self) -> dict:
         """{clone id: (position in the window, C(q_GtoC), p_CinG)} for the current update."""
         if self._cache is None:
-            self._cache = {cid: (i, _quat_to_rot(c.q_GtoC), c.p_CinG)
+            self._cache = {cid: (i, quat_to_rot_kernel(c.q_GtoC), c.p_CinG)
                            for i, (cid, c) in enumerate(self.state.clones.items())}
         return self._cache
 
@@ -972,7 +972,7 @@ class Ekf:
                 for b in ml_blocks:
                     c = st.clones[b.clone_id]
                     j = col[b.clone_id]
-                    q = _qnormalize(_qmul(_small_angle_quat(delta_c[j:j + 3]), c.q_GtoC))
+                    q = qnormalize_kernel(qmul_kernel(small_angle_quat_kernel(delta_c[j:j + 3]), c.q_GtoC))
                     pC = c.p_CinG + delta_c[j + 3:j + 6]
                     # estimated camera blocks: the pixels as the iterate's calibration corrects them
                     uv = b.corrected_uv({n: delta_c[col[n]:col[n] + J.shape[2]] for n, J in b.pix
@@ -1035,7 +1035,7 @@ class Ekf:
             for b in ml_blocks:
                 c = st.clones[b.clone_id]
                 j = col[b.clone_id]
-                q = _qnormalize(_qmul(_small_angle_quat(delta_c[j:j + 3]), c.q_GtoC))
+                q = qnormalize_kernel(qmul_kernel(small_angle_quat_kernel(delta_c[j:j + 3]), c.q_GtoC))
                 rb, _, _, _ = self._ml_rows(q, c.p_CinG + delta_c[j + 3:j + 6], b.corrected_uv(result[3]),
                                             b.shifted(result[3]), b.sigma, b.maps, b.p_cov, b.pix)
                 ok = np.sum(rb ** 2, axis=1) <= thr

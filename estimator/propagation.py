@@ -37,7 +37,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .quaternion import _quat_to_rot, _skew, _trawny_step
+from .quaternion import quat_to_rot_kernel, skew_kernel, trawny_step_kernel
 
 __all__ = ["propagate_step", "propagate_state"]
 
@@ -181,7 +181,7 @@ def _lyap(W, Avth, Ct, Om, Avp, Q, qdiag, tmp, out):
 
 
 @njit(cache=True)
-def _step_kernel(x, w0, a0, w1, a1, dt, omega_G, g0, Gg, psd, x_out, Phi, Qd):
+def step_kernel(x, w0, a0, w1, a1, dt, omega_G, g0, Gg, psd, x_out, Phi, Qd):
     """Propagate the estimate x (16,) over dt and compute Φ (15, 15) and Q_d (15, 15).
 
     Returns False if the propagated estimate is not finite."""
@@ -190,25 +190,25 @@ def _step_kernel(x, w0, a0, w1, a1, dt, omega_G, g0, Gg, psd, x_out, Phi, Qd):
     v0 = x[7:10].copy()
     ba = x[10:13]
     p0 = x[13:16].copy()
-    Om = _skew(omega_G)
+    Om = skew_kernel(omega_G)
     Om2 = _mm(Om, Om, 1.0)
 
     # --- quaternion: ω̂ = ω_m − b̂_g − C(q̂) ω_G at both ends. C at the end is not known before the
     # step, so a first pass predicts q_{k+1} with C(q_k) and a second pass uses C(q_{k+1}).
-    C0 = _quat_to_rot(q0)
+    C0 = quat_to_rot_kernel(q0)
     cw0 = _mv(C0, omega_G)
     wb0 = _lc1(1.0, w0, -1.0, bg)
     wb1 = _lc1(1.0, w1, -1.0, bg)
     wh0 = _lc1(1.0, wb0, -1.0, cw0)
     wh1 = _lc1(1.0, wb1, -1.0, cw0)
-    q1 = _trawny_step(q0, wh0, wh1, dt)
-    C1 = _quat_to_rot(q1)
+    q1 = trawny_step_kernel(q0, wh0, wh1, dt)
+    C1 = quat_to_rot_kernel(q1)
     wh1 = _lc1(1.0, wb1, -1.0, _mv(C1, omega_G))
-    q1 = _trawny_step(q0, wh0, wh1, dt)
-    C1 = _quat_to_rot(q1)
+    q1 = trawny_step_kernel(q0, wh0, wh1, dt)
+    C1 = quat_to_rot_kernel(q1)
     whm = _lc1(0.5, wh0, 0.5, wh1)
-    qm = _trawny_step(q0, wh0, whm, 0.5 * dt)
-    Cm = _quat_to_rot(qm)
+    qm = trawny_step_kernel(q0, wh0, whm, 0.5 * dt)
+    Cm = quat_to_rot_kernel(qm)
 
     # --- velocity and position: RK4 of eq. 7. The specific force is interpolated in G, not in B:
     # f_G = Cᵀâ is smooth (translational dynamics), while â in B spins with the body; at 360 °/s
@@ -250,14 +250,14 @@ def _step_kernel(x, w0, a0, w1, a1, dt, omega_G, g0, Gg, psd, x_out, Phi, Qd):
 
     # --- F_E at the three stage times (eq. 8); ω_m − b̂_g linearly interpolated like the readings
     wbm = _lc1(0.5, wb0, 0.5, wb1)
-    W0 = _skew(_lc1(-1.0, wb0, 0.0, wb0))
-    Wm = _skew(_lc1(-1.0, wbm, 0.0, wbm))
-    W1 = _skew(_lc1(-1.0, wb1, 0.0, wb1))
+    W0 = skew_kernel(_lc1(-1.0, wb0, 0.0, wb0))
+    Wm = skew_kernel(_lc1(-1.0, wbm, 0.0, wbm))
+    W1 = skew_kernel(_lc1(-1.0, wb1, 0.0, wb1))
     # ∂f/∂δθ = −Cᵀ[â×] = −[f×]Cᵀ; at mid-step with the G-frame interpolation of f, and
     # ∂f/∂b̃_a = −(C0ᵀ + C1ᵀ)/2 there (the linearization of the discrete model used above)
-    A0 = _mm(_skew(f0), C0t, -1.0)
-    Am = _mm(_skew(fm), Cmt, -1.0)
-    A1 = _mm(_skew(f1), C1t, -1.0)
+    A0 = _mm(skew_kernel(f0), C0t, -1.0)
+    Am = _mm(skew_kernel(fm), Cmt, -1.0)
+    A1 = _mm(skew_kernel(f1), C1t, -1.0)
     Cbt = _lc2(0.5, C0t, 0.5, C1t)
     Avp = _lc2(1.0, Gg, -1.0, Om2)
 
@@ -353,7 +353,7 @@ def _step_kernel(x, w0, a0, w1, a1, dt, omega_G, g0, Gg, psd, x_out, Phi, Qd):
 
 
 @njit(cache=True)
-def _cov_kernel(P, Phi, Qd):
+def cov_kernel(P, Phi, Qd):
     """Eq. 9: P_EE ← Φ P_EE Φᵀ + Q_d, P_EC ← Φ P_EC, P_CE = P_ECᵀ, P_CC unchanged (in place).
 
     Returns False if the new P_EE has a non-finite or non-positive diagonal element.
@@ -361,7 +361,7 @@ def _cov_kernel(P, Phi, Qd):
     n = P.shape[0]
     # Φ has identity rows for b_g and b_a and zero blocks elsewhere; dense loops are still cheap
     # (15·15·n multiply-adds) and keep this kernel independent of F's structure.
-    # Φ's structure (see _step_kernel): θ rows only have [δθ, b̃_g] columns, the bias rows are
+    # Φ's structure (see step_kernel): θ rows only have [δθ, b̃_g] columns, the bias rows are
     # the identity, the ṽ and p̃ rows are full. Loop order i, l, j keeps the inner loop contiguous.
     T = np.zeros((15, n))
     for i in range(15):
@@ -438,7 +438,7 @@ def propagate_step(x, w0, a0, w1, a1, dt: float, omega_G, gravity, gravity_gradi
     x1 = np.empty(16)
     Phi = np.empty((15, 15))
     Qd = np.empty((15, 15))
-    _step_kernel(x, np.asarray(w0, float), np.asarray(a0, float), np.asarray(w1, float),
+    step_kernel(x, np.asarray(w0, float), np.asarray(a0, float), np.asarray(w1, float),
                  np.asarray(a1, float), float(dt), np.asarray(omega_G, float), g0, Gg,
                  np.asarray(psd, float), x1, Phi, Qd)
     return x1, Phi, Qd

@@ -12,7 +12,7 @@ Conventions (docs/design.md, docs/estimator.md):
   ``Ω(ω) q = [ω; 0] ⊗ q``, so every integrator built from Ω is a left quaternion product.
 - Small-angle error ``q = δq ⊗ q̂``, ``δq ≈ [½δθ; 1]``, ``C(q) ≈ (I − [δθ×]) C(q̂)``.
 
-The scalar kernels (``_qmul``, ``_quat_to_rot``, ...) are ``numba.njit(cache=True)`` functions on
+The scalar kernels (``qmul_kernel``, ``quat_to_rot_kernel``, ...) are ``numba.njit(cache=True)`` functions on
 float64 1-D arrays, usable inside other kernels; the public functions accept array-likes.
 """
 
@@ -42,7 +42,7 @@ __all__ = [
 
 
 @njit(cache=True)
-def _skew(w):
+def skew_kernel(w):
     S = np.zeros((3, 3))
     S[0, 1] = -w[2]
     S[0, 2] = w[1]
@@ -54,7 +54,7 @@ def _skew(w):
 
 
 @njit(cache=True)
-def _qmul(q, p):
+def qmul_kernel(q, p):
     """JPL product q ⊗ p (Trawny eq. 8)."""
     out = np.empty(4)
     qx, qy, qz, qw = q[0], q[1], q[2], q[3]
@@ -71,7 +71,7 @@ def _qmul(q, p):
 
 
 @njit(cache=True)
-def _qnormalize(q):
+def qnormalize_kernel(q):
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     out = q / n
     # a unique sign keeps logs and comparisons tidy; q and -q are the same rotation
@@ -81,7 +81,7 @@ def _qnormalize(q):
 
 
 @njit(cache=True)
-def _quat_to_rot(q):
+def quat_to_rot_kernel(q):
     """C(q) of Trawny eq. 78: the matrix that maps A-vectors to B-vectors for q = q_AtoB."""
     x, y, z, w = q[0], q[1], q[2], q[3]
     C = np.empty((3, 3))
@@ -98,7 +98,7 @@ def _quat_to_rot(q):
 
 
 @njit(cache=True)
-def _small_angle_quat(dtheta):
+def small_angle_quat_kernel(dtheta):
     """δq = [½δθ; 1] normalized (the update's quaternion correction, Trawny eq. 155)."""
     q = np.empty(4)
     q[0] = 0.5 * dtheta[0]
@@ -109,7 +109,7 @@ def _small_angle_quat(dtheta):
 
 
 @njit(cache=True)
-def _trawny_step(q, w0, w1, dt):
+def trawny_step_kernel(q, w0, w1, dt):
     """One step of Trawny's first-order integrator with the commutator (coning) term.
 
     ``q_{k+1} = (exp(½Ω(ω̄)Δt) + Δt²/48 (Ω(ω₁)Ω(ω₀) − Ω(ω₀)Ω(ω₁))) q_k``, ``ω̄ = (ω₀+ω₁)/2``
@@ -137,7 +137,7 @@ def _trawny_step(q, w0, w1, dt):
     e[0] += k * (w0[1] * w1[2] - w0[2] * w1[1])
     e[1] += k * (w0[2] * w1[0] - w0[0] * w1[2])
     e[2] += k * (w0[0] * w1[1] - w0[1] * w1[0])
-    return _qnormalize(_qmul(e, q))
+    return qnormalize_kernel(qmul_kernel(e, q))
 
 
 # ----------------------------------------------------------------------------- public API
@@ -152,12 +152,12 @@ def _vec(a, n: int, name: str) -> np.ndarray:
 
 def skew(w) -> np.ndarray:
     """Skew-symmetric matrix ``[w×]`` (3, 3) with ``[w×] b = w × b``."""
-    return _skew(_vec(w, 3, "w"))
+    return skew_kernel(_vec(w, 3, "w"))
 
 
 def quat_multiply(q, p) -> np.ndarray:
     """JPL product ``q ⊗ p`` (4,) (Trawny eq. 8); ``C(q ⊗ p) = C(q) C(p)``. Not normalized."""
-    return _qmul(_vec(q, 4, "q"), _vec(p, 4, "p"))
+    return qmul_kernel(_vec(q, 4, "q"), _vec(p, 4, "p"))
 
 
 def quat_inverse(q) -> np.ndarray:
@@ -168,12 +168,12 @@ def quat_inverse(q) -> np.ndarray:
 
 def quat_normalize(q) -> np.ndarray:
     """Unit quaternion with a non-negative scalar part (q and −q are the same rotation)."""
-    return _qnormalize(_vec(q, 4, "q"))
+    return qnormalize_kernel(_vec(q, 4, "q"))
 
 
 def quat_to_rot(q) -> np.ndarray:
     """Rotation matrix ``C(q)`` (3, 3) of Trawny eq. 78; for ``q_AtoB`` it maps A-vectors to B."""
-    return _quat_to_rot(_vec(q, 4, "q"))
+    return quat_to_rot_kernel(_vec(q, 4, "q"))
 
 
 def rot_to_quat(R) -> np.ndarray:
@@ -211,7 +211,7 @@ def rot_to_quat(R) -> np.ndarray:
         q[3] = (C[0, 1] - C[1, 0]) / s
         q[0] = (C[0, 2] + C[2, 0]) / s
         q[1] = (C[1, 2] + C[2, 1]) / s
-    return _qnormalize(q)
+    return qnormalize_kernel(q)
 
 
 def axis_angle_quat(axis, angle: float) -> np.ndarray:
@@ -224,7 +224,7 @@ def axis_angle_quat(axis, angle: float) -> np.ndarray:
 
 def small_angle_quat(dtheta) -> np.ndarray:
     """Error quaternion ``δq = [½δθ; 1]`` normalized (paper eq. 3), (4,)."""
-    return _small_angle_quat(_vec(dtheta, 3, "dtheta"))
+    return small_angle_quat_kernel(_vec(dtheta, 3, "dtheta"))
 
 
 def quat_error_angle(q_true, q_est) -> np.ndarray:
@@ -233,7 +233,7 @@ def quat_error_angle(q_true, q_est) -> np.ndarray:
     With ``q_true = δq ⊗ q̂`` this is the filter's error-state convention (paper eq. 3), so it is
     the attitude block of the true error used for NEES.
     """
-    dq = _qmul(_vec(q_true, 4, "q_true"), quat_inverse(q_est))
+    dq = qmul_kernel(_vec(q_true, 4, "q_true"), quat_inverse(q_est))
     if dq[3] < 0:
         dq = -dq
     return 2.0 * dq[:3]
@@ -243,7 +243,7 @@ def omega_matrix(w) -> np.ndarray:
     """``Ω(ω)`` (4, 4) of the paper's eq. 6 with the sign fixed: ``[[−[ω×], ω], [−ωᵀ, 0]]``."""
     w = _vec(w, 3, "w")
     O = np.zeros((4, 4))
-    O[:3, :3] = -_skew(w)
+    O[:3, :3] = -skew_kernel(w)
     O[:3, 3] = w
     O[3, :3] = -w
     return O
@@ -264,4 +264,4 @@ def integrate_trawny(q, w0, w1, dt: float) -> np.ndarray:
     -------
     (4,) unit quaternion at the end of the step.
     """
-    return _trawny_step(_vec(q, 4, "q"), _vec(w0, 3, "w0"), _vec(w1, 3, "w1"), float(dt))
+    return trawny_step_kernel(_vec(q, 4, "q"), _vec(w0, 3, "w0"), _vec(w1, 3, "w1"), float(dt))

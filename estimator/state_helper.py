@@ -20,8 +20,8 @@ from typing import Hashable, Sequence
 import numpy as np
 import scipy.linalg
 
-from .propagation import _cov_kernel
-from .quaternion import _qmul, _qnormalize, _small_angle_quat
+from .propagation import cov_kernel
+from .quaternion import qmul_kernel, qnormalize_kernel, small_angle_quat_kernel
 from .state import CLONE_DIM, IMU_DIM, Clone, State
 
 __all__ = [
@@ -46,7 +46,7 @@ def propagate_covariance(state: State, Phi: np.ndarray, Qd: np.ndarray) -> bool:
     Returns False when the new ``P_EE`` has a non-finite or non-positive diagonal (the caller
     reports it; see :mod:`estimator.health`).
     """
-    return bool(_cov_kernel(state.P, np.ascontiguousarray(Phi), np.ascontiguousarray(Qd)))
+    return bool(cov_kernel(state.P, np.ascontiguousarray(Phi), np.ascontiguousarray(Qd)))
 
 
 def augment_clone(state: State, clone: Clone, J: np.ndarray, blocks: Sequence[Hashable]) -> None:
@@ -166,7 +166,7 @@ def inject_correction(state: State, dx: np.ndarray) -> None:
     ``δq = [½δθ; 1]`` normalized (eq. 3), for the body and for every clone.
     """
     x = state.x
-    x[0:4] = _qnormalize(_qmul(_small_angle_quat(dx[0:3]), x[0:4]))
+    x[0:4] = qnormalize_kernel(qmul_kernel(small_angle_quat_kernel(dx[0:3]), x[0:4]))
     x[4:7] += dx[3:6]
     x[7:10] += dx[6:9]
     x[10:13] += dx[9:12]
@@ -177,7 +177,7 @@ def inject_correction(state: State, dx: np.ndarray) -> None:
     base = IMU_DIM + state.consider_dim
     for i, c in enumerate(state.clones.values()):
         s = base + CLONE_DIM * i
-        c.q_GtoC = _qnormalize(_qmul(_small_angle_quat(dx[s:s + 3]), c.q_GtoC))
+        c.q_GtoC = qnormalize_kernel(qmul_kernel(small_angle_quat_kernel(dx[s:s + 3]), c.q_GtoC))
         c.p_CinG = c.p_CinG + dx[s + 3:s + 6]
 
 

@@ -138,7 +138,7 @@ def _small_quat(dtheta):
     return q / np.linalg.norm(q)
 
 
-def _qmul(q, p):
+def qmul_kernel(q, p):
     """JPL product q ⊗ p (Trawny & Roumeliotis 2005, eq. 8)."""
     qv, qw, pv, pw = q[:3], q[3], p[:3], p[3]
     return np.r_[qw * pv + pw * qv - np.cross(qv, pv), qw * pw - qv @ pv]
@@ -154,7 +154,7 @@ def initial_estimate(world, imu, cfg: DescendConfig, params: FilterParams, rng):
     e = s * rng.standard_normal(15)
     # q_true = δq ⊗ q̂  =>  q̂ = δq⁻¹ ⊗ q_true
     dq_inv = _small_quat(e[0:3]) * np.array([-1, -1, -1, 1.0])
-    q0 = _qmul(dq_inv, np.asarray(st.q_GtoB, float))
+    q0 = qmul_kernel(dq_inv, np.asarray(st.q_GtoB, float))
     bg0 = imu.bg[0] - e[3:6]
     v0 = np.asarray(st.v_BinG, float) - e[6:9]
     ba0 = imu.ba[0] - e[9:12]
@@ -196,7 +196,7 @@ class _Recorder:
         return e
 
 
-class _NodeField:
+class NodeField:
     """One scalar error field of the map product carried on nodes (consider block ``name``).
 
     The field (σ ``sigma``, correlation :func:`sim.mapping.field_correlation` over ``L``) lives on
@@ -284,7 +284,7 @@ class _NodeField:
         return resid[:, None, None] * np.einsum("ki,kj->kij", direction, direction), Jf
 
 
-class _MapErrorModel:
+class MapErrorModel:
     """What the filter is told of its maps' errors (``DescendConfig.map_errors = "consider"``),
     from the map product's specification (:mod:`sim.mapping`), never from the drawn errors.
 
@@ -294,7 +294,7 @@ class _MapErrorModel:
        resolutions of one product): georeference shift, DEM offset, rotation, scale (5 numbers,
        :func:`sim.mapping.registration_covariance`), with each landmark's Jacobian.
     2. ``"map_field"`` — the DEM's correlated relative error (6 m over ~500 m), a
-       :class:`_NodeField` along the down axis.
+       :class:`NodeField` along the down axis.
     3. ``"map_rect"``, ``"map_rect_n"``, ``"map_rect_e"`` — the orthorectification error: the
        photo was rectified on a DEM off by a field ``dz_r`` (7 m RMS over ~500 m), which moves
        the content radially from the photo's nadir by ``dz_r (p − nadir) / H``. The nadir is
@@ -326,20 +326,20 @@ class _MapErrorModel:
         self.L = mp.dem_correlation_m
         self.R_GtoN = world.local.R_GtoN
         ekf.add_map_consider("map", world.map_registration_covariance())
-        self.fields = []                                # (_NodeField, kind)
+        self.fields = []                                # (NodeField, kind)
         sigma_f = mp.scale * mp.dem_rel_le90_m / LE90_PER_SIGMA
         if sigma_f > 0:
-            self.fields.append((_NodeField(ekf, "map_field", sigma_f, mp.dem_correlation_m, field_correlation), "dem"))
+            self.fields.append((NodeField(ekf, "map_field", sigma_f, mp.dem_correlation_m, field_correlation), "dem"))
         sigma_r = mp.scale * mp.rect_dem_rmse_m
         self.rect = sigma_r > 0
         if self.rect:
             H, R = mp.photo_height_m, mp.photo_nadir_spread_m
             self.H = H
             self.center_ne = np.asarray(world.map_product.errors.center_ne, float)
-            self.fields.append((_NodeField(ekf, "map_rect", sigma_r, mp.rect_correlation_m, field_correlation), "rect"))
+            self.fields.append((NodeField(ekf, "map_rect", sigma_r, mp.rect_correlation_m, field_correlation), "rect"))
             if R > 0:
                 for axis in ("n", "e"):
-                    self.fields.append((_NodeField(ekf, f"map_rect_{axis}", sigma_r * R / (2.0 * H),
+                    self.fields.append((NodeField(ekf, f"map_rect_{axis}", sigma_r * R / (2.0 * H),
                                                    mp.rect_correlation_m, field_correlation), f"rect_{axis}"))
         self._center = None
 
@@ -441,7 +441,7 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
               float(imu.t[0]), q0, p0, v0, b_g=bg0, b_a=ba0, P0=P0)
     # the filter knows its maps have errors (from their specification, not the drawn ones)
     map_consider = frontend != "none" and cfg.map_errors == "consider" and world.map_product is not None
-    map_model = _MapErrorModel(world, ekf) if map_consider else None
+    map_model = MapErrorModel(world, ekf) if map_consider else None
     # ... and that its camera's calibration has errors (from the calibration's sigmas)
     cam_consider = frontend != "none" and cfg.camera_errors != "ignore" and cal is not world.camera
     if cam_consider:

@@ -50,12 +50,12 @@ def test_the_rectification_error_is_carried_as_fields_shared_between_images():
 
     import sim
     from sim.mapping import field_correlation
-    from studies.descend import _MapErrorModel
+    from studies.descend import MapErrorModel
     from tests.test_estimator_synth import SynthWorld, make_filter
 
     world = sim.load_world("paper", seed=0)
     ekf = make_filter(SynthWorld())
-    model = _MapErrorModel(world, ekf)
+    model = MapErrorModel(world, ekf)
     mp = world.config.map_product
     ev = SimpleNamespace(phase="ml2")
     ne = np.array([[600.0, -300.0], [600.0, -150.0]])

@@ -32,10 +32,9 @@ LAYERS = {
     "studies": {"fixedpoint", "sim", "estimator", "hdl_models", "vectors", "frontend"},
 }
 
-#: PENDING: estimator/ and studies/descend.py are being reworked by another change (issue 15,
-#: items 5 and 6); their private names (imported by them, or from them) are allowed until it
-#: lands. Remove these entries then; nothing else may be added here.
-PENDING = ("estimator", "studies.descend")
+#: PENDING: modules whose private names (imported by them, or from them) are still allowed.
+#: Empty: nothing may be added here.
+PENDING = ()
 
 
 def _modules():
@@ -164,8 +163,8 @@ def test_float_references_import_only_the_stage_contracts():
     ("from . import fft_kernels as K\nK._mag(1)", "hdl_models.fft_match", ["hdl_models.fft_kernels._mag"]),
     ("import studies.plots\nstudies.plots._plt()", "studies.x", ["studies.plots._plt"]),
     ("from tests._tools import require_tool", "tests.test_rtl", []),  # a private module, its own package
-    ("from estimator._blas import single_threaded_blas", "benchmarks.bench_estimator", []),  # pending
-    ("from .propagation import _cov_kernel", "estimator.ekf", []),  # pending
+    ("from estimator.blas import single_threaded_blas", "benchmarks.bench_estimator", []),
+    ("from .propagation import _cov_kernel", "estimator.ekf", ["estimator.propagation._cov_kernel"]),
     ("from __future__ import annotations\nfrom fixedpoint import Format", "sim.x", []),
 ])
 def test_the_private_name_check_itself(source, module, found):
