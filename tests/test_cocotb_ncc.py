@@ -271,7 +271,7 @@ def test_rom_cover_catches_a_wrong_rom_word(tmp_path):
     """The engine built with seed ROM word BAD_WORD one LSB high, the model with the right ROM:
     the ROM cover must fail on a score (the small golden sets do not: only the rsqrt-alone test
     did before)."""
-    from vectors.rtl_replay import rsqrt_lut_text
+    from hdl_models.rsqrt import rsqrt_lut_text
 
     rs = ROM_VISIBLE["rsqrt"]
     words = rsqrt_lut_text(rs["lut_bits"], rs["frac"]).splitlines()
