@@ -86,3 +86,34 @@ def test_the_rectification_error_is_carried_as_fields_shared_between_images():
     expect = sig ** 2 * rho * (ne[0] * ne[1] / H ** 2 + Rn ** 2 / (4 * H ** 2))
     np.testing.assert_allclose(np.diag(cov_AB)[:2], expect, rtol=0.2)
     assert np.all(np.diag(cov_AB)[:2] > 0.5 * np.diag(cov_AA)[:2])
+
+
+def test_the_carried_field_keeps_its_tilt_under_a_small_footprint():
+    """What a small footprint sees of a field is its tilt: for landmark pairs 50 m apart, the
+    structure function the filter carries on its nodes (``var a + var b - 2 cov ab``; the kriging
+    residual goes into white noise, which cannot carry a tilt) must be most of the field's
+    ``2 σ² (1 - ρ(50 m))``. Kriging from a cell's 4 nodes carries 84 % of it here (fails); from 16, over 90 %."""
+    import numpy as np
+
+    from sim.mapping import field_correlation
+    from studies.descend import NodeField
+    from tests.test_estimator_synth import SynthWorld, make_filter
+
+    ekf = make_filter(SynthWorld())
+    sigma, L = 6.0, 500.0
+    field = NodeField(ekf, "f", sigma, L, field_correlation)
+    rng = np.random.default_rng(2)
+    a = rng.uniform(-600, 600, (40, 2))
+    ang = rng.uniform(0, 2 * np.pi, 40)
+    b = a + 50.0 * np.column_stack([np.cos(ang), np.sin(ang)])
+    ne = np.vstack([a, b])
+    down = np.tile([0.0, 0.0, 1.0], (len(ne), 1))
+    _, Jf = field.rows(ne, down)
+    st = ekf.state
+    J = Jf[:, 2, :]
+    C = J @ st.P[st.block_slice("f"), st.block_slice("f")] @ J.T
+    k = len(a)
+    i = np.arange(k)
+    sf = C[i, i] + C[i + k, i + k] - 2 * C[i, i + k]
+    truth = 2 * sigma ** 2 * (1 - float(field_correlation(50.0, L)))
+    assert 0.9 < sf.mean() / truth <= 1.02, sf.mean() / truth

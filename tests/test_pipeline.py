@@ -416,3 +416,24 @@ def test_make_frontend_bad_input(world):
     with pytest.raises(PipelineError, match="not been started"):
         fe.ml(ev, _true_estimate(world, ev))
     assert isinstance(PipelineError("x"), WorkbenchError)
+
+
+def test_error_table_measures_the_matching_not_the_map():
+    # with a map product the point a template shows is not the landmark the map gives; the
+    # characterisation's ML rows are the matching's own error (the map's is the filter's consider
+    # blocks'), which against the landmark would carry the map's metres into the front end's σ
+    w = sim.load_world("short", seed=1, map_product__scale=1.0)
+    ev = [e for e in w.image_schedule if e.ml][60]
+    fe = make_frontend("float")
+    fe.start(w, 1)
+    m = fe.ml(ev, _true_estimate(w, ev, sig_p=15.0))  # a prior as wide as the map's error
+    assert len(m.uv) >= 10
+    mp = w.terrain if ev.phase == "ml1" else w.fine_map
+    tv = TruthView(w, ev.t)
+    rows = fe.error_table()["ml"]
+    assert rows.shape == (len(m.uv), 5)
+    np.testing.assert_allclose(rows[:, 1:3], m.uv - tv.project(mp.true_G_of(m.p_LinG)))
+    np.testing.assert_array_equal(rows[:, 3:5], m.uv)
+    e_match = np.sqrt(np.mean(rows[:, 1:3] ** 2))
+    e_map = np.sqrt(np.mean((m.uv - tv.project(m.p_LinG)) ** 2))
+    assert e_match < 1.5 and e_map > 2 * e_match, (e_match, e_map)
