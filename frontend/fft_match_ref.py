@@ -2,7 +2,7 @@
 
 ``fft_match(template_u8, map_u8, cfg, map_spectrum=None)`` computes OpenCV's ``TM_CCOEFF_NORMED``
 surface in float64 the same way the hardware does - zero-mean template, cross-correlation through
-numpy FFTs of the M x M window, normalization by the window's exact box sums, OpenCV's rule for
+numpy FFTs of the M x M window (real transforms), normalization by the window's exact box sums, OpenCV's rule for
 scores beyond 1, the contract's peak rule - and returns the same
 :class:`~hdl_models.contracts.fft_match.FFTMatchResult` (float ``peak``/``second``/``score``,
 ``score_format = None``), so a pipeline reads ``offset``, ``peak_value`` and ``ambiguity``
@@ -57,10 +57,12 @@ def fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum: MapSpectru
     n = t * t
     st = int(Tm.sum())
     a_t = n * int((Tm * Tm).sum()) - st * st
-    pad = np.zeros((M, M))
-    pad[:t, :t] = Tm - st / n
-    ft = np.fft.fft2(pad)
-    c = np.fft.ifft2(np.conj(ft) * (ms.re + 1j * ms.im)).real
+    # Real transforms of the zero-padded template: the rfft runs over its t non-zero rows only
+    # (zero-padding to M inside), and a real map's spectrum is Hermitian, so its left half
+    # carries the correlation (3x fewer flops than the full complex pair; same float64 maths).
+    h = M // 2 + 1
+    ft = np.fft.fft(np.fft.rfft(Tm - st / n, n=M, axis=1), n=M, axis=0)
+    c = np.fft.irfft2(np.conj(ft) * (ms.re[:, :h] + 1j * ms.im[:, :h]), s=(M, M))
     K = M - t + 1
     num = c[:K, :K]
     den = np.sqrt(float(a_t) * ms.box_var.astype(np.float64)) / n
@@ -73,5 +75,9 @@ def fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum: MapSpectru
     row, col, peak, second, found = peaks(r, cfg.exclusion_radius)
     status = {"overflow": {}, "exponent": {}, "flat_windows": ms.status["flat_windows"],
               "template_mean": st / n, "map_mean": ms.mean}
+    if trace:
+        pad = np.zeros((M, M))
+        pad[:t, :t] = Tm - st / n
+        ft = np.fft.fft2(pad)
     tr = {"template_re": ft.real, "template_im": ft.imag, "corr": num} if trace else {}
     return FFTMatchResult((int(row), int(col)), float(peak), float(second) if found else 0.0, r, None, status, tr)

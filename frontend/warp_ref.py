@@ -41,11 +41,23 @@ def source_points(H, out_shape) -> np.ndarray:
     return pts.reshape(h.shape[:-2] + (ty, tx, 2))
 
 
-def bilinear(src_u8: np.ndarray, pts: np.ndarray, border_value: float = 0.0) -> np.ndarray:
-    """Float64 bilinear interpolation of one image at points [..., 2] (x, y); outside taps read
-    ``border_value``."""
+def bilinear(src_u8: np.ndarray, pts: np.ndarray, border_value: float = 0.0,
+             which: np.ndarray | None = None) -> np.ndarray:
+    """Float64 bilinear interpolation at points [..., 2] (x, y); outside taps read ``border_value``.
+
+    Parameters
+    ----------
+    src_u8 : [rows, cols], or [S, rows, cols] with ``which``
+    pts : float64 [..., 2] (x, y)
+    which : int [N] or None
+        With a stack of sources, the source each of the N leading entries of ``pts`` reads (all
+        warps of a call are then interpolated in one vectorized pass).
+    """
     img = np.asarray(src_u8, dtype=np.float64)
-    rows, cols = img.shape
+    rows, cols = img.shape[-2:]
+    flat = img.reshape(-1)
+    base = 0 if which is None else (np.asarray(which, np.int64) * (rows * cols)).reshape(
+        (-1,) + (1,) * (pts.ndim - 2))
     x = pts[..., 0]
     y = pts[..., 1]
     # far-away points: clip before flooring so the integer taps stay small (they read the border)
@@ -57,13 +69,16 @@ def bilinear(src_u8: np.ndarray, pts: np.ndarray, border_value: float = 0.0) -> 
     fy = y - y0
     x0 = x0.astype(np.int64)
     y0 = y0.astype(np.int64)
+    in_x0, in_x1 = (x0 >= 0) & (x0 < cols), (x0 >= -1) & (x0 < cols - 1)
+    in_y0, in_y1 = (y0 >= 0) & (y0 < rows), (y0 >= -1) & (y0 < rows - 1)
+    cx0, cx1 = np.clip(x0, 0, cols - 1), np.clip(x0 + 1, 0, cols - 1)
+    r0, r1 = base + np.clip(y0, 0, rows - 1) * cols, base + np.clip(y0 + 1, 0, rows - 1) * cols
 
-    def tap(yy, xx):
-        inside = (xx >= 0) & (xx < cols) & (yy >= 0) & (yy < rows)
-        return np.where(inside, img[np.clip(yy, 0, rows - 1), np.clip(xx, 0, cols - 1)], border_value)
+    def tap(inside, idx):
+        return np.where(inside, flat[idx], border_value)
 
-    return ((1 - fy) * ((1 - fx) * tap(y0, x0) + fx * tap(y0, x0 + 1))
-            + fy * ((1 - fx) * tap(y0 + 1, x0) + fx * tap(y0 + 1, x0 + 1)))
+    return ((1 - fy) * ((1 - fx) * tap(in_y0 & in_x0, r0 + cx0) + fx * tap(in_y0 & in_x1, r0 + cx1))
+            + fy * ((1 - fx) * tap(in_y1 & in_x0, r1 + cx0) + fx * tap(in_y1 & in_x1, r1 + cx1)))
 
 
 def warp(src_u8, H, out_shape, cfg: WarpConfig | None = None, *, keep_coords: bool = True) -> WarpResult:
@@ -94,9 +109,7 @@ def warp(src_u8, H, out_shape, cfg: WarpConfig | None = None, *, keep_coords: bo
     Ha = np.asarray(H)
     srcb, hb, src_of, single = broadcast_warps(src, Ha, "H")
     pts = source_points(hb, (ty, tx))
-    dst = np.empty((hb.shape[0], ty, tx), np.float64)
-    for k in range(hb.shape[0]):
-        dst[k] = bilinear(srcb[src_of[k]], pts[k], float(cfg.border_value))
+    dst = bilinear(srcb, pts, float(cfg.border_value), which=src_of)
     rows, cols = srcb.shape[1:]
     outside = (pts[..., 0] < 0) | (pts[..., 0] > cols - 1) | (pts[..., 1] < 0) | (pts[..., 1] > rows - 1)
     border = outside.sum(axis=(1, 2)).astype(np.int64)
