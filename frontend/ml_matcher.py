@@ -78,8 +78,8 @@ class MlConfig:
     min_score : float
         NCC peaks below this are "weak" (default 0.5).
     max_peak_ratio : float
-        A peak whose best competitor beyond ``peak_exclusion_px`` scores more than this fraction
-        of it is "ambiguous" (default 0.9).
+        A peak whose second peak (the best other local maximum beyond ``peak_exclusion_px``,
+        :func:`peak_ratio`) scores more than this fraction of it is "ambiguous" (default 0.9).
     peak_exclusion_px : int
         Radius (Chebyshev, map pixels) of the peak's own lobe when looking for a competitor.
     consensus_px : float
@@ -739,14 +739,29 @@ def bump_count(d: dict, k: str, n: int = 1) -> None:
 
 
 def peak_ratio(score: np.ndarray, peak: np.ndarray, radius: int) -> np.ndarray:
-    """For each score map (N, R1, R2), the best score farther than ``radius`` (Chebyshev) from
-    its peak (N, 2), divided by the peak score; 0 where no position lies outside or the peak is
-    not positive."""
+    """For each score map (N, R1, R2), its second peak divided by its peak (N, 2): the best *local
+    maximum* farther than ``radius`` (Chebyshev) from the peak; 0 where there is none or the peak
+    is not positive.
+
+    A competitor is another peak of the surface (a position at least as high as its 8 neighbours
+    in the window), not the shoulder of the peak's own lobe: the peak-to-second-peak ratio of
+    template matching and particle-image velocimetry (Keane & Adrian 1992, "detectability"). A
+    broad lobe - low-frequency texture, a small search window after the coarse alignment - stays
+    above 0.9 of its top well beyond any fixed exclusion radius, and taking its shoulder for a
+    competitor rejected ~80 % of the ML phase 1 templates at 3800 m as "ambiguous"
+    (``studies.coarse_probe``, seeds 0-1, every sun from 25 to 55 degrees).
+    """
     N, R1, R2 = score.shape
+    pad = np.pad(score, ((0, 0), (1, 1), (1, 1)), constant_values=-np.inf)
+    local_max = np.ones(score.shape, dtype=bool)
+    for di in (-1, 0, 1):
+        for dj in (-1, 0, 1):
+            if di or dj:
+                local_max &= score >= pad[:, 1 + di:1 + di + R1, 1 + dj:1 + dj + R2]
     ii = np.arange(R1)[None, :, None]
     jj = np.arange(R2)[None, None, :]
     near = (np.abs(ii - peak[:, 0, None, None]) <= radius) & (np.abs(jj - peak[:, 1, None, None]) <= radius)
-    masked = np.where(near, -np.inf, score)
+    masked = np.where(near | ~local_max, -np.inf, score)
     second = masked.reshape(N, -1).max(axis=1)
     top = score[np.arange(N), peak[:, 0], peak[:, 1]]
     with np.errstate(invalid="ignore", divide="ignore"):

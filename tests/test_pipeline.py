@@ -114,6 +114,19 @@ def test_small_helpers():
     assert r[0] == pytest.approx(0.5) and r[1] == 0.0
 
 
+def test_a_broad_lobe_is_not_its_own_competitor():
+    # an 11 x 11 search (the window after a coarse alignment) over one wide lobe: every position
+    # 4 px from the top is still > 0.9 of it, but no other peak exists
+    y, x = np.mgrid[0:11, 0:11]
+    lobe = np.exp(-((y - 5.0) ** 2 + (x - 4.0) ** 2) / (2 * 10.0 ** 2))
+    assert lobe[5, 8] > 0.9 * lobe[5, 4]
+    s = np.stack([lobe, lobe + 0.8 * np.exp(-((y - 1.0) ** 2 + (x - 10.0) ** 2) / 2.0)])
+    r = peak_ratio(s, np.array([[5, 4], [5, 4]]), 3)
+    assert r[0] == 0.0
+    # a real second peak is found, at its own height, not at the lobe's shoulder
+    assert r[1] == pytest.approx(s[1, 1, 10] / s[1, 5, 4])
+
+
 # -- ML matching -------------------------------------------------------------------------------
 
 
