@@ -270,10 +270,12 @@ class NodeField:
         resid = np.maximum(1.0 - np.sum(wts * c, axis=1), 0.0) * self.sigma ** 2
         center = ne.mean(axis=0)
         radius = float(np.max(np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]))) if len(ne) else 0.0
-        needed = np.unique(cells.reshape(-1, 2), axis=0)
+        # node (i, j) -> one int64 that sorts as (i, j) does (|j| < 2^31)
+        key = lambda ij: ij[..., 0] * (1 << 32) + ij[..., 1]      # noqa: E731
+        _, first = np.unique(key(cells.reshape(-1, 2)), return_index=True)
+        needed = cells.reshape(-1, 2)[first]
         self._update_nodes(set(map(tuple, needed.tolist())), center, radius)
         # each support node's column in the block: node keys sorted once, looked up vectorized
-        key = lambda ij: ij[..., 0] * (1 << 32) + ij[..., 1]      # noqa: E731 - node (i, j) -> int64
         nodes = np.asarray(self.nodes, dtype=np.int64).reshape(-1, 2)
         order = np.argsort(key(nodes))
         col = order[np.searchsorted(key(nodes)[order], key(cells))]  # (K, 16)
