@@ -49,12 +49,13 @@ import numpy as np
 from numba import njit, prange
 
 from fixedpoint import Rounding
-from fixedpoint.kernels import fit, requant, shift_round
+from fixedpoint.kernels import fit
 from fixedpoint.threads import threads_for
 
 from .contracts.ncc import (CASE_COUNTS, MAX_SUM, NCCConfig, NCCError, NCCResult, Subpixel, assemble_result,
                             check_cfg, check_inputs, exact_bits)
-from .rsqrt import RsqrtConfig, lut_for, msb_index, rsqrt_raw
+from .plain_calls import msb, requant_signed, shift_round_call
+from .rsqrt import RsqrtConfig, lut_for, rsqrt_raw
 
 __all__ = ["NCCConfig", "NCCError", "NCCResult", "Subpixel", "CASE_COUNTS", "exact_bits", "check_inputs",
            "div_round", "ncc"]
@@ -110,22 +111,6 @@ def first_max(s):
                 bi = i
                 bj = j
     return best, bi, bj
-
-
-@njit(cache=True)
-def _rq(x, shift, word, rounding, overflow):
-    """Signed requantization (fixedpoint's primitive behind a plain call, inlined by LLVM)."""
-    return requant(x, shift, word, True, rounding, overflow)
-
-
-@njit(cache=True)
-def _sr(x, shift, rounding):
-    return shift_round(x, shift, rounding)
-
-
-@njit(cache=True)
-def _msb(x):
-    return msb_index(x)
 
 
 @njit(cache=True)
@@ -214,7 +199,7 @@ def _kernel(key: tuple):
         n = d.size
         for j in range(n):
             x = max(d[j], np.int64(1))
-            p = _msb(x)
+            p = msb(x)
             kk = p >> 1
             sh = F - 2 * kk
             mm = (x << max(sh, 0)) >> max(-sh, 0)
@@ -227,9 +212,9 @@ def _kernel(key: tuple):
         for _ in range(steps):
             for j in range(n):
                 yy = y[j]
-                t = _sr(yy * yy, F, rround)
-                u = _sr(m[j] * t, F, rround)
-                y[j] = _sr(yy * (three - u), F + 1, rround)
+                t = shift_round_call(yy * yy, F, rround)
+                u = shift_round_call(m[j] * t, F, rround)
+                y[j] = shift_round_call(yy * (three - u), F + 1, rround)
 
     @njit(cache=True)
     def subpixel_axis(sm, s0, sp):
@@ -306,9 +291,9 @@ def _kernel(key: tuple):
                     # 2**(F + 2 KMAX + 1) <= 2**62 (FAST is decided from that bound).
                     for j in range(r2):
                         flat = den[j] <= 0
-                        c, o1 = _rq(yt * yw[j], F, F + 3, nround, 1)
+                        c, o1 = requant_signed(yt * yw[j], F, F + 3, nround, 1)
                         c = 0 if flat else c
-                        s, o2 = _rq((num[j] * c) << (2 * KMAX - kt - kw[j]), F + 2 * KMAX - S, sw, sround, sover)
+                        s, o2 = requant_signed((num[j] * c) << (2 * KMAX - kt - kw[j]), F + 2 * KMAX - S, sw, sround, sover)
                         srow[j] = s
                         nflat += np.int64(flat)
                         nnorm += np.int64(o1)
@@ -316,9 +301,9 @@ def _kernel(key: tuple):
                 else:
                     for j in range(r2):
                         flat = den[j] <= 0
-                        c, o1 = _rq(yt * yw[j], F, F + 3, nround, 1)
+                        c, o1 = requant_signed(yt * yw[j], F, F + 3, nround, 1)
                         c = 0 if flat else c
-                        s, o2 = _rq(num[j] * c, F + kt + kw[j] - S, sw, sround, sover)
+                        s, o2 = requant_signed(num[j] * c, F + kt + kw[j] - S, sw, sround, sover)
                         srow[j] = s
                         nflat += np.int64(flat)
                         nnorm += np.int64(o1)

@@ -1,0 +1,461 @@
+"""The warp's tuned kernels: fast rows, the per-configuration kernels, the work pool's chunks.
+
+The same bits as the spec rows of :mod:`hdl_models.warp_spec` (the datapath of
+:mod:`hdl_models.warp`), faster: one vector pass for a row's coordinates, one scalar pass for the
+tap loads, one vector pass for the interpolation, 32-bit products and lanes where the
+configuration's bounds allow them. A row whose precondition fails (a saturating register, a
+change of binade of w along the row, an output beyond 8 bits) falls back to the spec rows.
+:func:`kernels` makes a configuration's two kernels, which claim rows through
+:mod:`hdl_models.warp_threads`.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+from numba import njit
+
+from . import scratch
+from .contracts.warp import WarpConfig
+from .plain_calls import msb, shift_round_call
+from .warp_recip import recip_lut
+from .warp_spec import spec_rows, weights
+from .warp_threads import atomic_add, run_shared
+
+#: Output rows per chunk of work a thread claims (warp_threads.run_shared): the last chunk a
+#: thread finishes is what the other may wait for (4 rows of 1024 px: about 20 us).
+ROWS_PER_TASK = 4
+
+
+@njit(cache=True, inline="always")
+def _tap_address(a, b, F, sx, sy, px):
+    """Flat index of tap (y0, x0) in the framed source: floors of the coordinates clamped into the frame."""
+    x0 = min(max(np.int64(a) >> F, -2), sx) + 2
+    y0 = min(max(np.int64(b) >> F, -2), sy) + 2
+    return np.int64(np.uint64(np.uint32(y0)) * np.uint64(np.uint32(px))) + x0
+
+
+@njit(cache=True, inline="always")
+def _row_buffers(nbuf, tx):
+    """A thread's row buffers: ``nbuf`` int64 rows, the four tap rows (uint8), the 32-bit X, Y
+    rows, the tap addresses and the two packed tap-pair rows."""
+    b32 = np.empty((2, tx), np.int32)
+    return (np.empty((nbuf, tx), np.int64), np.empty((4, tx), np.uint8), b32[0], b32[1], np.empty(tx, np.int64),
+            np.empty((2, tx), np.uint16))
+
+
+@njit(cache=True, inline="always")
+def _stage_row(xs, ys, X32, Y32, I, F, sx, sy, px):
+    """A row's coordinates into the interpolator's 32-bit row buffers, with their tap addresses."""
+    for x in range(X32.size):
+        a = xs[x]
+        b = ys[x]
+        X32[x] = a
+        Y32[x] = b
+        I[x] = _tap_address(a, b, F, sx, sy, px)
+
+
+@njit(cache=True, inline="always")
+def _put_xy(crow, x, a, b, keep):
+    """Coordinates (a, b) of pixel x into the interleaved row ``crow`` when ``keep``."""
+    if keep:
+        crow[2 * x] = a
+        crow[2 * x + 1] = b
+
+
+@njit(cache=True, inline="always")
+def _mulu(a, b, narrow):
+    """a * b; with ``narrow`` (both known to lie in [0, 2**32)) as a 32 x 32 -> 64-bit product."""
+    if narrow:
+        return np.int64(np.uint64(np.uint32(a)) * np.uint64(np.uint32(b)))
+    return np.int64(a) * np.int64(b)
+
+
+@njit(cache=True, inline="always")
+def _muls(a, b, narrow):
+    """a * b; with ``narrow`` (both known to lie in [-2**31, 2**31)) as a signed 32 x 32 product."""
+    if narrow:
+        return np.int64(np.int32(a)) * np.int64(np.int32(b))
+    return np.int64(a) * np.int64(b)
+
+
+def _narrow_products(lbits: int, steps: int, Fr: int, nw: int) -> bool:
+    """Whether every multiplier operand of the reciprocal and the final products fits 32 bits.
+
+    The fast row multiplies with 32 x 32-bit products when this holds: mantissa m in
+    [2**Fr, 2**(Fr+1)), seed r0 and the Newton factor 2**(Fr+1) - t in [0, 2**32), the
+    reciprocal r and the numerators in [-2**31, 2**31). Bounded per ROM word (t grows with m,
+    r with the factor; the bounds allow either rounding of each product).
+    """
+    if nw > 32 or Fr + 1 > 31 or steps > 1:
+        return False
+    lut = recip_lut(lbits, Fr)
+    if lut.min() < 0 or lut.max() >= 1 << 31:
+        return False
+    if steps == 0:
+        return True
+    span = 1 << (Fr + 1 - lbits)
+    lo = np.arange(1 << (lbits - 1), 1 << lbits, dtype=np.int64) * span
+    hi = lo + (span - 1)
+    two = 2 << Fr
+    dmax = two - ((lo * lut) >> Fr)
+    dmin = two - (((hi * lut) >> Fr) + 1)
+    if dmin.min() < 0 or dmax.max() >= 1 << 32:
+        return False
+    rmax = ((lut * dmax) >> Fr) + 1
+    rmin = (lut * dmin) >> Fr
+    return bool(rmin.min() >= 0 and rmax.max() < 1 << 31)
+
+
+@njit(cache=True, inline="always")
+def _rsh_c(x, s, rounding):
+    """x / 2**s rounded, s a constant >= 0: :func:`shift_round` for |x| < 2**62, branch-free."""
+    if s <= 0:
+        return np.int64(x)
+    return _rsh_v(x, s, rounding)
+
+
+@njit(cache=True, inline="always")
+def _rsh_v(x, s, rounding):
+    """x / 2**s rounded for 1 <= s <= 62 (s may vary at run time) and |x| < 2**62.
+
+    floor((x + c) / 2**s) with c = 2**(s-1) (HALF_UP), 2**(s-1) - 1 + (floor(x / 2**s) odd)
+    (HALF_EVEN), 2**(s-1) - 1 + (x >= 0) (HALF_AWAY), 0 (TRUNCATE): the same integers as
+    :func:`fixedpoint.kernels.shift_round`, without its branches on the shift.
+    """
+    x = np.int64(x)
+    half = np.int64(1) << (s - 1)
+    if rounding == 1:
+        return (x + half) >> s
+    if rounding == 2:
+        return (x + (half - 1) + ((x >> s) & 1)) >> s
+    if rounding == 3:
+        return (x + (half - 1) + np.int64(x >= 0)) >> s
+    return x >> s
+
+
+def _padded(src: np.ndarray, value: int) -> np.ndarray:
+    """Sources framed by 2 pixels of the border value: every tap of a clamped coordinate is a load.
+
+    A coordinate whose taps lie outside reads the border value; clamping x0 into [-2, cols] (and
+    y0 likewise) keeps each tap's inside/outside status, so the interpolator loads its four taps
+    from the frame without a test per tap. A scratch memory (``scratch.give_back`` it after use).
+    """
+    n, r, c = src.shape
+    out = scratch.take((n, r + 4, c + 4), np.uint8)
+    out[:, 2:-2, 2:-2] = src
+    for frame in (out[:, :2], out[:, -2:], out[:, 2:-2, :2], out[:, 2:-2, -2:]):  # (not the interior twice)
+        frame.fill(value)
+    return out
+
+
+def run_framed(kernel, srcb: np.ndarray, cfg: WarpConfig, args: tuple, nchunks: int) -> None:
+    """``kernel(framed sources, *args)`` through :func:`warp_threads.run_shared`."""
+    framed = _padded(srcb, cfg.border_value)
+    try:
+        run_shared(kernel, (framed,) + args, nchunks)
+    finally:
+        scratch.give_back(framed)
+
+
+def chunks(dst: np.ndarray) -> int:
+    """Work chunks of a kernel call: ROWS_PER_TASK output rows each."""
+    rows = dst.shape[0] * dst.shape[1]
+    return (rows + ROWS_PER_TASK - 1) // ROWS_PER_TASK
+
+
+@functools.lru_cache(maxsize=64)
+def kernels(key: tuple):
+    """The warp and interpolation kernels of one configuration (a
+    :func:`hdl_models.warp_spec.kernel_key`): (warp_kernel, interp_kernel).
+
+    As the spec rows (:func:`hdl_models.warp_spec.spec_rows`), each configuration gets its own
+    machine code, its formats and modes compile-time constants, cached on disk by numba.
+    """
+    (affine, Fh, nw, Fn, nround, lbits, steps, Fr, rround, F, cw, cround, C, table, wround, oround) = key
+    coords_row, interp_row = spec_rows(key)
+
+    # ---- fast rows: one vector pass for the coordinates, one scalar pass for the loads, one vector
+    # pass for the interpolation. Same bits as coords_row / interp_row above (the general rows, which
+    # a row falls back to when a precondition of the fast one fails).
+    fast_num = Fh - Fn >= 0
+    lo_c = -(np.int64(1) << (cw - 1))
+    hi_c = (np.int64(1) << (cw - 1)) - 1
+    lo_n = -(np.int64(1) << (nw - 1))
+    hi_n = (np.int64(1) << (nw - 1)) - 1
+    narrow = (not affine) and _narrow_products(lbits, steps, Fr, nw)
+    exact_w = C >= 2 * F  # weights are exact products: the bilinear sum factors
+    ws = C - 2 * F if exact_w else 0
+    # ... and with 255 * 2**(2F + ws) below 2**30 every value of the sum fits a 32-bit lane
+    # (8 to an AVX2 register instead of 4); the rounding adds at most 2**(C-1)
+    lanes32 = exact_w and 8 + 2 * F + ws <= 30 and C <= 30
+
+    @njit(cache=True)
+    def fast_coords_row(h, y, lut, crow, X, Y, r0, I, sx, sy, px):
+        """Fast coordinate row; returns (ok, num, coord overflows). ok False: nothing is valid.
+
+        Preconditions checked on the row's ends (U, V, W are affine, every rounding is monotone):
+        w > 0 and one binade of w (the normalizer's shift and e are constant), numerators inside
+        their register; the coordinates are checked over the row, unsaturated. U, V, W are the
+        hardware's running sums (exact integers, equal to the products of coords_row).
+        """
+        tx = X.size
+        h00, h01, h02 = h[0, 0], h[0, 1], h[0, 2]
+        h10, h11, h12 = h[1, 0], h[1, 1], h[1, 2]
+        h20, h21, h22 = h[2, 0], h[2, 1], h[2, 2]
+        u0 = h01 * y + h02
+        v0 = h11 * y + h12
+        last = np.int64(tx - 1)
+        K = np.int64(1) << (cw - 1)  # a + K in [0, 2**cw) <=> a inside the coordinate format
+        cor = np.int64(0)
+        if affine:
+            ua = _rsh_c(u0, Fh - F, cround)
+            ub = _rsh_c(u0 + h00 * last, Fh - F, cround)
+            va = _rsh_c(v0, Fh - F, cround)
+            vb = _rsh_c(v0 + h10 * last, Fh - F, cround)
+            if min(min(ua, ub), min(va, vb)) < lo_c or max(max(ua, ub), max(va, vb)) > hi_c:
+                return False, 0, 0
+            u = u0
+            v = v0
+            for x in range(tx):
+                a = _rsh_c(u, Fh - F, cround)
+                b = _rsh_c(v, Fh - F, cround)
+                X[x] = a
+                Y[x] = b
+                I[x] = _tap_address(a, b, F, sx, sy, px)
+                u += h00
+                v += h10
+        else:
+            if not fast_num:
+                return False, 0, 0
+            w0 = h21 * y + h22
+            wa = w0
+            wb = w0 + h20 * last
+            if wa <= 0 or wb <= 0:
+                return False, 0, 0
+            p = msb(wa)
+            if msb(wb) != p:
+                return False, 0, 0
+            sh = Fn + Fr - F + (p - Fh)
+            if sh < 1 or sh > 62:
+                return False, 0, 0
+            ua = _rsh_c(u0, Fh - Fn, nround)
+            ub = _rsh_c(u0 + h00 * last, Fh - Fn, nround)
+            va = _rsh_c(v0, Fh - Fn, nround)
+            vb = _rsh_c(v0 + h10 * last, Fh - Fn, nround)
+            if min(min(ua, ub), min(va, vb)) < lo_n or max(max(ua, ub), max(va, vb)) > hi_n:
+                return False, 0, 0
+            ls = max(Fr - p, 0)
+            rs = max(p - Fr, 0)
+            first = np.int64(1) << (lbits - 1)
+            kk = Fr + 1 - lbits
+            ja = (((wa << ls) >> rs) >> kk) - first
+            jb = (((wb << ls) >> rs) >> kk) - first
+            if 8 * (abs(jb - ja) + 1) > tx:
+                w = w0
+                for x in range(tx):  # the seed ROM (scalar loads)
+                    mm = (w << ls) >> rs
+                    r0[x] = lut[np.uint64((mm >> kk) - first)]
+                    w += h20
+            else:
+                # the ROM address is monotonic along the row: runs of one word, each ended where
+                # w leaves the word's interval (exact integer division)
+                x = np.int64(0)
+                while x < tx:
+                    w = w0 + h20 * x
+                    m0 = (w << ls) >> rs
+                    j = m0 >> kk
+                    if h20 > 0:  # last x with mantissa <= the word's top, i.e. w <= wtop
+                        mtop = ((j + 1) << kk) - 1
+                        wtop = (((mtop + 1) << rs) - 1) >> ls if ls == 0 else mtop >> ls
+                        xe = x + (wtop - w) // h20
+                    elif h20 < 0:  # last x with w >= wbot
+                        mbot = j << kk
+                        wbot = mbot << rs if ls == 0 else ((mbot + (np.int64(1) << ls) - 1) >> ls)
+                        xe = x + (w - wbot) // (-h20)
+                    else:
+                        xe = last
+                    xe = min(xe, last)
+                    val = lut[np.uint64(j - first)]
+                    for i in range(x, xe + 1):
+                        r0[i] = val
+                    x = xe + 1
+            two = np.int64(2) << Fr
+            u = u0
+            v = v0
+            w = w0
+            for x in range(tx):
+                mm = (w << ls) >> rs
+                r = r0[x]
+                for _ in range(steps):
+                    t = _rsh_c(_mulu(mm, r, narrow), Fr, rround)
+                    r = _rsh_c(_mulu(r, two - t, narrow), Fr, rround)
+                a = _rsh_v(_muls(_rsh_c(u, Fh - Fn, nround), r, narrow), sh, cround)
+                b = _rsh_v(_muls(_rsh_c(v, Fh - Fn, nround), r, narrow), sh, cround)
+                cor |= (a + K) | (b + K)
+                X[x] = a
+                Y[x] = b
+                I[x] = _tap_address(a, b, F, sx, sy, px)
+                u += h00
+                v += h10
+                w += h20
+            if cor >> cw:
+                return False, 0, 0
+        return True, 0, 0
+
+    @njit(cache=True)
+    def fast_interp_row(flat, X, Y, I, T0, T1, dst_row, crow, keep, sx, sy, px):
+        """Fast interpolation of one row from X, Y and the tap addresses I; returns (ok, overflows, border).
+
+        With ``keep``, also writes the coordinates X, Y out to ``crow`` (x, y interleaved), in the
+        same pass.
+        """
+        tx = X.size
+        upx = np.uint64(px)
+        one = np.uint64(1)
+        for x in range(tx):  # tap loads (scalar): two 16-bit pairs per pixel
+            i = np.uint64(I[x])
+            T0[x] = np.uint16(flat[i]) | (np.uint16(flat[i + one]) << np.uint16(8))
+            T1[x] = np.uint16(flat[i + upx]) | (np.uint16(flat[i + upx + one]) << np.uint16(8))
+        mask = (np.int64(1) << F) - 1
+        onef = np.int64(1) << F
+        xmax = np.int64(sx - 1) << F
+        ymax = np.int64(sy - 1) << F
+        uxmax = np.uint64(xmax)
+        uymax = np.uint64(ymax)
+        nb = 0
+        vor = 0
+        if lanes32:
+            m32 = np.int32(mask)
+            one32 = np.int32(onef)
+            ux32 = np.uint32(xmax)
+            uy32 = np.uint32(ymax)
+            vor32 = np.int32(0)
+            for x in range(tx):
+                xx = np.int32(X[x])
+                yy = np.int32(Y[x])
+                _put_xy(crow, x, xx, yy, keep)
+                ax = np.int32(xx & m32)
+                ay = np.int32(yy & m32)
+                t0 = np.int32(T0[x])
+                t1 = np.int32(T1[x])
+                p0 = np.int32(t0 & np.int32(255))
+                p1 = np.int32(t0 >> np.int32(8))
+                p2 = np.int32(t1 & np.int32(255))
+                p3 = np.int32(t1 >> np.int32(8))
+                bx0 = np.int32(one32 - ax)
+                top = np.int32(np.int32(p0 * bx0) + np.int32(p1 * ax))
+                bot = np.int32(np.int32(p2 * bx0) + np.int32(p3 * ax))
+                acc = np.int32(np.int32(np.int32(one32 - ay) * top) + np.int32(ay * bot))
+                acc = np.int32(acc << np.int32(ws))
+                if table == 0:
+                    acc = np.int32(acc + np.int32((ax == 0) & (ay == 0)) * np.int32(p3 - p0))
+                v = np.int32(_rsh_c(acc, C, oround))
+                vor32 = np.int32(vor32 | v)
+                dst_row[x] = v
+                nb += np.int64((np.uint32(xx) > ux32) | (np.uint32(yy) > uy32))
+            if vor32 & ~np.int32(255):
+                return False, 0, 0
+            return True, 0, nb
+        for x in range(tx):
+            xx = np.int64(X[x])
+            yy = np.int64(Y[x])
+            _put_xy(crow, x, xx, yy, keep)
+            ax = xx & mask
+            ay = yy & mask
+            t0 = np.int64(T0[x])
+            t1 = np.int64(T1[x])
+            p0 = t0 & 255
+            p1 = t0 >> 8
+            p2 = t1 & 255
+            p3 = t1 >> 8
+            if exact_w:
+                # all operands non-negative and below 2**32 (products of 9- and 8-bit values)
+                bx0 = onef - ax
+                top = _mulu(p0, bx0, True) + _mulu(p1, ax, True)
+                bot = _mulu(p2, bx0, True) + _mulu(p3, ax, True)
+                acc = (_mulu(onef - ay, top, True) + _mulu(ay, bot, True)) << ws
+                if table == 0:
+                    acc += np.int64((ax == 0) & (ay == 0)) * (p3 - p0)
+            else:
+                w0, w1, w2, w3 = weights(ax, ay, F, C, table, wround)
+                acc = p0 * w0 + p1 * w1 + p2 * w2 + p3 * w3
+            v = shift_round_call(acc, C, oround)
+            vor |= v
+            dst_row[x] = v
+            # outside [0, max] <=> above max as unsigned (a negative value wraps above 2**63)
+            nb += np.int64((np.uint64(xx) > uxmax) | (np.uint64(yy) > uymax))
+        if vor & ~np.int64(255):
+            return False, 0, 0
+        return True, 0, nb
+
+    @njit(cache=True, nogil=True)
+    def warp_kernel(psrc, src_of, h, lut, dst, coords, counts, ctl):
+        """Warp rows in chunks of ROWS_PER_TASK claimed through ``ctl`` (see warp_threads.run_shared)."""
+        n, ty, tx = dst.shape
+        nrows = n * ty
+        nchunks = (nrows + ROWS_PER_TASK - 1) // ROWS_PER_TASK
+        sy, sx, px = psrc.shape[1] - 4, psrc.shape[2] - 4, psrc.shape[2]
+        buf, taps, X32, Y32, I, T = _row_buffers(5, tx)
+        keep = coords.shape[0] == n  # else the coordinates only pass through a row buffer
+        cbuf = np.empty(2 * tx, coords.dtype)
+        while True:
+            c = atomic_add(ctl, 0, 1)
+            if c >= nchunks:
+                break
+            for g in range(c * ROWS_PER_TASK, min(nrows, (c + 1) * ROWS_PER_TASK)):
+                k = g // ty
+                y = g - k * ty
+                crow = coords[k, y].reshape(-1) if keep else cbuf
+                ok, nn, nc = fast_coords_row(h[k], y, lut, crow, X32, Y32, buf[4], I, sx, sy, px)
+                nbad = 0
+                if not ok:
+                    X, Y = buf[0], buf[1]
+                    nn, nc, nbad = coords_row(h[k], y, lut, X, Y, buf[2], buf[3], buf[4])
+                    _stage_row(X, Y, X32, Y32, I, F, sx, sy, px)
+                    for x in range(tx):
+                        _put_xy(crow, x, X[x], Y[x], True)
+                pimg = psrc[src_of[k]]
+                ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst[k, y], crow, keep, sx, sy, px)
+                if not ok:
+                    X, Y = buf[0], buf[1]
+                    for x in range(tx):
+                        X[x] = X32[x]
+                        Y[x] = Y32[x]
+                    nd, nb = interp_row(pimg, X, Y, dst[k, y], taps)
+                counts[g, 0] = nb
+                counts[g, 1] = nn
+                counts[g, 2] = nc
+                counts[g, 3] = nd
+                counts[g, 4] = nbad
+            atomic_add(ctl, 1, 1)
+
+    @njit(cache=True, nogil=True)
+    def interp_kernel(psrc, src_of, coords, dst, counts, ctl):
+        n, ty, tx = dst.shape
+        nrows = n * ty
+        nchunks = (nrows + ROWS_PER_TASK - 1) // ROWS_PER_TASK
+        sy, sx, px = psrc.shape[1] - 4, psrc.shape[2] - 4, psrc.shape[2]
+        buf, taps, X32, Y32, I, T = _row_buffers(2, tx)
+        while True:
+            c = atomic_add(ctl, 0, 1)
+            if c >= nchunks:
+                break
+            for g in range(c * ROWS_PER_TASK, min(nrows, (c + 1) * ROWS_PER_TASK)):
+                k = g // ty
+                y = g - k * ty
+                _stage_row(coords[k, y, :, 0], coords[k, y, :, 1], X32, Y32, I, F, sx, sy, px)
+                pimg = psrc[src_of[k]]
+                ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst[k, y], X32, False, sx, sy, px)
+                if not ok:
+                    X, Y = buf[0], buf[1]
+                    for x in range(tx):
+                        X[x] = coords[k, y, x, 0]
+                        Y[x] = coords[k, y, x, 1]
+                    nd, nb = interp_row(pimg, X, Y, dst[k, y], taps)
+                counts[g, 0] = nb
+                counts[g, 3] = nd
+            atomic_add(ctl, 1, 1)
+
+    return warp_kernel, interp_kernel
