@@ -36,6 +36,7 @@ F = 20) measure 2**-18.9 (seed 2**-10, after the step 1.5 * 2**-20, plus roundin
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,30 +89,24 @@ class RsqrtConfig:
 
 
 @njit(cache=True, inline="always")
+def _halve(x, p, s):
+    """One step of the leading-one search: (x >> s, p + s) when x >= 2**s, else (x, p)."""
+    t = np.int64(x >= (np.int64(1) << s)) * s
+    return x >> t, p + t
+
+
+@njit(cache=True, inline="always")
 def msb_index(x):
     """Index of the leading one of x > 0 (2**p <= x < 2**(p+1)); a leading-one detector.
 
     Written as a branch-free binary search so that loops calling it vectorize.
     """
-    x = np.int64(x)
-    p = np.int64(0)
-    s = np.int64(x >= (np.int64(1) << 32)) * 32
-    x >>= s
-    p += s
-    s = np.int64(x >= (np.int64(1) << 16)) * 16
-    x >>= s
-    p += s
-    s = np.int64(x >= (np.int64(1) << 8)) * 8
-    x >>= s
-    p += s
-    s = np.int64(x >= (np.int64(1) << 4)) * 4
-    x >>= s
-    p += s
-    s = np.int64(x >= (np.int64(1) << 2)) * 2
-    x >>= s
-    p += s
-    p += np.int64(x >= 2)
-    return p
+    x, p = _halve(np.int64(x), np.int64(0), 32)
+    x, p = _halve(x, p, 16)
+    x, p = _halve(x, p, 8)
+    x, p = _halve(x, p, 4)
+    x, p = _halve(x, p, 2)
+    return p + np.int64(x >= 2)
 
 
 @njit(cache=True, inline="always")
@@ -161,17 +156,18 @@ def rsqrt_lut_text(lut_bits: int, frac: int) -> str:
     return "".join(format(int(v), f"0{digits}x") + "\n" for v in lut)
 
 
-_LUTS: dict = {}
+@functools.lru_cache(maxsize=None)
+def rom(build, lut_bits: int, frac: int) -> np.ndarray:
+    """The seed ROM ``build(lut_bits, frac)``, built once and read-only (shared by every unit
+    with a seed ROM: this one and :mod:`hdl_models.warp_recip`)."""
+    t = build(lut_bits, frac)
+    t.setflags(write=False)
+    return t
 
 
 def lut_for(cfg: RsqrtConfig) -> np.ndarray:
     """The (cached, read-only) seed ROM of ``cfg``."""
-    key = (cfg.lut_bits, cfg.frac)
-    if key not in _LUTS:
-        t = rsqrt_lut(cfg.lut_bits, cfg.frac)
-        t.setflags(write=False)
-        _LUTS[key] = t
-    return _LUTS[key]
+    return rom(rsqrt_lut, cfg.lut_bits, cfg.frac)
 
 
 @njit(cache=True)
@@ -195,14 +191,22 @@ def rsqrt(x_raw, x_frac: int = 0, cfg: RsqrtConfig | None = None) -> tuple[np.nd
     -------
     (y, k) : int64 arrays of x's shape, 1/sqrt(x * 2**-x_frac) ~= y * 2**-(cfg.frac + k).
     """
+    cfg = cfg or RsqrtConfig()
+    return run_unit(_rsqrt_array, x_raw, x_frac, cfg, lut_for(cfg), "rsqrt input")
+
+
+def run_unit(array_kernel, x_raw, x_frac: int, cfg, lut: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """The array form of a unit with a seed ROM (this one, :mod:`hdl_models.warp_recip`):
+    ``array_kernel(x, x_frac, lut, lut_bits, steps, frac, rounding, mantissa, exponent)`` over
+    the raw values ``x_raw`` (named ``what`` in errors); returns (mantissa, exponent), int64
+    arrays of x's shape."""
     from fixedpoint.ops import as_raw
 
-    cfg = cfg or RsqrtConfig()
-    a = as_raw(x_raw, None, "rsqrt input")
+    a = as_raw(x_raw, None, what)
     y = np.empty(a.shape, np.int64)
     k = np.empty(a.shape, np.int64)
-    _rsqrt_array(a.reshape(-1), int(x_frac), lut_for(cfg), cfg.lut_bits, cfg.newton_steps, cfg.frac,
-                 int(cfg.rounding), y.reshape(-1), k.reshape(-1))
+    array_kernel(a.reshape(-1), int(x_frac), lut, cfg.lut_bits, cfg.newton_steps, cfg.frac, int(cfg.rounding),
+                 y.reshape(-1), k.reshape(-1))
     return y, k
 
 
@@ -214,14 +218,20 @@ def max_relative_error(cfg: RsqrtConfig | None = None, samples: int = 1 << 18) -
     """
     cfg = cfg or RsqrtConfig()
     F = cfg.frac
-    lo, hi = 1 << F, 1 << (F + 2)
-    if hi - lo <= samples:
-        m = np.arange(lo, hi, dtype=np.int64)
-    else:
-        step = 1 << (F + 2 - cfg.lut_bits)
-        ends = np.concatenate([np.arange(lo, hi, step), np.arange(lo + step - 1, hi, step)])
-        m = np.unique(np.concatenate([np.linspace(lo, hi - 1, samples).astype(np.int64), ends]))
+    m = mantissa_samples(F, 2, cfg.lut_bits, samples)
     y, k = rsqrt(m, F, cfg)
     approx = y.astype(np.float64) * 2.0 ** -F * 2.0 ** -k.astype(np.float64)
     exact = 1.0 / np.sqrt(m.astype(np.float64) * 2.0 ** -F)
     return float(np.max(np.abs(approx / exact - 1.0)))
+
+
+def mantissa_samples(frac: int, int_bits: int, lut_bits: int, samples: int) -> np.ndarray:
+    """Raw mantissas (``frac`` fractional bits) covering [1, 2**int_bits) for an error bound:
+    all of them when there are at most ``samples``, else ``samples`` evenly spread ones and
+    both ends of every seed interval (of ``lut_bits`` address bits)."""
+    lo, hi = 1 << frac, 1 << (frac + int_bits)
+    if hi - lo <= samples:
+        return np.arange(lo, hi, dtype=np.int64)
+    step = 1 << (frac + int_bits - lut_bits)
+    ends = np.concatenate([np.arange(lo, hi, step), np.arange(lo + step - 1, hi, step)])
+    return np.unique(np.concatenate([np.linspace(lo, hi - 1, samples).astype(np.int64), ends]))

@@ -36,7 +36,7 @@ from fixedpoint import Rounding
 from fixedpoint.errors import ConfigError
 from fixedpoint.kernels import shift_round
 
-from .rsqrt import msb_index
+from .rsqrt import mantissa_samples, msb_index, rom, run_unit
 
 MAX_FRAC = 28
 
@@ -106,17 +106,9 @@ def recip_lut(lut_bits: int = 10, frac: int = 24) -> np.ndarray:
     return np.round(2.0 / (2.0 * a0 + width) * 2.0 ** frac).astype(np.int64)
 
 
-_LUTS: dict = {}
-
-
 def lut_for(cfg: RecipConfig) -> np.ndarray:
     """The (cached, read-only) seed ROM of ``cfg``."""
-    key = (cfg.lut_bits, cfg.frac)
-    if key not in _LUTS:
-        t = recip_lut(cfg.lut_bits, cfg.frac)
-        t.setflags(write=False)
-        _LUTS[key] = t
-    return _LUTS[key]
+    return rom(recip_lut, cfg.lut_bits, cfg.frac)
 
 
 @njit(cache=True)
@@ -132,28 +124,15 @@ def reciprocal(x_raw, x_frac: int = 0, cfg: RecipConfig | None = None) -> tuple[
     -------
     (r, e) : int64 arrays of x's shape, 1/(x * 2**-x_frac) ~= r * 2**-(cfg.frac + e).
     """
-    from fixedpoint.ops import as_raw
-
     cfg = cfg or RecipConfig()
-    a = as_raw(x_raw, None, "reciprocal input")
-    r = np.empty(a.shape, np.int64)
-    e = np.empty(a.shape, np.int64)
-    _recip_array(a.reshape(-1), int(x_frac), lut_for(cfg), cfg.lut_bits, cfg.newton_steps, cfg.frac,
-                 int(cfg.rounding), r.reshape(-1), e.reshape(-1))
-    return r, e
+    return run_unit(_recip_array, x_raw, x_frac, cfg, lut_for(cfg), "reciprocal input")
 
 
 def max_relative_error(cfg: RecipConfig | None = None, samples: int = 1 << 18) -> float:
     """Largest |r * 2**-(F+e) * X - 1| of ``cfg`` over mantissas covering [1, 2) (measured)."""
     cfg = cfg or RecipConfig()
     F = cfg.frac
-    lo, hi = 1 << F, 1 << (F + 1)
-    if hi - lo <= samples:
-        m = np.arange(lo, hi, dtype=np.int64)
-    else:
-        step = 1 << (F + 1 - cfg.lut_bits)
-        ends = np.concatenate([np.arange(lo, hi, step), np.arange(lo + step - 1, hi, step)])
-        m = np.unique(np.concatenate([np.linspace(lo, hi - 1, samples).astype(np.int64), ends]))
+    m = mantissa_samples(F, 1, cfg.lut_bits, samples)
     r, e = reciprocal(m, F, cfg)
     approx = r.astype(np.float64) * 2.0 ** -F * 2.0 ** -e.astype(np.float64)
     return float(np.max(np.abs(approx * (m.astype(np.float64) * 2.0 ** -F) - 1.0)))
