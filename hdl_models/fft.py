@@ -95,6 +95,7 @@ import numpy as np
 
 from fixedpoint import Format, Overflow, Rounding, quantize
 
+from . import fft2d_kernels as K2
 from . import fft_kernels as K
 from . import scratch
 from .contracts.fft import (FFTArch, FFTConfig, FFTError, FFTResult, FFTScaling, check_cfg, check_input,
@@ -305,7 +306,7 @@ def serial_below(samples: int):
 
 
 def _align_args(sa: np.ndarray, rnd: int):
-    """(sa, ca, ma) of fft_kernels._rnd_var for the right shifts ``sa`` >= 0 under rounding ``rnd``."""
+    """(sa, ca, ma) of fft2d_kernels._rnd_var for the right shifts ``sa`` >= 0 under rounding ``rnd``."""
     sa = np.ascontiguousarray(sa, dtype=np.int64)
     if rnd == int(Rounding.HALF_EVEN):
         pos = sa > 0
@@ -437,7 +438,7 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
     empty = np.zeros((0, 0, 0), np.int64)
 
     # 1.-2. row pass, written straight into the transpose memory M (panels of B columns, see
-    # fft_kernels); its words are int32 when the transpose memory is at most 32 bits wide
+    # fft2d_kernels); its words are int32 when the transpose memory is at most 32 bits wide
     tdt = np.int32 if cfg.transpose_width <= 32 else np.int64
     cproto = _storage(cfg.scaling, cfg.transpose_width, m)  # the column pass's storage type
     B = min(n, 64 // max(np.dtype(tdt).itemsize, cproto.itemsize))
@@ -447,7 +448,7 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
     ct = np.zeros(nf * n, np.int64)
     t1 = np.zeros(nf * n, np.int64)
     s1 = np.zeros((nf * n, m), np.int64)
-    run_blocks(K.row_block, nf * (n // min(K.G, n)), x3r, x3i, mr, mi, yr, yi, trace, _storage(cfg.scaling, cfg.input.word, m), m,
+    run_blocks(K2.row_block, nf * (n // min(K2.G, n)), x3r, x3i, mr, mi, yr, yi, trace, _storage(cfg.scaling, cfg.input.word, m), m,
                zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.row_schedule(), np.int64), cfg.input.word, rnd,
                ovf, d, cfg.transpose_width, c1, ct, t1, s1, samples=nf * n * n)
     _raise_if_out_of_range(c1, xr, xi, cfg)
@@ -460,7 +461,7 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
     c2 = np.zeros(nf * n, np.int64)
     t2 = np.zeros(nf * n, np.int64)
     s2 = np.zeros((nf * n, m), np.int64)
-    run_blocks(K.col_block, nf * (n // B), mr, mi, zr, zi, ur, ui, trace, *_align_args(e1[:, None] - er, rnd),
+    run_blocks(K2.col_block, nf * (n // B), mr, mi, zr, zi, ur, ui, trace, *_align_args(e1[:, None] - er, rnd),
                cproto, m, zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.column_schedule(), np.int64),
                cfg.transpose_width, rnd, ovf, c2, t2, s2, samples=nf * n * n)
     scratch.give_back(mr, mi)
@@ -471,7 +472,7 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
         raise AssertionError("int32 outputs of a wider format")  # pragma: no cover
     outr = np.empty((nf, n, n), out_dtype)
     outi = np.empty((0, 0, 0) if real_only else (nf, n, n), out_dtype)
-    run_blocks(K.align_block, nf * n, zr, zi, outr, outi, *_align_args(e2[:, None] - ec, rnd), samples=nf * n * n)
+    run_blocks(K2.align_block, nf * n, zr, zi, outr, outi, *_align_args(e2[:, None] - ec, rnd), samples=nf * n * n)
     scratch.give_back(zr, zi)
     tr = {}
     if trace:

@@ -26,8 +26,7 @@ Implementation notes that do not change a bit:
   (:func:`_stages`, :func:`stage_checked`) - the same bits, since fit() is the identity in range.
 * An all-zero frame (e.g. the rows of a zero-padded template below the template) transforms to
   zeros with no shift in every mode; it is skipped, which is exact.
-* 2-D: the transpose memory and the column results live in panels of B columns (see
-  :func:`row_block`), so that no pass walks memory at a 2**k stride.
+* 2-D: the row, column and output passes are :mod:`hdl_models.fft2d_kernels`.
 """
 
 from __future__ import annotations
@@ -272,6 +271,27 @@ def _op(v, narrow):
 
 
 @njit(cache=True, inline="always")
+def _fbfly(ar_, ai_, br_, bi_, i, wr, wi, F, sh, mask, hv, rnd, narrow, mx, mn):
+    """Butterfly i of a block in place, unchecked, with twiddle (wr, wi); returns (mx, mn) updated
+    with its four outputs. ``hv``: the 2**(sh-1) of HALF_EVEN (0 for TRUNCATE), see :func:`_fin`."""
+    br = _op(br_[i], narrow)
+    bi = _op(bi_[i], narrow)
+    tr = br * wr - bi * wi
+    ti = br * wi + bi * wr
+    ar = (np.int64(ar_[i]) << F) + hv
+    ai = (np.int64(ai_[i]) << F) + hv
+    v1 = _fin(ar + tr, sh, mask, rnd)
+    v2 = _fin(ai + ti, sh, mask, rnd)
+    v3 = _fin(ar - tr, sh, mask, rnd)
+    v4 = _fin(ai - ti, sh, mask, rnd)
+    ar_[i] = v1
+    ai_[i] = v2
+    br_[i] = v3
+    bi_[i] = v4
+    return max(mx, max(max(v1, v2), max(v3, v4))), min(mn, min(min(v1, v2), min(v3, v4)))
+
+
+@njit(cache=True, inline="always")
 def _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, rnd, narrow):
     """One stage, unchecked (as _stage with checked=False); block b pairs [2bL, 2bL + L) with
     [2bL + L, 2bL + 2L); its butterfly i uses twiddle b (``perblock``) or i. Returns (max, min) of
@@ -287,46 +307,15 @@ def _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, rnd, narrow):
         ai_ = xi[base:base + L]
         br_ = xr[base + L:base + 2 * L]
         bi_ = xi[base + L:base + 2 * L]
-        if perblock:
+        if perblock:  # one twiddle for the block, loaded once
             wr = np.int64(twr[b])
             wi = np.int64(twi[b])
             for i in range(L):
-                br = _op(br_[i], narrow)
-                bi = _op(bi_[i], narrow)
-                tr = br * wr - bi * wi
-                ti = br * wi + bi * wr
-                ar = (np.int64(ar_[i]) << F) + hv
-                ai = (np.int64(ai_[i]) << F) + hv
-                v1 = _fin(ar + tr, sh, mask, rnd)
-                v2 = _fin(ai + ti, sh, mask, rnd)
-                v3 = _fin(ar - tr, sh, mask, rnd)
-                v4 = _fin(ai - ti, sh, mask, rnd)
-                ar_[i] = v1
-                ai_[i] = v2
-                br_[i] = v3
-                bi_[i] = v4
-                mx = max(mx, max(max(v1, v2), max(v3, v4)))
-                mn = min(mn, min(min(v1, v2), min(v3, v4)))
+                mx, mn = _fbfly(ar_, ai_, br_, bi_, i, wr, wi, F, sh, mask, hv, rnd, narrow, mx, mn)
         else:
             for i in range(L):
-                wr = np.int64(twr[i])
-                wi = np.int64(twi[i])
-                br = _op(br_[i], narrow)
-                bi = _op(bi_[i], narrow)
-                tr = br * wr - bi * wi
-                ti = br * wi + bi * wr
-                ar = (np.int64(ar_[i]) << F) + hv
-                ai = (np.int64(ai_[i]) << F) + hv
-                v1 = _fin(ar + tr, sh, mask, rnd)
-                v2 = _fin(ai + ti, sh, mask, rnd)
-                v3 = _fin(ar - tr, sh, mask, rnd)
-                v4 = _fin(ai - ti, sh, mask, rnd)
-                ar_[i] = v1
-                ai_[i] = v2
-                br_[i] = v3
-                bi_[i] = v4
-                mx = max(mx, max(max(v1, v2), max(v3, v4)))
-                mn = min(mn, min(min(v1, v2), min(v3, v4)))
+                mx, mn = _fbfly(ar_, ai_, br_, bi_, i, np.int64(twr[i]), np.int64(twi[i]), F, sh, mask, hv, rnd,
+                                narrow, mx, mn)
     return mx, mn
 
 
@@ -486,182 +475,3 @@ def frames_block(lo, hi, re, im, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode,
             for k in range(n):
                 rr[k] = xr[k]
                 ri[k] = xi[k]
-
-
-@njit(cache=True, inline="always")
-def _load_aligned(dst, src, e1f, er_f, rnd):
-    """dst[r] = src[r] shifted right by e1f - er_f[r], rounded (the BFP read alignment)."""
-    for r in range(dst.size):
-        # alignment shifts are at most 2 m < 62; the clamp only lets LLVM drop a branch
-        dst[r] = shift_round(np.int64(src[r]), min(np.int64(62), e1f - er_f[r]), rnd)
-
-
-@njit(cache=True, inline="always")
-def _rnd_var(x, sa, ca, ma):
-    """x / 2**sa rounded, branch-free, for a per-value shift 0 <= sa < 63 with precomputed
-    ca = 2**(sa-1) - 1 and ma = 1 (HALF_EVEN, sa > 0), or ca = ma = 0 (TRUNCATE, or sa = 0):
-    shift_round(x, sa, rounding) exactly."""
-    return (x + ca + ((x >> sa) & ma)) >> sa
-
-
-#: 2-D frames keep the transpose memory and the column-pass results in panels of B columns:
-#: P[f, cb, r, cc] holds element (r, cb B + cc), B = 64 bytes / word (one cache line per row of a
-#: panel; fewer when N < B). A row of the row pass is written as N/B whole lines, a panel is one
-#: contiguous block the column pass reads (its columns are strided inside the cached block), and
-#: the output pass reads whole lines of every panel while it writes rows of the natural layout:
-#: no access walks memory at a 2**k stride.
-
-
-#: Rows the row pass transforms before it writes them to the panels: G rows of a panel are G B
-#: consecutive words (a run of whole cache lines, not single lines 64 KB apart).
-G = 16
-
-
-@njit(cache=True, nogil=True)
-def row_block(lo, hi, xr, xi, pr, pi, yr, yi, keep, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w,
-              rnd, ovf, d, wt, counts, tcounts, totals, shifts):
-    """Row pass of 2-D frames, writing the transpose memory directly.
-
-    ``xr, xi`` [nf, n, n] inputs; ``pr, pi`` [nf, n/B, n, B] (panels) receive M: row r's result
-    MSB-aligned into ``wt`` bits (``<< d`` if d >= 0, else rounded by -d bits and fitted, counted in
-    ``tcounts``). With ``keep``, ``yr, yi`` receive the row results in natural layout.
-    ``counts, tcounts, totals`` [nf*n], ``shifts`` [nf*n, m] as in :func:`frames_block`; ``proto``
-    as in :func:`frame_fast`. Handles the groups of g = min(G, n) rows lo..hi-1
-    (group q: frame q // (n/g), rows (q mod n/g) g ..). ``xr, xi`` may hold only the first
-    ``xr.shape[1]`` <= n rows of each frame: the rows below are zero, and are transformed as
-    :func:`frame_fast` transforms a zero row (zeros, no shift, no overflow) without being stored.
-    """
-    n = pr.shape[2]
-    nx = xr.shape[1]
-    nb = pr.shape[1]
-    B = pr.shape[3]
-    gs = min(G, n)
-    br = np.empty((gs, n), np.int64)
-    bi = np.empty((gs, n), np.int64)
-    tr = np.empty(n, np.int64)
-    ti = np.empty(n, np.int64)
-    for q in range(lo, hi):
-        f = q // (n // gs)
-        r0 = (q - f * (n // gs)) * gs
-        for g in range(gs):
-            k = f * n + r0 + g
-            if r0 + g >= nx:  # an implicit zero row: what frame_fast gives for one
-                for c in range(n):
-                    br[g, c] = 0
-                    bi[g, c] = 0
-                for s in range(m):
-                    shifts[k, s] = 0
-                counts[k] = 0
-                totals[k] = 0
-                if keep:
-                    yr[f][r0 + g] = br[g]
-                    yi[f][r0 + g] = bi[g]
-                continue
-            cnt, tot = frame_fast(xr[f][r0 + g], xi[f][r0 + g], br[g], bi[g], tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi,
-                                  F, mode, shift_sch, w, rnd, ovf, shifts[k])
-            counts[k] = cnt
-            totals[k] = tot
-            if keep:
-                yr[f][r0 + g] = br[g]
-                yi[f][r0 + g] = bi[g]
-        # (flat views and one index per word: per-panel views cost more than the copy)
-        p1r = pr[f].reshape(nb * n * B)
-        p1i = pi[f].reshape(nb * n * B)
-        tc = np.int64(0)
-        if d >= 0:
-            for cb in range(nb):
-                for g in range(gs):
-                    o = (cb * n + r0 + g) * B
-                    for cc in range(B):
-                        p1r[o + cc] = np.int64(br[g, cb * B + cc]) << d
-                        p1i[o + cc] = np.int64(bi[g, cb * B + cc]) << d
-        else:
-            for cb in range(nb):
-                for g in range(gs):
-                    o = (cb * n + r0 + g) * B
-                    for cc in range(B):
-                        v, o1 = fit(shift_round(np.int64(br[g, cb * B + cc]), -d, rnd), wt, True, ovf)
-                        u, o2 = fit(shift_round(np.int64(bi[g, cb * B + cc]), -d, rnd), wt, True, ovf)
-                        p1r[o + cc] = v
-                        p1i[o + cc] = u
-                        tc += np.int64(o1) + np.int64(o2)
-        tcounts[f * n + r0] = tc
-
-
-@njit(cache=True, nogil=True)
-def col_block(lo, hi, pr, pi, zr, zi, ur, ui, keep, sa, ca, ma, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode,
-              shift_sch, w, rnd, ovf, counts, totals, shifts):
-    """Column pass of 2-D frames: reads column c of the panels ``pr, pi`` aligned (row r rounded
-    right by sa[f, r] = e1[f] - er[f, r], with ``ca, ma`` of :func:`_rnd_var`), transforms it
-    (``proto`` as in :func:`frame_fast`) and writes it into the panels ``zr, zi`` [nf, n/B, n, B]
-    (Z[c, r] at [f, c // B, r, c mod B]; not yet aligned across columns). With ``keep``, ``ur, ui``
-    receive the aligned column inputs U[f, c, r]. Handles panels q = lo..hi-1 (frame q // (n/B))."""
-    n = pr.shape[2]
-    nb = pr.shape[1]
-    B = pr.shape[3]
-    br = np.empty((B, n), np.int64)
-    bi = np.empty((B, n), np.int64)
-    tr = np.empty(n, np.int64)
-    ti = np.empty(n, np.int64)
-    sr = np.empty(n, np.int64)
-    si = np.empty(n, np.int64)
-    for q in range(lo, hi):
-        f = q // nb
-        cb = q - f * nb
-        p2r = pr[f, cb]
-        p2i = pi[f, cb]
-        saf = sa[f]
-        caf = ca[f]
-        maf = ma[f]
-        for cc in range(B):
-            c = cb * B + cc
-            k = f * n + c
-            for r in range(n):
-                sr[r] = _rnd_var(np.int64(p2r[r, cc]), saf[r], caf[r], maf[r])
-                si[r] = _rnd_var(np.int64(p2i[r, cc]), saf[r], caf[r], maf[r])
-            if keep:
-                ur[f][c] = sr
-                ui[f][c] = si
-            cnt, tot = frame_fast(sr, si, br[cc], bi[cc], tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch,
-                                  w, rnd, ovf, shifts[k])
-            counts[k] = cnt
-            totals[k] = tot
-        z2r = zr[f, cb]
-        z2i = zi[f, cb]
-        for r in range(n):
-            dr = z2r[r]
-            di = z2i[r]
-            for cc in range(B):
-                dr[cc] = br[cc, r]
-                di[cc] = bi[cc, r]
-
-
-@njit(cache=True, nogil=True)
-def align_block(lo, hi, zr, zi, outr, outi, sa, ca, ma):
-    """Rows q = lo..hi-1 of the [nf * n] row space: out[f, r, c] = Z[c, r] (from the panels
-    ``zr, zi``) rounded right by sa[f, c] = e2[f] - ec[f, c] (the BFP output alignment; ``ca, ma``
-    of :func:`_rnd_var`; all-zero shifts copy). An empty ``outi`` receives nothing (real part only)."""
-    n = outr.shape[1]
-    nb = zr.shape[1]
-    B = zr.shape[3]
-    real_only = outi.size == 0
-    for q in range(lo, hi):
-        f = q // n
-        r = q - f * n
-        o1r = outr[f][r]
-        saf = sa[f]
-        caf = ca[f]
-        maf = ma[f]
-        for cb in range(nb):
-            sr = zr[f, cb, r]
-            for cc in range(B):
-                c = cb * B + cc
-                o1r[c] = _rnd_var(np.int64(sr[cc]), saf[c], caf[c], maf[c])
-        if real_only:
-            continue
-        o1i = outi[f][r]
-        for cb in range(nb):
-            si = zi[f, cb, r]
-            for cc in range(B):
-                c = cb * B + cc
-                o1i[c] = _rnd_var(np.int64(si[cc]), saf[c], caf[c], maf[c])
