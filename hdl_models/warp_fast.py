@@ -37,6 +37,20 @@ def _tap_address(a, b, F, sx, sy, px):
 
 
 @njit(cache=True, inline="always")
+def _frame_dims(psrc):
+    """(rows, cols, row pitch) of the sources framed by :func:`_padded`."""
+    return psrc.shape[1] - 4, psrc.shape[2] - 4, psrc.shape[2]
+
+
+@njit(cache=True, inline="always")
+def _claim(ctl, nrows):
+    """Rows [lo, hi) of the next chunk of ROWS_PER_TASK rows this thread claims through ``ctl``
+    (see warp_threads.run_shared); lo >= hi once every chunk is claimed."""
+    lo = atomic_add(ctl, 0, 1) * ROWS_PER_TASK
+    return lo, min(nrows, lo + ROWS_PER_TASK)
+
+
+@njit(cache=True, inline="always")
 def _row_buffers(nbuf, tx):
     """A thread's row buffers: ``nbuf`` int64 rows, the four tap rows (uint8), the 32-bit X, Y
     rows, the tap addresses and the two packed tap-pair rows."""
@@ -390,21 +404,33 @@ def kernels(key: tuple):
             return False, 0, 0
         return True, 0, nb
 
+    @njit(cache=True)
+    def interp_rows(psrc, src, X32, Y32, I, T, buf, taps, dst_row, crow, keep, sx, sy, px):
+        """The interpolation of a staged row (X32, Y32 and their tap addresses I) from framed
+        source ``src``: the fast row, or the spec row where it fails; returns (overflows, border)."""
+        pimg = psrc[src]
+        ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst_row, crow, keep, sx, sy, px)
+        if not ok:
+            X, Y = buf[0], buf[1]
+            for x in range(X32.size):
+                X[x] = X32[x]
+                Y[x] = Y32[x]
+            nd, nb = interp_row(pimg, X, Y, dst_row, taps)
+        return nd, nb
+
     @njit(cache=True, nogil=True)
     def warp_kernel(psrc, src_of, h, lut, dst, coords, counts, ctl):
         """Warp rows in chunks of ROWS_PER_TASK claimed through ``ctl`` (see warp_threads.run_shared)."""
         n, ty, tx = dst.shape
-        nrows = n * ty
-        nchunks = (nrows + ROWS_PER_TASK - 1) // ROWS_PER_TASK
-        sy, sx, px = psrc.shape[1] - 4, psrc.shape[2] - 4, psrc.shape[2]
+        sy, sx, px = _frame_dims(psrc)
         buf, taps, X32, Y32, I, T = _row_buffers(5, tx)
         keep = coords.shape[0] == n  # else the coordinates only pass through a row buffer
         cbuf = np.empty(2 * tx, coords.dtype)
         while True:
-            c = atomic_add(ctl, 0, 1)
-            if c >= nchunks:
+            lo, hi = _claim(ctl, n * ty)
+            if lo >= hi:
                 break
-            for g in range(c * ROWS_PER_TASK, min(nrows, (c + 1) * ROWS_PER_TASK)):
+            for g in range(lo, hi):
                 k = g // ty
                 y = g - k * ty
                 crow = coords[k, y].reshape(-1) if keep else cbuf
@@ -416,14 +442,7 @@ def kernels(key: tuple):
                     _stage_row(X, Y, X32, Y32, I, F, sx, sy, px)
                     for x in range(tx):
                         _put_xy(crow, x, X[x], Y[x], True)
-                pimg = psrc[src_of[k]]
-                ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst[k, y], crow, keep, sx, sy, px)
-                if not ok:
-                    X, Y = buf[0], buf[1]
-                    for x in range(tx):
-                        X[x] = X32[x]
-                        Y[x] = Y32[x]
-                    nd, nb = interp_row(pimg, X, Y, dst[k, y], taps)
+                nd, nb = interp_rows(psrc, src_of[k], X32, Y32, I, T, buf, taps, dst[k, y], crow, keep, sx, sy, px)
                 counts[g, 0] = nb
                 counts[g, 1] = nn
                 counts[g, 2] = nc
@@ -433,27 +452,19 @@ def kernels(key: tuple):
 
     @njit(cache=True, nogil=True)
     def interp_kernel(psrc, src_of, coords, dst, counts, ctl):
+        """Interpolate rows at given coordinates, in chunks claimed as :func:`warp_kernel` does."""
         n, ty, tx = dst.shape
-        nrows = n * ty
-        nchunks = (nrows + ROWS_PER_TASK - 1) // ROWS_PER_TASK
-        sy, sx, px = psrc.shape[1] - 4, psrc.shape[2] - 4, psrc.shape[2]
+        sy, sx, px = _frame_dims(psrc)
         buf, taps, X32, Y32, I, T = _row_buffers(2, tx)
         while True:
-            c = atomic_add(ctl, 0, 1)
-            if c >= nchunks:
+            lo, hi = _claim(ctl, n * ty)
+            if lo >= hi:
                 break
-            for g in range(c * ROWS_PER_TASK, min(nrows, (c + 1) * ROWS_PER_TASK)):
+            for g in range(lo, hi):
                 k = g // ty
                 y = g - k * ty
                 _stage_row(coords[k, y, :, 0], coords[k, y, :, 1], X32, Y32, I, F, sx, sy, px)
-                pimg = psrc[src_of[k]]
-                ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst[k, y], X32, False, sx, sy, px)
-                if not ok:
-                    X, Y = buf[0], buf[1]
-                    for x in range(tx):
-                        X[x] = coords[k, y, x, 0]
-                        Y[x] = coords[k, y, x, 1]
-                    nd, nb = interp_row(pimg, X, Y, dst[k, y], taps)
+                nd, nb = interp_rows(psrc, src_of[k], X32, Y32, I, T, buf, taps, dst[k, y], X32, False, sx, sy, px)
                 counts[g, 0] = nb
                 counts[g, 3] = nd
             atomic_add(ctl, 1, 1)
