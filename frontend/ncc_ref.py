@@ -24,16 +24,6 @@ from hdl_models.contracts.ncc import (CASE_COUNTS, NCCConfig, NCCResult, Subpixe
 MACS_PER_THREAD = 1 << 21
 
 
-@njit(cache=True)
-def _axis(sm, s0, sp):
-    den = 2.0 * (sm - 2.0 * s0 + sp)
-    if den >= 0.0:
-        return 0.0, 1, 0
-    v = (sm - sp) / den
-    c = 1 if abs(v) > 1.0 else 0
-    return min(max(v, -1.0), 1.0), 0, c
-
-
 @njit(cache=True, parallel=True)
 def _kernel(T, Wd, keep, score, counts, sums_case, sums_pos):
     N, th, tw = T.shape
@@ -91,66 +81,63 @@ def _kernel(T, Wd, keep, score, counts, sums_case, sums_pos):
         counts[k, 1] = 1 if den_t <= 0.0 else 0
 
 
-@njit(cache=True)
-def _subpixel(score, peak, quadratic, sub, counts):
-    """The subpixel fit around each integer peak (``peak`` [N, 2], by the contract's rule)."""
+#: The 3 x 3 neighbourhood of a peak: (row, col) offsets in row-major order.
+_NEIGHBOURS = np.array([(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)])
+
+#: Least squares of the quadratic surface c0 + c1 x + c2 y + c3 x**2 + c4 x y + c5 y**2
+#: (x = col, y = row) on the 3 x 3 neighbourhood: coefficients = _LSQ @ scores, [6, 9].
+_LSQ = np.linalg.pinv(np.column_stack([np.ones(9), _NEIGHBOURS[:, 1], _NEIGHBOURS[:, 0], _NEIGHBOURS[:, 1] ** 2,
+                                       _NEIGHBOURS[:, 0] * _NEIGHBOURS[:, 1], _NEIGHBOURS[:, 0] ** 2]))
+
+
+def _clamped(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets clamped to +-1 px, and whether each was."""
+    return np.clip(d, -1.0, 1.0), (np.abs(d) > 1.0).astype(np.int64)
+
+
+def _subpixel(score: np.ndarray, peak: np.ndarray, quadratic: bool, sub: np.ndarray, counts: np.ndarray) -> None:
+    """The subpixel fit around each integer peak (``peak`` [N, 2], by the contract's rule), in
+    float64 numpy: the vertex of the parabola through the peak and its two neighbours on each
+    axis (``PARABOLA``), or of the least-squares quadratic surface on its 3 x 3 neighbourhood
+    (``QUADRATIC``). An edge peak, or a fit that is not concave, gives 0; offsets are clamped to
+    +-1 px (counts 4, 5, 6: edge, degenerate, clamped)."""
     N, r1, r2 = score.shape
-    for k in range(N):
-        bi = peak[k, 0]
-        bj = peak[k, 1]
-        best = score[k, bi, bj]
-        dr = 0.0
-        dc = 0.0
-        nedge = 0
-        ndeg = 0
-        nclamp = 0
-        if not quadratic:
-            if 0 < bi < r1 - 1:
-                dr, g, c = _axis(score[k, bi - 1, bj], best, score[k, bi + 1, bj])
-                ndeg += g
-                nclamp += c
-            else:
-                nedge += 1
-            if 0 < bj < r2 - 1:
-                dc, g, c = _axis(score[k, bi, bj - 1], best, score[k, bi, bj + 1])
-                ndeg += g
-                nclamp += c
-            else:
-                nedge += 1
-        elif 0 < bi < r1 - 1 and 0 < bj < r2 - 1:
-            sx = 0.0
-            sy = 0.0
-            sxy = 0.0
-            sxx = 0.0
-            syy = 0.0
-            ss = 0.0
-            for a in range(-1, 2):
-                for b in range(-1, 2):
-                    v = score[k, bi + a, bj + b]
-                    ss += v
-                    sx += b * v
-                    sy += a * v
-                    sxy += a * b * v
-                    sxx += b * b * v
-                    syy += a * a * v
-            dxx = 3.0 * sxx - 2.0 * ss
-            dyy = 3.0 * syy - 2.0 * ss
-            det = 16.0 * dxx * dyy - 9.0 * sxy * sxy
-            if det > 0.0 and dxx < 0.0:
-                dc = -(8.0 * dyy * sx - 6.0 * sxy * sy) / det
-                dr = -(8.0 * dxx * sy - 6.0 * sxy * sx) / det
-                nclamp += (abs(dc) > 1.0) + (abs(dr) > 1.0)
-                dc = min(max(dc, -1.0), 1.0)
-                dr = min(max(dr, -1.0), 1.0)
-            else:
-                ndeg += 2
-        else:
-            nedge += 2
-        sub[k, 0] = dr
-        sub[k, 1] = dc
-        counts[k, 4] = nedge
-        counts[k, 5] = ndeg
-        counts[k, 6] = nclamp
+    k = np.arange(N)
+    bi, bj = peak[:, 0], peak[:, 1]
+    inner = np.stack([(bi > 0) & (bi < r1 - 1), (bj > 0) & (bj < r2 - 1)], axis=1)  # [N, (row, col)]
+    sub[:] = 0.0
+    if not quadratic:
+        s0 = score[k, bi, bj]
+        up, down = np.clip(bi - 1, 0, r1 - 1), np.clip(bi + 1, 0, r1 - 1)  # (read only where inner)
+        left, right = np.clip(bj - 1, 0, r2 - 1), np.clip(bj + 1, 0, r2 - 1)
+        for axis, (sm, sp) in enumerate(((score[k, up, bj], score[k, down, bj]),
+                                         (score[k, bi, left], score[k, bi, right]))):
+            curv = sm - 2.0 * s0 + sp  # the parabola's second difference: < 0 where it is concave
+            ok = inner[:, axis] & (curv < 0.0)
+            d, c = _clamped(np.where(ok, (sm - sp) / np.where(ok, 2.0 * curv, -1.0), 0.0))
+            sub[:, axis] = d
+            counts[:, 4] += ~inner[:, axis]
+            counts[:, 5] += inner[:, axis] & ~ok
+            counts[:, 6] += c * ok
+        return
+    both = inner.all(axis=1)
+    counts[:, 4] = np.where(both, 0, 2)
+    idx = np.flatnonzero(both)
+    if idx.size == 0:
+        return
+    nb = score[idx[:, None], bi[idx, None] + _NEIGHBOURS[:, 0], bj[idx, None] + _NEIGHBOURS[:, 1]]  # [n, 9]
+    c = nb @ _LSQ.T  # [n, 6]
+    hess = np.stack([np.stack([2.0 * c[:, 3], c[:, 4]], axis=1), np.stack([c[:, 4], 2.0 * c[:, 5]], axis=1)], axis=1)
+    concave = (hess[:, 0, 0] < 0.0) & (np.linalg.det(hess) > 0.0)  # a maximum: negative definite
+    counts[idx[~concave], 5] = 2
+    top = idx[concave]
+    if top.size:
+        xy = np.linalg.solve(hess[concave], -c[concave, 1:3, None])[..., 0]  # the vertex (x, y) = (col, row)
+        dc, c1 = _clamped(xy[:, 0])
+        dr, c2 = _clamped(xy[:, 1])
+        sub[top, 0] = dr
+        sub[top, 1] = dc
+        counts[top, 6] = c1 + c2
 
 
 def ncc(templates_u8, windows_u8, cfg: NCCConfig | None = None, *, keep_sums: bool = False) -> NCCResult:
