@@ -332,28 +332,20 @@ def _wide_vectors(typingctx):
     return types.void(), codegen
 
 
-@njit(cache=True)
-def _fstage_he(xr, xi, L, nblk, twr, twi, perblock, F, sh):
-    _wide_vectors()
-    return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, HALF_EVEN, False)
+def _fstage_variant(rnd, narrow):
+    """:func:`_fstage` compiled for one rounding mode and multiplier width (compile-time
+    constants), its loops vectorized 512 bits wide where the CPU has them."""
+    @njit(cache=True)
+    def fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh):
+        _wide_vectors()
+        return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, rnd, narrow)
+    return fstage
 
 
-@njit(cache=True)
-def _fstage_he32(xr, xi, L, nblk, twr, twi, perblock, F, sh):
-    _wide_vectors()
-    return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, HALF_EVEN, True)
-
-
-@njit(cache=True)
-def _fstage_tr(xr, xi, L, nblk, twr, twi, perblock, F, sh):
-    _wide_vectors()
-    return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, TRUNCATE, False)
-
-
-@njit(cache=True)
-def _fstage_tr32(xr, xi, L, nblk, twr, twi, perblock, F, sh):
-    _wide_vectors()
-    return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, TRUNCATE, True)
+_fstage_he = _fstage_variant(HALF_EVEN, False)
+_fstage_he32 = _fstage_variant(HALF_EVEN, True)
+_fstage_tr = _fstage_variant(TRUNCATE, False)
+_fstage_tr32 = _fstage_variant(TRUNCATE, True)
 
 
 @njit(cache=True)

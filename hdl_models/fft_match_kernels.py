@@ -13,6 +13,7 @@ from numba import njit
 from fixedpoint.kernels import HALF_EVEN, SATURATE, TRUNCATE, fit, requant, shift_round
 
 from .fft_kernels import ones_magnitude, bitlen
+from .shared_kernels import box_sum, integral_images
 
 
 @njit(cache=True)
@@ -25,20 +26,12 @@ def box_sums(img, t, s_out, q_out):
     M = img.shape[0]
     ii = np.zeros((M + 1, M + 1), np.int64)
     jj = np.zeros((M + 1, M + 1), np.int64)
-    for r in range(M):
-        rs = np.int64(0)
-        rq = np.int64(0)
-        for c in range(M):
-            v = img[r, c]
-            rs += v
-            rq += v * v
-            ii[r + 1, c + 1] = ii[r, c + 1] + rs
-            jj[r + 1, c + 1] = jj[r, c + 1] + rq
+    integral_images(img, ii, jj)
     K = M - t + 1
     for y in range(K):
         for x in range(K):
-            s_out[y, x] = ii[y + t, x + t] - ii[y, x + t] - ii[y + t, x] + ii[y, x]
-            q_out[y, x] = jj[y + t, x + t] - jj[y, x + t] - jj[y + t, x] + jj[y, x]
+            s_out[y, x] = box_sum(ii, y, x, t, t)
+            q_out[y, x] = box_sum(jj, y, x, t, t)
 
 
 @njit(cache=True, inline="always")

@@ -54,7 +54,7 @@ from fixedpoint.threads import threads_for
 
 from .contracts.ncc import (CASE_COUNTS, MAX_SUM, NCCConfig, NCCError, NCCResult, Subpixel, assemble_result,
                             check_cfg, check_inputs, exact_bits)
-from .plain_calls import msb, requant_signed, shift_round_call
+from .shared_kernels import box_sum, integral_images, msb, requant_signed, shift_round_call
 from .rsqrt import RsqrtConfig, lut_for, rsqrt_raw
 
 __all__ = ["NCCConfig", "NCCError", "NCCResult", "Subpixel", "CASE_COUNTS", "exact_bits", "check_inputs",
@@ -247,15 +247,7 @@ def _kernel(key: tuple):
             # window box sums from integral images (the hardware's running sums give the same)
             ii = np.zeros((wh + 1, ww + 1), np.int64)
             ii2 = np.zeros((wh + 1, ww + 1), np.int64)
-            for a in range(wh):
-                rs = np.int64(0)
-                rs2 = np.int64(0)
-                for b in range(ww):
-                    v = np.int64(w[a, b])
-                    rs += v
-                    rs2 += v * v
-                    ii[a + 1, b + 1] = ii[a, b + 1] + rs
-                    ii2[a + 1, b + 1] = ii2[a, b + 1] + rs2
+            integral_images(w, ii, ii2)
             # the MAC array: sum t*w per position, accumulated row-wise so the inner loop vectorizes
             acc = np.zeros((r1, r2), acc_proto.dtype)
             _mac(t, w, acc)
@@ -269,15 +261,14 @@ def _kernel(key: tuple):
             nnorm = 0
             for i in range(r1):
                 for j in range(r2):
-                    sp = ii[i + th, j + tw] - ii[i, j + tw] - ii[i + th, j] + ii[i, j]
-                    spp = ii2[i + th, j + tw] - ii2[i, j + tw] - ii2[i + th, j] + ii2[i, j]
+                    sp = box_sum(ii, i, j, th, tw)
+                    spp = box_sum(ii2, i, j, th, tw)
                     num[j] = n * np.int64(acc[i, j]) - st * sp
                     den[j] = n * spp - sp * sp
                 if keep:
                     for j in range(r2):
-                        sp = ii[i + th, j + tw] - ii[i, j + tw] - ii[i + th, j] + ii[i, j]
-                        sums_pos[k, 0, i, j] = sp
-                        sums_pos[k, 1, i, j] = ii2[i + th, j + tw] - ii2[i, j + tw] - ii2[i + th, j] + ii2[i, j]
+                        sums_pos[k, 0, i, j] = box_sum(ii, i, j, th, tw)
+                        sums_pos[k, 1, i, j] = box_sum(ii2, i, j, th, tw)
                         sums_pos[k, 2, i, j] = acc[i, j]
                         sums_pos[k, 3, i, j] = num[j]
                         sums_pos[k, 4, i, j] = den[j]

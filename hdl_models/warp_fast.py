@@ -18,9 +18,9 @@ from numba import njit
 
 from . import scratch
 from .contracts.warp import WarpConfig
-from .plain_calls import msb, shift_round_call
+from .shared_kernels import msb, shift_round_call
 from .warp_recip import recip_lut
-from .warp_spec import spec_rows, weights
+from .warp_spec import row_start, spec_rows, weights
 from .warp_threads import atomic_add, run_shared
 
 #: Output rows per chunk of work a thread claims (warp_threads.run_shared): the last chunk a
@@ -48,6 +48,13 @@ def _claim(ctl, nrows):
     (see warp_threads.run_shared); lo >= hi once every chunk is claimed."""
     lo = atomic_add(ctl, 0, 1) * ROWS_PER_TASK
     return lo, min(nrows, lo + ROWS_PER_TASK)
+
+
+@njit(cache=True, inline="always")
+def _claim_next(ctl, nrows):
+    """Marks the chunk in hand done (``ctl[1]``) and claims the next (:func:`_claim`)."""
+    atomic_add(ctl, 1, 1)
+    return _claim(ctl, nrows)
 
 
 @njit(cache=True, inline="always")
@@ -215,11 +222,7 @@ def kernels(key: tuple):
         hardware's running sums (exact integers, equal to the products of coords_row).
         """
         tx = X.size
-        h00, h01, h02 = h[0, 0], h[0, 1], h[0, 2]
-        h10, h11, h12 = h[1, 0], h[1, 1], h[1, 2]
-        h20, h21, h22 = h[2, 0], h[2, 1], h[2, 2]
-        u0 = h01 * y + h02
-        v0 = h11 * y + h12
+        h00, h10, h20, u0, v0, w0 = row_start(h, y)
         last = np.int64(tx - 1)
         K = np.int64(1) << (cw - 1)  # a + K in [0, 2**cw) <=> a inside the coordinate format
         cor = np.int64(0)
@@ -243,7 +246,6 @@ def kernels(key: tuple):
         else:
             if not fast_num:
                 return False, 0, 0
-            w0 = h21 * y + h22
             wa = w0
             wb = w0 + h20 * last
             if wa <= 0 or wb <= 0:
@@ -426,13 +428,10 @@ def kernels(key: tuple):
         buf, taps, X32, Y32, I, T = _row_buffers(5, tx)
         keep = coords.shape[0] == n  # else the coordinates only pass through a row buffer
         cbuf = np.empty(2 * tx, coords.dtype)
-        while True:
-            lo, hi = _claim(ctl, n * ty)
-            if lo >= hi:
-                break
+        lo, hi = _claim(ctl, n * ty)
+        while lo < hi:
             for g in range(lo, hi):
-                k = g // ty
-                y = g - k * ty
+                k, y = divmod(g, ty)
                 crow = coords[k, y].reshape(-1) if keep else cbuf
                 ok, nn, nc = fast_coords_row(h[k], y, lut, crow, X32, Y32, buf[4], I, sx, sy, px)
                 nbad = 0
@@ -448,7 +447,7 @@ def kernels(key: tuple):
                 counts[g, 2] = nc
                 counts[g, 3] = nd
                 counts[g, 4] = nbad
-            atomic_add(ctl, 1, 1)
+            lo, hi = _claim_next(ctl, n * ty)
 
     @njit(cache=True, nogil=True)
     def interp_kernel(psrc, src_of, coords, dst, counts, ctl):
@@ -456,17 +455,14 @@ def kernels(key: tuple):
         n, ty, tx = dst.shape
         sy, sx, px = _frame_dims(psrc)
         buf, taps, X32, Y32, I, T = _row_buffers(2, tx)
-        while True:
-            lo, hi = _claim(ctl, n * ty)
-            if lo >= hi:
-                break
+        lo, hi = _claim(ctl, n * ty)
+        while lo < hi:
             for g in range(lo, hi):
-                k = g // ty
-                y = g - k * ty
+                k, y = divmod(g, ty)
                 _stage_row(coords[k, y, :, 0], coords[k, y, :, 1], X32, Y32, I, F, sx, sy, px)
                 nd, nb = interp_rows(psrc, src_of[k], X32, Y32, I, T, buf, taps, dst[k, y], X32, False, sx, sy, px)
                 counts[g, 0] = nb
                 counts[g, 3] = nd
-            atomic_add(ctl, 1, 1)
+            lo, hi = _claim_next(ctl, n * ty)
 
     return warp_kernel, interp_kernel

@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from .contracts.warp import Mapping, WarpConfig, WeightTable
-from .plain_calls import msb, requant_sat, shift_round_call
+from .shared_kernels import msb, requant_sat, shift_round_call
 
 
 def kernel_key(cfg: WarpConfig) -> tuple:
@@ -27,6 +27,13 @@ def kernel_key(cfg: WarpConfig) -> tuple:
             cfg.coord_frac, cfg.coord_word, int(cfg.coord_rounding), cfg.coef_bits,
             0 if cfg.weight_table is WeightTable.OPENCV else 1, int(cfg.weight_rounding),
             int(cfg.out_rounding))
+
+
+@njit(cache=True, inline="always")
+def row_start(h, y):
+    """The column increments and the values at x = 0 of output row y's sums U, V, W (exact):
+    (h00, h10, h20, u0, v0, w0), u0 = h01 y + h02, v0 = h11 y + h12, w0 = h21 y + h22."""
+    return h[0, 0], h[1, 0], h[2, 0], h[0, 1] * y + h[0, 2], h[1, 1] * y + h[1, 2], h[2, 1] * y + h[2, 2]
 
 
 @njit(cache=True, inline="always")
@@ -102,11 +109,7 @@ def spec_rows(key: tuple):
         The reciprocal passes are hdl_models.warp_recip.recip_raw step for step (tested equal).
         """
         tx = X.size
-        h00, h01, h02 = h[0, 0], h[0, 1], h[0, 2]
-        h10, h11, h12 = h[1, 0], h[1, 1], h[1, 2]
-        h20, h21, h22 = h[2, 0], h[2, 1], h[2, 2]
-        u0 = h01 * y + h02
-        v0 = h11 * y + h12
+        h00, h10, h20, u0, v0, w0 = row_start(h, y)
         nn = 0
         nc = 0
         nbad = 0
@@ -118,7 +121,6 @@ def spec_rows(key: tuple):
                 Y[x] = b
                 nc += np.int64(o1) + np.int64(o2)
             return nn, nc, nbad
-        w0 = h21 * y + h22
         first = np.int64(1) << (lbits - 1)
         for x in range(tx):
             w = w0 + h20 * x
