@@ -170,10 +170,18 @@ def lut_for(cfg: RsqrtConfig) -> np.ndarray:
     return rom(rsqrt_lut, cfg.lut_bits, cfg.frac)
 
 
-@njit(cache=True)
-def _rsqrt_array(x, x_frac, lut, lut_bits, steps, frac, rounding, y, k):
-    for i in range(x.size):
-        y[i], k[i] = rsqrt_raw(x[i], x_frac, lut, lut_bits, steps, frac, rounding)
+def array_form(scalar):
+    """The array loop of a seed-ROM unit's scalar kernel ``scalar(x, x_frac, lut, lut_bits, steps,
+    frac, rounding) -> (mantissa, exponent)``: ``loop(x, x_frac, lut, lut_bits, steps, frac,
+    rounding, mantissa, exponent)`` over 1-D arrays (what :func:`run_unit` calls)."""
+    @njit(cache=True)
+    def loop(x, x_frac, lut, lut_bits, steps, frac, rounding, y, k):
+        for i in range(x.size):
+            y[i], k[i] = scalar(x[i], x_frac, lut, lut_bits, steps, frac, rounding)
+    return loop
+
+
+_rsqrt_array = array_form(rsqrt_raw)
 
 
 def rsqrt(x_raw, x_frac: int = 0, cfg: RsqrtConfig | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -36,7 +36,7 @@ from fixedpoint import Rounding
 from fixedpoint.errors import ConfigError
 from fixedpoint.kernels import shift_round
 
-from .rsqrt import mantissa_samples, msb_index, rom, run_unit
+from .rsqrt import array_form, mantissa_samples, msb_index, rom, run_unit
 
 MAX_FRAC = 28
 
@@ -111,10 +111,7 @@ def lut_for(cfg: RecipConfig) -> np.ndarray:
     return rom(recip_lut, cfg.lut_bits, cfg.frac)
 
 
-@njit(cache=True)
-def _recip_array(x, x_frac, lut, lut_bits, steps, frac, rounding, r, e):
-    for i in range(x.size):
-        r[i], e[i] = recip_raw(x[i], x_frac, lut, lut_bits, steps, frac, rounding)
+_recip_array = array_form(recip_raw)
 
 
 def reciprocal(x_raw, x_frac: int = 0, cfg: RecipConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
