@@ -148,6 +148,29 @@ def _stage_shift(mode, s, shift_sch, w, mag):
     return np.int64(max(0, BFP_GUARD - head)), np.int64(w)
 
 
+@njit(cache=True, inline="always")
+def _stage_plan(s, zs, n, mode, shift_sch, w, mag):
+    """(right shift, register word, L, nblk, perblock) of stage ``s`` (:func:`_stage_shift`): a
+    z-order stage (s < zs) pairs elements L = n / 2h apart in h blocks that share one twiddle
+    each; a y-order stage pairs them L = h apart in n / 2h blocks (h = 2**s)."""
+    k, ws = _stage_shift(mode, s, shift_sch, w, mag)
+    h = np.int64(1) << s
+    if s < zs:
+        return k, ws, n // (2 * h), h, True
+    return k, ws, h, n // (2 * h), False
+
+
+@njit(cache=True, inline="always")
+def _stage_data(s, zs, xr, xi, tr, ti, rev):
+    """The buffers stage ``s`` works on: ``tr, ti`` (natural order) for the z-order stages, then
+    ``xr, xi`` (y order), gathered from ``tr, ti`` on entering stage ``zs``."""
+    if s == zs:
+        _gather(xr, xi, tr, ti, rev)
+    if s < zs:
+        return tr, ti
+    return xr, xi
+
+
 @njit(cache=True)
 def _stages(xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ovf, shifts, orm, checked):
     """All stages of a frame held in ``tr, ti`` (natural order); the result lands in ``xr, xi``.
@@ -159,23 +182,11 @@ def _stages(xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ov
     n = np.int64(1) << m
     cnt = np.int64(0)
     total = np.int64(0)
-    ar = tr
-    ai = ti
     for s in range(m):
-        if s == zs:
-            _gather(xr, xi, tr, ti, rev)
-            ar = xr
-            ai = xi
-        k, ws = _stage_shift(mode, s, shift_sch, w, orm)
+        ar, ai = _stage_data(s, zs, xr, xi, tr, ti, rev)
+        k, ws, L, nblk, _ = _stage_plan(s, zs, n, mode, shift_sch, w, orm)
         shifts[s] = k
         total += k
-        h = np.int64(1) << s
-        if s < zs:
-            L = n // (2 * h)
-            nblk = h
-        else:
-            L = h
-            nblk = n // (2 * h)
         sh = F + k
         if rnd == HALF_EVEN and not checked:
             c, o = _stage_half_even(ar, ai, L, nblk, twr[s], twi[s], F, sh, ws)
@@ -355,26 +366,13 @@ def _fstages(xr, xi, tr, ti, m, zs, rev, cwr, cwi, F, mode, shift_sch, w, rnd, s
     Returns (sum of shifts, ok); ok is False as soon as a stage wrote a value outside its register."""
     n = np.int64(1) << m
     total = np.int64(0)
-    ar = tr
-    ai = ti
     for s in range(m):
-        if s == zs:
-            _gather(xr, xi, tr, ti, rev)
-            ar = xr
-            ai = xi
-        k, ws = _stage_shift(mode, s, shift_sch, w, mag)
+        ar, ai = _stage_data(s, zs, xr, xi, tr, ti, rev)
+        h = np.int64(1) << s
+        o = h - 1  # stage s's compact twiddles: cwr[o:o + h]
+        k, ws, L, nblk, pb = _stage_plan(s, zs, n, mode, shift_sch, w, mag)
         shifts[s] = k
         total += k
-        h = np.int64(1) << s
-        o = h - 1
-        if s < zs:
-            L = n // (2 * h)
-            nblk = h
-            pb = True
-        else:
-            L = h
-            nblk = n // (2 * h)
-            pb = False
         if narrow:
             if rnd == HALF_EVEN:
                 mx, mn = _fstage_he32(ar, ai, L, nblk, cwr[o:o + h], cwi[o:o + h], pb, F, F + k)

@@ -156,6 +156,17 @@ def _rsh_v(x, s, rounding):
     return x >> s
 
 
+@njit(cache=True, inline="always")
+def _ends_inside(u0, v0, h00, h10, last, s, rounding, lo, hi):
+    """Whether U and V at both ends of a row (x = 0, ``last``), shifted right by ``s``, lie in
+    [lo, hi]: then they do over the whole row (U, V are affine in x, the rounding monotone)."""
+    ua = _rsh_c(u0, s, rounding)
+    ub = _rsh_c(u0 + h00 * last, s, rounding)
+    va = _rsh_c(v0, s, rounding)
+    vb = _rsh_c(v0 + h10 * last, s, rounding)
+    return min(min(ua, ub), min(va, vb)) >= lo and max(max(ua, ub), max(va, vb)) <= hi
+
+
 def _padded(src: np.ndarray, value: int) -> np.ndarray:
     """Sources framed by 2 pixels of the border value: every tap of a clamped coordinate is a load.
 
@@ -227,11 +238,7 @@ def kernels(key: tuple):
         K = np.int64(1) << (cw - 1)  # a + K in [0, 2**cw) <=> a inside the coordinate format
         cor = np.int64(0)
         if affine:
-            ua = _rsh_c(u0, Fh - F, cround)
-            ub = _rsh_c(u0 + h00 * last, Fh - F, cround)
-            va = _rsh_c(v0, Fh - F, cround)
-            vb = _rsh_c(v0 + h10 * last, Fh - F, cround)
-            if min(min(ua, ub), min(va, vb)) < lo_c or max(max(ua, ub), max(va, vb)) > hi_c:
+            if not _ends_inside(u0, v0, h00, h10, last, Fh - F, cround, lo_c, hi_c):
                 return False, 0, 0
             u = u0
             v = v0
@@ -256,11 +263,7 @@ def kernels(key: tuple):
             sh = Fn + Fr - F + (p - Fh)
             if sh < 1 or sh > 62:
                 return False, 0, 0
-            ua = _rsh_c(u0, Fh - Fn, nround)
-            ub = _rsh_c(u0 + h00 * last, Fh - Fn, nround)
-            va = _rsh_c(v0, Fh - Fn, nround)
-            vb = _rsh_c(v0 + h10 * last, Fh - Fn, nround)
-            if min(min(ua, ub), min(va, vb)) < lo_n or max(max(ua, ub), max(va, vb)) > hi_n:
+            if not _ends_inside(u0, v0, h00, h10, last, Fh - Fn, nround, lo_n, hi_n):
                 return False, 0, 0
             ls = max(Fr - p, 0)
             rs = max(p - Fr, 0)
