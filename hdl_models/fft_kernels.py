@@ -201,6 +201,18 @@ def _stages(xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ov
     return cnt, total, True
 
 
+@njit(cache=True, inline="always")
+def _zero_frame(xr, xi, shifts, n, m):
+    """The transform of an all-zero frame: zeros with no shift in any stage, exact in every mode
+    (the skipped frames of the module docstring); returns (overflow count, sum of shifts) = (0, 0)."""
+    for k in range(n):
+        xr[k] = 0
+        xi[k] = 0
+    for s in range(m):
+        shifts[s] = 0
+    return np.int64(0), np.int64(0)
+
+
 @njit(cache=True)
 def frame(sr, si, xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ovf, shifts):
     """Transform the natural-order frame ``sr, si`` (values within ``w`` bits) into ``xr, xi``
@@ -229,12 +241,7 @@ def frame(sr, si, xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, r
     if bitlen(orm) > w - 1:  # an input outside the w-bit register: the caller reports it
         return np.int64(-1), np.int64(0)
     if nz == 0:  # (not orm: a frame of -1s has magnitude 0 but is not zero)
-        for k in range(n):
-            xr[k] = 0
-            xi[k] = 0
-        for s in range(m):
-            shifts[s] = 0
-        return np.int64(0), np.int64(0)
+        return _zero_frame(xr, xi, shifts, n, m)
     cnt, total, ok = _stages(xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ovf, shifts,
                              orm, False)
     if not ok:
@@ -414,12 +421,7 @@ def frame_fast(sr, si, xr, xi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F,
     if bitlen(mag) > w - 1:  # an input outside the w-bit register: the caller reports it
         return np.int64(-1), np.int64(0)
     if nz == 0:  # (not mag: a frame of -1s has magnitude 0 but is not zero)
-        for k in range(n):
-            xr[k] = 0
-            xi[k] = 0
-        for s in range(m):
-            shifts[s] = 0
-        return np.int64(0), np.int64(0)
+        return _zero_frame(xr, xi, shifts, n, m)
     total, ok = _fstages(xr, xi, tr, ti, m, zs, rev, cwr, cwi, F, mode, shift_sch, w, rnd, shifts, mag,
                          proto.itemsize == 4)
     if ok:
