@@ -59,6 +59,13 @@ def bitlen(x):
 
 
 @njit(cache=True, inline="always")
+def _block(xr, xi, b, L):
+    """Views of block b of a stage: its upper half [2bL, 2bL + L) (re, im), then its lower half."""
+    base = 2 * L * b
+    return xr[base:base + L], xi[base:base + L], xr[base + L:base + 2 * L], xi[base + L:base + 2 * L]
+
+
+@njit(cache=True, inline="always")
 def _bfly(ar_, ai_, br_, bi_, j, wr, wi, F, sh, w, rnd, ovf, checked):
     """One radix-2 DIT butterfly, in place: (a, b) <- (a + W b, a - W b), each output exact then
     rounded once by ``sh`` bits and (``checked``) fitted into ``w`` bits. Returns (overflows, OR of
@@ -98,11 +105,7 @@ def _stage(xr, xi, L, nblk, twr, twi, F, sh, w, rnd, ovf, checked):
     cnt = np.int64(0)
     orm = np.int64(0)
     for b in range(nblk):
-        base = 2 * L * b
-        ar_ = xr[base:base + L]
-        ai_ = xi[base:base + L]
-        br_ = xr[base + L:base + 2 * L]
-        bi_ = xi[base + L:base + 2 * L]
+        ar_, ai_, br_, bi_ = _block(xr, xi, b, L)
         wr_ = twr[b * L:b * L + L]
         wi_ = twi[b * L:b * L + L]
         for i in range(L):
@@ -320,11 +323,7 @@ def _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, rnd, narrow):
     mx = np.int64(0)
     mn = np.int64(-1)
     for b in range(nblk):
-        base = 2 * L * b
-        ar_ = xr[base:base + L]
-        ai_ = xi[base:base + L]
-        br_ = xr[base + L:base + 2 * L]
-        bi_ = xi[base + L:base + 2 * L]
+        ar_, ai_, br_, bi_ = _block(xr, xi, b, L)
         if perblock:  # one twiddle for the block, loaded once
             wr = np.int64(twr[b])
             wi = np.int64(twi[b])
