@@ -26,8 +26,7 @@ Implementation notes that do not change a bit:
   (:func:`_stages`, :func:`stage_checked`) - the same bits, since fit() is the identity in range.
 * An all-zero frame (e.g. the rows of a zero-padded template below the template) transforms to
   zeros with no shift in every mode; it is skipped, which is exact.
-* 2-D: the transpose memory and the column results live in panels of B columns (see
-  :func:`row_block`), so that no pass walks memory at a 2**k stride.
+* 2-D: the row, column and output passes are :mod:`hdl_models.fft2d_kernels`.
 """
 
 from __future__ import annotations
@@ -57,6 +56,13 @@ def bitlen(x):
         x >>= np.int64(1)
         n += 1
     return n
+
+
+@njit(cache=True, inline="always")
+def _block(xr, xi, b, L):
+    """Views of block b of a stage: its upper half [2bL, 2bL + L) (re, im), then its lower half."""
+    base = 2 * L * b
+    return xr[base:base + L], xi[base:base + L], xr[base + L:base + 2 * L], xi[base + L:base + 2 * L]
 
 
 @njit(cache=True, inline="always")
@@ -99,11 +105,7 @@ def _stage(xr, xi, L, nblk, twr, twi, F, sh, w, rnd, ovf, checked):
     cnt = np.int64(0)
     orm = np.int64(0)
     for b in range(nblk):
-        base = 2 * L * b
-        ar_ = xr[base:base + L]
-        ai_ = xi[base:base + L]
-        br_ = xr[base + L:base + 2 * L]
-        bi_ = xi[base + L:base + 2 * L]
+        ar_, ai_, br_, bi_ = _block(xr, xi, b, L)
         wr_ = twr[b * L:b * L + L]
         wi_ = twi[b * L:b * L + L]
         for i in range(L):
@@ -149,6 +151,29 @@ def _stage_shift(mode, s, shift_sch, w, mag):
     return np.int64(max(0, BFP_GUARD - head)), np.int64(w)
 
 
+@njit(cache=True, inline="always")
+def _stage_plan(s, zs, n, mode, shift_sch, w, mag):
+    """(right shift, register word, L, nblk, perblock) of stage ``s`` (:func:`_stage_shift`): a
+    z-order stage (s < zs) pairs elements L = n / 2h apart in h blocks that share one twiddle
+    each; a y-order stage pairs them L = h apart in n / 2h blocks (h = 2**s)."""
+    k, ws = _stage_shift(mode, s, shift_sch, w, mag)
+    h = np.int64(1) << s
+    if s < zs:
+        return k, ws, n // (2 * h), h, True
+    return k, ws, h, n // (2 * h), False
+
+
+@njit(cache=True, inline="always")
+def _stage_data(s, zs, xr, xi, tr, ti, rev):
+    """The buffers stage ``s`` works on: ``tr, ti`` (natural order) for the z-order stages, then
+    ``xr, xi`` (y order), gathered from ``tr, ti`` on entering stage ``zs``."""
+    if s == zs:
+        _gather(xr, xi, tr, ti, rev)
+    if s < zs:
+        return tr, ti
+    return xr, xi
+
+
 @njit(cache=True)
 def _stages(xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ovf, shifts, orm, checked):
     """All stages of a frame held in ``tr, ti`` (natural order); the result lands in ``xr, xi``.
@@ -160,23 +185,11 @@ def _stages(xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ov
     n = np.int64(1) << m
     cnt = np.int64(0)
     total = np.int64(0)
-    ar = tr
-    ai = ti
     for s in range(m):
-        if s == zs:
-            _gather(xr, xi, tr, ti, rev)
-            ar = xr
-            ai = xi
-        k, ws = _stage_shift(mode, s, shift_sch, w, orm)
+        ar, ai = _stage_data(s, zs, xr, xi, tr, ti, rev)
+        k, ws, L, nblk, _ = _stage_plan(s, zs, n, mode, shift_sch, w, orm)
         shifts[s] = k
         total += k
-        h = np.int64(1) << s
-        if s < zs:
-            L = n // (2 * h)
-            nblk = h
-        else:
-            L = h
-            nblk = n // (2 * h)
         sh = F + k
         if rnd == HALF_EVEN and not checked:
             c, o = _stage_half_even(ar, ai, L, nblk, twr[s], twi[s], F, sh, ws)
@@ -189,6 +202,18 @@ def _stages(xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ov
     if zs >= m:
         _gather(xr, xi, tr, ti, rev)
     return cnt, total, True
+
+
+@njit(cache=True, inline="always")
+def _zero_frame(xr, xi, shifts, n, m):
+    """The transform of an all-zero frame: zeros with no shift in any stage, exact in every mode
+    (the skipped frames of the module docstring); returns (overflow count, sum of shifts) = (0, 0)."""
+    for k in range(n):
+        xr[k] = 0
+        xi[k] = 0
+    for s in range(m):
+        shifts[s] = 0
+    return np.int64(0), np.int64(0)
 
 
 @njit(cache=True)
@@ -219,12 +244,7 @@ def frame(sr, si, xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, r
     if bitlen(orm) > w - 1:  # an input outside the w-bit register: the caller reports it
         return np.int64(-1), np.int64(0)
     if nz == 0:  # (not orm: a frame of -1s has magnitude 0 but is not zero)
-        for k in range(n):
-            xr[k] = 0
-            xi[k] = 0
-        for s in range(m):
-            shifts[s] = 0
-        return np.int64(0), np.int64(0)
+        return _zero_frame(xr, xi, shifts, n, m)
     cnt, total, ok = _stages(xr, xi, tr, ti, m, zs, rev, twr, twi, F, mode, shift_sch, w, rnd, ovf, shifts,
                              orm, False)
     if not ok:
@@ -272,6 +292,27 @@ def _op(v, narrow):
 
 
 @njit(cache=True, inline="always")
+def _fbfly(ar_, ai_, br_, bi_, i, wr, wi, F, sh, mask, hv, rnd, narrow, mx, mn):
+    """Butterfly i of a block in place, unchecked, with twiddle (wr, wi); returns (mx, mn) updated
+    with its four outputs. ``hv``: the 2**(sh-1) of HALF_EVEN (0 for TRUNCATE), see :func:`_fin`."""
+    br = _op(br_[i], narrow)
+    bi = _op(bi_[i], narrow)
+    tr = br * wr - bi * wi
+    ti = br * wi + bi * wr
+    ar = (np.int64(ar_[i]) << F) + hv
+    ai = (np.int64(ai_[i]) << F) + hv
+    v1 = _fin(ar + tr, sh, mask, rnd)
+    v2 = _fin(ai + ti, sh, mask, rnd)
+    v3 = _fin(ar - tr, sh, mask, rnd)
+    v4 = _fin(ai - ti, sh, mask, rnd)
+    ar_[i] = v1
+    ai_[i] = v2
+    br_[i] = v3
+    bi_[i] = v4
+    return max(mx, max(max(v1, v2), max(v3, v4))), min(mn, min(min(v1, v2), min(v3, v4)))
+
+
+@njit(cache=True, inline="always")
 def _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, rnd, narrow):
     """One stage, unchecked (as _stage with checked=False); block b pairs [2bL, 2bL + L) with
     [2bL + L, 2bL + 2L); its butterfly i uses twiddle b (``perblock``) or i. Returns (max, min) of
@@ -282,51 +323,16 @@ def _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, rnd, narrow):
     mx = np.int64(0)
     mn = np.int64(-1)
     for b in range(nblk):
-        base = 2 * L * b
-        ar_ = xr[base:base + L]
-        ai_ = xi[base:base + L]
-        br_ = xr[base + L:base + 2 * L]
-        bi_ = xi[base + L:base + 2 * L]
-        if perblock:
+        ar_, ai_, br_, bi_ = _block(xr, xi, b, L)
+        if perblock:  # one twiddle for the block, loaded once
             wr = np.int64(twr[b])
             wi = np.int64(twi[b])
             for i in range(L):
-                br = _op(br_[i], narrow)
-                bi = _op(bi_[i], narrow)
-                tr = br * wr - bi * wi
-                ti = br * wi + bi * wr
-                ar = (np.int64(ar_[i]) << F) + hv
-                ai = (np.int64(ai_[i]) << F) + hv
-                v1 = _fin(ar + tr, sh, mask, rnd)
-                v2 = _fin(ai + ti, sh, mask, rnd)
-                v3 = _fin(ar - tr, sh, mask, rnd)
-                v4 = _fin(ai - ti, sh, mask, rnd)
-                ar_[i] = v1
-                ai_[i] = v2
-                br_[i] = v3
-                bi_[i] = v4
-                mx = max(mx, max(max(v1, v2), max(v3, v4)))
-                mn = min(mn, min(min(v1, v2), min(v3, v4)))
+                mx, mn = _fbfly(ar_, ai_, br_, bi_, i, wr, wi, F, sh, mask, hv, rnd, narrow, mx, mn)
         else:
             for i in range(L):
-                wr = np.int64(twr[i])
-                wi = np.int64(twi[i])
-                br = _op(br_[i], narrow)
-                bi = _op(bi_[i], narrow)
-                tr = br * wr - bi * wi
-                ti = br * wi + bi * wr
-                ar = (np.int64(ar_[i]) << F) + hv
-                ai = (np.int64(ai_[i]) << F) + hv
-                v1 = _fin(ar + tr, sh, mask, rnd)
-                v2 = _fin(ai + ti, sh, mask, rnd)
-                v3 = _fin(ar - tr, sh, mask, rnd)
-                v4 = _fin(ai - ti, sh, mask, rnd)
-                ar_[i] = v1
-                ai_[i] = v2
-                br_[i] = v3
-                bi_[i] = v4
-                mx = max(mx, max(max(v1, v2), max(v3, v4)))
-                mn = min(mn, min(min(v1, v2), min(v3, v4)))
+                mx, mn = _fbfly(ar_, ai_, br_, bi_, i, np.int64(twr[i]), np.int64(twi[i]), F, sh, mask, hv, rnd,
+                                narrow, mx, mn)
     return mx, mn
 
 
@@ -343,28 +349,20 @@ def _wide_vectors(typingctx):
     return types.void(), codegen
 
 
-@njit(cache=True)
-def _fstage_he(xr, xi, L, nblk, twr, twi, perblock, F, sh):
-    _wide_vectors()
-    return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, HALF_EVEN, False)
+def _fstage_variant(rnd, narrow):
+    """:func:`_fstage` compiled for one rounding mode and multiplier width (compile-time
+    constants), its loops vectorized 512 bits wide where the CPU has them."""
+    @njit(cache=True)
+    def fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh):
+        _wide_vectors()
+        return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, rnd, narrow)
+    return fstage
 
 
-@njit(cache=True)
-def _fstage_he32(xr, xi, L, nblk, twr, twi, perblock, F, sh):
-    _wide_vectors()
-    return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, HALF_EVEN, True)
-
-
-@njit(cache=True)
-def _fstage_tr(xr, xi, L, nblk, twr, twi, perblock, F, sh):
-    _wide_vectors()
-    return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, TRUNCATE, False)
-
-
-@njit(cache=True)
-def _fstage_tr32(xr, xi, L, nblk, twr, twi, perblock, F, sh):
-    _wide_vectors()
-    return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, TRUNCATE, True)
+_fstage_he = _fstage_variant(HALF_EVEN, False)
+_fstage_he32 = _fstage_variant(HALF_EVEN, True)
+_fstage_tr = _fstage_variant(TRUNCATE, False)
+_fstage_tr32 = _fstage_variant(TRUNCATE, True)
 
 
 @njit(cache=True)
@@ -374,26 +372,13 @@ def _fstages(xr, xi, tr, ti, m, zs, rev, cwr, cwi, F, mode, shift_sch, w, rnd, s
     Returns (sum of shifts, ok); ok is False as soon as a stage wrote a value outside its register."""
     n = np.int64(1) << m
     total = np.int64(0)
-    ar = tr
-    ai = ti
     for s in range(m):
-        if s == zs:
-            _gather(xr, xi, tr, ti, rev)
-            ar = xr
-            ai = xi
-        k, ws = _stage_shift(mode, s, shift_sch, w, mag)
+        ar, ai = _stage_data(s, zs, xr, xi, tr, ti, rev)
+        h = np.int64(1) << s
+        o = h - 1  # stage s's compact twiddles: cwr[o:o + h]
+        k, ws, L, nblk, pb = _stage_plan(s, zs, n, mode, shift_sch, w, mag)
         shifts[s] = k
         total += k
-        h = np.int64(1) << s
-        o = h - 1
-        if s < zs:
-            L = n // (2 * h)
-            nblk = h
-            pb = True
-        else:
-            L = h
-            nblk = n // (2 * h)
-            pb = False
         if narrow:
             if rnd == HALF_EVEN:
                 mx, mn = _fstage_he32(ar, ai, L, nblk, cwr[o:o + h], cwi[o:o + h], pb, F, F + k)
@@ -435,12 +420,7 @@ def frame_fast(sr, si, xr, xi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F,
     if bitlen(mag) > w - 1:  # an input outside the w-bit register: the caller reports it
         return np.int64(-1), np.int64(0)
     if nz == 0:  # (not mag: a frame of -1s has magnitude 0 but is not zero)
-        for k in range(n):
-            xr[k] = 0
-            xi[k] = 0
-        for s in range(m):
-            shifts[s] = 0
-        return np.int64(0), np.int64(0)
+        return _zero_frame(xr, xi, shifts, n, m)
     total, ok = _fstages(xr, xi, tr, ti, m, zs, rev, cwr, cwi, F, mode, shift_sch, w, rnd, shifts, mag,
                          proto.itemsize == 4)
     if ok:
@@ -486,182 +466,3 @@ def frames_block(lo, hi, re, im, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode,
             for k in range(n):
                 rr[k] = xr[k]
                 ri[k] = xi[k]
-
-
-@njit(cache=True, inline="always")
-def _load_aligned(dst, src, e1f, er_f, rnd):
-    """dst[r] = src[r] shifted right by e1f - er_f[r], rounded (the BFP read alignment)."""
-    for r in range(dst.size):
-        # alignment shifts are at most 2 m < 62; the clamp only lets LLVM drop a branch
-        dst[r] = shift_round(np.int64(src[r]), min(np.int64(62), e1f - er_f[r]), rnd)
-
-
-@njit(cache=True, inline="always")
-def _rnd_var(x, sa, ca, ma):
-    """x / 2**sa rounded, branch-free, for a per-value shift 0 <= sa < 63 with precomputed
-    ca = 2**(sa-1) - 1 and ma = 1 (HALF_EVEN, sa > 0), or ca = ma = 0 (TRUNCATE, or sa = 0):
-    shift_round(x, sa, rounding) exactly."""
-    return (x + ca + ((x >> sa) & ma)) >> sa
-
-
-#: 2-D frames keep the transpose memory and the column-pass results in panels of B columns:
-#: P[f, cb, r, cc] holds element (r, cb B + cc), B = 64 bytes / word (one cache line per row of a
-#: panel; fewer when N < B). A row of the row pass is written as N/B whole lines, a panel is one
-#: contiguous block the column pass reads (its columns are strided inside the cached block), and
-#: the output pass reads whole lines of every panel while it writes rows of the natural layout:
-#: no access walks memory at a 2**k stride.
-
-
-#: Rows the row pass transforms before it writes them to the panels: G rows of a panel are G B
-#: consecutive words (a run of whole cache lines, not single lines 64 KB apart).
-G = 16
-
-
-@njit(cache=True, nogil=True)
-def row_block(lo, hi, xr, xi, pr, pi, yr, yi, keep, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w,
-              rnd, ovf, d, wt, counts, tcounts, totals, shifts):
-    """Row pass of 2-D frames, writing the transpose memory directly.
-
-    ``xr, xi`` [nf, n, n] inputs; ``pr, pi`` [nf, n/B, n, B] (panels) receive M: row r's result
-    MSB-aligned into ``wt`` bits (``<< d`` if d >= 0, else rounded by -d bits and fitted, counted in
-    ``tcounts``). With ``keep``, ``yr, yi`` receive the row results in natural layout.
-    ``counts, tcounts, totals`` [nf*n], ``shifts`` [nf*n, m] as in :func:`frames_block`; ``proto``
-    as in :func:`frame_fast`. Handles the groups of g = min(G, n) rows lo..hi-1
-    (group q: frame q // (n/g), rows (q mod n/g) g ..). ``xr, xi`` may hold only the first
-    ``xr.shape[1]`` <= n rows of each frame: the rows below are zero, and are transformed as
-    :func:`frame_fast` transforms a zero row (zeros, no shift, no overflow) without being stored.
-    """
-    n = pr.shape[2]
-    nx = xr.shape[1]
-    nb = pr.shape[1]
-    B = pr.shape[3]
-    gs = min(G, n)
-    br = np.empty((gs, n), np.int64)
-    bi = np.empty((gs, n), np.int64)
-    tr = np.empty(n, np.int64)
-    ti = np.empty(n, np.int64)
-    for q in range(lo, hi):
-        f = q // (n // gs)
-        r0 = (q - f * (n // gs)) * gs
-        for g in range(gs):
-            k = f * n + r0 + g
-            if r0 + g >= nx:  # an implicit zero row: what frame_fast gives for one
-                for c in range(n):
-                    br[g, c] = 0
-                    bi[g, c] = 0
-                for s in range(m):
-                    shifts[k, s] = 0
-                counts[k] = 0
-                totals[k] = 0
-                if keep:
-                    yr[f][r0 + g] = br[g]
-                    yi[f][r0 + g] = bi[g]
-                continue
-            cnt, tot = frame_fast(xr[f][r0 + g], xi[f][r0 + g], br[g], bi[g], tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi,
-                                  F, mode, shift_sch, w, rnd, ovf, shifts[k])
-            counts[k] = cnt
-            totals[k] = tot
-            if keep:
-                yr[f][r0 + g] = br[g]
-                yi[f][r0 + g] = bi[g]
-        # (flat views and one index per word: per-panel views cost more than the copy)
-        p1r = pr[f].reshape(nb * n * B)
-        p1i = pi[f].reshape(nb * n * B)
-        tc = np.int64(0)
-        if d >= 0:
-            for cb in range(nb):
-                for g in range(gs):
-                    o = (cb * n + r0 + g) * B
-                    for cc in range(B):
-                        p1r[o + cc] = np.int64(br[g, cb * B + cc]) << d
-                        p1i[o + cc] = np.int64(bi[g, cb * B + cc]) << d
-        else:
-            for cb in range(nb):
-                for g in range(gs):
-                    o = (cb * n + r0 + g) * B
-                    for cc in range(B):
-                        v, o1 = fit(shift_round(np.int64(br[g, cb * B + cc]), -d, rnd), wt, True, ovf)
-                        u, o2 = fit(shift_round(np.int64(bi[g, cb * B + cc]), -d, rnd), wt, True, ovf)
-                        p1r[o + cc] = v
-                        p1i[o + cc] = u
-                        tc += np.int64(o1) + np.int64(o2)
-        tcounts[f * n + r0] = tc
-
-
-@njit(cache=True, nogil=True)
-def col_block(lo, hi, pr, pi, zr, zi, ur, ui, keep, sa, ca, ma, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode,
-              shift_sch, w, rnd, ovf, counts, totals, shifts):
-    """Column pass of 2-D frames: reads column c of the panels ``pr, pi`` aligned (row r rounded
-    right by sa[f, r] = e1[f] - er[f, r], with ``ca, ma`` of :func:`_rnd_var`), transforms it
-    (``proto`` as in :func:`frame_fast`) and writes it into the panels ``zr, zi`` [nf, n/B, n, B]
-    (Z[c, r] at [f, c // B, r, c mod B]; not yet aligned across columns). With ``keep``, ``ur, ui``
-    receive the aligned column inputs U[f, c, r]. Handles panels q = lo..hi-1 (frame q // (n/B))."""
-    n = pr.shape[2]
-    nb = pr.shape[1]
-    B = pr.shape[3]
-    br = np.empty((B, n), np.int64)
-    bi = np.empty((B, n), np.int64)
-    tr = np.empty(n, np.int64)
-    ti = np.empty(n, np.int64)
-    sr = np.empty(n, np.int64)
-    si = np.empty(n, np.int64)
-    for q in range(lo, hi):
-        f = q // nb
-        cb = q - f * nb
-        p2r = pr[f, cb]
-        p2i = pi[f, cb]
-        saf = sa[f]
-        caf = ca[f]
-        maf = ma[f]
-        for cc in range(B):
-            c = cb * B + cc
-            k = f * n + c
-            for r in range(n):
-                sr[r] = _rnd_var(np.int64(p2r[r, cc]), saf[r], caf[r], maf[r])
-                si[r] = _rnd_var(np.int64(p2i[r, cc]), saf[r], caf[r], maf[r])
-            if keep:
-                ur[f][c] = sr
-                ui[f][c] = si
-            cnt, tot = frame_fast(sr, si, br[cc], bi[cc], tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch,
-                                  w, rnd, ovf, shifts[k])
-            counts[k] = cnt
-            totals[k] = tot
-        z2r = zr[f, cb]
-        z2i = zi[f, cb]
-        for r in range(n):
-            dr = z2r[r]
-            di = z2i[r]
-            for cc in range(B):
-                dr[cc] = br[cc, r]
-                di[cc] = bi[cc, r]
-
-
-@njit(cache=True, nogil=True)
-def align_block(lo, hi, zr, zi, outr, outi, sa, ca, ma):
-    """Rows q = lo..hi-1 of the [nf * n] row space: out[f, r, c] = Z[c, r] (from the panels
-    ``zr, zi``) rounded right by sa[f, c] = e2[f] - ec[f, c] (the BFP output alignment; ``ca, ma``
-    of :func:`_rnd_var`; all-zero shifts copy). An empty ``outi`` receives nothing (real part only)."""
-    n = outr.shape[1]
-    nb = zr.shape[1]
-    B = zr.shape[3]
-    real_only = outi.size == 0
-    for q in range(lo, hi):
-        f = q // n
-        r = q - f * n
-        o1r = outr[f][r]
-        saf = sa[f]
-        caf = ca[f]
-        maf = ma[f]
-        for cb in range(nb):
-            sr = zr[f, cb, r]
-            for cc in range(B):
-                c = cb * B + cc
-                o1r[c] = _rnd_var(np.int64(sr[cc]), saf[c], caf[c], maf[c])
-        if real_only:
-            continue
-        o1i = outi[f][r]
-        for cb in range(nb):
-            si = zi[f, cb, r]
-            for cc in range(B):
-                c = cb * B + cc
-                o1i[c] = _rnd_var(np.int64(si[cc]), saf[c], caf[c], maf[c])
