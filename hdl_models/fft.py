@@ -86,7 +86,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import itertools
-import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
@@ -243,19 +242,6 @@ def _pool(workers: int) -> ThreadPoolExecutor:
         return _POOL
 
 
-def _free_cores() -> int:
-    """Cores not busy with other runnable tasks right now (at least 1), from the kernel's count of
-    running tasks in /proc/loadavg (which includes the calling thread); the core count where that
-    is not available."""
-    try:
-        ncpu = len(os.sched_getaffinity(0))
-        with open("/proc/loadavg") as f:
-            running = int(f.read().split()[3].split("/")[0])
-    except (OSError, AttributeError, ValueError, IndexError):
-        return os.cpu_count() or 1
-    return max(1, ncpu - running + 1)
-
-
 def run_blocks(fn, n_items: int, *args, samples: int | None = None) -> None:
     """Run ``fn(lo, hi, *args)`` over [0, n_items) in dynamically scheduled chunks, on the calling
     thread plus ``numba.get_num_threads() - 1`` pool threads (``fn`` is a ``nogil`` kernel writing
@@ -263,13 +249,11 @@ def run_blocks(fn, n_items: int, *args, samples: int | None = None) -> None:
 
     Threads that block when idle, rather than numba's spinning parallel regions: the machine's two
     cores are shared, and a region that waits for a descheduled thread made 2 threads slower than 1.
-    For the same reason no more threads are started than there are cores not running other work
-    (:func:`_free_cores`): on a saturated machine a helper thread only adds waits for stragglers.
-    The bits never depend on the thread count.
+    The thread count is the setting's (``NUMBA_NUM_THREADS``, ``numba.set_num_threads``; a study
+    worker runs with one), never a guess from the machine's load, so that a call's time does not
+    depend on what else runs. The bits never depend on the thread count.
     """
     workers = numba.get_num_threads()
-    if workers > 1 and n_items > 1 and (samples is None or samples >= PARALLEL_MIN_SAMPLES):
-        workers = min(workers, _free_cores())
     if workers <= 1 or n_items <= 1 or (samples is not None and samples < PARALLEL_MIN_SAMPLES):
         if n_items:
             fn(0, n_items, *args)
