@@ -96,8 +96,8 @@ def table_from_errors(rows, edges, outlier_sigma: float = 5.0, min_outlier_px: f
                       min_count: int = 5, what: str = "noise") -> tuple[AltitudeTable, list]:
     """One :class:`AltitudeTable` from error rows (alt, e_u, e_v) and the per-bin extras.
 
-    Bins with fewer than ``min_count`` rows take the statistics of the nearest measured bin (and
-    say so in the extras: ``borrowed_from``).
+    Bins with fewer than ``min_count`` inlier rows take the statistics of the nearest measured bin
+    (and say so in the extras: ``borrowed_from``).
 
     Returns
     -------
@@ -116,9 +116,11 @@ def table_from_errors(rows, edges, outlier_sigma: float = 5.0, min_outlier_px: f
         e, alt = a[sel, 1:3], a[sel, 0]
         count[i] = int(len(e))
         ex = {"alt_lo": lo, "alt_hi": hi, "count": int(len(e)), "borrowed_from": None}
-        if len(e) >= min_count:
-            rs = _robust_sigma(e)
-            thr = max(min_outlier_px, outlier_sigma * rs)
+        rs = _robust_sigma(e) if len(e) else 0.0
+        thr = max(min_outlier_px, outlier_sigma * rs)
+        # a bin is measured when it holds min_count *inliers*: a bin of a few scattered rows
+        # borrows like an empty one (before, measure() refused the whole table for it)
+        if int(np.count_nonzero(np.linalg.norm(e, axis=1) <= thr)) >= min_count:
             t = measure(e, alt, (lo, hi), outlier_px=thr)
             sig[i], bias[i], rate[i] = t.sigma_px[0], t.bias_px[0], t.outlier_rate[0]
             inl = np.linalg.norm(e, axis=1) <= thr

@@ -323,6 +323,19 @@ def test_noise_model_from_errors_measures_sigma_bias_and_outliers(tmp_path):
     assert load_error_tables([tmp_path / "e.npz"])["ml"].shape == ml.shape
 
 
+def test_a_bin_of_few_scattered_rows_borrows_instead_of_failing_the_table():
+    # OF bin 0-25 m holds 6 rows of which 3 lie within the outlier threshold (a closed loop of the
+    # 12-bit design, paper, seed 0): fewer than 5 inliers is an unmeasured bin, not a lost design
+    rng = np.random.default_rng(3)
+    few = np.array([[10.0, 0, 0, 0, 0], [11.0, 0, 0, 0, 0], [12.0, 0, 0, 0, 0],
+                    [13.0, 10, 10, 0, 0], [14.0, 20, -20, 0, 0], [15.0, 30, 5, 0, 0]])
+    of = np.vstack([few, _synthetic_rows(rng, 500, 100, 300, 0.06)])
+    model = noise_model_from_errors(_synthetic_rows(rng, 500, 400, 450, 0.3), of)
+    b = model.meta["of_bins"][0]
+    assert b["count"] == 6 and b["borrowed_from"] is not None
+    assert model.of.at(12.0)[0] == pytest.approx(model.of.at(200.0)[0], rel=0.2)
+
+
 def test_correlated_errors_raise_the_sigma_told_to_the_filter(tmp_path):
     """40 measurements per image share a common error of 0.2 px beside their own 0.3 px: a filter
     told 0.3 px would think it knows the common part to 0.3 / sqrt(40) = 0.05 px."""
