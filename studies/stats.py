@@ -136,6 +136,10 @@ def paired_ratio_ci(a, b, stat="median", *, level: float = LEVEL, n_boot: int = 
 
 #: the three answers of :func:`compare`
 WITHIN, BEYOND, UNRESOLVED = "within", "beyond", "cannot tell"
+#: Fewest common units from which :func:`compare` calls a difference shown. With n pairs all of one
+#: sign, the percentile bootstrap's CI excludes 0 for any n (two seeds suffice), while the sign test
+#: of that outcome has p = 2 * 0.5**n: below 0.05 first at n = 6.
+MIN_PAIRS = 6
 
 
 def compare(a, b, tolerance: float, *, higher_is_worse: bool = True, relative: bool = True, stat="median",
@@ -149,7 +153,8 @@ def compare(a, b, tolerance: float, *, higher_is_worse: bool = True, relative: b
     * ``within``: the CI's worse end is at most ``tolerance`` (the seeds show it is no worse than
       that);
     * ``beyond``: the CI's better end is above ``tolerance`` (the seeds show it is worse);
-    * ``cannot tell``: the CI holds both; the units cannot tell the two apart at this tolerance.
+    * ``cannot tell``: the CI holds both, or there are fewer than :data:`MIN_PAIRS` common units;
+      the units cannot tell the two apart at this tolerance.
 
     Returns
     -------
@@ -170,6 +175,9 @@ def compare(a, b, tolerance: float, *, higher_is_worse: bool = True, relative: b
         scale = 1.0
     lo, hi = sorted((sign * d["lo"] / scale, sign * d["hi"] / scale))
     diff = {"est": sign * d["est"] / scale, "lo": lo, "hi": hi, "n": d["n"]}
+    if d["n"] < MIN_PAIRS:
+        # too few units for any CI to show a difference (see MIN_PAIRS): reported, never decided
+        return {"verdict": UNRESOLVED, "diff": diff, "ref": ref, "significant": False}
     if hi <= tolerance:
         v = WITHIN
     elif lo > tolerance:

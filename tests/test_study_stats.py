@@ -84,3 +84,12 @@ def test_compare_says_within_beyond_or_cannot_tell():
     assert compare(acc - 0.3, acc, 0.05, higher_is_worse=False, relative=False)["verdict"] == BEYOND
     assert compare(acc + 0.3, acc, 0.05, higher_is_worse=False, relative=False)["verdict"] == WITHIN
     assert compare([], [], 0.05)["verdict"] == UNRESOLVED
+
+
+def test_too_few_pairs_never_show_a_difference():
+    # two seeds both 30 % worse: the bootstrap CI of their median excludes 0, a sign test cannot
+    ref = np.array([10.0, 12.0])
+    c = compare(ref * 1.3, ref, 0.05)
+    assert c["diff"]["lo"] > 0.05 and c["verdict"] == UNRESOLVED and not c["significant"]
+    r6 = np.linspace(10.0, 15.0, 6)
+    assert compare(r6 * 1.3, r6, 0.05)["verdict"] == BEYOND
