@@ -120,12 +120,12 @@ def table_from_errors(rows, edges, outlier_sigma: float = 5.0, min_outlier_px: f
         thr = max(min_outlier_px, outlier_sigma * rs)
         # a bin is measured when it holds min_count *inliers*: a bin of a few scattered rows
         # borrows like an empty one (before, measure() refused the whole table for it)
-        if int(np.count_nonzero(np.linalg.norm(e, axis=1) <= thr)) >= min_count:
+        inl = np.linalg.norm(e, axis=1) <= thr
+        if int(inl.sum()) >= min_count:
             t = measure(e, alt, (lo, hi), outlier_px=thr)
             sig[i], bias[i], rate[i] = t.sigma_px[0], t.bias_px[0], t.outlier_rate[0]
-            inl = np.linalg.norm(e, axis=1) <= thr
             corr = _correlated(alt, e, inl)
-            per_image = float(np.median(np.unique(alt[inl], return_counts=True)[1])) if inl.any() else 1.0
+            per_image = float(np.median(np.unique(alt[inl], return_counts=True)[1]))
             ex.update(outlier_px=thr, robust_sigma_px=rs, correlated_px=corr, per_image=per_image,
                       sigma_filter_px=float(np.sqrt(sig[i] ** 2 + per_image * corr ** 2)))
         extras.append(ex)
