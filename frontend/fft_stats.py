@@ -329,3 +329,18 @@ def match_study_over(configs, *, template_size: int = 64, cases: int = 50, seed:
         out.pop("records")
         rows.append({"config": to_dict(fc), **out})
     return rows
+
+
+def match_stage_stats(design, seed: int, cases: int) -> dict:
+    """The study's statistics of the FFT matcher of ``design`` against float (registry
+    ``StageSpec.stats`` of ``fft_match``): the 2-D SQNR of its core (one 2-D frame, :func:`fft_study`)
+    and the matcher at a 256 map window with ``cases`` 64² templates (the same core's word
+    lengths and scaling, :func:`match_study_over`). Plain numbers by result key."""
+    fcore = design.fft_match.fft
+    sq = fft_study([fcore], ndim=2, frames=1, seed=seed)[0]
+    small = replace(fcore, size=256, vector_size=min(fcore.vector_size, 256), schedule=(), col_schedule=())
+    fm = match_study_over([small], template_size=64, cases=cases, seed=seed, with_cv2=False)[0]
+    return {"fft_sqnr_db": float(sq["sqnr_db"]), "fft_overflows": int(sq["overflows"]),
+            "fft_match_agree_rate": float(fm["agree_float_rate"]), "fft_match_cases": int(fm["cases"]),
+            "fft_match_pos_err_max_px": float(fm["position_error_max"]),
+            "fft_match_peak_err_max": float(fm["peak_value_error_max"]), "fft_match_overflows": int(fm["overflows"])}

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, make_dataclass
 from pathlib import Path
 
 import numpy as np
@@ -110,19 +110,19 @@ class NoiseConfig:
                 raise ConfigError(f"noise.{n} must be >= 0, got {getattr(self, n)}")
 
 
-@dataclass(frozen=True)
-class StageOverrides:
-    """Per-stage implementation overrides (``"float"``/``"fixed"``; empty: the front end's kind)."""
+def _check_overrides(self):
+    for s in STAGES:
+        v = getattr(self, s)
+        if v not in ("",) + KINDS:
+            raise ConfigError(f"stages.{s} must be float, fixed or empty, got {v!r}")
 
-    fft_match: str = ""
-    warp: str = ""
-    ncc: str = ""
 
-    def __post_init__(self):
-        for s in STAGES:
-            v = getattr(self, s)
-            if v not in ("",) + KINDS:
-                raise ConfigError(f"stages.{s} must be float, fixed or empty, got {v!r}")
+#: Per-stage implementation overrides, the ``[stages]`` table: one field per pipeline stage of the
+#: registry, ``"float"``/``"fixed"``; empty: the front end's kind.
+StageOverrides = make_dataclass("StageOverrides", [(s, str, "") for s in STAGES], frozen=True,
+                                namespace={"__post_init__": _check_overrides})
+StageOverrides.__module__ = __name__
+StageOverrides.__doc__ = "Per-stage implementation overrides (``\"float\"``/``\"fixed\"``; empty: the front end's kind)."
 
 
 @dataclass(frozen=True)
@@ -272,8 +272,7 @@ class ImageFrontend:
         self.design = design
         self.config = config
         o = config.stages
-        self.selection = StageSelection(all=kind, fft_match=o.fft_match or None, warp=o.warp or None,
-                                        ncc=o.ncc or None)
+        self.selection = StageSelection(all=kind, **{s: getattr(o, s) or None for s in STAGES})
         self.stages = Stages(self.selection, design)
         self._check_design()
         self.noise = self._noise_model(config)

@@ -16,32 +16,19 @@ Each call is timed per stage (``Stages.timing``), which the pipeline benchmark r
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import time
-from dataclasses import dataclass
 
 from fixedpoint.errors import ConfigError
+from hdl_models import stages as stage_registry
 
-STAGES = ("fft_match", "warp", "ncc")
+#: the stages the pipeline switches, from the stage registry (``StageSpec.pipeline``)
+STAGES = stage_registry.pipeline_stages()
 KINDS = ("float", "fixed")
 
 
-@dataclass(frozen=True)
-class StageSelection:
-    """Which implementation each FPGA stage runs: ``"float"`` (the reference in :mod:`frontend`)
-    or ``"fixed"`` (the bit-accurate model in :mod:`hdl_models`).
-
-    Attributes
-    ----------
-    all : str
-        The choice of every stage that does not name its own (default ``"fixed"``).
-    fft_match, warp, ncc : str or None
-        Per-stage override; None (default) takes ``all``.
-    """
-
-    all: str = "fixed"
-    fft_match: str | None = None
-    warp: str | None = None
-    ncc: str | None = None
+class _SelectionRules:
+    """The rules of :class:`StageSelection` (its fields come from the registry)."""
 
     def __post_init__(self):
         for name in ("all",) + STAGES:
@@ -56,11 +43,31 @@ class StageSelection:
         if stage not in STAGES:
             raise ConfigError(f"unknown stage {stage!r} (known: {', '.join(STAGES)})")
         v = getattr(self, stage)
-        return self.all if v is None else v
+        if v is not None:
+            return v
+        # a stage that does not follow ``all`` stays float until selected by name
+        return self.all if stage_registry.get(stage).follows_all else "float"
 
     def describe(self) -> dict:
         """{stage: kind} as used."""
         return {s: self.kind(s) for s in STAGES}
+
+
+StageSelection = dataclasses.make_dataclass(
+    "StageSelection", [("all", str, "fixed")] + [(s, "str | None", None) for s in STAGES],
+    bases=(_SelectionRules,), frozen=True)
+StageSelection.__module__ = __name__
+StageSelection.__doc__ = """Which implementation each FPGA stage runs: ``"float"`` (the reference in :mod:`frontend`)
+    or ``"fixed"`` (the bit-accurate model in :mod:`hdl_models`).
+
+    Attributes
+    ----------
+    all : str
+        The choice of every stage that does not name its own (default ``"fixed"``); a stage whose
+        registry entry has ``follows_all = False`` stays float unless named.
+    <stage> : str or None
+        One field per pipeline stage of the registry (:data:`STAGES`); None (default) takes ``all``.
+    """
 
 
 def _fft_match_config(design):
@@ -92,21 +99,27 @@ class Stages:
         self.warp_cfg = design.warp
         self.ncc_cfg = design.ncc
         self.fft_match_cfg = _fft_match_config(design)
-        if selection.kind("warp") == "fixed":
-            from hdl_models.warp import warp as warp_fn
-        else:
-            from frontend.warp_ref import warp as warp_fn
-        if selection.kind("ncc") == "fixed":
-            from hdl_models.ncc import ncc as ncc_fn
-        else:
-            from frontend.ncc_ref import ncc as ncc_fn
-        if selection.kind("fft_match") == "fixed":
-            from hdl_models import fft_match as fm
-        else:
-            from frontend import fft_match_ref as fm
-        self._warp, self._ncc, self._fm = warp_fn, ncc_fn, fm
+        # each stage's module: the bit-accurate model or the float reference (registry entry)
+        self.modules = {}
+        for name in STAGES:
+            spec = stage_registry.get(name)
+            self.modules[name] = importlib.import_module(spec.model if selection.kind(name) == "fixed"
+                                                         else spec.reference)
+        self._fm = self.modules["fft_match"]
         self.timing = {s: 0.0 for s in STAGES}
         self.calls = {s: 0 for s in STAGES}
+
+    def config(self, stage: str):
+        """The design section that ``stage``'s functions take."""
+        return getattr(self.design, stage_registry.get(stage).cfg_section)
+
+    def run(self, stage: str, fn: str, *args, **kw):
+        """``fn(*args, <stage's section>, **kw)`` of the selected implementation of ``stage``, timed.
+        ``fn`` must be one of the stage's ``StageSpec.pipeline`` functions."""
+        spec = stage_registry.get(stage)
+        if stage not in self.modules or fn not in spec.pipeline:
+            raise ConfigError(f"stage {stage!r} has no pipeline function {fn!r}")
+        return self._timed(stage, getattr(self.modules[stage], fn), *args, self.config(stage), **kw)
 
     def _timed(self, stage, fn, *args, **kw):
         t0 = time.perf_counter()
@@ -123,11 +136,11 @@ class Stages:
     def warp(self, src_u8, H, out_shape, *, keep_coords: bool = True):
         """``warp(src, H, out_shape, design.warp, keep_coords=...)`` of the selected implementation
         (a WarpResult)."""
-        return self._timed("warp", self._warp, src_u8, H, out_shape, self.warp_cfg, keep_coords=keep_coords)
+        return self.run("warp", "warp", src_u8, H, out_shape, keep_coords=keep_coords)
 
     def ncc(self, templates_u8, windows_u8):
         """``ncc(templates, windows, design.ncc)`` of the selected implementation (an NCCResult)."""
-        return self._timed("ncc", self._ncc, templates_u8, windows_u8, self.ncc_cfg)
+        return self.run("ncc", "ncc", templates_u8, windows_u8)
 
     def fft_config(self, template_size: int, map_size: int):
         """The design's matcher at another template side and map-window (FFT) side."""

@@ -248,3 +248,13 @@ def study(seed: int = 0, quick: bool = False, warp_cfg: WarpConfig | None = None
         "subpixel_float": subpixel_error(ts, ws, truth_s, ncc_cfg, "float"),
         "cases": {"warp": n_warp, "ncc": n_ncc, "seed": seed},
     }
+
+
+def stage_stats(design, seed: int, cases: int) -> dict:
+    """The study's statistics of the warp and the correlator of ``design`` against float
+    (registry ``StageSpec.stats`` of ``ncc``): :func:`study` in its quick size on one seeded stream,
+    the warp's cases first (the warp engine feeds the correlator, so the two are measured
+    together; ``cases`` is the FFT matcher's count and not used here). Plain values by result key."""
+    wn = study(seed=seed, quick=True, warp_cfg=design.warp, ncc_cfg=design.ncc)
+    return {"warp": wn["warp"], "ncc_score": wn["ncc_score"], "ncc_peak": wn["peak_agreement"],
+            "subpixel_fixed": wn["subpixel_fixed"], "subpixel_float": wn["subpixel_float"]}

@@ -15,56 +15,26 @@ Unknown keys and invalid values are refused with the dotted name of the field.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import field, make_dataclass
 from pathlib import Path
 
-from fixedpoint import Format, Overflow, Rounding
-from fixedpoint.errors import ConfigError
 from fixedpoint.settings import from_dict, load_toml, to_dict
 
-from .fft_config import FFTConfig, FFTMatchConfig
-from .ncc import NCCConfig
+from . import stages
 from .platform import PlatformConfig
-from .warp import WarpConfig
+from .stages.requantize import RequantizerConfig  # noqa: F401  (re-exported: its home is the stage's declaration)
 
-
-@dataclass(frozen=True)
-class RequantizerConfig:
-    """The register requantizer: the rounding/saturating stage between two datapath widths.
-
-    Attributes
-    ----------
-    src, dst : Format
-        Input and output formats (default s24.12 -> s16.8: drop 4 LSBs, keep 4 fewer integer bits).
-    rounding : Rounding
-        How the dropped LSBs round (default HALF_EVEN, "convergent", bias-free).
-    overflow : Overflow
-        What a value beyond ``dst`` does (default SATURATE).
-    length : int
-        Elements per case in generated vector sets (default 256).
-    """
-
-    src: Format = Format(24, 12)
-    dst: Format = Format(16, 8)
-    rounding: Rounding = Rounding.HALF_EVEN
-    overflow: Overflow = Overflow.SATURATE
-    length: int = 256
-
-    def __post_init__(self):
-        if not 1 <= self.length <= 1 << 20:
-            raise ConfigError(f"requantizer.length must be in 1..{1 << 20}, got {self.length}")
-
-
-@dataclass(frozen=True)
-class FrontendConfig:
-    """A whole front-end hardware design: one section per block."""
-
-    requantizer: RequantizerConfig = field(default_factory=RequantizerConfig)
-    warp: WarpConfig = field(default_factory=WarpConfig)
-    ncc: NCCConfig = field(default_factory=NCCConfig)
-    fft: FFTConfig = field(default_factory=FFTConfig)
-    fft_match: FFTMatchConfig = field(default_factory=FFTMatchConfig)
-    platform: PlatformConfig = field(default_factory=PlatformConfig)
+#: A whole front-end hardware design: one section per stage that owns one (in the order of
+#: :data:`hdl_models.stages.REGISTRY`), then the platform. Built from the registry, so a new
+#: stage's section appears here (and in TOML, manifests and reports) without an edit.
+FrontendConfig = make_dataclass(
+    "FrontendConfig",
+    [(name, cls, field(default_factory=cls)) for name, cls in stages.sections()]
+    + [("platform", PlatformConfig, field(default_factory=PlatformConfig))],
+    frozen=True)
+FrontendConfig.__module__ = __name__  # pickled by name (study workers)
+FrontendConfig.__doc__ = ("A whole front-end hardware design: one section per stage of the registry "
+                          "(" + ", ".join(n for n, _ in stages.sections()) + ") and ``platform``.")
 
 
 def load_design(path: str | Path | None = None) -> FrontendConfig:

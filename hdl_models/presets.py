@@ -35,9 +35,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from fixedpoint import Format
 from fixedpoint.errors import ConfigError
 
+from . import stages
 from .config import FrontendConfig
 from .fft_config import FFTScaling
 
@@ -64,7 +64,7 @@ def with_datapath(design: FrontendConfig, bits: int, fft_scaling=None) -> Fronte
     design : FrontendConfig
         The base design (architecture, clocks, device, sums are kept).
     bits : int
-        Data-path width B, 8..24.
+        Data-path width B, 8..18 (:data:`DATAPATH_BITS`).
     fft_scaling : FFTScaling or str or None
         Scaling of both FFT cores (``SCALED`` uses each core's schedule, by default 1 bit per
         stage); None keeps the base design's.
@@ -77,22 +77,11 @@ def with_datapath(design: FrontendConfig, bits: int, fft_scaling=None) -> Fronte
     if isinstance(bits, bool) or not isinstance(bits, int) or bits not in DATAPATH_BITS:
         raise ConfigError(f"datapath_bits must be an integer in {DATAPATH_BITS.start}..{DATAPATH_BITS.stop - 1}, "
                           f"got {bits!r}")
-    B = bits
-
-    def fft(core):
-        sc = core.scaling if fft_scaling is None else _scaling(fft_scaling)
-        return dataclasses.replace(core, input=Format(B, B - 1), twiddle_width=B, transpose_width=B, scaling=sc)
-
-    fm = design.fft_match
-    fm = dataclasses.replace(fm, fft=fft(fm.fft), score=Format(B, B - 2), rsqrt_bits=B + 2,
-                             rsqrt_mantissa_bits=2 * ((B + 5) // 2))
-    cf = min(8, B // 2)
-    wp = design.warp
-    wp = dataclasses.replace(wp, coord_frac=cf, coef_bits=2 * cf, recip=dataclasses.replace(wp.recip, frac=B + 8))
-    nc = design.ncc
-    nc = dataclasses.replace(nc, rsqrt=dataclasses.replace(nc.rsqrt, frac=B + 4, lut_bits=min(nc.rsqrt.lut_bits, B)),
-                             score_fmt=Format(B, B - 2), subpixel_fmt=Format(B, B - 4))
-    return dataclasses.replace(design, fft=fft(design.fft), fft_match=fm, warp=wp, ncc=nc)
+    sc = None if fft_scaling is None else _scaling(fft_scaling)
+    # every stage that owns a section sets its own words (its registry entry's ``datapath``)
+    new = {spec.section: spec.datapath(getattr(design, spec.section), bits, sc)
+           for spec in stages.specs() if spec.datapath is not None}
+    return dataclasses.replace(design, **new)
 
 
 def with_scaling(design: FrontendConfig, fft_scaling) -> FrontendConfig:
@@ -104,9 +93,8 @@ def with_scaling(design: FrontendConfig, fft_scaling) -> FrontendConfig:
 
 def describe_datapath(design: FrontendConfig) -> dict:
     """The data-path words of ``design`` that :func:`with_datapath` sets, as text (for reports)."""
-    return {"fft.input": str(design.fft.input), "fft.scaling": design.fft.scaling.name,
-            "fft_match.fft.input": str(design.fft_match.fft.input),
-            "fft_match.fft.transpose_width": design.fft_match.fft.transpose_width,
-            "fft_match.score": str(design.fft_match.score), "warp.coord_frac": design.warp.coord_frac,
-            "warp.coef_bits": design.warp.coef_bits, "ncc.rsqrt.frac": design.ncc.rsqrt.frac,
-            "ncc.score_fmt": str(design.ncc.score_fmt)}
+    out = {}
+    for spec in stages.specs():
+        if spec.describe is not None:
+            out.update(spec.describe(getattr(design, spec.section)))
+    return out

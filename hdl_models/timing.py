@@ -62,6 +62,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from . import stages
 from .platform import DesignError, Placement, Schedule
 from .resources import Resources
 from .timing_fft import CoreArch, core_timing, fft2_timing, fft_match_timing, map_spectrum_timing
@@ -225,8 +226,15 @@ def _build(design, external: bool):
         BlockRow(f"ncc OF ({design.ncc.template_size} in {design.ncc.window_size})", "ncc", design.ncc.clock_mhz,
                  "ncc.clock_mhz", corr.interval, corr.latency, n_of, formulas=dict(corr.formulas)),
     ]
+    # -- the registry's other engines (hdl_models.stages: StageSpec.timing) --------------------
+    extra = [t for t in (stages.resolve(s.timing)(design) for s in stages.specs() if s.timing) if t is not None]
+    wait = {lane: sum(t.seconds for t in extra if t.before == lane) for lane in ("of", "ml", "fft", "none")}
+    for t in extra:
+        rows.extend(t.rows)
     # -- resources: every engine the workload uses, once --------------------------------------
     res = Resources()
+    for t in extra:
+        res.extend(t.resources)
     uses_fft = n_fm + n_ms + (n_f2 if shared_fft2 else 0) > 0
     if uses_fft:
         res.extend(match.resources)
@@ -247,21 +255,25 @@ def _build(design, external: bool):
     t_maps = n_ms * mapspec.cycles / fs
     t_f2 = n_f2 * fft2.cycles / fs
     if plat.schedule is Schedule.PIPELINED:
-        t_fft = t_maps + (t_f2 if shared_fft2 else 0.0) + _pipeline2(n_fm, pre_s, (t_match, t_match))
+        # an engine of the registry delays what waits for it (StageTiming.before)
+        t_fft = wait["fft"] + t_maps + (t_f2 if shared_fft2 else 0.0) + _pipeline2(n_fm, pre_s, (t_match, t_match))
         t_pre = pre_s[1] + (n_fm - 1) * pre_s[0] if n_fm else 0.0  # the warp engine is free after this
         t_of = _pipeline2(n_of, tpl_s, ncc_s)
         t_ml = _pipeline2(n_ml, tpl_s, ncc_s)
-        start_ml = max(t_fft, t_pre + t_of)
-        frame = max(start_ml + t_ml, t_f2 if not shared_fft2 else 0.0)
+        start_ml = max(t_fft, max(t_pre, wait["of"]) + t_of, wait["ml"])
+        frame = max(start_ml + t_ml, t_f2 if not shared_fft2 else 0.0, wait["none"])
         path = (f"FFT engine {1e3 * t_fft:.2f} ms ({n_fm} match{'es' if n_fm != 1 else ''} after "
                 f"{n_fm} pre-align warp{'s' if n_fm != 1 else ''}) || {n_of} OF templates {1e3 * t_of:.2f} ms "
                 f"-> {n_ml} ML templates {1e3 * t_ml:.2f} ms")
     else:
         t_fft = t_maps + t_f2 + n_fm * (pre_s[1] + t_match)
         t_tpl = (n_of + n_ml) * (tpl_s[1] + ncc_s[1])
-        frame = t_fft + t_tpl
+        frame = t_fft + t_tpl + sum(wait.values())
         path = (f"sequential: FFT work {1e3 * t_fft:.2f} ms + {n_of + n_ml} templates x "
                 f"(warp + ncc) {1e3 * t_tpl:.2f} ms")
+    for t in extra:
+        path += f"; {t.rows[0].name if t.rows else 'engine'} {1e3 * t.seconds:.2f} ms" + (
+            f" before the {t.before.upper()} work" if t.before != "none" else " beside it")
     engines = res.by_block()
     return rows, frame, path, res, engines, match, fft2
 

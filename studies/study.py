@@ -66,29 +66,19 @@ def design_spec(d: dict) -> DesignSpec:
 
 
 def stage_task(task: dict) -> dict:
-    """Stage statistics of one fixed design against the float references (seeded)."""
-    import dataclasses
-
-    from frontend import fft_stats, warp_ncc_stats
+    """Stage statistics of one fixed design against the float references (seeded): every stage of
+    the registry that declares ``stats`` (:mod:`hdl_models.stages`), merged by result key."""
+    from hdl_models import stages
 
     design = design_spec(task["spec"]).build()
     seed, n = int(task["seed"]), int(task["cases"])
     t0 = time.perf_counter()
-    fcore = design.fft_match.fft
-    sq = fft_stats.fft_study([fcore], ndim=2, frames=1, seed=seed)[0]
-    # fft_match at a 256 map window with 64 templates: the same core's word lengths and scaling
-    small = dataclasses.replace(fcore, size=256, vector_size=min(fcore.vector_size, 256), schedule=(), col_schedule=())
-    fm = fft_stats.match_study_over([small], template_size=64, cases=n, seed=seed, with_cv2=False)[0]
-    wn = warp_ncc_stats.study(seed=seed, quick=True, warp_cfg=design.warp, ncc_cfg=design.ncc)
-    return {
-        "fft_sqnr_db": float(sq["sqnr_db"]), "fft_overflows": int(sq["overflows"]),
-        "fft_match_agree_rate": float(fm["agree_float_rate"]), "fft_match_cases": int(fm["cases"]),
-        "fft_match_pos_err_max_px": float(fm["position_error_max"]),
-        "fft_match_peak_err_max": float(fm["peak_value_error_max"]), "fft_match_overflows": int(fm["overflows"]),
-        "warp": _plain(wn["warp"]), "ncc_score": _plain(wn["ncc_score"]), "ncc_peak": _plain(wn["peak_agreement"]),
-        "subpixel_fixed": _plain(wn["subpixel_fixed"]), "subpixel_float": _plain(wn["subpixel_float"]),
-        "seconds": time.perf_counter() - t0,
-    }
+    out = {}
+    for spec in stages.specs():
+        if spec.stats:
+            out.update(_plain(stages.resolve(spec.stats)(design, seed, n)))
+    out["seconds"] = time.perf_counter() - t0
+    return out
 
 
 def loop_task(task: dict) -> dict:

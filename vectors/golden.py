@@ -41,28 +41,15 @@ class GoldenSpec:
         return from_dict(FrontendConfig, d)
 
 
-def _requantize_specs():
-    specs = []
-    for rnd in ("TRUNCATE", "HALF_UP", "HALF_EVEN", "HALF_AWAY"):
-        for ovf in ("WRAP", "SATURATE"):
-            specs.append(GoldenSpec(f"requantize_{rnd.lower()}_{ovf.lower()}", "requantize", 4, 101,
-                                    {"requantizer": {"rounding": rnd, "overflow": ovf}}))
-    specs.append(GoldenSpec("requantize_unsigned", "requantize", 4, 102,
-                            {"requantizer": {"src": "u12.3", "dst": "u8.0", "rounding": "HALF_EVEN"}}))
-    specs.append(GoldenSpec("requantize_left_shift", "requantize", 4, 103,
-                            {"requantizer": {"src": "s10.2", "dst": "s12.6", "overflow": "WRAP"}}))
-    return specs
-
-
 def golden_specs() -> list[GoldenSpec]:
     """Every golden set of the stages present in this installation."""
-    from .stages import available
+    import importlib
 
-    specs = _requantize_specs()
+    from .stages import STAGE_MODULES, available
+
+    specs = []
     for name in available():
-        if name == "requantize":
-            continue
-        mod = __import__(f"vectors.stages.{name}", fromlist=["GOLDEN"])
+        mod = importlib.import_module(STAGE_MODULES[name])
         for g in getattr(mod, "GOLDEN", []):
             specs.append(GoldenSpec(g["name"], name, g["cases"], g["seed"], g.get("overrides", {})))
     return specs

@@ -1,25 +1,22 @@
 """The stages that vector sets can be emitted for and checked against.
 
-Each stage is a module here defining a :class:`vectors.stages.base.Stage` subclass instance named
-``STAGE``. :data:`STAGE_MODULES` maps stage names to modules; they are imported on first use so
-that one stage's import cost (numba compilation) is not paid by another's command.
+Each stage's adapter is a module defining a :class:`vectors.stages.base.Stage` subclass instance
+named ``STAGE`` (and its golden sets, ``GOLDEN``); the stage registry (:mod:`hdl_models.stages`,
+``StageSpec.vectors``) names it, here or in the stage's own folder. :data:`STAGE_MODULES` maps
+stage names to modules; they are imported on first use so that one stage's import cost (numba
+compilation) is not paid by another's command.
 """
 
 from __future__ import annotations
 
 import importlib
 
+from hdl_models import stages
+
 from ..format import VectorError
 
-STAGE_MODULES = {
-    "requantize": "vectors.stages.requantize",
-    "fft2": "vectors.stages.fft2",
-    "fft_match": "vectors.stages.fft_match",
-    "warp": "vectors.stages.warp",
-    "ncc": "vectors.stages.ncc",
-    "fft_butterfly": "vectors.stages.fft_butterfly",
-    "bilinear": "vectors.stages.bilinear",
-}
+#: {stage name: adapter module}, from the stage registry (:mod:`hdl_models.stages`)
+STAGE_MODULES = {spec.name: spec.vectors for spec in stages.specs() if spec.vectors}
 
 
 def available() -> list[str]:

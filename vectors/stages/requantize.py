@@ -65,3 +65,18 @@ class RequantizeStage(Stage):
 
 
 STAGE = RequantizeStage()
+
+
+def _golden() -> list:
+    sets = [{"name": f"requantize_{rnd.lower()}_{ovf.lower()}", "cases": 4, "seed": 101,
+             "overrides": {"requantizer": {"rounding": rnd, "overflow": ovf}}}
+            for rnd in ("TRUNCATE", "HALF_UP", "HALF_EVEN", "HALF_AWAY") for ovf in ("WRAP", "SATURATE")]
+    sets.append({"name": "requantize_unsigned", "cases": 4, "seed": 102,
+                 "overrides": {"requantizer": {"src": "u12.3", "dst": "u8.0", "rounding": "HALF_EVEN"}}})
+    sets.append({"name": "requantize_left_shift", "cases": 4, "seed": 103,
+                 "overrides": {"requantizer": {"src": "s10.2", "dst": "s12.6", "overflow": "WRAP"}}})
+    return sets
+
+
+#: the committed golden sets of this stage (:mod:`vectors.golden`)
+GOLDEN = _golden()
