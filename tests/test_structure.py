@@ -32,6 +32,20 @@ LAYERS = {
     "studies": {"fixedpoint", "sim", "estimator", "hdl_models", "vectors", "frontend"},
 }
 
+#: A stage that lives in one folder (``hdl_models/stages/<name>/``, docs/architecture.md) keeps each
+#: role in its own file, and each file is of its role's layer; every other file of the folder is
+#: ``hdl_models``. The float reference (``reference.py``) is checked as the float references are.
+ROLE_LAYERS = {"reference": "frontend", "stats": "frontend", "vectors": "vectors"}
+
+
+def layer_of(module: str) -> str:
+    """The layer of a dotted module name: its top package, or its role's in a stage folder."""
+    parts = module.split(".")
+    if len(parts) >= 4 and parts[:2] == ["hdl_models", "stages"] and parts[3] in ROLE_LAYERS:
+        return ROLE_LAYERS[parts[3]]
+    return parts[0]
+
+
 #: PENDING: modules whose private names (imported by them, or from them) are still allowed.
 #: Empty: nothing may be added here.
 PENDING = ()
@@ -134,27 +148,55 @@ def test_no_module_uses_a_private_name_of_another():
 def test_imports_point_down_the_layers():
     bad = []
     for path, module, is_pkg in _modules():
-        top = module.split(".")[0]
+        top = layer_of(module)
         if top not in LAYERS:
             continue
         for line, name in imports(_parse(path), module, is_pkg):
-            other = name.split(".")[0]
+            other = layer_of(name)
             if other in LAYERS and other != top and other not in LAYERS[top]:
                 bad.append(f"{path.relative_to(ROOT)}:{line}: {top} imports {name}")
     assert not bad, "imports against the layers of docs/architecture.md:\n" + "\n".join(bad)
 
 
+def _reference_modules():
+    """Every float reference: ``frontend/*_ref.py`` and each one the stage registry names."""
+    from hdl_models import stages
+
+    refs = {f"frontend.{p.stem}": p for p in (ROOT / "frontend").glob("*_ref.py")}
+    for spec in stages.specs():
+        if spec.reference:
+            p = ROOT.joinpath(*spec.reference.split("."))
+            refs[spec.reference] = p.with_suffix(".py") if p.with_suffix(".py").is_file() else p / "__init__.py"
+    return sorted(refs.items())
+
+
+def _contract_import(module: str, name: str) -> bool:
+    """A float reference may import the stage contracts, and in a stage folder its own ``contract``."""
+    if name.startswith("hdl_models.contracts."):
+        return True
+    folder = module.rsplit(".", 1)[0]
+    return module.startswith("hdl_models.stages.") and name.startswith(folder + ".contract")
+
+
 def test_float_references_import_only_the_stage_contracts():
-    refs = sorted((ROOT / "frontend").glob("*_ref.py"))
+    refs = _reference_modules()
     assert len(refs) >= 4  # fft, fft_match, warp, ncc
     bad = []
-    for path in refs:
-        module = f"frontend.{path.stem}"
+    for module, path in refs:
         for line, name in imports(_parse(path), module, False):
-            if name.split(".")[0] == "hdl_models" and not name.startswith("hdl_models.contracts."):
+            if name.split(".")[0] == "hdl_models" and not _contract_import(module, name):
                 bad.append(f"{path.relative_to(ROOT)}:{line}: {name}")
     assert not bad, ("a float reference imports from hdl_models more than the stage contracts "
                      "(hdl_models.contracts):\n" + "\n".join(bad))
+
+
+@pytest.mark.parametrize("module,layer", [
+    ("hdl_models.stages.harris.model", "hdl_models"), ("hdl_models.stages.harris.reference", "frontend"),
+    ("hdl_models.stages.harris.vectors", "vectors"), ("hdl_models.stages.harris.stats", "frontend"),
+    ("hdl_models.stages.ncc", "hdl_models"), ("frontend.ncc_ref", "frontend"),
+])
+def test_a_stage_folder_file_is_of_its_role_layer(module, layer):
+    assert layer_of(module) == layer
 
 
 @pytest.mark.parametrize("source,module,found", [
