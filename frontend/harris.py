@@ -38,7 +38,8 @@ def harris_response(image: np.ndarray, block_size: int = 5, ksize: int = 3, k: f
 
 
 def select_corners(image: np.ndarray, count: int, *, margin: int = 10, grid: tuple[int, int] = (4, 6),
-                   min_distance: int = 9, block_size: int = 5, rel_threshold: float = 1e-3) -> np.ndarray:
+                   min_distance: int = 9, block_size: int = 5, rel_threshold: float = 1e-3,
+                   response=None) -> np.ndarray:
     """Up to ``count`` Harris corners spread over the image, best first, as (row, col) integers.
 
     Parameters
@@ -55,6 +56,11 @@ def select_corners(image: np.ndarray, count: int, *, margin: int = 10, grid: tup
         Local-maximum suppression radius, pixels.
     rel_threshold : float
         Responses below this fraction of the image's strongest are not corners.
+    response : callable or None
+        ``response(image)`` -> the corner response (H, W), float or raw integers of one format
+        (the selection only compares responses, so their scale does not matter), e.g. the
+        pipeline's ``corner_response`` stage (:meth:`frontend.stages.Stages.step`); None:
+        :func:`harris_response` with ``block_size``.
 
     Returns
     -------
@@ -68,7 +74,10 @@ def select_corners(image: np.ndarray, count: int, *, margin: int = 10, grid: tup
         raise FeatureError(f"margin {margin} leaves no interior in a {h}x{w} image")
     if count == 0:
         return np.zeros((0, 2), dtype=np.int64)
-    r = harris_response(image, block_size)
+    if response is None:
+        r = harris_response(image, block_size)
+    else:
+        r = _response_array(response(image), image.shape)
     peak = float(r.max())
     if not peak > 0:
         return np.zeros((0, 2), dtype=np.int64)  # a flat image has no corners
@@ -114,6 +123,19 @@ def spread_select(rows, cols, score, shape, grid, count) -> np.ndarray:
     starts = np.r_[0, np.flatnonzero(np.diff(cell_sorted)) + 1]
     rank = np.arange(order.size) - np.repeat(starts, np.diff(np.r_[starts, order.size]))
     return order[np.lexsort((-score[order], rank))][:count].astype(np.int64)
+
+
+def _response_array(res, shape) -> np.ndarray:
+    """A stage's response (an array, or a result with ``.response``) as an array cv2 can dilate:
+    float32 as it is, raw integers as float64 (exact below 2**53)."""
+    r = np.asarray(getattr(res, "response", res))
+    if r.shape != shape:
+        raise FeatureError(f"corner response has shape {r.shape}, the image {shape}")
+    if np.issubdtype(r.dtype, np.integer):
+        if r.size and int(np.max(np.abs(r))) >= 1 << 53:
+            raise FeatureError("corner response beyond 2**53: not exact in float64")
+        return r.astype(np.float64)
+    return r
 
 
 def _check_image(image):

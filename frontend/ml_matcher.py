@@ -797,7 +797,7 @@ def match_templates(pyr: Pyramid, m, pred: Prediction, search_px: int, cfg: MlCo
     if 2 * margin >= min(lvl.shape):
         return MlMatches(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0), L, 0, search_px, 0, rej)
     corners = select_corners(lvl, cfg.max_mls, margin=margin, grid=cfg.corner_grid,
-                             min_distance=cfg.corner_min_distance)
+                             min_distance=cfg.corner_min_distance, response=stages.step("corner_response"))
     n = len(corners)
     empty = MlMatches(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0), L, 0, search_px, n, rej)
     if n == 0:

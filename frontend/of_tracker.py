@@ -261,7 +261,8 @@ class OfTracker:
             margin = P // 2 + 1
             if 2 * margin < min(rows, cols):
                 cand = select_corners(img, min(4 * need, 400), margin=margin, grid=cfg.corner_grid,
-                                      min_distance=max(3, cfg.min_distance_px // 2))
+                                      min_distance=max(3, cfg.min_distance_px // 2),
+                                      response=self.stages.step("corner_response"))
                 taken = np.array([t.last_xy for t in alive if t.last_xy is not None]).reshape(-1, 2)
                 new = []
                 for r, c in cand:

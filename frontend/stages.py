@@ -25,6 +25,9 @@ from hdl_models import stages as stage_registry
 #: the stages the pipeline switches, from the stage registry (``StageSpec.pipeline``)
 STAGES = stage_registry.pipeline_stages()
 KINDS = ("float", "fixed")
+#: the pipeline's extension points: a registered stage with ``StageSpec.role`` in here computes that
+#: step (through :meth:`Stages.step`); without one the pipeline runs its own float code
+ROLES = ("corner_response",)
 
 
 class _SelectionRules:
@@ -120,6 +123,17 @@ class Stages:
         if stage not in self.modules or fn not in spec.pipeline:
             raise ConfigError(f"stage {stage!r} has no pipeline function {fn!r}")
         return self._timed(stage, getattr(self.modules[stage], fn), *args, self.config(stage), **kw)
+
+    def step(self, role: str):
+        """The callable ``f(*inputs)`` that computes pipeline step ``role`` with the stage that serves
+        it (its selected implementation and design section, timed), or None when no stage does."""
+        if role not in ROLES:
+            raise ConfigError(f"unknown pipeline step {role!r} (known: {', '.join(ROLES)})")
+        spec = stage_registry.for_role(role)
+        if spec is None:
+            return None
+        fn = spec.pipeline[0]
+        return lambda *args, **kw: self.run(spec.name, fn, *args, **kw)
 
     def _timed(self, stage, fn, *args, **kw):
         t0 = time.perf_counter()

@@ -7,7 +7,7 @@ import pytest
 
 from vectors import VectorError
 from vectors import golden
-from vectors.golden import GOLDEN_DIR, diff_sets, golden_specs, verify
+from vectors.golden import diff_sets, golden_specs, verify
 
 SPECS = golden_specs()
 
@@ -25,7 +25,7 @@ def test_every_stage_has_golden_sets():
 
 def _copy(tmp_path, name):
     dst = tmp_path / name
-    shutil.copytree(GOLDEN_DIR / name, dst)
+    shutil.copytree(next(s for s in SPECS if s.name == name).directory, dst)
     return dst
 
 
@@ -63,5 +63,5 @@ def test_unknown_golden_set_name():
 
 
 def test_golden_sets_stay_small():
-    total = sum(f.stat().st_size for f in GOLDEN_DIR.rglob("*") if f.is_file())
+    total = sum(f.stat().st_size for s in SPECS for f in s.directory.rglob("*") if f.is_file())
     assert total < 8 * 1024 * 1024, f"golden sets are {total / 1e6:.1f} MB; keep them to a few MB"

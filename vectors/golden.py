@@ -33,6 +33,12 @@ class GoldenSpec:
     cases: int
     seed: int
     overrides: dict = field(default_factory=dict, hash=False)  # {"section": {"field": value}}
+    root: Path | None = None  # where the set lives: the adapter's GOLDEN_DIR, else vectors/golden
+
+    @property
+    def directory(self) -> Path:
+        """Where the committed set is."""
+        return (self.root or GOLDEN_DIR) / self.name
 
     def design(self) -> FrontendConfig:
         d = design_to_dict(FrontendConfig())
@@ -50,9 +56,15 @@ def golden_specs() -> list[GoldenSpec]:
     specs = []
     for name in available():
         mod = importlib.import_module(STAGE_MODULES[name])
+        root = getattr(mod, "GOLDEN_DIR", None)   # a stage folder keeps its sets beside its code
         for g in getattr(mod, "GOLDEN", []):
-            specs.append(GoldenSpec(g["name"], name, g["cases"], g["seed"], g.get("overrides", {})))
+            specs.append(GoldenSpec(g["name"], name, g["cases"], g["seed"], g.get("overrides", {}),
+                                    None if root is None else Path(root)))
     return specs
+
+
+def _root(spec: GoldenSpec, root: Path | None) -> Path:
+    return Path(root) if root is not None else (spec.root or GOLDEN_DIR)
 
 
 def _select(names):
@@ -66,11 +78,12 @@ def _select(names):
     return specs
 
 
-def regenerate(names=None, root: Path = GOLDEN_DIR) -> list[Path]:
-    """Rewrite the golden sets (all, or those named) from the current models."""
+def regenerate(names=None, root: Path | None = None) -> list[Path]:
+    """Rewrite the golden sets (all, or those named) from the current models, each in its stage's
+    golden directory (``root`` instead, when given)."""
     out = []
     for s in _select(names):
-        path, _ = emit_vector_set(s.stage, root / s.name, cases=s.cases, seed=s.seed, design=s.design())
+        path, _ = emit_vector_set(s.stage, _root(s, root) / s.name, cases=s.cases, seed=s.seed, design=s.design())
         out.append(path)
     return out
 
@@ -106,11 +119,12 @@ def diff_sets(golden: Path, fresh: Path) -> str | None:
     return None
 
 
-def verify(names=None, root: Path = GOLDEN_DIR) -> dict:
-    """{set name: None or the first difference}; a missing or hand-edited set raises VectorError."""
+def verify(names=None, root: Path | None = None) -> dict:
+    """{set name: None or the first difference}; a missing or hand-edited set raises VectorError.
+    Each set is read from its stage's golden directory (``root`` instead, when given)."""
     results = {}
     for s in _select(names):
-        path = root / s.name
+        path = _root(s, root) / s.name
         if not (path / "manifest.json").exists():
             raise VectorError(f"golden set {s.name} missing at {path} (run: visinav vectors golden --regenerate)")
         read_vector_set(path)  # sha256 of every file against its manifest, before comparing

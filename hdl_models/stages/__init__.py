@@ -33,7 +33,7 @@ from typing import Callable
 
 from fixedpoint.errors import ConfigError
 
-__all__ = ["REGISTRY", "StageSpec", "StageTiming", "specs", "get", "sections", "pipeline_stages", "resolve"]
+__all__ = ["REGISTRY", "StageSpec", "StageTiming", "specs", "get", "for_role", "sections", "pipeline_stages", "resolve"]
 
 #: Every stage, in the order of the design's sections (the one line a new stage adds).
 REGISTRY = ("requantize", "warp", "ncc", "fft2", "fft_match", "fft_butterfly", "bilinear")
@@ -92,6 +92,10 @@ class StageSpec:
         Functions that the model and the reference both define with one signature (by default
         ``fn(*inputs, cfg, **options)``, ``cfg`` the section); non-empty = the image pipeline can
         switch this stage between float and fixed (``frontend.stages.Stages.run``).
+    role : str or None
+        The step of the image pipeline this stage computes, when the pipeline has an extension
+        point for it (``frontend.stages.ROLES``, e.g. ``"corner_response"``: the response the
+        corner selection ranks); its first ``pipeline`` function serves it.
     follows_all : bool
         Whether the pipeline's ``all`` kind applies to it (default True). A stage added to a
         pipeline that ran float before sets False: it stays float until selected by name, so
@@ -119,6 +123,7 @@ class StageSpec:
     reference: str | None = None
     vectors: str | None = None
     pipeline: tuple = ()
+    role: str | None = None
     follows_all: bool = True
     datapath: Callable | None = None
     describe: Callable | None = None
@@ -130,6 +135,8 @@ class StageSpec:
             raise ConfigError(f"stage {self.name}: section and config go together")
         if self.pipeline and not self.reference:
             raise ConfigError(f"stage {self.name}: a pipeline stage needs a float reference")
+        if self.role and not self.pipeline:
+            raise ConfigError(f"stage {self.name}: a role needs a pipeline function to serve it")
 
     @property
     def cfg_section(self) -> str | None:
@@ -163,6 +170,12 @@ def specs() -> tuple:
                 if s.section in owners:
                     raise ConfigError(f"section {s.section!r} declared by stages {owners[s.section]} and {s.name}")
                 owners[s.section] = s.name
+        roles = {}
+        for s in out:
+            if s.role:
+                if s.role in roles:
+                    raise ConfigError(f"role {s.role!r} served by stages {roles[s.role]} and {s.name}")
+                roles[s.role] = s.name
         for s in out:
             if s.cfg_section is not None and s.cfg_section not in owners:
                 raise ConfigError(f"stage {s.name} reads section {s.cfg_section!r}, which no stage declares")
@@ -181,6 +194,14 @@ def get(name: str) -> StageSpec:
 def sections() -> list:
     """``(section, config class)`` of every stage that owns a section, in registry order."""
     return [(s.section, s.config) for s in specs() if s.section is not None]
+
+
+def for_role(role: str) -> StageSpec | None:
+    """The stage that serves pipeline step ``role``, or None."""
+    for s in specs():
+        if s.role == role:
+            return s
+    return None
 
 
 def pipeline_stages() -> tuple:
