@@ -55,38 +55,21 @@ def _datapath_kernel(img, block, g_shift, grad_bits, s_shift, sum_bits, kq, k_fr
             gx[r, c] = vx
             gy[r, c] = vy
             counts[0] += np.int64(ox) + np.int64(oy)
-    # 2.-3. products and their box sums: rows first, then columns (exact integers: any order)
+    # 2. the products; 3. their box sums, rows first, then columns (exact integers: any order)
     h = block // 2
-    rxx = np.empty((H, W), np.int64)
-    rxy = np.empty((H, W), np.int64)
-    ryy = np.empty((H, W), np.int64)
+    pxx = gx * gx
+    pxy = gx * gy
+    pyy = gy * gy
+    sxx = np.empty((H, W), np.int64)
+    sxy = np.empty((H, W), np.int64)
+    syy = np.empty((H, W), np.int64)
+    _window_sums(pxx, pxy, pyy, h, 1, sxx, sxy, syy)
+    _window_sums(sxx, sxy, syy, h, 0, pxx, pxy, pyy)
     for r in range(H):
         for c in range(W):
-            sxx = np.int64(0)
-            sxy = np.int64(0)
-            syy = np.int64(0)
-            for j in range(-h, h + 1):
-                cc = _reflect101(c + j, W)
-                a, b = gx[r, cc], gy[r, cc]
-                sxx += a * a
-                sxy += a * b
-                syy += b * b
-            rxx[r, c] = sxx
-            rxy[r, c] = sxy
-            ryy[r, c] = syy
-    for r in range(H):
-        for c in range(W):
-            sxx = np.int64(0)
-            sxy = np.int64(0)
-            syy = np.int64(0)
-            for i in range(-h, h + 1):
-                rr = _reflect101(r + i, H)
-                sxx += rxx[rr, c]
-                sxy += rxy[rr, c]
-                syy += ryy[rr, c]
-            va, oa = requant(sxx, s_shift, sum_bits, True, rounding, SATURATE)
-            vb, ob = requant(sxy, s_shift, sum_bits, True, rounding, SATURATE)
-            vc, oc = requant(syy, s_shift, sum_bits, True, rounding, SATURATE)
+            va, oa = requant(pxx[r, c], s_shift, sum_bits, True, rounding, SATURATE)
+            vb, ob = requant(pxy[r, c], s_shift, sum_bits, True, rounding, SATURATE)
+            vc, oc = requant(pyy[r, c], s_shift, sum_bits, True, rounding, SATURATE)
             A[r, c] = va
             B[r, c] = vb
             C[r, c] = vc
@@ -97,6 +80,27 @@ def _datapath_kernel(img, block, g_shift, grad_bits, s_shift, sum_bits, kq, k_fr
             v, o = requant(resp, out_shift, out_bits, True, rounding, overflow)
             R[r, c] = v
             counts[2] += np.int64(o)
+
+
+@njit(cache=True)
+def _window_sums(a, b, c, h, axis, out_a, out_b, out_c):
+    """Sums of ``a, b, c`` (H, W) over the ``2 h + 1`` samples around each along ``axis``
+    (reflect-101 at the ends), into ``out_*``."""
+    H, W = a.shape
+    for r in range(H):
+        for col in range(W):
+            sa = np.int64(0)
+            sb = np.int64(0)
+            sc = np.int64(0)
+            for k in range(-h, h + 1):
+                rr = _reflect101(r + k, H) if axis == 0 else r
+                cc = _reflect101(col + k, W) if axis == 1 else col
+                sa += a[rr, cc]
+                sb += b[rr, cc]
+                sc += c[rr, cc]
+            out_a[r, col] = sa
+            out_b[r, col] = sb
+            out_c[r, col] = sc
 
 
 def harris_datapath(image, cfg: HarrisConfig) -> dict:
