@@ -581,6 +581,17 @@ class CoarseAligner:
             self._filtered[key] = (m, coarse_prefilter(m.ortho, self.cfg))  # (m kept: its id stays unique)
         return self._filtered[key][1]
 
+    def _prefilter(self, tpl: np.ndarray) -> np.ndarray:
+        """The template as the coarse step correlates it: through the stage that serves the
+        pipeline's ``template_prefilter`` step when one does (:meth:`frontend.stages.Stages.step`,
+        the shape of the filter from this configuration), else :func:`coarse_prefilter`."""
+        cfg = self.cfg
+        step = self.stages.step("template_prefilter") if cfg.prefilter != "none" else None
+        if step is None:
+            return coarse_prefilter(tpl, cfg)
+        return step(tpl, inner_sigma_px=cfg.prefilter_inner_sigma_px, outer_sigma_px=cfg.prefilter_outer_sigma_px,
+                    clip_sigma=cfg.prefilter_clip_sigma, log=cfg.prefilter == "log_dog").image
+
     def candidates(self, maps: list) -> list:
         """``maps`` ((name, Map), finest first) with their decimated levels, finest first, as
         (name, Map, True for one of ``maps``)."""
@@ -687,7 +698,7 @@ class CoarseAligner:
             tpl = wres.image_u8()
             if int(tpl.max()) == int(tpl.min()):
                 continue
-            tpl = coarse_prefilter(tpl, cfg)
+            tpl = self._prefilter(tpl)
             fcfg, spec = self._spectrum(m, name, wr0, wc0, M, T)
             res = self.stages.fft_match(tpl, fcfg, spec)
             tried += 1

@@ -26,8 +26,12 @@ from hdl_models import stages as stage_registry
 STAGES = stage_registry.pipeline_stages()
 KINDS = ("float", "fixed")
 #: the pipeline's extension points: a registered stage with ``StageSpec.role`` in here computes that
-#: step (through :meth:`Stages.step`); without one the pipeline runs its own float code
-ROLES = ("corner_response",)
+#: step (through :meth:`Stages.step`); without one the pipeline runs its own float code.
+#: ``corner_response``: ``f(image) -> result with .response`` (H, W), what the corner selection ranks.
+#: ``template_prefilter``: ``f(template, *, inner_sigma_px, outer_sigma_px, clip_sigma, log) ->
+#: result with .image`` (uint8), the coarse step's template as it is correlated (the map side is
+#: prepared with the map, on the ground: :func:`frontend.ml_matcher.coarse_prefilter`).
+ROLES = ("corner_response", "template_prefilter")
 
 
 class _SelectionRules:
