@@ -36,7 +36,7 @@ from fixedpoint.errors import ConfigError
 __all__ = ["REGISTRY", "StageSpec", "StageTiming", "specs", "get", "for_role", "sections", "pipeline_stages", "resolve"]
 
 #: Every stage, in the order of the design's sections (the one line a new stage adds).
-REGISTRY = ("requantize", "warp", "ncc", "fft2", "fft_match", "fft_butterfly", "bilinear", "harris")
+REGISTRY = ("requantize", "warp", "ncc", "fft2", "fft_match", "fft_butterfly", "bilinear", "harris", "prefilter")
 
 
 @dataclass(frozen=True)
