@@ -27,7 +27,7 @@ A study file has one ``[study]`` table and one ``[[design]]`` table per front-en
     datapath_bits = 12            # hdl_models.presets.with_datapath
     fft_scaling = "SCALED"        # SCALED | UNSCALED | BLOCK_FLOATING_POINT
     base = "my_design.toml"       # optional base design file (default: the default design)
-    stages = { ncc = "float" }    # optional per-stage switch (fft_match, warp, ncc)
+    stages = { ncc = "float" }    # optional per-stage switch (the registry's: fft_match, warp, ncc, harris, prefilter)
     set = { "ncc.positions_per_clock" = 2, "platform.clock_mhz" = 200.0 }   # optional fields
 
 Everything is validated when the file is loaded, before any run starts: unknown keys, an
