@@ -143,6 +143,7 @@ def render_markdown(res: dict, figures: list[str]) -> str:
                  f"{s['ncc_score']['error']['max_abs']:.2e} | {_f(100 * (s['ncc_peak']['rate'] or 0), '{:.0f}')} % | "
                  f"{s['subpixel_fixed']['error']['std']:.4f} / {s['subpixel_float']['error']['std']:.4f} |")
     L.append("")
+    L.extend(_other_stage_table(designs))
 
     L.append("## Closed loop with rendered images\n")
     L.append("| design | runs | touchdown (m) | touchdown vel (m/s) | ML accepted | ML error σ (px) | OF error σ (px) | "
@@ -519,3 +520,28 @@ def fig_conditions(res, out):
                  f"{cd['reference']}; ×: landing lost", fontsize=10)
     fig.tight_layout()
     return _save(fig, out / "conditions.png")
+
+
+#: the stage statistics the table above shows; every other plain number a registered stage's
+#: ``StageSpec.stats`` returns goes in the second table
+_SHOWN_STAGE_KEYS = {"fft_sqnr_db", "fft_overflows", "fft_match_agree_rate", "fft_match_cases",
+                     "fft_match_pos_err_max_px", "fft_match_peak_err_max", "fft_match_overflows", "seconds"}
+
+
+def _other_stage_table(designs) -> list:
+    """The statistics of the registry's other stages (e.g. ``harris_*``, ``prefilter_*``), one
+    column per key, for the designs that have them."""
+    keys = sorted({k for d in designs for k, v in (d.get("stage_stats") or {}).items()
+                   if k not in _SHOWN_STAGE_KEYS and isinstance(v, (int, float)) and not isinstance(v, bool)})
+    if not keys:
+        return []
+    L = ["Other stages of the registry (float against fixed at each design's words; a stage the design "
+         "does not select still runs float in its landings):\n",
+         "| design | " + " | ".join(f"`{k}`" for k in keys) + " |", "|---|" + "---|" * len(keys)]
+    for d in designs:
+        s = d.get("stage_stats") or {}
+        if not s:
+            continue
+        L.append(f"| `{d['name']}` | " + " | ".join(_f(s.get(k), "{:.4g}") for k in keys) + " |")
+    L.append("")
+    return L
