@@ -37,7 +37,11 @@ def _true_estimate(world, ev, cid=0, sig_p=0.1, sig_th=1e-5, dp=(0.0, 0.0, 0.0))
 
 def test_stage_selection_per_stage_and_all():
     s = StageSelection(all="float", ncc="fixed")
-    assert s.describe() == {"fft_match": "float", "warp": "float", "ncc": "fixed"}
+    # the registry's later stages (harris, prefilter) do not follow ``all``: float unless named
+    assert s.describe() == {"fft_match": "float", "warp": "float", "ncc": "fixed", "harris": "float",
+                            "prefilter": "float"}
+    assert StageSelection(all="fixed").describe() == {"fft_match": "fixed", "warp": "fixed", "ncc": "fixed",
+                                                      "harris": "float", "prefilter": "float"}
     with pytest.raises(ConfigError, match="stages.warp must be one of float, fixed"):
         StageSelection(warp="double")
     with pytest.raises(ConfigError, match="unknown stage"):

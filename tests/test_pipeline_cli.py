@@ -44,7 +44,8 @@ def test_fixed_descent_writes_the_contract_files_and_frontend_stats(fixed_run):
     assert res["frontend"] == "fixed" and {"phases", "nees", "counts"} <= set(res)
     assert list(read_csv(out / "trajectory.csv")) == TRAJECTORY_COLUMNS
     f = res["frontend_stats"]
-    assert f["kind"] == "fixed" and f["stages"] == {"fft_match": "fixed", "warp": "fixed", "ncc": "fixed"}
+    assert f["kind"] == "fixed" and f["stages"] == {"fft_match": "fixed", "warp": "fixed", "ncc": "fixed",
+                                                    "harris": "float", "prefilter": "float"}
     assert f["ml_images"] >= 5 and f["ml_accepted"] > 100 and f["of_observations"] > 500
     assert set(f["ml_rejected"]) >= {"weak", "ambiguous", "edge", "consensus"}
     assert 0 < f["ml_errors"]["std"] < 1.0 and 0 < f["of_errors"]["std"] < 0.5
