@@ -251,7 +251,7 @@ def frames_task(task: dict) -> dict:
 
     from .io import write_bytes_atomic
     from .montecarlo import task_dir
-    from .study import design_spec
+    from .study_config import design_spec
 
     t0 = time.perf_counter()
     spec = design_spec(task["spec"])

@@ -1,6 +1,8 @@
 """Monte Carlo over seeds: per-run table, average NEES over time with its 95 % band, summary.
 
-Runs go through :func:`studies.runner.run_tasks` (parallel over the cores, resumable). The
+:func:`run_monte_carlo` flies the runs of ``visinav descend --runs R`` through
+:func:`studies.runner.run_tasks` (parallel over the cores, resumable; each run is a
+:func:`studies.landing.landing_task`) and writes their table, summary and figure. The
 average NEES of an n-dimensional block over R runs is compared with the two-sided 95 % band
 ``[χ²_{Rn}(0.025)/R, χ²_{Rn}(0.975)/R]`` (Bar-Shalom et al. 2001, 5.4.2).
 """
@@ -28,16 +30,6 @@ def task_dir(task: dict) -> tuple[Path, str]:
         rel = str(task["dir"])
         return Path(task.get("root") or ".") / rel, rel
     return Path(task["out"]), str(task["out"])
-
-
-def descend_task(task: dict) -> dict:
-    """One run of a Monte Carlo (module level: picklable for the process pool and Dask)."""
-    from .descend_cli import write_descent
-
-    out, rel = task_dir(task)
-    r = write_descent(out, task["scenario"], task["frontend"], task["seed"], task.get("config"),
-                      figures=task.get("figures", False))
-    return {"results": r, "trajectory": str(Path(rel) / "trajectory.csv")}
 
 
 def result_path(root, rel) -> Path:
@@ -83,6 +75,56 @@ def summarize(records: list[dict], root=None) -> dict:
     return {"summary": summary, "rows": rows, "nees_t": {"t": t, **nees_t}, "band": (lo, hi)}
 
 
+def monte_carlo_tasks(cfg, ident: dict, seeds) -> list[dict]:
+    """The tasks of a Monte Carlo of ``visinav descend`` (:func:`studies.landing.landing_task`),
+    one per seed, keyed by seed and content (:func:`studies.runner.run_key`): the run's files
+    live under its key."""
+    from fixedpoint.settings import to_dict
+
+    from .runner import run_key
+
+    scenario = ident["scenario"]["path"] if isinstance(ident["scenario"], dict) else ident["scenario"]
+    tasks = []
+    for s in seeds:
+        # the configuration travels as a plain dict: command-line overrides (--noise-model) included
+        t = {"scenario": scenario, "frontend": ident["frontend"], "seed": s, "config": to_dict(cfg),
+             "figures": False, "identity": ident}
+        if ident["frontend"] in ("float", "fixed"):
+            t.update(design=ident["design"]["path"] if ident["design"] else None, pipeline=ident["pipeline"])
+        key = run_key(f"seed{s:04d}", t)
+        t.update(key=key, dir=key)  # the run's files live under its key: never another run's
+        tasks.append(t)
+    return tasks
+
+
+def run_monte_carlo(out, cfg, ident: dict, seeds, *, workers=None) -> tuple[list[dict], dict]:
+    """Fly (or resume) the landings of ``seeds`` into ``out`` (a directory of runs; one holds one
+    configuration, ``ident``: :func:`studies.landing.descend_identity`) and write ``runs.csv``,
+    ``nees.png`` and ``summary.json``. Returns (the run records, the summary)."""
+    from .io import open_run_dir, savefig_atomic, write_csv_atomic, write_json_atomic
+    from .landing import landing_task
+    from .runner import claim_out, run_tasks
+
+    out = Path(out)
+    open_run_dir(out, "descend-runs")
+    # one --out holds one configuration: another one is refused, naming what differs
+    claim_out(out, "config.json", ident, "Monte Carlo")
+    recs = run_tasks(landing_task, monte_carlo_tasks(cfg, ident, seeds), out, workers=workers, desc="descents")
+    mc = summarize(recs, out)
+    s = mc["summary"]
+    if mc["rows"]:
+        keys = list(mc["rows"][0])
+        write_csv_atomic(out / "runs.csv", keys, [[row.get(k, float("nan")) for k in keys] for row in mc["rows"]])
+    if "nees_t" in mc:
+        import matplotlib.pyplot as plt
+
+        fig = nees_figure(mc["nees_t"], mc["band"], s["ok"])
+        savefig_atomic(fig, out / "nees.png")
+        plt.close(fig)
+    write_json_atomic(out / "summary.json", s)
+    return recs, s
+
+
 def nees_figure(nees_t: dict, band, runs: int):
     import matplotlib.pyplot as plt
 
@@ -101,4 +143,4 @@ def nees_figure(nees_t: dict, band, runs: int):
     return fig
 
 
-__all__ = ["descend_task", "summarize", "nees_figure", "TRAJECTORY_COLUMNS"]
+__all__ = ["run_monte_carlo", "monte_carlo_tasks", "summarize", "nees_figure", "task_dir", "TRAJECTORY_COLUMNS"]

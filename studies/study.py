@@ -33,7 +33,8 @@ from fixedpoint.settings import to_dict
 
 from .io import write_json_atomic
 from .runner import run_tasks
-from .study_config import DesignSpec, StudyConfig, rate_overrides
+from .landing import calibrate_with_runs, landing_task
+from .study_config import DesignSpec, StudyConfig, design_spec, rate_overrides
 
 SCHEMA = "visinav-study/1"
 #: the paper's own schedule (ML phase 1 at 3 Hz, phase 2 at 1 Hz) as a rate "cell"
@@ -60,11 +61,6 @@ def cell_key(design: str, rate, latency: float, seed: int) -> str:
 
 
 # -- task functions (module level: picklable for the process pool and Dask) ----------------------
-def design_spec(d: dict) -> DesignSpec:
-    """The :class:`DesignSpec` of a task's ``spec`` dict (tasks carry plain dicts: picklable)."""
-    return DesignSpec(**d)
-
-
 def stage_task(task: dict) -> dict:
     """Stage statistics of one fixed design against the float references (seeded): every stage of
     the registry that declares ``stats`` (:mod:`hdl_models.stages`), merged by result key."""
@@ -82,22 +78,11 @@ def stage_task(task: dict) -> dict:
 
 
 def loop_task(task: dict) -> dict:
-    """One landing with rendered images and the design's front end in the loop."""
-    from frontend.pipeline import make_frontend
-
-    from .commands.descend import write_frontend_files
-    from .descend_cli import write_descent
-    from .montecarlo import task_dir
-
-    spec = design_spec(task["spec"])
-    design = spec.build() if spec.frontend == "fixed" else None
-    fe = make_frontend(spec.frontend, design=design, config={"stages": dict(spec.stages)})
-    out, rel = task_dir(task)
-    r = write_descent(out, task["scenario"], spec.frontend, int(task["seed"]), None, figures=task.get("figures", False),
-                      image_frontend=fe)
-    write_frontend_files(out, fe)
+    """One landing with rendered images and the design's front end in the loop
+    (:func:`studies.landing.landing_task`); the record names its front-end error rows."""
+    rec = landing_task(task)
     # relative to the study's directory: a resume from another working directory finds it
-    return {"results": _slim(r), "errors": str(Path(rel) / "frontend_errors.npz")}
+    return {"results": _slim(rec["results"]), "errors": str(Path(rec["trajectory"]).with_name("frontend_errors.npz"))}
 
 
 def oracle_task(task: dict) -> dict:
@@ -355,8 +340,6 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
             noise_errors[n] = str(exc)
             log(f"design {n}: no noise model ({exc}); its closed-loop landings are its result")
             continue
-        from .commands.descend import calibrate_with_runs
-
         model = calibrate_with_runs(model, [Path(f).parent / "trajectory.csv" for f in files])
         write_noise_model(model, out / "noise" / f"{n}.json")
         noise[n] = f"noise/{n}.json"  # relative to the study's directory

@@ -91,6 +91,11 @@ class DesignSpec:
 DEFAULT_CONDITIONS = tuple((float(e), float(s)) for s in (0.0, 1.0) for e in (55.0, 30.0, 15.0))
 
 
+def design_spec(d: dict) -> DesignSpec:
+    """The :class:`DesignSpec` of a task's ``spec`` dict (tasks carry plain dicts: picklable)."""
+    return DesignSpec(**d)
+
+
 @dataclass(frozen=True)
 class StudyConfig:
     """A whole study: the sweep and its designs."""

@@ -122,13 +122,14 @@ def test_pristine_monte_carlo_meets_table_ii(tmp_path):
     pristine world (the map is the truth: the regression world; ``paper`` has map errors).
 
     CI runs R = 6 (VISINAV_MC_RUNS sets R; the full check is R = 20)."""
-    from studies.montecarlo import descend_task, summarize
+    from studies.landing import landing_task
+    from studies.montecarlo import summarize
     from studies.runner import run_tasks
 
     R = int(os.environ.get("VISINAV_MC_RUNS", "6"))
     tasks = [{"key": f"s{s}", "scenario": "pristine", "frontend": "oracle", "seed": s, "config": None,
               "out": str(tmp_path / f"s{s}")} for s in range(R)]
-    mc = summarize(run_tasks(descend_task, tasks, tmp_path, workers=2, progress=False))
+    mc = summarize(run_tasks(landing_task, tasks, tmp_path, workers=2, progress=False))
     s = mc["summary"]
     assert s["ok"] == R
     assert s["median_touchdown_pos"] <= 6.4 and s["median_touchdown_vel"] <= 0.16

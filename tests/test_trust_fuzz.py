@@ -251,7 +251,7 @@ def toml_docs(draw):
 def _load_all_kinds(path):
     from fixedpoint.errors import WorkbenchError
     from hdl_models.config import load_design
-    from studies.descend_cli import load_descend_config
+    from studies.landing import load_descend_config
     from studies.study_config import load_study
 
     for loader in (load_design, load_descend_config, lambda p: load_study(p)):
