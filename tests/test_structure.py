@@ -5,6 +5,7 @@
    imported (``mod._x``); a private *module* (``pkg/_tools.py``) serves its own package only.
 3. A float reference (``frontend/*_ref.py``) imports from ``hdl_models`` only the stage contracts
    (``hdl_models.contracts``): its numbers come from its own float code.
+4. Library code never imports the command layer (``studies/commands/``); ``studies/cli.py`` does.
 
 Function-local imports count as much as those at the top of a file.
 """
@@ -176,6 +177,19 @@ def _contract_import(module: str, name: str) -> bool:
         return True
     folder = module.rsplit(".", 1)[0]
     return module.startswith("hdl_models.stages.") and name.startswith(folder + ".contract")
+
+
+def test_nothing_imports_the_command_layer():
+    """``studies/commands/*`` only parse, validate, call library code and print: library code
+    never imports them back; only the entry point (``studies/cli.py``) finds them."""
+    bad = []
+    for path, module, is_pkg in _modules():
+        if module.split(".")[0] not in PACKAGES or module == "studies.cli" or module.startswith("studies.commands"):
+            continue
+        for line, name in imports(_parse(path), module, is_pkg):
+            if name == "studies.commands" or name.startswith("studies.commands."):
+                bad.append(f"{path.relative_to(ROOT)}:{line}: {name}")
+    assert not bad, "imports of the command layer (move what they use into a library module):\n" + "\n".join(bad)
 
 
 def test_float_references_import_only_the_stage_contracts():
