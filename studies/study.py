@@ -33,7 +33,6 @@ from fixedpoint.settings import to_dict
 
 from .io import write_json_atomic
 from .runner import run_tasks
-from .landing import calibrate_with_runs, landing_task
 from .study_config import DesignSpec, StudyConfig, design_spec, rate_overrides
 
 SCHEMA = "visinav-study/1"
@@ -80,6 +79,8 @@ def stage_task(task: dict) -> dict:
 def loop_task(task: dict) -> dict:
     """One landing with rendered images and the design's front end in the loop
     (:func:`studies.landing.landing_task`); the record names its front-end error rows."""
+    from .landing import landing_task
+
     rec = landing_task(task)
     # relative to the study's directory: a resume from another working directory finds it
     return {"results": _slim(rec["results"]), "errors": str(Path(rec["trajectory"]).with_name("frontend_errors.npz"))}
@@ -340,6 +341,8 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
             noise_errors[n] = str(exc)
             log(f"design {n}: no noise model ({exc}); its closed-loop landings are its result")
             continue
+        from .landing import calibrate_with_runs
+
         model = calibrate_with_runs(model, [Path(f).parent / "trajectory.csv" for f in files])
         write_noise_model(model, out / "noise" / f"{n}.json")
         noise[n] = f"noise/{n}.json"  # relative to the study's directory
