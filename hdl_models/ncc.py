@@ -58,7 +58,7 @@ from .shared_kernels import box_sum, integral_images, msb, requant_signed, shift
 from .rsqrt import RsqrtConfig, lut_for, rsqrt_raw
 
 __all__ = ["NCCConfig", "NCCError", "NCCResult", "Subpixel", "CASE_COUNTS", "exact_bits", "check_inputs",
-           "div_round", "ncc"]
+           "div_round", "first_max", "subpixel_offsets", "ncc"]
 
 #: Multiply-accumulates that pay for waking a worker thread (about 0.5 ms of work).
 MACS_PER_THREAD = 1 << 23
@@ -122,6 +122,74 @@ def _offset(num, den, frac, word, rounding):
     raw = min(max(raw, -one), one)
     v, o = fit(raw, word, True, 1)
     return v, clamped, o
+
+
+@njit(cache=True)
+def _parabola(sm, s0, sp, P, pw, pround):
+    """Parabola through (-1, sm), (0, s0), (1, sp): (raw offset, degenerate, clamped, ovf)."""
+    den = 2 * (sm - 2 * s0 + sp)
+    if den >= 0:  # not a strict maximum on this axis (flat, or not concave)
+        return np.int64(0), True, False, False
+    v, c, o = _offset(sm - sp, den, P, pw, pround)
+    return v, False, c, o
+
+
+@njit(cache=True)
+def subpixel_offsets(s, bi, bj, best, quadratic, P, pw, pround):
+    """Step 4 of the data path: the raw subpixel offsets (d_row, d_col) in ``P`` fractional bits of
+    a ``pw``-bit word around the integer peak (bi, bj) of the score map ``s``, and the counts
+    (edge, degenerate, clamped, overflow) of the status. Once per template."""
+    r1, r2 = s.shape
+    nedge = 0
+    ndeg = 0
+    nclamp = 0
+    nsub = 0
+    dr = np.int64(0)
+    dc = np.int64(0)
+    if not quadratic:
+        if 0 < bi < r1 - 1:
+            dr, g, c, o = _parabola(s[bi - 1, bj], best, s[bi + 1, bj], P, pw, pround)
+            ndeg += g
+            nclamp += c
+            nsub += o
+        else:
+            nedge += 1
+        if 0 < bj < r2 - 1:
+            dc, g, c, o = _parabola(s[bi, bj - 1], best, s[bi, bj + 1], P, pw, pround)
+            ndeg += g
+            nclamp += c
+            nsub += o
+        else:
+            nedge += 1
+    elif 0 < bi < r1 - 1 and 0 < bj < r2 - 1:
+        sx = np.int64(0)
+        sy = np.int64(0)
+        sxy = np.int64(0)
+        sxx = np.int64(0)
+        syy = np.int64(0)
+        ss = np.int64(0)
+        for a in range(-1, 2):
+            for b in range(-1, 2):
+                v = s[bi + a, bj + b]
+                ss += v
+                sx += b * v
+                sy += a * v
+                sxy += a * b * v
+                sxx += b * b * v
+                syy += a * a * v
+        dxx = 3 * sxx - 2 * ss
+        dyy = 3 * syy - 2 * ss
+        det = 16 * dxx * dyy - 9 * sxy * sxy
+        if det > 0 and dxx < 0:
+            dc, c1, o1 = _offset(-(8 * dyy * sx - 6 * sxy * sy), det, P, pw, pround)
+            dr, c2, o2 = _offset(-(8 * dxx * sy - 6 * sxy * sx), det, P, pw, pround)
+            nclamp += c1 + c2
+            nsub += o1 + o2
+        else:
+            ndeg += 2
+    else:
+        nedge += 2
+    return dr, dc, nedge, ndeg, nclamp, nsub
 
 
 @njit(cache=True)
@@ -216,15 +284,6 @@ def _kernel(key: tuple):
                 u = shift_round_call(m[j] * t, F, rround)
                 y[j] = shift_round_call(yy * (three - u), F + 1, rround)
 
-    @njit(cache=True)
-    def subpixel_axis(sm, s0, sp):
-        """Parabola through (-1, sm), (0, s0), (1, sp): (raw offset, degenerate, clamped, ovf)."""
-        den = 2 * (sm - 2 * s0 + sp)
-        if den >= 0:  # not a strict maximum on this axis (flat, or not concave)
-            return np.int64(0), True, False, False
-        v, c, o = _offset(sm - sp, den, P, pw, pround)
-        return v, False, c, o
-
     @njit(cache=True, parallel=True)
     def kernel(T, Wd, acc_proto, score, peak, sub, pscore, counts, sums_case, sums_pos, keep):
         N, th, tw = T.shape
@@ -303,55 +362,7 @@ def _kernel(key: tuple):
             peak[k, 0] = bi
             peak[k, 1] = bj
             pscore[k] = best
-            nedge = 0
-            ndeg = 0
-            nclamp = 0
-            nsub = 0
-            dr = np.int64(0)
-            dc = np.int64(0)
-            if not quadratic:
-                if 0 < bi < r1 - 1:
-                    dr, g, c, o = subpixel_axis(score[k, bi - 1, bj], best, score[k, bi + 1, bj])
-                    ndeg += g
-                    nclamp += c
-                    nsub += o
-                else:
-                    nedge += 1
-                if 0 < bj < r2 - 1:
-                    dc, g, c, o = subpixel_axis(score[k, bi, bj - 1], best, score[k, bi, bj + 1])
-                    ndeg += g
-                    nclamp += c
-                    nsub += o
-                else:
-                    nedge += 1
-            elif 0 < bi < r1 - 1 and 0 < bj < r2 - 1:
-                sx = np.int64(0)
-                sy = np.int64(0)
-                sxy = np.int64(0)
-                sxx = np.int64(0)
-                syy = np.int64(0)
-                ss = np.int64(0)
-                for a in range(-1, 2):
-                    for b in range(-1, 2):
-                        v = score[k, bi + a, bj + b]
-                        ss += v
-                        sx += b * v
-                        sy += a * v
-                        sxy += a * b * v
-                        sxx += b * b * v
-                        syy += a * a * v
-                dxx = 3 * sxx - 2 * ss
-                dyy = 3 * syy - 2 * ss
-                det = 16 * dxx * dyy - 9 * sxy * sxy
-                if det > 0 and dxx < 0:
-                    dc, c1, o1 = _offset(-(8 * dyy * sx - 6 * sxy * sy), det, P, pw, pround)
-                    dr, c2, o2 = _offset(-(8 * dxx * sy - 6 * sxy * sx), det, P, pw, pround)
-                    nclamp += c1 + c2
-                    nsub += o1 + o2
-                else:
-                    ndeg += 2
-            else:
-                nedge += 2
+            dr, dc, nedge, ndeg, nclamp, nsub = subpixel_offsets(score[k], bi, bj, best, quadratic, P, pw, pround)
             sub[k, 0] = dr
             sub[k, 1] = dc
             if keep:

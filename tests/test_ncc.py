@@ -283,3 +283,34 @@ def test_words_that_cannot_hold_the_sums_are_refused():
 def test_config_errors(kw, msg):
     with pytest.raises(ConfigError, match=msg):
         NCCConfig(**kw)
+
+
+# -- the tuned kernel against the spec kernel (hdl_models/ncc_spec.py) ---------------------------
+
+
+def _designs():
+    yield NCCConfig()
+    yield NCCConfig(subpixel=Subpixel.QUADRATIC, norm_rounding=Rounding.TRUNCATE, score_rounding=Rounding.HALF_UP)
+    yield NCCConfig(rsqrt=RsqrtConfig(lut_bits=6, newton_steps=0, frac=12), score_fmt=Format(10, 8),
+                    score_overflow=fp.Overflow.WRAP, subpixel_fmt=Format(8, 4), subpixel_rounding=Rounding.HALF_AWAY)
+
+
+@pytest.mark.parametrize("cfg", list(_designs()), ids=["default", "quadratic", "narrow_wrap"])
+def test_the_tuned_kernel_equals_the_spec_kernel_bit_for_bit(cfg):
+    from hdl_models.ncc_spec import ncc_spec
+
+    rng = np.random.default_rng(7)
+    t, w, _ = warp_ncc_stats.ncc_cases(24, seed=23, template=11, window=26)
+    # flat templates and windows, a saturating perfect match, and a constant strip
+    t[0] = 90
+    w[1] = 17
+    w[2, 5:16, 7:18] = t[2]
+    w[3, :, :4] = 0
+    for tt, ww in ((t, w), (rng.integers(0, 256, (6, 9, 13), dtype=np.uint8),
+                            rng.integers(0, 256, (6, 30, 21), dtype=np.uint8))):
+        fast, spec = ncc(tt, ww, cfg, keep_sums=True), ncc_spec(tt, ww, cfg, keep_sums=True)
+        assert np.array_equal(fast.score, spec.score)
+        assert np.array_equal(fast.peak, spec.peak) and np.array_equal(fast.subpixel, spec.subpixel)
+        assert fast.status == spec.status
+        for name in fast.sums:
+            assert np.array_equal(fast.sums[name], spec.sums[name]), name
