@@ -244,6 +244,21 @@ def scenario_dict(map_scale: float, sun_elevation_deg: float, sun_azimuth_deg: f
     return {"map_product": {"scale": float(map_scale)}, "camera": cam}
 
 
+def _designs(kinds, bits_text: str) -> list:
+    """(kind, label, design) of each front end to probe: float once, fixed once per preset width."""
+    from hdl_models.config import FrontendConfig
+    from hdl_models.presets import with_datapath
+
+    bits = [int(b) for b in bits_text.split(",") if b.strip()]
+    out = []
+    for kind in kinds:
+        if kind == "fixed" and bits:
+            out.extend(("fixed", f"fixed-{b}", with_datapath(FrontendConfig(), b, "BLOCK_FLOATING_POINT")) for b in bits)
+        else:
+            out.append((kind, kind, None))
+    return out
+
+
 def main(argv=None) -> int:
     import sim
 
@@ -258,6 +273,9 @@ def main(argv=None) -> int:
     ap.add_argument("--priors-cache", default=None, help="directory to keep the priors in (pickle)")
     ap.add_argument("--pipeline", default=None, help="pipeline TOML")
     ap.add_argument("--phases", default="ml1,ml2", help="ML phases whose coarse images are probed")
+    ap.add_argument("--datapath-bits", default="",
+                    help="fixed kinds at these data-path presets (e.g. 16,12,10; block-floating-point FFT); "
+                         "default: the default design")
     ap.add_argument("--no-camera-effects", action="store_true")
     ap.add_argument("--out", default=None, help="write the rows as JSON here")
     a = ap.parse_args(argv)
@@ -265,6 +283,7 @@ def main(argv=None) -> int:
     scales = [float(x) for x in a.map_scales.split(",")]
     kinds = a.kinds.split(",")
     seeds = [int(x) for x in a.seeds.split(",")]
+    designs = _designs(kinds, a.datapath_bits)
     base = sim.scenario_config("realistic")
     az = base.terrain.sun_azimuth_deg + a.azimuth_offset
     results = []
@@ -298,14 +317,14 @@ def main(argv=None) -> int:
         for scale in scales:
             for el in elevs:
                 w = sim.load_world("realistic", seed=seed, **scenario_dict(scale, el, az, not a.no_camera_effects))
-                for kind in kinds:
+                for kind, label, design in designs:
                     t0 = time.perf_counter()
-                    rows = probe_coarse(w, frames, kind, config=a.pipeline, seed=seed)
+                    rows = probe_coarse(w, frames, kind, design=design, config=a.pipeline, seed=seed)
                     s = summarize(rows)
                     pk = [p for r in rows for p in r["ml_peaks"]]
                     results.append({"seed": seed, "map_scale": scale, "sun_elevation_deg": el, "sun_azimuth_deg": az,
-                                    "kind": kind, "summary": s, "rows": rows})
-                    print(f"seed {seed} scale {scale:g} el {el:4.0f} {kind:5s}: "
+                                    "kind": label, "summary": s, "rows": rows})
+                    print(f"seed {seed} scale {scale:g} el {el:4.0f} {label:8s}: "
                           + "  ".join(f"{ph} {s[ph]['correct']}/{s[ph]['images']} (ok {s[ph]['ok']}, conf "
                                       f"{s[ph]['confirmed']}, peak {s[ph]['median_peak']:.2f})" for ph in ML_PHASES)
                           + f"  ML NCC median {np.median(pk) if pk else math.nan:.2f}"
