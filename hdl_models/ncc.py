@@ -58,7 +58,7 @@ from .shared_kernels import box_sum, integral_images, msb, requant_signed, shift
 from .rsqrt import RsqrtConfig, lut_for, rsqrt_raw
 
 __all__ = ["NCCConfig", "NCCError", "NCCResult", "Subpixel", "CASE_COUNTS", "exact_bits", "check_inputs",
-           "div_round", "first_max", "subpixel_offsets", "ncc"]
+           "div_round", "first_max", "subpixel_offsets", "template_sums", "finish_case", "ncc"]
 
 #: Multiply-accumulates that pay for waking a worker thread (about 0.5 ms of work).
 MACS_PER_THREAD = 1 << 23
@@ -193,6 +193,45 @@ def subpixel_offsets(s, bi, bj, best, quadratic, P, pw, pround):
 
 
 @njit(cache=True)
+def template_sums(t):
+    """(St, Stt) of one template (exact): once per template."""
+    st = np.int64(0)
+    stt = np.int64(0)
+    for a in range(t.shape[0]):
+        for b in range(t.shape[1]):
+            v = np.int64(t[a, b])
+            st += v
+            stt += v * v
+    return st, stt
+
+
+@njit(cache=True)
+def finish_case(k, s, st, stt, den_t, nflat, nnorm, nsat, quadratic, P, pw, pround, peak, sub, pscore, counts,
+                sums_case, keep):
+    """Steps 3-4 of case ``k`` from its score map ``s``: the integer peak, the subpixel offsets, the
+    template's sums (``keep``) and the case's counts (:data:`CASE_COUNTS` order)."""
+    best, bi, bj = first_max(s)
+    peak[k, 0] = bi
+    peak[k, 1] = bj
+    pscore[k] = best
+    dr, dc, nedge, ndeg, nclamp, nsub = subpixel_offsets(s, bi, bj, best, quadratic, P, pw, pround)
+    sub[k, 0] = dr
+    sub[k, 1] = dc
+    if keep:
+        sums_case[k, 0] = st
+        sums_case[k, 1] = stt
+        sums_case[k, 2] = den_t
+    counts[k, 0] = nflat
+    counts[k, 1] = np.int64(den_t <= 0)
+    counts[k, 2] = nsat
+    counts[k, 3] = nnorm
+    counts[k, 4] = nedge
+    counts[k, 5] = ndeg
+    counts[k, 6] = nclamp
+    counts[k, 7] = nsub
+
+
+@njit(cache=True)
 def _rsqrt1(x, lut, L, steps, F, rounding):
     """One reciprocal square root of an integer (the unit of hdl_models.rsqrt, x_frac = 0)."""
     return rsqrt_raw(x, 0, lut, L, steps, F, rounding)
@@ -294,13 +333,7 @@ def _kernel(key: tuple):
             t = T[k]
             w = Wd[k]
             # template sums and its normalization, once per template
-            st = np.int64(0)
-            stt = np.int64(0)
-            for a in range(th):
-                for b in range(tw):
-                    v = np.int64(t[a, b])
-                    st += v
-                    stt += v * v
+            st, stt = template_sums(t)
             den_t = n * stt - st * st
             yt, kt = _rsqrt1(den_t, LUT, L, steps, F, rround)
             # window box sums from integral images (the hardware's running sums give the same)
@@ -358,25 +391,8 @@ def _kernel(key: tuple):
                         nflat += np.int64(flat)
                         nnorm += np.int64(o1)
                         nsat += np.int64(o2)
-            best, bi, bj = first_max(score[k])  # the integer peak
-            peak[k, 0] = bi
-            peak[k, 1] = bj
-            pscore[k] = best
-            dr, dc, nedge, ndeg, nclamp, nsub = subpixel_offsets(score[k], bi, bj, best, quadratic, P, pw, pround)
-            sub[k, 0] = dr
-            sub[k, 1] = dc
-            if keep:
-                sums_case[k, 0] = st
-                sums_case[k, 1] = stt
-                sums_case[k, 2] = den_t
-            counts[k, 0] = nflat
-            counts[k, 1] = np.int64(den_t <= 0)
-            counts[k, 2] = nsat
-            counts[k, 3] = nnorm
-            counts[k, 4] = nedge
-            counts[k, 5] = ndeg
-            counts[k, 6] = nclamp
-            counts[k, 7] = nsub
+            finish_case(k, score[k], st, stt, den_t, nflat, nnorm, nsat, quadratic, P, pw, pround, peak, sub, pscore,
+                        counts, sums_case, keep)
 
     return kernel
 

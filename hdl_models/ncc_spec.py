@@ -22,7 +22,7 @@ from numba import njit
 from fixedpoint.kernels import SATURATE, requant
 
 from .contracts.ncc import CASE_COUNTS, NCCConfig, NCCResult, Subpixel, assemble_result, check_cfg, check_inputs
-from .ncc import first_max, subpixel_offsets
+from .ncc import finish_case, template_sums
 from .rsqrt import lut_for, rsqrt_raw
 
 __all__ = ["ncc_spec"]
@@ -37,13 +37,7 @@ def _spec_kernel(T, Wd, lut, L, steps, F, rround, nround, sw, S, sround, sover, 
     for k in range(N):
         t = T[k]
         w = Wd[k]
-        st = np.int64(0)
-        stt = np.int64(0)
-        for a in range(th):
-            for b in range(tw):
-                v = np.int64(t[a, b])
-                st += v
-                stt += v * v
+        st, stt = template_sums(t)
         den_t = n * stt - st * st
         yt, kt = rsqrt_raw(den_t, 0, lut, L, steps, F, rround)
         nflat = 0
@@ -77,24 +71,8 @@ def _spec_kernel(T, Wd, lut, L, steps, F, rround, nround, sw, S, sround, sover, 
                 sums_pos[k, 2, i, j] = stp
                 sums_pos[k, 3, i, j] = num
                 sums_pos[k, 4, i, j] = den
-        best, bi, bj = first_max(score[k])
-        peak[k, 0] = bi
-        peak[k, 1] = bj
-        pscore[k] = best
-        dr, dc, nedge, ndeg, nclamp, nsub = subpixel_offsets(score[k], bi, bj, best, quadratic, P, pw, pround)
-        sub[k, 0] = dr
-        sub[k, 1] = dc
-        sums_case[k, 0] = st
-        sums_case[k, 1] = stt
-        sums_case[k, 2] = den_t
-        counts[k, 0] = nflat
-        counts[k, 1] = np.int64(den_t <= 0)
-        counts[k, 2] = nsat
-        counts[k, 3] = nnorm
-        counts[k, 4] = nedge
-        counts[k, 5] = ndeg
-        counts[k, 6] = nclamp
-        counts[k, 7] = nsub
+        finish_case(k, score[k], st, stt, den_t, nflat, nnorm, nsat, quadratic, P, pw, pround, peak, sub, pscore,
+                    counts, sums_case, True)
 
 
 def ncc_spec(templates_u8, windows_u8, cfg: NCCConfig | None = None, *, keep_sums: bool = False) -> NCCResult:

@@ -6,6 +6,8 @@
   wrappers and folds the constant formats and modes of a configuration's kernels.
 - integral images and their box sums (:func:`integral_images`, :func:`box_sum`): the window
   sums of the NCC correlator and of the FFT matcher's normalization.
+- :func:`reflect101`: the border rule of the window engines (OpenCV's ``BORDER_REFLECT_101``),
+  the Harris engine's and the template pre-filter's.
 """
 
 from __future__ import annotations
@@ -61,3 +63,14 @@ def integral_images(img, ii, jj):
 def box_sum(ii, r, c, h, w):
     """Sum over the h x w box at (r, c) from an integral image ``ii``."""
     return ii[r + h, c + w] - ii[r, c + w] - ii[r + h, c] + ii[r, c]
+
+
+@njit(cache=True, inline="always")
+def reflect101(i, n):
+    """Index ``i`` of a row of ``n`` samples, mirrored about the edge samples (``|i| < n``):
+    ``-1 -> 1``, ``n -> n - 2`` (OpenCV's ``BORDER_REFLECT_101``)."""
+    if i < 0:
+        return -i
+    if i >= n:
+        return 2 * n - 2 - i
+    return i

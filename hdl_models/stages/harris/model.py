@@ -21,20 +21,11 @@ from numba import njit
 
 from fixedpoint.kernels import SATURATE, requant, shift_round
 
+from ...shared_kernels import reflect101
 from .contract import (GRAD_EXACT_BITS, HarrisConfig, HarrisResult, check_image, k_raw, response_lsb_exp,
                        sum_shift)
 
 __all__ = ["harris_response", "harris_datapath"]
-
-
-@njit(cache=True, inline="always")
-def _reflect101(i, n):
-    """Index ``i`` of a row of ``n`` samples, mirrored about the edge samples (|i| < n)."""
-    if i < 0:
-        return -i
-    if i >= n:
-        return 2 * n - 2 - i
-    return i
 
 
 @njit(cache=True)
@@ -43,9 +34,9 @@ def _datapath_kernel(img, block, g_shift, grad_bits, s_shift, sum_bits, kq, k_fr
     H, W = img.shape
     # 1. derivatives and the gradient cast
     for r in range(H):
-        ra, rb = _reflect101(r - 1, H), _reflect101(r + 1, H)
+        ra, rb = reflect101(r - 1, H), reflect101(r + 1, H)
         for c in range(W):
-            ca, cb = _reflect101(c - 1, W), _reflect101(c + 1, W)
+            ca, cb = reflect101(c - 1, W), reflect101(c + 1, W)
             dx = (np.int64(img[ra, cb]) - np.int64(img[ra, ca]) + 2 * (np.int64(img[r, cb]) - np.int64(img[r, ca]))
                   + np.int64(img[rb, cb]) - np.int64(img[rb, ca]))
             dy = (np.int64(img[rb, ca]) - np.int64(img[ra, ca]) + 2 * (np.int64(img[rb, c]) - np.int64(img[ra, c]))
@@ -93,8 +84,8 @@ def _window_sums(a, b, c, h, axis, out_a, out_b, out_c):
             sb = np.int64(0)
             sc = np.int64(0)
             for k in range(-h, h + 1):
-                rr = _reflect101(r + k, H) if axis == 0 else r
-                cc = _reflect101(col + k, W) if axis == 1 else col
+                rr = reflect101(r + k, H) if axis == 0 else r
+                cc = reflect101(col + k, W) if axis == 1 else col
                 sa += a[rr, cc]
                 sb += b[rr, cc]
                 sc += c[rr, cc]

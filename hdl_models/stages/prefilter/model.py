@@ -22,19 +22,11 @@ from fixedpoint.kernels import shift_round
 
 from ...contracts.images import check_u8
 from ...rsqrt import rsqrt
+from ...shared_kernels import reflect101
 from .contract import (C_FRAC, FilterShape, PrefilterConfig, PrefilterError, PrefilterResult, check_template,
                        kernel_taps, log_rom)
 
 __all__ = ["prefilter", "prefilter_datapath", "prefilter_raw", "gain_constant"]
-
-
-@njit(cache=True, inline="always")
-def _reflect101(i, n):
-    if i < 0:
-        return -i
-    if i >= n:
-        return 2 * n - 2 - i
-    return i
 
 
 @njit(cache=True)
@@ -47,14 +39,14 @@ def _blur(x, q, shift_rows, shift_cols, rounding):
         for j in range(W):
             acc = np.int64(0)
             for t in range(-r, r + 1):
-                acc += q[t + r] * x[i, _reflect101(j + t, W)]
+                acc += q[t + r] * x[i, reflect101(j + t, W)]
             rows[i, j] = shift_round(acc, shift_rows, rounding)
     out = np.empty((H, W), np.int64)
     for i in range(H):
         for j in range(W):
             acc = np.int64(0)
             for t in range(-r, r + 1):
-                acc += q[t + r] * rows[_reflect101(i + t, H), j]
+                acc += q[t + r] * rows[reflect101(i + t, H), j]
             out[i, j] = shift_round(acc, shift_cols, rounding)
     return out
 
