@@ -35,9 +35,13 @@ def test_every_declared_module_exists_and_keeps_its_promises():
             assert adapter.name == spec.name
             assert adapter.section == spec.cfg_section
             assert STAGE_MODULES[spec.name] == spec.vectors
-        for path in (spec.stats, spec.timing):
+        for path in (spec.stats, spec.timing, spec.bench):
             if path:
                 assert callable(stages.resolve(path))
+        if spec.bench:
+            for case in stages.resolve(spec.bench)(True):
+                assert {"name", "ours", "peer", "peer_fn", "target", "note"} <= set(case), spec.name
+                assert callable(case["ours"]) and callable(case["peer_fn"]) and case["peer"]
 
 
 def test_the_consumers_list_exactly_the_registry():

@@ -36,7 +36,7 @@ LAYERS = {
 #: A stage that lives in one folder (``hdl_models/stages/<name>/``, docs/architecture.md) keeps each
 #: role in its own file, and each file is of its role's layer; every other file of the folder is
 #: ``hdl_models``. The float reference (``reference.py``) is checked as the float references are.
-ROLE_LAYERS = {"reference": "frontend", "stats": "frontend", "vectors": "vectors"}
+ROLE_LAYERS = {"reference": "frontend", "stats": "frontend", "bench": "frontend", "vectors": "vectors"}
 
 
 def layer_of(module: str) -> str:

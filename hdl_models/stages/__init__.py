@@ -16,6 +16,7 @@ consumer                                    reads
 ``vectors.stages`` (``visinav vectors``)    ``vectors``: the adapter module and its ``GOLDEN``
 ``frontend.stages`` (the pipeline switch)   ``pipeline``, ``model``, ``reference``
 ``studies.study`` (stage statistics)        ``stats``
+``benchmarks/bench_stages.py``              ``bench``: the model beside its float peer
 ==========================================  ================================================
 
 Modules of higher layers (the float reference, the vector adapter, the statistics) are named by
@@ -112,6 +113,12 @@ class StageSpec:
         ``"module:function"`` (``hdl_models`` layer): ``fn(design) -> StageTiming`` or None when
         the design does not use the engine. The FFT, warp and NCC engines are scheduled together
         by the frame model itself (:mod:`hdl_models.timing`) and leave this None.
+    bench : str or None
+        ``"module:function"``: ``fn(quick) -> list`` of benchmark cases, each a dict with
+        ``name``, ``ours`` (a callable: the model on realistic input), ``peer`` (the float tool a
+        user would use instead, by name), ``peer_fn`` (its callable on the same input), ``target``
+        and ``note``; ``benchmarks/bench_stages.py`` times them side by side. The older stages'
+        benchmarks are in ``benchmarks/bench_*.py``.
     """
 
     name: str
@@ -129,6 +136,7 @@ class StageSpec:
     describe: Callable | None = None
     stats: str | None = None
     timing: str | None = None
+    bench: str | None = None
 
     def __post_init__(self):
         if (self.section is None) != (self.config is None):

@@ -46,4 +46,4 @@ STAGE = StageSpec(
     reference="hdl_models.stages.harris.reference", vectors="hdl_models.stages.harris.vectors",
     pipeline=("harris_response",), role="corner_response", follows_all=False,
     datapath=_datapath, describe=_describe, stats="hdl_models.stages.harris.stats:stats",
-    timing="hdl_models.stages.harris.timing:timing")
+    timing="hdl_models.stages.harris.timing:timing", bench="hdl_models.stages.harris.bench:cases")

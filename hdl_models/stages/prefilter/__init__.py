@@ -48,4 +48,4 @@ STAGE = StageSpec(
     reference="hdl_models.stages.prefilter.reference", vectors="hdl_models.stages.prefilter.vectors",
     pipeline=("prefilter",), role="template_prefilter", follows_all=False,
     datapath=_datapath, describe=_describe, stats="hdl_models.stages.prefilter.stats:stats",
-    timing="hdl_models.stages.prefilter.timing:timing")
+    timing="hdl_models.stages.prefilter.timing:timing", bench="hdl_models.stages.prefilter.bench:cases")
