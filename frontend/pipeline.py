@@ -51,6 +51,8 @@ from .ml_matcher import ML_REASONS, CoarseAligner, CoarseConfig, MatchError, MlC
 from .noise_model import NoiseModel
 from .of_tracker import OF_REASONS, OfConfig, OfTracker
 from .oracle import MlMeasurement
+from hdl_models import stages as stage_registry
+
 from .stages import STAGES, StageSelection, Stages
 
 KINDS = ("float", "fixed")
@@ -316,6 +318,13 @@ class ImageFrontend:
                 raise PipelineError(f"{name}: {msg}")
         if c.of.track_length < 2:
             raise PipelineError("of.track_length must be >= 2")
+        # what a registered stage's engine cannot serve of this configuration (StageSpec.check)
+        for name in STAGES:
+            spec = stage_registry.get(name)
+            if spec.check and self.selection.kind(name) == "fixed":
+                msg = stage_registry.resolve(spec.check)(self.stages.config(name), c)
+                if msg:
+                    raise PipelineError(f"stages.{name} = fixed: {msg}")
 
     def _reset_stats(self):
         self.image_stats: list[dict] = []

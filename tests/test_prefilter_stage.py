@@ -198,3 +198,16 @@ def test_the_coarse_alignment_holds_on_the_bit_accurate_prefilter_at_a_low_sun()
                                                         "stages": {"prefilter": kind}}, seed=1)
         rates[kind] = summarize(rows)["all"]["rate"]
     assert rates["fixed"] >= rates["float"] >= 0.75, rates
+
+
+@pytest.mark.parametrize("coarse,msg", [
+    ({"template_px": 192}, "stages.prefilter = fixed: coarse.template_px = 192 exceeds the engine's prefilter.max_template_px = 128"),
+    ({"prefilter_outer_sigma_px": 5.0}, "needs a kernel radius of 20 px, beyond the engine's prefilter.max_radius_px = 16"),
+])
+def test_a_pipeline_the_engine_cannot_serve_is_refused_before_any_image(coarse, msg):
+    from frontend.pipeline import PipelineError, load_pipeline_config, make_frontend
+
+    cfg = load_pipeline_config({"coarse": coarse, "stages": {"prefilter": "fixed"}})
+    with pytest.raises(PipelineError, match=msg.replace("(", r"\(")):
+        make_frontend("fixed", config=cfg)
+    make_frontend("fixed", config=load_pipeline_config({"coarse": coarse}))     # the float pre-filter serves it

@@ -113,6 +113,11 @@ class StageSpec:
         ``"module:function"`` (``hdl_models`` layer): ``fn(design) -> StageTiming`` or None when
         the design does not use the engine. The FFT, warp and NCC engines are scheduled together
         by the frame model itself (:mod:`hdl_models.timing`) and leave this None.
+    check : str or None
+        ``"module:function"``: ``fn(section_cfg, pipeline_config) -> str | None``, what of the
+        image pipeline's configuration the engine cannot serve (one line naming the keys) or None.
+        The pipeline asks it of every stage it runs fixed, before any image
+        (``frontend.pipeline.ImageFrontend``).
     bench : str or None
         ``"module:function"``: ``fn(quick) -> list`` of benchmark cases, each a dict with
         ``name``, ``ours`` (a callable: the model on realistic input), ``peer`` (the float tool a
@@ -136,6 +141,7 @@ class StageSpec:
     describe: Callable | None = None
     stats: str | None = None
     timing: str | None = None
+    check: str | None = None
     bench: str | None = None
 
     def __post_init__(self):

@@ -48,4 +48,5 @@ STAGE = StageSpec(
     reference="hdl_models.stages.prefilter.reference", vectors="hdl_models.stages.prefilter.vectors",
     pipeline=("prefilter",), role="template_prefilter", follows_all=False,
     datapath=_datapath, describe=_describe, stats="hdl_models.stages.prefilter.stats:stats",
-    timing="hdl_models.stages.prefilter.timing:timing", bench="hdl_models.stages.prefilter.bench:cases")
+    timing="hdl_models.stages.prefilter.timing:timing", bench="hdl_models.stages.prefilter.bench:cases",
+    check="hdl_models.stages.prefilter.contract:check_pipeline")

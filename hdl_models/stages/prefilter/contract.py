@@ -44,7 +44,7 @@ from ...contracts.images import check_u8
 from ...rsqrt import RsqrtConfig
 
 __all__ = ["PrefilterError", "PrefilterConfig", "PrefilterResult", "FilterShape", "check_template", "radius",
-           "kernel_taps", "gaussian_kernel", "log_rom", "x_bits", "C_FRAC"]
+           "kernel_taps", "gaussian_kernel", "log_rom", "x_bits", "check_pipeline", "C_FRAC"]
 
 #: fractional bits of the constant 127 / clip_sigma
 C_FRAC = 16
@@ -192,3 +192,21 @@ def kernel_taps(sigma: float, coef_frac: int) -> np.ndarray:
 def log_rom(log_frac: int) -> np.ndarray:
     """The 256-word ROM ``round(ln(1 + g) 2**log_frac)`` (int64; built once from floats)."""
     return np.floor(np.log1p(np.arange(256, dtype=np.float64)) * (1 << log_frac) + 0.5).astype(np.int64)
+
+
+def check_pipeline(cfg: PrefilterConfig, pipeline) -> str | None:
+    """What of the image pipeline's ``[coarse]`` table this engine cannot serve: a template beyond
+    ``max_template_px``, an outer blur wider than its line buffers (``StageSpec.check``)."""
+    c = pipeline.coarse
+    if c.prefilter == "none":
+        return None
+    if c.template_px > cfg.max_template_px:
+        return (f"coarse.template_px = {c.template_px} exceeds the engine's prefilter.max_template_px = "
+                f"{cfg.max_template_px}")
+    r = radius(c.prefilter_outer_sigma_px)
+    if r > cfg.max_radius_px:
+        return (f"coarse.prefilter_outer_sigma_px = {c.prefilter_outer_sigma_px} needs a kernel radius of {r} px, "
+                f"beyond the engine's prefilter.max_radius_px = {cfg.max_radius_px}")
+    if c.min_template_px <= r:
+        return (f"coarse.min_template_px = {c.min_template_px} does not hold the outer blur's radius of {r} px")
+    return None
