@@ -105,6 +105,13 @@ class DescendConfig:
         online (``Ekf.add_camera_consider(..., estimate=True)``,
         :func:`sim.camera.calibration_jacobian`); ``"consider"`` carries it as a Schmidt consider
         block, never corrected; ``"ignore"`` takes the calibrated camera as exact.
+    node_margin_L : float
+        A map-error node the footprint has left is marginalized once it is farther than the
+        footprint's radius plus this many correlation lengths from its centre (default 3: the
+        field's correlation there is exp(-9)); a node needed again later is re-added from the
+        nodes still carried (:class:`NodeField`). Smaller margins make a smaller filter (its cost
+        grows with the carried nodes) and re-add more nodes, each having lost what the filter
+        learnt about it.
     """
 
     delay_steps: int = 0
@@ -117,8 +124,12 @@ class DescendConfig:
     keep_filter_imu_noise: bool = False
     map_errors: str = "consider"
     camera_errors: str = "estimate"
+    node_margin_L: float = 3.0
 
     def __post_init__(self):
+        if not (isinstance(self.node_margin_L, (int, float)) and not isinstance(self.node_margin_L, bool)
+                and math.isfinite(self.node_margin_L) and self.node_margin_L >= 0):
+            raise ConfigError(f"node_margin_L must be a finite number >= 0, got {self.node_margin_L!r}")
         if self.camera_errors not in CAMERA_ERRORS:
             raise ConfigError(f"camera_errors must be one of {', '.join(CAMERA_ERRORS)}, got {self.camera_errors!r}")
         if self.map_errors not in MAP_ERRORS:
@@ -214,8 +225,9 @@ class NodeField:
     caller's: a direction (K, 3) in G per landmark.
     """
 
-    def __init__(self, ekf, name: str, sigma: float, L: float, corr):
+    def __init__(self, ekf, name: str, sigma: float, L: float, corr, margin_L: float = 3.0):
         self.ekf, self.name, self.sigma, self.L, self._corr = ekf, name, float(sigma), float(L), corr
+        self.margin_L = float(margin_L)
         self.step = self.L / math.sqrt(2.0)
         self.nodes: list[tuple[int, int]] = []        # node (i, j) at (i step, j step) NE, in block order
         # the 4 x 4 kriging support around a landmark's cell (i0 - 1 .. i0 + 2, j0 - 1 .. j0 + 2)
@@ -237,7 +249,7 @@ class NodeField:
         # retire nodes the footprint has left far behind (marginalize: exact)
         if self.nodes:
             ne = self._node_ne(self.nodes)
-            keep = np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]) <= radius + 3.0 * self.L
+            keep = np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]) <= radius + self.margin_L * self.L
             keep |= np.array([n in needed for n in self.nodes])
             if not keep.all():
                 ekf.shrink_consider(self.name, keep)
@@ -319,7 +331,7 @@ class MapErrorModel:
     from there (``docs/estimator.md``).
     """
 
-    def __init__(self, world, ekf):
+    def __init__(self, world, ekf, margin_L: float = 3.0):
         from sim.mapping import LE90_PER_SIGMA, field_correlation, split_footprint_covariance
 
         self.world, self.ekf = world, ekf
@@ -331,18 +343,21 @@ class MapErrorModel:
         self.fields = []                                # (NodeField, kind)
         sigma_f = mp.scale * mp.dem_rel_le90_m / LE90_PER_SIGMA
         if sigma_f > 0:
-            self.fields.append((NodeField(ekf, "map_field", sigma_f, mp.dem_correlation_m, field_correlation), "dem"))
+            self.fields.append((NodeField(ekf, "map_field", sigma_f, mp.dem_correlation_m, field_correlation,
+                                          margin_L), "dem"))
         sigma_r = mp.scale * mp.rect_dem_rmse_m
         self.rect = sigma_r > 0
         if self.rect:
             H, R = mp.photo_height_m, mp.photo_nadir_spread_m
             self.H = H
             self.center_ne = np.asarray(world.map_product.errors.center_ne, float)
-            self.fields.append((NodeField(ekf, "map_rect", sigma_r, mp.rect_correlation_m, field_correlation), "rect"))
+            self.fields.append((NodeField(ekf, "map_rect", sigma_r, mp.rect_correlation_m, field_correlation,
+                                          margin_L), "rect"))
             if R > 0:
                 for axis in ("n", "e"):
                     self.fields.append((NodeField(ekf, f"map_rect_{axis}", sigma_r * R / (2.0 * H),
-                                                   mp.rect_correlation_m, field_correlation), f"rect_{axis}"))
+                                                   mp.rect_correlation_m, field_correlation, margin_L),
+                                        f"rect_{axis}"))
         self._center = None
 
     def _directions(self, kind, ne, grad):
@@ -443,7 +458,7 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
               float(imu.t[0]), q0, p0, v0, b_g=bg0, b_a=ba0, P0=P0)
     # the filter knows its maps have errors (from their specification, not the drawn ones)
     map_consider = frontend != "none" and cfg.map_errors == "consider" and world.map_product is not None
-    map_model = MapErrorModel(world, ekf) if map_consider else None
+    map_model = MapErrorModel(world, ekf, cfg.node_margin_L) if map_consider else None
     # ... and that its camera's calibration has errors (from the calibration's sigmas)
     cam_consider = frontend != "none" and cfg.camera_errors != "ignore" and cal is not world.camera
     if cam_consider:
@@ -570,7 +585,8 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
                "flight_time_s": float(imu.t[-1] - imu.t[0]),
                "config": {"delay_steps": cfg.delay_steps, "filter": params.to_dict(),
                           "oracle": _plain(cfg.oracle), "map_errors": cfg.map_errors if map_consider else "none",
-                          "camera_errors": cfg.camera_errors if cam_consider else "none"}}
+                          "camera_errors": cfg.camera_errors if cam_consider else "none",
+                          "node_margin_L": cfg.node_margin_L}}
     out = {"results": results, "trajectory": traj, "images": images}
     if fe is not None and hasattr(fe, "summary"):
         # an image front end: its statistics against the truth (counts, rejections, match errors,

@@ -117,3 +117,47 @@ def test_the_carried_field_keeps_its_tilt_under_a_small_footprint():
     sf = C[i, i] + C[i + k, i + k] - 2 * C[i, i + k]
     truth = 2 * sigma ** 2 * (1 - float(field_correlation(50.0, L)))
     assert 0.9 < sf.mean() / truth <= 1.02, sf.mean() / truth
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf"), True, "3"])
+def test_a_retirement_margin_that_is_no_distance_is_refused(bad):
+    with pytest.raises(ConfigError, match="node_margin_L must be a finite number >= 0"):
+        DescendConfig(node_margin_L=bad)
+
+
+def test_the_retirement_margin_bounds_the_carried_nodes():
+    """A node the footprint has left is carried while within radius + margin L of it: with no
+    margin, only the support of the image's landmarks stays (measured in the oracle landing)."""
+    import numpy as np
+
+    from studies.descend import NodeField
+
+    class _Ekf:
+        def __init__(self):
+            self.sizes = {}
+
+        def add_map_consider(self, name, P):
+            self.sizes[name] = 0
+
+        def extend_consider(self, name, B, P):
+            self.sizes[name] += P.shape[0]
+
+        def shrink_consider(self, name, keep):
+            self.sizes[name] = int(np.sum(keep))
+
+    from sim.mapping import field_correlation
+
+    carried = {}
+    for margin in (3.0, 0.0):
+        ekf = _Ekf()
+        f = NodeField(ekf, "f", 5.0, 500.0, field_correlation, margin)
+        for x in np.arange(0.0, 6000.0, 250.0):               # a footprint sliding east
+            ne = np.array([[0.0, x], [100.0, x + 150.0], [-120.0, x - 90.0]])
+            f.rows(ne, np.tile([0.0, 0.0, 1.0], (3, 1)))
+        carried[margin] = ekf.sizes["f"]
+    # no margin: the 4 x 4 kriging supports of the last image's three landmarks, nothing behind
+    step = 500.0 / np.sqrt(2.0)
+    last = np.array([[0.0, x], [100.0, x + 150.0], [-120.0, x - 90.0]])
+    support = {(int(i) + a, int(j) + b) for i, j in np.floor(last / step) for a in range(-1, 3) for b in range(-1, 3)}
+    assert carried[0.0] == len(support)
+    assert carried[3.0] > carried[0.0]         # 3 L behind the footprint stays
