@@ -107,11 +107,14 @@ class DescendConfig:
         block, never corrected; ``"ignore"`` takes the calibrated camera as exact.
     node_margin_L : float
         A map-error node the footprint has left is marginalized once it is farther than the
-        footprint's radius plus this many correlation lengths from its centre (default 3: the
-        field's correlation there is exp(-9)); a node needed again later is re-added from the
-        nodes still carried (:class:`NodeField`). Smaller margins make a smaller filter (its cost
-        grows with the carried nodes) and re-add more nodes, each having lost what the filter
-        learnt about it.
+        footprint's radius plus this many correlation lengths from its centre; a node needed
+        again later is re-added from the nodes still carried (:class:`NodeField`), having lost
+        what the filter learnt about it beyond them. Default 0: the nodes within the footprint's
+        radius and the supports its landmarks are kriged from stay, no others. Measured against 3 (the field's correlation there is
+        exp(-9)), oracle, ``paper``, seeds 0-9 side by side: 90.4 against 134.2 CPU-s, touchdown
+        12.73 against 12.80 m (medians), mean NEES p / v / att 3.59 / 4.36 / 3.77 against
+        3.66 / 4.41 / 3.75 (band 1.68-4.70); the float front end's 10 landings hold Table II's
+        factor of two with it (README).
     """
 
     delay_steps: int = 0
@@ -124,7 +127,7 @@ class DescendConfig:
     keep_filter_imu_noise: bool = False
     map_errors: str = "consider"
     camera_errors: str = "estimate"
-    node_margin_L: float = 3.0
+    node_margin_L: float = 0.0
 
     def __post_init__(self):
         if not (isinstance(self.node_margin_L, (int, float)) and not isinstance(self.node_margin_L, bool)
@@ -225,7 +228,7 @@ class NodeField:
     caller's: a direction (K, 3) in G per landmark.
     """
 
-    def __init__(self, ekf, name: str, sigma: float, L: float, corr, margin_L: float = 3.0):
+    def __init__(self, ekf, name: str, sigma: float, L: float, corr, margin_L: float = 0.0):
         self.ekf, self.name, self.sigma, self.L, self._corr = ekf, name, float(sigma), float(L), corr
         self.margin_L = float(margin_L)
         self.step = self.L / math.sqrt(2.0)
@@ -246,7 +249,7 @@ class NodeField:
 
     def _update_nodes(self, needed: set, center, radius) -> None:
         ekf = self.ekf
-        # retire nodes the footprint has left far behind (marginalize: exact)
+        # retire nodes the footprint has left (beyond its radius + node_margin_L; marginalize: exact)
         if self.nodes:
             ne = self._node_ne(self.nodes)
             keep = np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]) <= radius + self.margin_L * self.L
@@ -331,7 +334,7 @@ class MapErrorModel:
     from there (``docs/estimator.md``).
     """
 
-    def __init__(self, world, ekf, margin_L: float = 3.0):
+    def __init__(self, world, ekf, margin_L: float = 0.0):
         from sim.mapping import LE90_PER_SIGMA, field_correlation, split_footprint_covariance
 
         self.world, self.ekf = world, ekf
