@@ -103,8 +103,6 @@ class Stages:
             raise ConfigError(f"selection must be a StageSelection, got {type(selection).__name__}")
         self.selection = selection
         self.design = design
-        self.warp_cfg = design.warp
-        self.ncc_cfg = design.ncc
         self.fft_match_cfg = _fft_match_config(design)
         # each stage's module: the bit-accurate model or the float reference (registry entry)
         self.modules = {}

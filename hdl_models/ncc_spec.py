@@ -94,7 +94,5 @@ def ncc_spec(templates_u8, windows_u8, cfg: NCCConfig | None = None, *, keep_sum
                  cfg.score_fmt.word, cfg.score_fmt.frac, int(cfg.score_rounding), int(cfg.score_overflow),
                  cfg.subpixel is Subpixel.QUADRATIC, cfg.subpixel_fmt.word, cfg.subpixel_fmt.frac,
                  int(cfg.subpixel_rounding), score, peak, sub, pscore, counts, sums_case, sums_pos)
-    if not keep_sums:
-        sums_case, sums_pos = sums_case[:1] * 0, np.zeros((1, 5, 1, 1), np.int64)
     return assemble_result(score, peak, sub, pscore, counts, sums_case, sums_pos, keep_sums, single,
                            cfg.score_fmt, cfg.subpixel_fmt)

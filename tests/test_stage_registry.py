@@ -216,3 +216,38 @@ def test_a_stage_added_as_one_folder_and_one_registry_line_reaches_every_consume
     assert out["run_fixed"] == "fixed" and out["run_float"] == "float"
     assert out["pipeline_override"] == "fixed"
     assert out["stats"] == {"toy_bits": 8}
+
+
+LANE = {"before": "of"}
+
+
+def one_second_engine(design):
+    """A registry engine for the lane test: 1 s of work before ``LANE["before"]``."""
+    from hdl_models.resources import Resources
+
+    return stages.StageTiming([], Resources(), 1.0, before=LANE["before"])
+
+
+@pytest.mark.parametrize("before", ["of", "ml", "fft", "none"])
+def test_an_engine_delays_the_work_that_waits_for_it(before, monkeypatch):
+    from hdl_models.config import FrontendConfig
+    from hdl_models.platform import Schedule
+    from hdl_models.timing import frontend_timing
+
+    base = FrontendConfig()
+    seq = dataclasses.replace(base, platform=dataclasses.replace(base.platform, schedule=Schedule.SEQUENTIAL))
+    plain = {d: frontend_timing(d).frame_s for d in (base, seq)}
+    fake = stages.StageSpec(name="slow", description="", model="hdl_models.fft",
+                            timing="tests.test_stage_registry:one_second_engine")
+    monkeypatch.setattr(stages, "specs", lambda real=stages.specs(): real + (fake,))
+    monkeypatch.setitem(LANE, "before", before)
+    # pipelined: what waits for it starts after its 1 s (the frame is ~38 ms without it); beside
+    # everything ("none") it only bounds the frame ...
+    f = frontend_timing(base).frame_s
+    assert (f == 1.0) if before == "none" else (1.0 < f <= 1.0 + plain[base] + 1e-12)
+    if before == "fft":                         # the whole frame waits for the FFT engine
+        assert f == pytest.approx(1.0 + plain[base], abs=1e-12)
+    # ... sequential: one block at a time, exactly 1 s more
+    assert frontend_timing(seq).frame_s == pytest.approx(plain[seq] + 1.0, abs=1e-12)
+    with pytest.raises(Exception, match="StageTiming.before must be of, ml, fft or none"):
+        stages.StageTiming([], None, 1.0, before="later")

@@ -63,8 +63,9 @@ def golden_specs() -> list[GoldenSpec]:
     return specs
 
 
-def _root(spec: GoldenSpec, root: Path | None) -> Path:
-    return Path(root) if root is not None else (spec.root or GOLDEN_DIR)
+def _path(spec: GoldenSpec, root: Path | None) -> Path:
+    """The set's directory: its stage's (``spec.directory``), or under ``root`` when given."""
+    return spec.directory if root is None else Path(root) / spec.name
 
 
 def _select(names):
@@ -83,7 +84,7 @@ def regenerate(names=None, root: Path | None = None) -> list[Path]:
     golden directory (``root`` instead, when given)."""
     out = []
     for s in _select(names):
-        path, _ = emit_vector_set(s.stage, _root(s, root) / s.name, cases=s.cases, seed=s.seed, design=s.design())
+        path, _ = emit_vector_set(s.stage, _path(s, root), cases=s.cases, seed=s.seed, design=s.design())
         out.append(path)
     return out
 
@@ -124,7 +125,7 @@ def verify(names=None, root: Path | None = None) -> dict:
     Each set is read from its stage's golden directory (``root`` instead, when given)."""
     results = {}
     for s in _select(names):
-        path = _root(s, root) / s.name
+        path = _path(s, root)
         if not (path / "manifest.json").exists():
             raise VectorError(f"golden set {s.name} missing at {path} (run: visinav vectors golden --regenerate)")
         read_vector_set(path)  # sha256 of every file against its manifest, before comparing

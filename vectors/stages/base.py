@@ -20,6 +20,10 @@ from hdl_models.config import FrontendConfig
 
 from ..format import Port, VectorError
 
+#: the port formats every adapter uses: an 8-bit pixel, a per-case 16-bit count
+U8 = Format(8, 0, False)
+COUNT16 = Format(16, 0, False)
+
 
 @dataclass(frozen=True)
 class PortSpec:

@@ -36,9 +36,8 @@ from fixedpoint import Format
 from hdl_models.warp import WarpError, interpolate, weight_table
 
 from ..format import VectorError
-from .base import PortSpec, Stage
+from .base import U8, PortSpec, Stage
 
-U8 = Format(8, 0, False)
 
 #: The committed regression sets of this stage (vectors/golden/<name>), see vectors.golden.
 GOLDEN = [

@@ -38,9 +38,8 @@ import numpy as np
 from fixedpoint import Format
 from hdl_models.fft_match import box_var_format, corr_format, fft_match, numerator_format
 
-from .base import PortSpec, Stage
+from .base import U8, PortSpec, Stage
 
-U8 = Format(8, 0, signed=False)
 S8 = Format(8, 0)
 OFFSET_FMT = Format(16, 0, signed=False)
 OVERFLOW_FMT = Format(32, 0, signed=False)

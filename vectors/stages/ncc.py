@@ -29,11 +29,9 @@ from fixedpoint import Format
 from hdl_models.ncc import NCCError, exact_bits, ncc
 
 from ..format import VectorError
-from .base import PortSpec, Stage
+from .base import COUNT16, U8, PortSpec, Stage
 from .warp import textured_sources
 
-U8 = Format(8, 0, False)
-COUNT16 = Format(16, 0, False)
 
 
 def _shifted(img: np.ndarray, p: np.ndarray, size: int) -> np.ndarray:

@@ -29,10 +29,8 @@ from fixedpoint import Format
 from hdl_models.warp import WarpError, quantize_homography, warp_raw
 
 from ..format import VectorError
-from .base import PortSpec, Stage
+from .base import COUNT16, U8, PortSpec, Stage
 
-U8 = Format(8, 0, False)
-COUNT16 = Format(16, 0, False)
 TEXTURES = ("moon", "camera", "grass", "brick")
 
 

@@ -19,14 +19,12 @@ import numpy as np
 
 from fixedpoint import Format
 from vectors.format import VectorError
-from vectors.stages.base import PortSpec, Stage
+from vectors.stages.base import COUNT16, U8, PortSpec, Stage
 from vectors.stages.warp import textured_sources
 
-from .contract import HarrisError
+from .contract import HarrisError, response_lsb_exp, sum_shift
 from .model import harris_datapath
 
-U8 = Format(8, 0, False)
-COUNT16 = Format(16, 0, False)
 
 #: this stage keeps its committed sets in its own folder (vectors.golden reads it)
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
@@ -66,7 +64,6 @@ class HarrisStage(Stage):
         out = {n: np.empty(imgs.shape, np.int64) for n in names}
         per_case = np.zeros(imgs.shape[0], np.int64)
         total = {"gradient": 0, "sum": 0, "response": 0}
-        status = {}
         for k, img in enumerate(imgs):
             try:
                 d = harris_datapath(img, cfg)
@@ -78,9 +75,8 @@ class HarrisStage(Stage):
             per_case[k] = min(sum(ov.values()), COUNT16.max_raw)
             for key in total:
                 total[key] += ov[key]
-            status = {"sum_shift": d["status"]["sum_shift"], "lsb_exp": d["status"]["lsb_exp"]}
         out["overflow"] = per_case
-        return out, {"overflow": total, **status}
+        return out, {"overflow": total, "sum_shift": sum_shift(cfg), "lsb_exp": response_lsb_exp(cfg)}
 
 
 STAGE = HarrisStage()

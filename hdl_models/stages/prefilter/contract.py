@@ -147,14 +147,12 @@ class PrefilterResult:
     status: dict = field(default_factory=dict)
 
 
-def check_template(tpl, shape: FilterShape, max_side: int | None = None) -> np.ndarray:
-    """``tpl`` as a C-contiguous 2-D uint8 array that holds the outer kernel's radius (reflect-101
-    needs a side above it) and, for the engine, at most ``max_side`` on a side."""
+def check_template(tpl, r: int, max_side: int | None = None) -> np.ndarray:
+    """``tpl`` as a C-contiguous 2-D uint8 array whose sides exceed the blur's radius ``r`` px
+    (reflect-101 needs that) and, for the engine, are at most ``max_side``."""
     t = check_u8(tpl, "template", PrefilterError, require_array=True)
-    r = radius(shape.outer_sigma_px)
     if min(t.shape) <= r:
-        raise PrefilterError(f"template {t.shape[0]}x{t.shape[1]} does not hold the outer blur's radius of {r} px "
-                             f"(outer_sigma_px = {shape.outer_sigma_px})")
+        raise PrefilterError(f"template {t.shape[0]}x{t.shape[1]} does not hold the blur's radius of {r} px")
     if max_side is not None and max(t.shape) > max_side:
         raise PrefilterError(f"template {t.shape[0]}x{t.shape[1]} exceeds prefilter.max_template_px = {max_side}")
     return t

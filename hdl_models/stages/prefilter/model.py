@@ -18,9 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from fixedpoint.kernels import shift_round
+from fixedpoint.kernels import SATURATE, fit, shift_round
 
-from ...contracts.images import check_u8
 from ...rsqrt import rsqrt
 from ...shared_kernels import reflect101
 from .contract import (C_FRAC, FilterShape, PrefilterConfig, PrefilterError, PrefilterResult, check_template,
@@ -53,20 +52,15 @@ def _blur(x, q, shift_rows, shift_cols, rounding):
 
 @njit(cache=True)
 def _output(d, gain, gain_frac, rounding, out):
-    """Second pass: ``128 + round(d gain 2**-gain_frac)`` saturated into ``out`` (uint8); returns
+    """Second pass: ``128 + round(d gain 2**-gain_frac)`` saturated to u8 into ``out``; returns
     the number of saturated pixels."""
     over = 0
     H, W = d.shape
     for i in range(H):
         for j in range(W):
-            v = np.int64(128) + shift_round(d[i, j] * gain, gain_frac, rounding)
-            if v < 0:
-                v = np.int64(0)
-                over += 1
-            elif v > 255:
-                v = np.int64(255)
-                over += 1
+            v, o = fit(np.int64(128) + shift_round(d[i, j] * gain, gain_frac, rounding), 8, False, SATURATE)
             out[i, j] = v
+            over += np.int64(o)
     return over
 
 
@@ -93,12 +87,7 @@ def prefilter_raw(template, cfg: PrefilterConfig, taps_inner, taps_outer, c: int
     if r > cfg.max_radius_px:
         raise PrefilterError(f"a kernel of radius {r} px exceeds the engine's line buffers "
                              f"(prefilter.max_radius_px = {cfg.max_radius_px})")
-    t = check_u8(template, "template", PrefilterError, require_array=True)
-    if min(t.shape) <= r:
-        raise PrefilterError(f"template {t.shape[0]}x{t.shape[1]} does not hold the blur's radius of {r} px")
-    if max(t.shape) > cfg.max_template_px:
-        raise PrefilterError(f"template {t.shape[0]}x{t.shape[1]} exceeds prefilter.max_template_px = "
-                             f"{cfg.max_template_px}")
+    t = check_template(template, r, cfg.max_template_px)
     rnd = int(cfg.rounding)
     x = log_rom(cfg.log_frac)[t] if log else t.astype(np.int64)
     shift_rows = cfg.coef_frac - cfg.guard_bits
@@ -126,7 +115,6 @@ def prefilter_raw(template, cfg: PrefilterConfig, taps_inner, taps_outer, c: int
 
 def prefilter_datapath(template, cfg: PrefilterConfig, shape: FilterShape) -> dict:
     """:func:`prefilter_raw` with the registers the host loads for ``shape``."""
-    check_template(template, shape, cfg.max_template_px)
     return prefilter_raw(template, cfg, kernel_taps(shape.inner_sigma_px, cfg.coef_frac),
                          kernel_taps(shape.outer_sigma_px, cfg.coef_frac), gain_constant(shape.clip_sigma), shape.log)
 

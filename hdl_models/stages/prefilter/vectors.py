@@ -21,14 +21,12 @@ import numpy as np
 
 from fixedpoint import Format
 from vectors.format import VectorError
-from vectors.stages.base import PortSpec, Stage
+from vectors.stages.base import COUNT16, U8, PortSpec, Stage
 from vectors.stages.warp import textured_sources
 
 from .contract import FilterShape, PrefilterError, kernel_taps, x_bits
 from .model import gain_constant, prefilter_raw
 
-U8 = Format(8, 0, False)
-COUNT16 = Format(16, 0, False)
 
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 GOLDEN = [
