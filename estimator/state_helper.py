@@ -40,6 +40,41 @@ __all__ = [
 ]
 
 
+def _runs(idx: np.ndarray) -> list[tuple[int, int, int]]:
+    """The sorted indices ``idx`` as contiguous runs: (source start, source stop, destination start)."""
+    if idx.size == 0:
+        return []
+    cut = np.flatnonzero(np.diff(idx) != 1) + 1
+    starts = np.r_[0, cut]
+    stops = np.r_[cut, idx.size]
+    return [(int(idx[a]), int(idx[b - 1]) + 1, int(a)) for a, b in zip(starts, stops)]
+
+
+def _take_symmetric(P: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """``P[np.ix_(keep, keep)]`` for sorted ``keep``, copied as blocks of its contiguous runs.
+
+    Why: a covariance loses a clone or a few map nodes hundreds of times a landing, and the
+    kept indices are a handful of runs; block copies cost a tenth of the fancy-indexed gather.
+    """
+    runs = _runs(np.asarray(keep, dtype=np.int64))
+    out = np.empty((len(keep), len(keep)))
+    for r0, r1, d0 in runs:
+        for c0, c1, e0 in runs:
+            out[d0:d0 + r1 - r0, e0:e0 + c1 - c0] = P[r0:r1, c0:c1]
+    return out
+
+
+def _open_gap(P: np.ndarray, at: int, a: int) -> np.ndarray:
+    """A (n + a, n + a) matrix holding ``P`` with ``a`` uninitialized rows and columns at ``at``."""
+    n = P.shape[0]
+    Pn = np.empty((n + a, n + a))
+    Pn[:at, :at] = P[:at, :at]
+    Pn[:at, at + a:] = P[:at, at:]
+    Pn[at + a:, :at] = P[at:, :at]
+    Pn[at + a:, at + a:] = P[at:, at:]
+    return Pn
+
+
 def propagate_covariance(state: State, Phi: np.ndarray, Qd: np.ndarray) -> bool:
     """Eq. 9: ``P_EE ← Φ P_EE Φᵀ + Q_d``, ``P_EC ← Φ P_EC``, ``P_CC`` unchanged, in place.
 
@@ -83,8 +118,7 @@ def marginalize(state: State, clone_id: int) -> Clone:
     Returns the removed clone.
     """
     sl = state.block_slice(clone_id)
-    keep = np.r_[0:sl.start, sl.stop:state.n]
-    state.P = np.ascontiguousarray(state.P[np.ix_(keep, keep)])
+    state.P = _take_symmetric(state.P, np.r_[0:sl.start, sl.stop:state.n])
     return state.clones.pop(clone_id)
 
 
@@ -200,10 +234,9 @@ def add_consider(state: State, name: str, P_block: np.ndarray, estimate: bool = 
     if Pb.shape != (d, d) or not np.all(np.isfinite(Pb)):
         raise ValueError(f"consider block {name!r}: covariance must be a finite square matrix, got shape {Pb.shape}")
     at = IMU_DIM + state.consider_dim
-    n = state.n
-    Pn = np.zeros((n + d, n + d))
-    old = np.r_[0:at, at + d:n + d]
-    Pn[np.ix_(old, old)] = state.P
+    Pn = _open_gap(state.P, at, d)
+    Pn[at:at + d, :] = 0.0
+    Pn[:, at:at + d] = 0.0
     Pn[at:at + d, at:at + d] = 0.5 * (Pb + Pb.T)
     state.P = Pn
     state.consider[name] = d
@@ -231,14 +264,13 @@ def extend_consider(state: State, name: str, B: np.ndarray, P_cond: np.ndarray) 
         B = np.zeros((a, d))
     if a < 0 or B.shape != (a, d) or Pc.shape != (a, a) or not (np.all(np.isfinite(B)) and np.all(np.isfinite(Pc))):
         raise ValueError(f"extend_consider {name!r}: B must be finite ({a}, {d}) and P_cond ({a}, {a})")
-    n = state.n
     at = sl.stop
     cross = state.P[:, sl] @ B.T                     # (n, a)
-    Pn = np.empty((n + a, n + a))
-    old = np.r_[0:at, at + a:n + a]
-    Pn[np.ix_(old, old)] = state.P
-    Pn[old, at:at + a] = cross
-    Pn[at:at + a, old] = cross.T
+    Pn = _open_gap(state.P, at, a)
+    Pn[:at, at:at + a] = cross[:at]
+    Pn[at + a:, at:at + a] = cross[at:]
+    Pn[at:at + a, :at] = cross[:at].T
+    Pn[at:at + a, at + a:] = cross[at:].T
     nn = B @ cross[sl] + 0.5 * (Pc + Pc.T)
     Pn[at:at + a, at:at + a] = 0.5 * (nn + nn.T)
     state.P = Pn
@@ -256,8 +288,7 @@ def shrink_consider(state: State, name: str, keep: np.ndarray) -> None:
         raise ValueError(f"shrink_consider {name!r}: keep must have {sl.stop - sl.start} entries")
     drop = np.arange(sl.start, sl.stop)[~keep]
     if drop.size:
-        rest = np.setdiff1d(np.arange(state.n), drop)
-        state.P = np.ascontiguousarray(state.P[np.ix_(rest, rest)])
+        state.P = _take_symmetric(state.P, np.setdiff1d(np.arange(state.n), drop))
     state.consider[name] = int(keep.sum())
 
 

@@ -210,6 +210,11 @@ class _Recorder:
         return e
 
 
+def _node_key(ij):
+    """Node (i, j) -> one int64 that sorts as (i, j) does (|j| < 2^31)."""
+    return ij[..., 0] * (1 << 32) + ij[..., 1]
+
+
 class NodeField:
     """One scalar error field of the map product carried on nodes (consider block ``name``).
 
@@ -275,29 +280,36 @@ class NodeField:
         ekf.extend_consider(self.name, B, P_cond + 1e-6 * s2 * np.eye(len(new)))
         self.nodes.extend(new)
 
-    def rows(self, ne, direction):
-        """Landmarks at ground ``ne`` (K, 2) whose point moves by ``direction`` (K, 3) per unit of
-        the field: (kriging-residual covariance (K, 3, 3), Jacobian (K, 3, d) over the nodes)."""
+    def support(self, ne):
+        """The kriging support of landmarks at ground ``ne`` (K, 2): their 4 × 4 node cells
+        (K, 16, 2), weights (K, 16), unit-σ residual variance (K,), the distinct nodes needed and
+        the footprint's centre and radius. It depends on the field's ``L`` only, so fields of one
+        ``L`` share it (:meth:`MapErrorModel.batch`)."""
         ij0 = np.floor(ne / self.step).astype(np.int64)
         cells = ij0[:, None, :] + self._offs[None, :, :]            # (K, 16, 2)
         c = self._corr(np.hypot(*(ne[:, None, :] - cells * self.step).transpose(2, 0, 1)), self.L)  # (K, 16)
         wts = c @ self._Cinv                                        # the support's covariance is symmetric
-        resid = np.maximum(1.0 - np.sum(wts * c, axis=1), 0.0) * self.sigma ** 2
+        resid = np.maximum(1.0 - np.sum(wts * c, axis=1), 0.0)
         center = ne.mean(axis=0)
         radius = float(np.max(np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]))) if len(ne) else 0.0
-        # node (i, j) -> one int64 that sorts as (i, j) does (|j| < 2^31)
-        key = lambda ij: ij[..., 0] * (1 << 32) + ij[..., 1]      # noqa: E731
-        _, first = np.unique(key(cells.reshape(-1, 2)), return_index=True)
-        needed = cells.reshape(-1, 2)[first]
-        self._update_nodes(set(map(tuple, needed.tolist())), center, radius)
+        _, first = np.unique(_node_key(cells.reshape(-1, 2)), return_index=True)
+        needed = set(map(tuple, cells.reshape(-1, 2)[first].tolist()))
+        return cells, wts, resid, needed, center, radius
+
+    def rows(self, ne, direction, support=None):
+        """Landmarks at ground ``ne`` (K, 2) whose point moves by ``direction`` (K, 3) per unit of
+        the field: (kriging-residual covariance (K, 3, 3), Jacobian (K, 3, d) over the nodes).
+        ``support``: :meth:`support` of ``ne``, when a field of the same ``L`` computed it."""
+        cells, wts, resid, needed, center, radius = support if support is not None else self.support(ne)
+        resid = resid * self.sigma ** 2
+        self._update_nodes(needed, center, radius)
         # each support node's column in the block: node keys sorted once, looked up vectorized
         nodes = np.asarray(self.nodes, dtype=np.int64).reshape(-1, 2)
-        order = np.argsort(key(nodes))
-        col = order[np.searchsorted(key(nodes)[order], key(cells))]  # (K, 16)
+        order = np.argsort(_node_key(nodes))
+        col = order[np.searchsorted(_node_key(nodes)[order], _node_key(cells))]  # (K, 16)
         Jf = np.zeros((len(ne), 3, len(self.nodes)))
-        rows = np.arange(len(ne))
-        for q in range(cells.shape[1]):  # the 16 nodes of one landmark are distinct columns
-            Jf[rows, :, col[:, q]] += wts[:, q:q + 1] * direction
+        # the 16 nodes of one landmark are distinct columns: one scatter, no accumulation
+        Jf[np.arange(len(ne))[:, None], :, col] = wts[:, :, None] * direction[:, None, :]
         return resid[:, None, None] * np.einsum("ki,kj->kij", direction, direction), Jf
 
 
@@ -383,8 +395,11 @@ class MapErrorModel:
         ne = np.atleast_2d(w.local.to_ned(p_LinG))[:, :2]
         grad = mp.slope_ne(p_LinG) if self.rect else None
         blocks, jacs = ["map"], [J]
+        supports = {}                                   # one kriging support per correlation length
         for field, kind in self.fields:
-            c, Jf = field.rows(ne, self._directions(kind, ne, grad))
+            if field.L not in supports:
+                supports[field.L] = field.support(ne)
+            c, Jf = field.rows(ne, self._directions(kind, ne, grad), supports[field.L])
             cov = cov + c
             blocks.append(field.name)
             jacs.append(Jf)
