@@ -41,6 +41,11 @@ class ReplayResult:
         return self.errors == 0 and self.words > 0
 
 
+def tb_include_args() -> list[str]:
+    """iverilog's include path for the benches' shared tb/tb_common.vh."""
+    return ["-I", str(RTL_DIR / "tb")]
+
+
 def have_iverilog() -> bool:
     return shutil.which("iverilog") is not None and shutil.which("vvp") is not None
 
@@ -114,7 +119,10 @@ def ncc_bench_params(manifest: dict, lut_file: Path, stall: bool = False) -> dic
             "RS_F": rs["frac"], "RS_ROUND": int(Rounding[rs["rounding"]]),
             "NORM_ROUND": int(Rounding[cfg["norm_rounding"]]), "SCORE_W": sf.word, "SCORE_FRAC": sf.frac,
             "SCORE_ROUND": int(Rounding[cfg["score_rounding"]]),
-            "SCORE_OVF": int(Overflow[cfg["score_overflow"]]), "LUT_FILE": f'"{lut_file}"', "STALL": int(stall)}
+            "SCORE_OVF": int(Overflow[cfg["score_overflow"]]), "LUT_FILE": f'"{lut_file}"', "STALL": int(stall),
+            # the bench's registers at the set's words (checked above); _ncc_check holds the engine to them
+            "SUM_W": b["sum"][1], "SQ_W": b["sum_sq"][1], "DEN_W": b["den"][1], "NUM_W": b["num"][1],
+            "PEAK_W": ports["peak"]["word"]}
 
 
 def ncc_expected_words(manifest: dict) -> int:
@@ -208,7 +216,7 @@ def replay(path: str | Path, timeout: float = 300.0, *, stall: bool = False) -> 
         bench = BENCHES[vs.stage]
         top, files, params = bench(vs, tmp, stall) if stall else bench(vs, tmp)
         exe = Path(tmp) / "sim.vvp"
-        cmd = ["iverilog", "-g2012", "-s", top, "-o", str(exe)]
+        cmd = ["iverilog", "-g2012", "-s", top, "-o", str(exe), *tb_include_args()]
         cmd += [f"-P{top}.{k}={v}" for k, v in params.items()]
         cmd += [str(RTL_DIR / f) for f in files]
         comp = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)

@@ -4,12 +4,10 @@
 // Parameters (iverilog -P tb_bilinear.NAME=...) come from the manifest; +dir=PATH names the set.
 `timescale 1ns/1ps
 module tb_bilinear;
-    parameter integer CASES  = 1;
-    parameter integer F      = 8;
-    parameter integer C      = 16;
-    parameter integer TABLE  = 1;
-    parameter integer WROUND = 2;
-    parameter integer OROUND = 1;
+    // the set's size
+    parameter integer CASES = 1;
+    // fp_bilinear's, from the manifest
+    parameter integer F = 8, C = 16, TABLE = 1, WROUND = 2, OROUND = 1;
 
     reg [F-1:0] ax_m  [0:CASES-1];
     reg [F-1:0] ay_m  [0:CASES-1];
@@ -21,36 +19,21 @@ module tb_bilinear;
     reg  [7:0]   p00, p01, p10, p11;
     wire [C:0]   w00, w01, w10, w11;
     wire [7:0]   dst;
-    reg  [1023:0] dir;
-    integer i, errors;
+    integer i;
 
     fp_bilinear #(.F(F), .C(C), .TABLE(TABLE), .WROUND(WROUND), .OROUND(OROUND)) dut (
         .ax(ax), .ay(ay), .p00(p00), .p01(p01), .p10(p10), .p11(p11),
         .w00(w00), .w01(w01), .w10(w10), .w11(w11), .dst(dst));
 
-    task check(input [8*8-1:0] port, input integer c, input integer index, input [63:0] expected,
-               input [63:0] got);
-        begin
-            if (expected !== got) begin
-                if (errors < 20)
-                    $display("MISMATCH port %0s case %0d index %0d ax=%h ay=%h expected %h got %h",
-                             port, c, index, ax, ay, expected, got);
-                errors = errors + 1;
-            end
-        end
-    endtask
+    `include "tb_common.vh"
 
     initial begin
-        if (!$value$plusargs("dir=%s", dir)) begin
-            $display("RESULT error=no +dir given");
-            $finish;
-        end
+        tb_open;
         $readmemh({dir, "/ax.hex"}, ax_m);
         $readmemh({dir, "/ay.hex"}, ay_m);
         $readmemh({dir, "/taps.hex"}, tap_m);
         $readmemh({dir, "/weights.hex"}, w_m);
         $readmemh({dir, "/dst.hex"}, dst_m);
-        errors = 0;
         for (i = 0; i < CASES; i = i + 1) begin
             ax = ax_m[i]; ay = ay_m[i];
             p00 = tap_m[4 * i]; p01 = tap_m[4 * i + 1]; p10 = tap_m[4 * i + 2]; p11 = tap_m[4 * i + 3];
@@ -61,7 +44,6 @@ module tb_bilinear;
             check("weights", i, 3, w_m[4 * i + 3], w11);
             check("dst", i, 0, dst_m[i], dst);
         end
-        $display("RESULT errors=%0d words=%0d", errors, 5 * CASES);
-        $finish;
+        tb_result;
     end
 endmodule

@@ -4,12 +4,10 @@
 // Prints one MISMATCH line per differing word (the first 20) and one RESULT line.
 `timescale 1ns/1ps
 module tb_butterfly;
-    parameter integer CASES    = 1;
-    parameter integer W_IN     = 18;
-    parameter integer T        = 18;
-    parameter integer W_OUT    = 18;
-    parameter integer ROUNDING = 2;
-    parameter integer OVERFLOW = 1;
+    // the set's size
+    parameter integer CASES = 1;
+    // fp_butterfly's, from the manifest
+    parameter integer W_IN = 18, T = 18, W_OUT = 18, ROUNDING = 2, OVERFLOW = 1;
 
     reg [W_IN-1:0]  a_re_m [0:CASES-1];
     reg [W_IN-1:0]  a_im_m [0:CASES-1];
@@ -33,29 +31,17 @@ module tb_butterfly;
     wire [W_OUT-1:0] x_re, x_im, y_re, y_im;
     wire [2:0]       ovf_count;
     wire [W_OUT-2:0] mag_or;
-    reg  [1023:0]    dir;
-    integer i, errors;
+    integer i;
 
     fp_butterfly #(.W_IN(W_IN), .T(T), .W_OUT(W_OUT), .ROUNDING(ROUNDING), .OVERFLOW(OVERFLOW)) dut (
         .a_re(a_re), .a_im(a_im), .b_re(b_re), .b_im(b_im), .w_re(w_re), .w_im(w_im),
         .inverse(inverse), .shift(shift), .x_re(x_re), .x_im(x_im), .y_re(y_re), .y_im(y_im),
         .ovf_count(ovf_count), .mag_or(mag_or));
 
-    task check(input [8*8-1:0] port, input integer c, input [63:0] expected, input [63:0] got);
-        begin
-            if (expected !== got) begin
-                if (errors < 20)
-                    $display("MISMATCH port %0s case %0d index 0 expected %h got %h", port, c, expected, got);
-                errors = errors + 1;
-            end
-        end
-    endtask
+    `include "tb_common.vh"
 
     initial begin
-        if (!$value$plusargs("dir=%s", dir)) begin
-            $display("RESULT error=no +dir given");
-            $finish;
-        end
+        tb_open;
         $readmemh({dir, "/a_re.hex"}, a_re_m);
         $readmemh({dir, "/a_im.hex"}, a_im_m);
         $readmemh({dir, "/b_re.hex"}, b_re_m);
@@ -70,19 +56,17 @@ module tb_butterfly;
         $readmemh({dir, "/y_im.hex"}, y_im_m);
         $readmemh({dir, "/overflow.hex"}, ovf_m);
         $readmemh({dir, "/mag_or.hex"}, mag_m);
-        errors = 0;
         for (i = 0; i < CASES; i = i + 1) begin
             a_re = a_re_m[i]; a_im = a_im_m[i]; b_re = b_re_m[i]; b_im = b_im_m[i];
             w_re = w_re_m[i]; w_im = w_im_m[i]; inverse = inv_m[i][0]; shift = sh_m[i];
             #1;
-            check("x_re", i, x_re_m[i], x_re);
-            check("x_im", i, x_im_m[i], x_im);
-            check("y_re", i, y_re_m[i], y_re);
-            check("y_im", i, y_im_m[i], y_im);
-            check("overflow", i, ovf_m[i], ovf_count);
-            check("mag_or", i, mag_m[i], mag_or);
+            check("x_re", i, 0, x_re_m[i], x_re);
+            check("x_im", i, 0, x_im_m[i], x_im);
+            check("y_re", i, 0, y_re_m[i], y_re);
+            check("y_im", i, 0, y_im_m[i], y_im);
+            check("overflow", i, 0, ovf_m[i], ovf_count);
+            check("mag_or", i, 0, mag_m[i], mag_or);
         end
-        $display("RESULT errors=%0d words=%0d", errors, 6 * CASES);
-        $finish;
+        tb_result;
     end
 endmodule

@@ -7,40 +7,20 @@
 // STALL = 1 drops in_valid and pos_ready pseudo-randomly (seeded) to exercise the handshakes.
 `timescale 1ns/1ps
 module tb_ncc_engine;
-    parameter integer CASES       = 1;
-    parameter integer T           = 9;
-    parameter integer W           = 24;
-    parameter integer RS_L        = 10;
-    parameter integer RS_STEPS    = 1;
-    parameter integer RS_F        = 20;
-    parameter integer RS_ROUND    = 1;
-    parameter integer NORM_ROUND  = 2;
-    parameter integer SCORE_W     = 16;
-    parameter integer SCORE_FRAC  = 14;
-    parameter integer SCORE_ROUND = 2;
-    parameter integer SCORE_OVF   = 1;
-    parameter         LUT_FILE    = "ncc_rsqrt_lut.hex";
-    parameter integer STALL       = 0;
-    parameter integer SEED        = 1;
-
-    function integer bitlen;
-        input [63:0] v;
-        integer b;
-        begin
-            bitlen = 0;
-            for (b = 0; b < 64; b = b + 1)
-                if (v[b]) bitlen = b + 1;
-        end
-    endfunction
+    // the set's size; STALL, SEED: the handshake stalls
+    parameter integer CASES = 1, STALL = 0, SEED = 1;
+    // ncc_engine's, from the manifest
+    parameter integer T = 9, W = 24, RS_L = 10, RS_STEPS = 1, RS_F = 20, RS_ROUND = 1, NORM_ROUND = 2,
+                      SCORE_W = 16, SCORE_FRAC = 14, SCORE_ROUND = 2, SCORE_OVF = 1;
+    // its seed ROM
+    parameter LUT_FILE = "ncc_rsqrt_lut.hex";
+    // the set's port words (defaults: T = 9, W = 24); the engine derives its own from T and
+    // prints them (WIDTHS), which rtl_replay compares with these
+    parameter integer SUM_W = 15, SQ_W = 23, DEN_W = 29, NUM_W = 30, PEAK_W = 5;
 
     localparam integer N      = T * T;
     localparam integer R      = W - T + 1;
     localparam integer RR     = R * R;
-    localparam integer SUM_W  = bitlen(255 * N);
-    localparam integer SQ_W   = bitlen(65025 * N);
-    localparam integer DEN_W  = bitlen(65025 * N * N);
-    localparam integer NUM_W  = DEN_W + 1;
-    localparam integer PEAK_W = (bitlen(W - 1) > 1) ? bitlen(W - 1) : 1;
 
     reg [7:0]         tpix   [0:CASES*N-1];
     reg [7:0]         wpix   [0:CASES*W*W-1];
@@ -85,8 +65,7 @@ module tb_ncc_engine;
         .peak_row(peak_row), .peak_col(peak_col), .peak_score(peak_score), .nbr(nbr),
         .nbr_row_ok(nbr_row_ok), .nbr_col_ok(nbr_col_ok));
 
-    reg [1023:0] dir;
-    integer errors = 0, words = 0, seed;
+    integer seed;
     integer c, ci, i, beats, pr, pc, dr, dc, rr, cc, idx, cycles;
     // clock count: a case takes the clocks from its first pixel's acceptance to its done
     reg [63:0] cyc = 0;
@@ -95,28 +74,12 @@ module tb_ncc_engine;
     reg [SCORE_W-1:0] en;
     reg [PEAK_W-1:0]  e_row, e_col;
 
-    task check;  // compare one output word
-        input [8*12-1:0] name;
-        input integer cs, index;
-        input [63:0] expected, got;
-        begin
-            words = words + 1;
-            if (expected !== got) begin
-                if (errors < 10)
-                    $display("MISMATCH port %0s case %0d index %0d expected %h got %h", name, cs, index,
-                             expected, got);
-                errors = errors + 1;
-            end
-        end
-    endtask
+    `include "tb_common.vh"
 
     // stimulus: every case's template then window, one pixel per accepted beat (its own loop
     // variable ci: c belongs to the output side)
     initial begin
-        if (!$value$plusargs("dir=%s", dir)) begin
-            $display("RESULT error=no +dir given");
-            $finish;
-        end
+        tb_open;
         seed = SEED;
         // the engine's derived port widths, which the test compares with the manifest's words
         $display("WIDTHS sum=%0d sq=%0d den=%0d num=%0d peak=%0d", dut.SUM_W, dut.SQ_W, dut.DEN_W, dut.NUM_W,
@@ -211,8 +174,7 @@ module tb_ncc_engine;
             end
         end
         $display("CYCLES total=%0d per_case=%0d", cycles, cycles / CASES);
-        $display("RESULT errors=%0d words=%0d", errors, words);
-        $finish;
+        tb_result;
     end
 
     // a hung engine must fail, not hang the test

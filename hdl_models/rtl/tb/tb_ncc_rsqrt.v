@@ -3,13 +3,12 @@
 // Parameters mirror an RsqrtConfig; +dir=PATH names the directory of the three files.
 `timescale 1ns/1ps
 module tb_ncc_rsqrt;
-    parameter integer COUNT    = 1;
-    parameter integer XW       = 34;
-    parameter integer L        = 10;
-    parameter integer STEPS    = 1;
-    parameter integer F        = 20;
-    parameter integer ROUND    = 1;
-    parameter         LUT_FILE = "ncc_rsqrt_lut.hex";
+    // inputs to replay
+    parameter integer COUNT = 1;
+    // ncc_rsqrt's (an RsqrtConfig)
+    parameter integer XW = 34, L = 10, STEPS = 1, F = 20, ROUND = 1;
+    // its seed ROM
+    parameter LUT_FILE = "ncc_rsqrt_lut.hex";
 
     reg  [XW-1:0]  xs [0:COUNT-1];
     reg  [F+1:0]   ys [0:COUNT-1];
@@ -19,22 +18,19 @@ module tb_ncc_rsqrt;
     wire [F+1:0]   y;
     wire [7:0]     k;
     wire           done;
-    reg  [1023:0]  dir;
-    integer i, errors, lat;
+    integer i, lat;
     always #5 clk = ~clk;
 
     ncc_rsqrt #(.XW(XW), .L(L), .STEPS(STEPS), .F(F), .ROUND(ROUND), .LUT_FILE(LUT_FILE))
         dut (.clk(clk), .rst(rst), .start(start), .x(x), .y(y), .k(k), .done(done));
 
+    `include "tb_common.vh"
+
     initial begin
-        if (!$value$plusargs("dir=%s", dir)) begin
-            $display("RESULT error=no +dir given");
-            $finish;
-        end
+        tb_open;
         $readmemh({dir, "/x.hex"}, xs);
         $readmemh({dir, "/y.hex"}, ys);
         $readmemh({dir, "/k.hex"}, ks);
-        errors = 0;
         repeat (2) @(posedge clk);
         rst <= 0;
         for (i = 0; i < COUNT; i = i + 1) begin
@@ -47,15 +43,14 @@ module tb_ncc_rsqrt;
                 @(posedge clk);
                 lat = lat + 1;
             end
-            // done is seen one clock after it is registered: latency 2 + 4 * STEPS
-            if (y !== ys[i] || k !== ks[i] || lat != 3 + 4 * STEPS) begin
-                if (errors < 10)
-                    $display("MISMATCH port y case 0 index %0d x=%h expected %h/%0d got %h/%0d latency %0d",
-                             i, xs[i], ys[i], ks[i], y, k, lat);
+            check("y", 0, i, ys[i], y);
+            check("k", 0, i, ks[i], k);
+            // done is seen one clock after it is registered: latency 2 + 4 * STEPS (not a word)
+            if (lat != 3 + 4 * STEPS) begin
+                $display("MISMATCH port latency case 0 index %0d expected %0d got %0d", i, 3 + 4 * STEPS, lat);
                 errors = errors + 1;
             end
         end
-        $display("RESULT errors=%0d words=%0d", errors, 2 * COUNT);
-        $finish;
+        tb_result;
     end
 endmodule

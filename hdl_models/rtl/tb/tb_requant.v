@@ -3,15 +3,11 @@
 // Parameters (set with iverilog -P tb_requant.NAME=...) mirror the manifest; +dir=PATH names the set.
 `timescale 1ns/1ps
 module tb_requant;
-    parameter integer CASES      = 1;
-    parameter integer LENGTH     = 1;
-    parameter integer IN_W       = 24;
-    parameter integer IN_SIGNED  = 1;
-    parameter integer OUT_W      = 16;
-    parameter integer OUT_SIGNED = 1;
-    parameter integer SHIFT      = 4;
-    parameter integer ROUNDING   = 2;
-    parameter integer OVERFLOW   = 1;
+    // the set's size: CASES cases of LENGTH words
+    parameter integer CASES = 1, LENGTH = 1;
+    // fp_requant's, from the manifest
+    parameter integer IN_W = 24, IN_SIGNED = 1, OUT_W = 16, OUT_SIGNED = 1, SHIFT = 4, ROUNDING = 2,
+                      OVERFLOW = 1;
     localparam integer N = CASES * LENGTH;
 
     reg  [IN_W-1:0]  xs   [0:N-1];
@@ -20,41 +16,29 @@ module tb_requant;
     reg  [IN_W-1:0]  x;
     wire [OUT_W-1:0] y;
     wire             ovf;
-    reg  [1023:0]    dir;
-    integer i, c, errors, count;
+    integer i, c, count;
 
     fp_requant #(.IN_W(IN_W), .IN_SIGNED(IN_SIGNED), .OUT_W(OUT_W), .OUT_SIGNED(OUT_SIGNED),
                  .SHIFT(SHIFT), .ROUNDING(ROUNDING), .OVERFLOW(OVERFLOW)) dut (.x(x), .y(y), .ovf(ovf));
 
+    `include "tb_common.vh"
+
     initial begin
-        if (!$value$plusargs("dir=%s", dir)) begin
-            $display("RESULT error=no +dir given");
-            $finish;
-        end
+        tb_open;
         $readmemh({dir, "/x.hex"}, xs);
         $readmemh({dir, "/y.hex"}, ys);
         $readmemh({dir, "/overflow.hex"}, ovfs);
-        errors = 0;
         for (c = 0; c < CASES; c = c + 1) begin
             count = 0;
             for (i = 0; i < LENGTH; i = i + 1) begin
                 x = xs[c * LENGTH + i];
                 #1;
-                if (y !== ys[c * LENGTH + i]) begin
-                    if (errors < 10)
-                        $display("MISMATCH port y case %0d index %0d x=%h expected %h got %h",
-                                 c, i, x, ys[c * LENGTH + i], y);
-                    errors = errors + 1;
-                end
+                check("y", c, i, ys[c * LENGTH + i], y);
                 count = count + ovf;
             end
-            if (count[15:0] !== ovfs[c] && (count < 65535 || ovfs[c] !== 16'hffff)) begin
-                if (errors < 10)
-                    $display("MISMATCH port overflow case %0d expected %0d got %0d", c, ovfs[c], count);
-                errors = errors + 1;
-            end
+            // the set's overflow count saturates at 16 bits
+            check("overflow", c, 0, ovfs[c], (count < 65535) ? count : 16'hffff);
         end
-        $display("RESULT errors=%0d words=%0d", errors, N + CASES);
-        $finish;
+        tb_result;
     end
 endmodule
