@@ -15,6 +15,7 @@ from fixedpoint import Format
 from fixedpoint.ops import as_raw
 
 from ..fft_config import FFTArch, FFTConfig, FFTError, FFTScaling
+from .common import check_section
 
 __all__ = ["FFTConfig", "FFTScaling", "FFTArch", "FFTError", "FFTResult", "check_cfg", "check_inverse",
            "check_input", "check_values", "range_error"]
@@ -83,9 +84,7 @@ class FFTResult:
 # -- input checks ---------------------------------------------------------------------------------
 def check_cfg(cfg) -> FFTConfig:
     """``cfg`` if it is an FFTConfig; FFTError otherwise."""
-    if not isinstance(cfg, FFTConfig):
-        raise FFTError(f"cfg must be an FFTConfig, got {type(cfg).__name__}")
-    return cfg
+    return check_section(cfg, FFTConfig, FFTError, "an FFTConfig", default=False)
 
 
 def check_input(re, im, cfg: FFTConfig, ndim: int) -> tuple[np.ndarray, np.ndarray]:

@@ -16,6 +16,7 @@ import numpy as np
 from fixedpoint import Format
 
 from ..fft_config import FFTError, FFTMatchConfig
+from .common import check_section, real_value
 from .images import check_grey_levels
 
 __all__ = ["FFTMatchConfig", "FFTError", "MapSpectrum", "FFTMatchResult", "check_cfg", "check_map",
@@ -118,17 +119,13 @@ class FFTMatchResult:
     @property
     def score_float(self) -> np.ndarray:
         """The surface as float64 values."""
-        if self.score_format is None:
-            return np.asarray(self.score, dtype=np.float64)
-        return np.ldexp(self.score.astype(np.float64), -self.score_format.frac)
+        return np.asarray(real_value(self.score, self.score_format), dtype=np.float64)
 
 
 # -- input checks --------------------------------------------------------------------------------
 def check_cfg(cfg) -> FFTMatchConfig:
     """``cfg`` if it is an FFTMatchConfig; FFTError otherwise."""
-    if not isinstance(cfg, FFTMatchConfig):
-        raise FFTError(f"cfg must be an FFTMatchConfig, got {type(cfg).__name__}")
-    return cfg
+    return check_section(cfg, FFTMatchConfig, FFTError, "an FFTMatchConfig", default=False)
 
 
 def check_map(map_u8, cfg: FFTMatchConfig) -> np.ndarray:

@@ -18,6 +18,7 @@ from fixedpoint import Format, Overflow, Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
 
 from ..rsqrt import RsqrtConfig
+from .common import check_section, check_signed_formats, value_property
 from .images import stack_u8
 
 __all__ = ["MAX_SUM", "NCCError", "Subpixel", "exact_bits", "need_word", "NCCConfig", "NCCResult", "CASE_COUNTS",
@@ -134,12 +135,7 @@ class NCCConfig:
             bad("window_size", f"must be in template_size ({self.template_size})..4096, got {self.window_size}")
         if not 8 <= self.acc_word <= 63:
             bad("acc_word", f"must be in 8..63, got {self.acc_word}")
-        for name in ("score_fmt", "subpixel_fmt"):
-            f = getattr(self, name)
-            if not isinstance(f, Format):
-                bad(name, f"must be a format like 's16.14', got {f!r}")
-            if not f.signed:
-                bad(name, f"must be signed, got {f}")
+        check_signed_formats(self, "ncc", ("score_fmt", "subpixel_fmt"), "s16.14")
         if self.score_fmt.int_bits < 2:
             bad("score_fmt", f"needs at least 2 integer bits (sign and 1.0), got {self.score_fmt}")
         if self.subpixel_fmt.int_bits < 2:
@@ -213,25 +209,9 @@ class NCCResult:
     def is_fixed(self) -> bool:
         return self.score_fmt is not None
 
-    @property
-    def score_value(self) -> np.ndarray:
-        """Scores as float64."""
-        if self.score_fmt is None:
-            return self.score
-        return np.ldexp(self.score.astype(np.float64), -self.score_fmt.frac)
-
-    @property
-    def subpixel_value(self) -> np.ndarray:
-        """Subpixel offsets (d_row, d_col) in pixels, float64."""
-        if self.subpixel_fmt is None:
-            return self.subpixel
-        return np.ldexp(self.subpixel.astype(np.float64), -self.subpixel_fmt.frac)
-
-    @property
-    def peak_score_value(self) -> np.ndarray:
-        if self.score_fmt is None:
-            return self.peak_score
-        return np.ldexp(self.peak_score.astype(np.float64), -self.score_fmt.frac)
+    score_value = value_property("score", "score_fmt", "Scores as float64.")
+    subpixel_value = value_property("subpixel", "subpixel_fmt", "Subpixel offsets (d_row, d_col) in pixels, float64.")
+    peak_score_value = value_property("peak_score", "score_fmt", "Peak scores as float64.")
 
     @property
     def location(self) -> np.ndarray:
@@ -250,11 +230,7 @@ CASE_COUNTS = ("flat_windows", "flat_templates", "score_overflow", "norm_overflo
 
 def check_cfg(cfg) -> NCCConfig:
     """``cfg``, or the default design's section for None; NCCError for anything else."""
-    if cfg is None:
-        return NCCConfig()
-    if not isinstance(cfg, NCCConfig):
-        raise NCCError(f"cfg must be an NCCConfig (the design's ncc section), got {type(cfg).__name__}")
-    return cfg
+    return check_section(cfg, NCCConfig, NCCError, "an NCCConfig (the design's ncc section)")
 
 
 def check_inputs(templates_u8, windows_u8, cfg: NCCConfig | None = None):

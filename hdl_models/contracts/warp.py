@@ -18,6 +18,7 @@ from fixedpoint import Format, Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
 
 from ..warp_recip import RecipConfig
+from .common import check_section, check_signed_formats, real_value, value_property
 from .images import check_u8
 
 __all__ = ["WarpError", "Mapping", "WeightTable", "W_CENTRE", "WarpConfig", "WarpResult", "check_cfg",
@@ -126,12 +127,8 @@ class WarpConfig:
         def bad(name, msg):
             raise ConfigError(f"warp.{name}: {msg}")
 
-        for name in ("h_fmt", "num_fmt"):
-            f = getattr(self, name)
-            if not isinstance(f, Format):
-                bad(name, f"must be a format like 's40.28', got {f!r}")
-            if not f.signed:
-                bad(name, f"must be signed (coefficients and numerators take both signs), got {f}")
+        check_signed_formats(self, "warp", ("h_fmt", "num_fmt"), "s40.28",
+                             " (coefficients and numerators take both signs)")
         if not 1 <= self.coord_frac <= 10:
             bad("coord_frac", f"must be in 1..10, got {self.coord_frac}")
         if not self.coord_frac + 2 <= self.coord_word <= 32:
@@ -235,21 +232,14 @@ class WarpResult:
     def is_fixed(self) -> bool:
         return self.dst_fmt is not None
 
-    @property
-    def dst_value(self) -> np.ndarray:
-        """dst in grey levels (float64)."""
-        if self.dst_fmt is None:
-            return self.dst
-        return np.ldexp(self.dst.astype(np.float64), -self.dst_fmt.frac)
+    dst_value = value_property("dst", "dst_fmt", "dst in grey levels (float64).")
 
     @property
     def coords_value(self) -> np.ndarray:
         """coords in pixels (float64), (x, y) on the last axis."""
         if self.coords is None:
             raise WarpError("this warp did not keep its coordinates (keep_coords=False)")
-        if self.coord_fmt is None:
-            return self.coords
-        return np.ldexp(self.coords.astype(np.float64), -self.coord_fmt.frac)
+        return real_value(self.coords, self.coord_fmt)
 
     def image_u8(self) -> np.ndarray:
         """dst as a uint8 image: the fixed result exactly, the float one rounded half up."""
@@ -261,11 +251,7 @@ class WarpResult:
 # -- input checks ----------------------------------------------------------------------------------
 def check_cfg(cfg) -> WarpConfig:
     """``cfg``, or the default design's section for None; WarpError for anything else."""
-    if cfg is None:
-        return WarpConfig()
-    if not isinstance(cfg, WarpConfig):
-        raise WarpError(f"cfg must be a WarpConfig (the design's warp section), got {type(cfg).__name__}")
-    return cfg
+    return check_section(cfg, WarpConfig, WarpError, "a WarpConfig (the design's warp section)")
 
 
 def check_source(src) -> np.ndarray:
