@@ -90,11 +90,19 @@ class Item:
                 "formula": self.formula}
 
 
+def _total(fig: str) -> property:
+    """The sum of one figure over every line of a Resources."""
+    return property(lambda self: sum(getattr(i, fig) for i in self.items), doc=f"total {fig}")
+
+
 @dataclass
 class Resources:
     """A resource estimate: a list of :class:`Item` lines and their totals."""
 
     items: list = field(default_factory=list)
+    # the totals: properties, not fields
+    dsp, lut, ff = _total("dsp"), _total("lut"), _total("ff")
+    bram18, lutram_bits, ext_bits = _total("bram18"), _total("lutram_bits"), _total("ext_bits")
 
     def add(self, item: Item) -> None:
         self.items.append(item)
@@ -155,30 +163,6 @@ class Resources:
         it = Item(block, what, lut=int(lut), ff=int(ff), formula=formula)
         self.add(it)
         return it
-
-    @property
-    def dsp(self) -> int:
-        return sum(i.dsp for i in self.items)
-
-    @property
-    def lut(self) -> int:
-        return sum(i.lut for i in self.items)
-
-    @property
-    def ff(self) -> int:
-        return sum(i.ff for i in self.items)
-
-    @property
-    def bram18(self) -> int:
-        return sum(i.bram18 for i in self.items)
-
-    @property
-    def lutram_bits(self) -> int:
-        return sum(i.lutram_bits for i in self.items)
-
-    @property
-    def ext_bits(self) -> int:
-        return sum(i.ext_bits for i in self.items)
 
     def by_block(self) -> dict:
         out = {}
