@@ -216,30 +216,26 @@ def core_timing(cfg: FFTConfig, plat: PlatformConfig, arch: CoreArch | None = No
                 res.memory(block, f"stage {s} delay line", 1 << s, 2 * ins[s], lutram_max_depth=lut)
             res.memory(block, f"stage {s} twiddle ROM", 1 << s, 2 * t, lutram_max_depth=lut)
         exact = True
-    elif arch is CoreArch.RADIX2_BURST:
-        compute = m * (n // 2 + L)
-        latency = n + compute
-        frame = n + compute + n
-        f["frame_cycles"] = "N + m (N/2 + L) + N (load, compute, unload)"
-        f["latency"] = "N + m (N/2 + L)"
-        wmax = max(outs + [w0])
-        _butterfly(res, block, "butterfly complex multiplier", cfg, max(ins), max(outs), dev)
-        res.memory(block, "in-place data memory (2 banks)", n // 2, 2 * wmax, copies=2, lutram_max_depth=lut)
-        res.memory(block, "twiddle ROM", n // 2, 2 * t, lutram_max_depth=lut)
-        exact = True
-    elif arch is CoreArch.RADIX4_BURST:
-        stages4 = (m + 1) // 2
-        compute = stages4 * (n // 4 + L)
-        latency = n + compute
-        frame = n + compute + n
-        f["frame_cycles"] = "N + ceil(m/2) (N/4 + L) + N"
-        f["latency"] = "N + ceil(m/2) (N/4 + L)"
-        wmax = max(outs + [w0])
-        res.products(block, "radix-4 engine, 3 complex multipliers", 12, max(ins), t, dev.dsp_a, dev.dsp_b)
-        res.memory(block, "in-place data memory (4 banks)", n // 4, 2 * wmax, copies=4, lutram_max_depth=lut)
-        res.memory(block, "twiddle ROM W^k, W^2k, W^3k (2 copies, 3 reads)", 3 * n // 4, 2 * t, copies=2,
+    elif arch in (CoreArch.RADIX2_BURST, CoreArch.RADIX4_BURST):
+        # a burst core: load, in-place passes of N/radix butterflies (L more to drain each), unload
+        r2 = arch is CoreArch.RADIX2_BURST
+        radix, passes, p = (2, m, "m") if r2 else (4, (m + 1) // 2, "ceil(m/2)")
+        latency = n + passes * (n // radix + L)
+        frame = latency + n
+        f["frame_cycles"] = f"N + {p} (N/{radix} + L) + N" + (" (load, compute, unload)" if r2 else "")
+        f["latency"] = f"N + {p} (N/{radix} + L)"
+        if r2:
+            _butterfly(res, block, "butterfly complex multiplier", cfg, max(ins), max(outs), dev)
+        else:
+            res.products(block, "radix-4 engine, 3 complex multipliers", 12, max(ins), t, dev.dsp_a, dev.dsp_b)
+        res.memory(block, f"in-place data memory ({radix} banks)", n // radix, 2 * max(outs + [w0]), copies=radix,
                    lutram_max_depth=lut)
-        exact = False
+        if r2:
+            res.memory(block, "twiddle ROM", n // 2, 2 * t, lutram_max_depth=lut)
+        else:
+            res.memory(block, "twiddle ROM W^k, W^2k, W^3k (2 copies, 3 reads)", 3 * n // 4, 2 * t, copies=2,
+                       lutram_max_depth=lut)
+        exact = r2  # the radix-4 core is a timing alternative, not bit-exact
     else:  # pragma: no cover - enum is closed
         raise DesignError(f"unknown FFT architecture {arch}")
     return CoreTiming(arch, n, frame, latency, latency + n, exact, res, f)
