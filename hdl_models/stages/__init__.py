@@ -34,7 +34,8 @@ from typing import Callable
 
 from fixedpoint.errors import ConfigError
 
-__all__ = ["REGISTRY", "StageSpec", "StageTiming", "specs", "get", "for_role", "sections", "pipeline_stages", "resolve"]
+__all__ = ["REGISTRY", "StageSpec", "StageTiming", "specs", "get", "for_role", "sections", "pipeline_stages", "resolve",
+           "folder_roles"]
 
 #: Every stage, in the order of the design's sections (the one line a new stage adds).
 REGISTRY = ("requantize", "warp", "ncc", "fft2", "fft_match", "fft_butterfly", "bilinear", "harris", "prefilter")
@@ -156,6 +157,13 @@ class StageSpec:
     def cfg_section(self) -> str | None:
         """The section the stage's functions take."""
         return self.reads or self.section
+
+
+def folder_roles(package: str) -> dict:
+    """The :class:`StageSpec` paths of a stage that lives in one folder, ``package``: each role
+    in the file the folder layout names (``docs/architecture.md``, *How to add a stage*)."""
+    return {"model": f"{package}.model", "reference": f"{package}.reference", "vectors": f"{package}.vectors",
+            "stats": f"{package}.stats:stats", "timing": f"{package}.timing:timing", "bench": f"{package}.bench:cases"}
 
 
 def resolve(path: str):

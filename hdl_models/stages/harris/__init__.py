@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from .. import StageSpec
+from .. import StageSpec, folder_roles
 from .contract import GRAD_EXACT_BITS, HarrisConfig
 
 
@@ -42,8 +42,5 @@ def _describe(cfg: HarrisConfig) -> dict:
 
 STAGE = StageSpec(
     name="harris", description="Harris corner response: Sobel derivatives, structure-tensor box sums, det - k trace²",
-    model="hdl_models.stages.harris.model", section="harris", config=HarrisConfig,
-    reference="hdl_models.stages.harris.reference", vectors="hdl_models.stages.harris.vectors",
-    pipeline=("harris_response",), role="corner_response", follows_all=False,
-    datapath=_datapath, describe=_describe, stats="hdl_models.stages.harris.stats:stats",
-    timing="hdl_models.stages.harris.timing:timing", bench="hdl_models.stages.harris.bench:cases")
+    section="harris", config=HarrisConfig, pipeline=("harris_response",), role="corner_response", follows_all=False,
+    datapath=_datapath, describe=_describe, **folder_roles(__name__))

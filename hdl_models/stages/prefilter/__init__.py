@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from .. import StageSpec
+from .. import StageSpec, folder_roles
 from .contract import PrefilterConfig
 
 
@@ -44,9 +44,5 @@ def _describe(cfg: PrefilterConfig) -> dict:
 
 STAGE = StageSpec(
     name="prefilter", description="coarse template pre-filter: ln ROM, difference of Gaussians, normalization to u8",
-    model="hdl_models.stages.prefilter.model", section="prefilter", config=PrefilterConfig,
-    reference="hdl_models.stages.prefilter.reference", vectors="hdl_models.stages.prefilter.vectors",
-    pipeline=("prefilter",), role="template_prefilter", follows_all=False,
-    datapath=_datapath, describe=_describe, stats="hdl_models.stages.prefilter.stats:stats",
-    timing="hdl_models.stages.prefilter.timing:timing", bench="hdl_models.stages.prefilter.bench:cases",
-    check="hdl_models.stages.prefilter.contract:check_pipeline")
+    section="prefilter", config=PrefilterConfig, pipeline=("prefilter",), role="template_prefilter", follows_all=False,
+    datapath=_datapath, describe=_describe, check=f"{__name__}.contract:check_pipeline", **folder_roles(__name__))
