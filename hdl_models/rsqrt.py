@@ -76,16 +76,26 @@ class RsqrtConfig:
     rounding: Rounding = Rounding.HALF_UP
 
     def __post_init__(self):
-        if not 2 <= self.frac <= MAX_FRAC:
-            raise ConfigError(f"rsqrt.frac must be in 2..{MAX_FRAC} (products of (frac+2)-bit words "
-                              f"must fit 63 bits), got {self.frac}")
-        if not 2 <= self.lut_bits <= min(16, self.frac + 2):
-            raise ConfigError(f"rsqrt.lut_bits must be in 2..{min(16, self.frac + 2)} (at most the "
-                              f"frac + 2 mantissa bits, and a ROM of at most 2**16 words), got {self.lut_bits}")
-        if not 0 <= self.newton_steps <= 4:
-            raise ConfigError(f"rsqrt.newton_steps must be in 0..4, got {self.newton_steps}")
-        if not isinstance(self.rounding, Rounding):
-            raise ConfigError(f"rsqrt.rounding must be a Rounding, got {self.rounding!r}")
+        check_newton_unit(self, "rsqrt", 2, 2, " (products of (frac+2)-bit words must fit 63 bits)",
+                          " (at most the frac + 2 mantissa bits, and a ROM of at most 2**16 words)")
+
+
+def check_newton_unit(cfg, section: str, lut_lo: int, lut_over_frac: int, frac_why: str = "",
+                      lut_why: str = "") -> None:
+    """The checks of a LUT-seed + Newton unit's configuration (``RsqrtConfig``, ``RecipConfig``):
+    ``frac`` in 2..MAX_FRAC, ``lut_bits`` in ``lut_lo``..min(16, frac + ``lut_over_frac``),
+    ``newton_steps`` in 0..4, ``rounding`` a Rounding; ConfigError ``section.field ...`` otherwise
+    (``*_why``: the reason of a bound, in the message)."""
+    def within(name, lo, hi, why=""):
+        v = getattr(cfg, name)
+        if not lo <= v <= hi:
+            raise ConfigError(f"{section}.{name} must be in {lo}..{hi}{why}, got {v}")
+
+    within("frac", 2, MAX_FRAC, frac_why)
+    within("lut_bits", lut_lo, min(16, cfg.frac + lut_over_frac), lut_why)
+    within("newton_steps", 0, 4)
+    if not isinstance(cfg.rounding, Rounding):
+        raise ConfigError(f"{section}.rounding must be a Rounding, got {cfg.rounding!r}")
 
 
 @njit(cache=True, inline="always")

@@ -33,12 +33,10 @@ import numpy as np
 from numba import njit
 
 from fixedpoint import Rounding
-from fixedpoint.errors import ConfigError
 from fixedpoint.kernels import shift_round
 
-from .rsqrt import array_form, mantissa_samples, msb_index, rom, run_unit
-
-MAX_FRAC = 28
+# the rsqrt unit's bound on frac: the reciprocal runs on its kernels (run_unit, rom)
+from .rsqrt import MAX_FRAC, array_form, check_newton_unit, mantissa_samples, msb_index, rom, run_unit
 
 
 @dataclass(frozen=True)
@@ -64,14 +62,7 @@ class RecipConfig:
     rounding: Rounding = Rounding.HALF_UP
 
     def __post_init__(self):
-        if not 2 <= self.frac <= MAX_FRAC:
-            raise ConfigError(f"recip.frac must be in 2..{MAX_FRAC}, got {self.frac}")
-        if not 1 <= self.lut_bits <= min(16, self.frac + 1):
-            raise ConfigError(f"recip.lut_bits must be in 1..{min(16, self.frac + 1)}, got {self.lut_bits}")
-        if not 0 <= self.newton_steps <= 4:
-            raise ConfigError(f"recip.newton_steps must be in 0..4, got {self.newton_steps}")
-        if not isinstance(self.rounding, Rounding):
-            raise ConfigError(f"recip.rounding must be a Rounding, got {self.rounding!r}")
+        check_newton_unit(self, "recip", 1, 1)
 
 
 @njit(cache=True, inline="always")
