@@ -47,7 +47,8 @@ module tb_ncc_rsqrt;
             check("k", 0, i, ks[i], k);
             // done is seen one clock after it is registered: latency 2 + 4 * STEPS (not a word)
             if (lat != 3 + 4 * STEPS) begin
-                $display("MISMATCH port latency case 0 index %0d expected %0d got %0d", i, 3 + 4 * STEPS, lat);
+                if (errors < 20)
+                    $display("MISMATCH port latency case 0 index %0d expected %0d got %0d", i, 3 + 4 * STEPS, lat);
                 errors = errors + 1;
             end
         end
