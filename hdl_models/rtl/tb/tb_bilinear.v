@@ -4,10 +4,12 @@
 // Parameters (iverilog -P tb_bilinear.NAME=...) come from the manifest; +dir=PATH names the set.
 `timescale 1ns/1ps
 module tb_bilinear;
-    // the set's size
-    parameter integer CASES = 1;
-    // fp_bilinear's, from the manifest
-    parameter integer F = 8, C = 16, TABLE = 1, WROUND = 2, OROUND = 1;
+    parameter integer CASES  = 1;
+    parameter integer F      = 8;
+    parameter integer C      = 16;
+    parameter integer TABLE  = 1;
+    parameter integer WROUND = 2;
+    parameter integer OROUND = 1;
 
     reg [F-1:0] ax_m  [0:CASES-1];
     reg [F-1:0] ay_m  [0:CASES-1];

@@ -4,10 +4,12 @@
 // Prints one MISMATCH line per differing word (the first 20) and one RESULT line.
 `timescale 1ns/1ps
 module tb_butterfly;
-    // the set's size
-    parameter integer CASES = 1;
-    // fp_butterfly's, from the manifest
-    parameter integer W_IN = 18, T = 18, W_OUT = 18, ROUNDING = 2, OVERFLOW = 1;
+    parameter integer CASES    = 1;
+    parameter integer W_IN     = 18;
+    parameter integer T        = 18;
+    parameter integer W_OUT    = 18;
+    parameter integer ROUNDING = 2;
+    parameter integer OVERFLOW = 1;
 
     reg [W_IN-1:0]  a_re_m [0:CASES-1];
     reg [W_IN-1:0]  a_im_m [0:CASES-1];

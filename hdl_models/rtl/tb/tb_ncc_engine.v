@@ -7,16 +7,29 @@
 // STALL = 1 drops in_valid and pos_ready pseudo-randomly (seeded) to exercise the handshakes.
 `timescale 1ns/1ps
 module tb_ncc_engine;
-    // the set's size; STALL, SEED: the handshake stalls
-    parameter integer CASES = 1, STALL = 0, SEED = 1;
-    // ncc_engine's, from the manifest
-    parameter integer T = 9, W = 24, RS_L = 10, RS_STEPS = 1, RS_F = 20, RS_ROUND = 1, NORM_ROUND = 2,
-                      SCORE_W = 16, SCORE_FRAC = 14, SCORE_ROUND = 2, SCORE_OVF = 1;
-    // its seed ROM
-    parameter LUT_FILE = "ncc_rsqrt_lut.hex";
+    parameter integer CASES       = 1;
+    parameter integer T           = 9;
+    parameter integer W           = 24;
+    parameter integer RS_L        = 10;
+    parameter integer RS_STEPS    = 1;
+    parameter integer RS_F        = 20;
+    parameter integer RS_ROUND    = 1;
+    parameter integer NORM_ROUND  = 2;
+    parameter integer SCORE_W     = 16;
+    parameter integer SCORE_FRAC  = 14;
+    parameter integer SCORE_ROUND = 2;
+    parameter integer SCORE_OVF   = 1;
+    parameter         LUT_FILE    = "ncc_rsqrt_lut.hex";
+    parameter integer STALL       = 0;
+    parameter integer SEED        = 1;
+
     // the set's port words (defaults: T = 9, W = 24); the engine derives its own from T and
     // prints them (WIDTHS), which rtl_replay compares with these
-    parameter integer SUM_W = 15, SQ_W = 23, DEN_W = 29, NUM_W = 30, PEAK_W = 5;
+    parameter integer SUM_W       = 15;
+    parameter integer SQ_W        = 23;
+    parameter integer DEN_W       = 29;
+    parameter integer NUM_W       = 30;
+    parameter integer PEAK_W      = 5;
 
     localparam integer N      = T * T;
     localparam integer R      = W - T + 1;

@@ -3,12 +3,13 @@
 // Parameters mirror an RsqrtConfig; +dir=PATH names the directory of the three files.
 `timescale 1ns/1ps
 module tb_ncc_rsqrt;
-    // inputs to replay
-    parameter integer COUNT = 1;
-    // ncc_rsqrt's (an RsqrtConfig)
-    parameter integer XW = 34, L = 10, STEPS = 1, F = 20, ROUND = 1;
-    // its seed ROM
-    parameter LUT_FILE = "ncc_rsqrt_lut.hex";
+    parameter integer COUNT    = 1;
+    parameter integer XW       = 34;
+    parameter integer L        = 10;
+    parameter integer STEPS    = 1;
+    parameter integer F        = 20;
+    parameter integer ROUND    = 1;
+    parameter         LUT_FILE = "ncc_rsqrt_lut.hex";
 
     reg  [XW-1:0]  xs [0:COUNT-1];
     reg  [F+1:0]   ys [0:COUNT-1];

@@ -3,11 +3,15 @@
 // Parameters (set with iverilog -P tb_requant.NAME=...) mirror the manifest; +dir=PATH names the set.
 `timescale 1ns/1ps
 module tb_requant;
-    // the set's size: CASES cases of LENGTH words
-    parameter integer CASES = 1, LENGTH = 1;
-    // fp_requant's, from the manifest
-    parameter integer IN_W = 24, IN_SIGNED = 1, OUT_W = 16, OUT_SIGNED = 1, SHIFT = 4, ROUNDING = 2,
-                      OVERFLOW = 1;
+    parameter integer CASES      = 1;
+    parameter integer LENGTH     = 1;
+    parameter integer IN_W       = 24;
+    parameter integer IN_SIGNED  = 1;
+    parameter integer OUT_W      = 16;
+    parameter integer OUT_SIGNED = 1;
+    parameter integer SHIFT      = 4;
+    parameter integer ROUNDING   = 2;
+    parameter integer OVERFLOW   = 1;
     localparam integer N = CASES * LENGTH;
 
     reg  [IN_W-1:0]  xs   [0:N-1];
