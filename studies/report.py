@@ -177,6 +177,13 @@ def render_markdown(res: dict, figures: list[str]) -> str:
         L.append(f"| `{d['name']}` | " + " | ".join(vals) + " |")
     L.append("\n✗: faster than the design's hardware frame rate. *paper schedule*: ML phase 1 at 3 Hz, phase 2 at "
              "1 Hz (Table I); the rates replace both.\n")
+    from .stats import MIN_PAIRS
+
+    if cfg["sweep_seeds"] < MIN_PAIRS:
+        # the reference cell carries the verdict; these cells show a trend, never a difference
+        L.append(f"These cells fly {cfg['sweep_seeds']} seed(s) each (the same for every design): a trend over "
+                 f"rates, not a comparison of designs, which needs {MIN_PAIRS} paired seeds (`sweep_seeds`; "
+                 f"`visinav study --full` flies 3 at every rate of 1-20 Hz).\n")
     lat_cells = [c for c in res["cells"] if c.startswith("paper schedule")]
     if len(lat_cells) > 1:
         L.append("## Touchdown error vs latency (paper schedule, median, m)\n")

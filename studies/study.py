@@ -312,6 +312,7 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
     from . import conditions as C
 
     tasks += C.reference_tasks(cfg, add)
+    tasks.sort(key=_cost_order)
     recs1 = run_tasks(_dispatch, tasks, out, workers=workers, scheduler=scheduler, desc="stages + closed loop",
                       progress=progress) if tasks else []
     label_of = {k: label for label, k in keys.items()}
@@ -367,7 +368,8 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
     # the conditions pass's frames (every design's front end on the same frames) beside the Monte Carlo
     # a design the closed loop lost (no noise measured) flies the easiest condition only
     lost_in_loop = {n for n in specs if cfg.closed_loop_seeds and noise[n] is None}
-    tasks += C.frame_tasks(cfg, specs, base_sha, by_key, add, easiest_only=lost_in_loop)
+    tasks.sort(key=_cost_order)
+    tasks += C.frame_tasks(cfg, specs, base_sha, by_key, add, easiest_only=lost_in_loop)  # condition-major: they share worlds
     recs2 = run_tasks(_dispatch, tasks, out, workers=workers, scheduler=scheduler, desc="Monte Carlo + condition frames",
                       progress=progress)
     failed += [_failure(r) for r in recs2 if not r["ok"]]
@@ -438,6 +440,18 @@ def study_identity(cfg: StudyConfig) -> dict:
     d.pop("workers", None)
     d["design_files"] = {s.name: file_digest(s.base) for s in cfg.designs if s.base}
     return d
+
+
+def _cost_order(task: dict) -> float:
+    """Sort key that runs the longest tasks first (the pool's last minutes then run short ones
+    side by side instead of one long one alone): closed loops, then Monte Carlo landings by ML
+    rate (a landing's cost grows with its ML updates; the paper's schedule ~2 Hz), then the rest.
+    Stable: tasks of one cost keep their seed-major order."""
+    if task["kind"] == "loop":
+        return -1e9
+    if task["kind"] == "oracle":
+        return -(2.0 if task["rate"] == PAPER_RATE else float(task["rate"]))
+    return 0.0
 
 
 def _dispatch(task: dict) -> dict:

@@ -5,9 +5,9 @@ A study file has one ``[study]`` table and one ``[[design]]`` table per front-en
     [study]
     scenario = "paper"            # the landing every run flies
     seeds = 10                    # Monte Carlo seeds of the reference cell (paper schedule, first latency)
-    sweep_seeds = 3               # ... and of every other (rate, latency) cell
+    sweep_seeds = 1               # ... and of every other (rate, latency) cell (--full: 3)
     closed_loop_seeds = 1         # image-in-the-loop landings per design (they measure its noise)
-    rates_hz = [1, 3, 5, 10, 20]  # ML matching rates (both ML phases)
+    rates_hz = [1, 5, 20]         # ML matching rates (both ML phases; --full: 1, 3, 5, 10, 20)
     latencies_s = [0.0, 0.2]      # image-to-update latency (footnote 1 of the paper)
     sweep = "axes"                # "axes": rates at the first latency + latencies at the paper rate;
                                   # "grid": every rate x every latency
@@ -19,7 +19,7 @@ A study file has one ``[study]`` table and one ``[[design]]`` table per front-en
     sun_azimuth_offset_deg = 60   # descent sun azimuth = the map's sun azimuth + this
     condition_frames = 6          # ML frames per ML phase with the prior of a reference landing
     condition_coarse_frames = 2   # frames per ML phase with the phase's first (wide) prior: coarse trials
-    condition_seeds = 2           # oracle landings per design x condition (its measured noise)
+    condition_seeds = 1           # oracle landings per design x condition (its measured noise; --full: 2)
 
     [[design]]
     name = "fixed-12-scaled"
@@ -103,11 +103,11 @@ class StudyConfig:
     designs: tuple
     scenario: str = "paper"
     seeds: int = 10
-    sweep_seeds: int = 3
+    sweep_seeds: int = 1
     base_seed: int = 0
     closed_loop_seeds: int = 1
     closed_loop_scenario: str = ""
-    rates_hz: tuple = (1.0, 3.0, 5.0, 10.0, 20.0)
+    rates_hz: tuple = (1.0, 5.0, 20.0)
     latencies_s: tuple = (0.0, 0.2)
     sweep: str = "axes"
     reference: str = "float"
@@ -118,7 +118,7 @@ class StudyConfig:
     sun_azimuth_offset_deg: float = 60.0
     condition_frames: int = 6
     condition_coarse_frames: int = 2
-    condition_seeds: int = 2
+    condition_seeds: int = 1
 
     @property
     def loop_scenario(self) -> str:
@@ -131,6 +131,15 @@ DEFAULT_DESIGNS = (
     *(DesignSpec(f"fixed-{b}-{s.lower()}", "fixed", b, {"bfp": "BLOCK_FLOATING_POINT", "scaled": "SCALED"}[s])
       for b in (16, 12, 10) for s in ("bfp", "scaled")),
 )
+
+#: ``--full``: the rate axis at every rate of the paper's range and three seeds per cell, two
+#: landings per condition. The default study fits the 15-min budget of a 2-core machine with
+#: one seed per rate/latency cell (a trend over rates, on common seeds; the verdict rests on the
+#: ten-seed reference cell) and one landing per condition (the conditions' departures rest on
+#: their frames; MIN_PAIRS landings would be needed to compare touchdowns there). Why: a 20 Hz
+#: landing makes 12x the ML updates of the paper's schedule, ~6x its CPU time; measured in the
+#: README's *Cost*.
+FULL = dict(sweep_seeds=3, rates_hz=(1.0, 3.0, 5.0, 10.0, 20.0), condition_seeds=2)
 
 #: ``--quick``: three designs, three rates, one latency, the 120-s ``short`` landing.
 QUICK = dict(scenario="short", seeds=4, sweep_seeds=2, closed_loop_seeds=1, rates_hz=(1.0, 5.0, 20.0), latencies_s=(0.0,),
@@ -211,8 +220,11 @@ def _design(d, i) -> DesignSpec:
     return spec
 
 
-def study_from_dict(data: dict, *, quick: bool = False) -> StudyConfig:
-    """A validated :class:`StudyConfig` from a dict as read from TOML (see the module docstring)."""
+def study_from_dict(data: dict, *, quick: bool = False, full: bool = False) -> StudyConfig:
+    """A validated :class:`StudyConfig` from a dict as read from TOML (see the module docstring);
+    ``quick`` / ``full``: the presets :data:`QUICK` / :data:`FULL` under the file's own keys."""
+    if quick and full:
+        raise StudyConfigError("--quick and --full exclude each other")
     if not isinstance(data, dict):
         raise StudyConfigError("a study file is a TOML document with a [study] table")
     extra = set(data) - {"study", "design"}
@@ -230,6 +242,9 @@ def study_from_dict(data: dict, *, quick: bool = False) -> StudyConfig:
         if not isinstance(raw_designs, list) or not raw_designs:
             raise StudyConfigError("[[design]]: the study has no designs (an empty sweep)")
         designs = tuple(_design(d, i) for i, d in enumerate(raw_designs))
+    if full:
+        for k, v in FULL.items():
+            s.setdefault(k, v)
     if quick:
         for k, v in QUICK.items():
             s.setdefault(k, v)
@@ -389,9 +404,9 @@ def rate_overrides(rate_hz: float | None) -> dict:
             "schedule__ml2_rate_hz": float(rate_hz)}
 
 
-def load_study(path: str | Path | None, *, quick: bool = False) -> StudyConfig:
+def load_study(path: str | Path | None, *, quick: bool = False, full: bool = False) -> StudyConfig:
     """The study in TOML file ``path`` (None: the default study), validated."""
     from fixedpoint.settings import load_toml
 
     data = {} if path is None else load_toml(path)
-    return study_from_dict(data, quick=quick)
+    return study_from_dict(data, quick=quick, full=full)

@@ -55,9 +55,15 @@ def test_default_study_is_the_issues_sweep():
     assert [d.name for d in cfg.designs] == [d.name for d in DEFAULT_DESIGNS]
     assert {(d.datapath_bits, d.fft_scaling) for d in cfg.designs if d.frontend == "fixed"} == {
         (b, s) for b in (16, 12, 10) for s in ("BLOCK_FLOATING_POINT", "SCALED")}
-    assert cfg.rates_hz == (1.0, 3.0, 5.0, 10.0, 20.0) and cfg.reference == "float"
+    assert cfg.rates_hz == (1.0, 5.0, 20.0) and cfg.reference == "float"
+    assert (cfg.seeds, cfg.sweep_seeds, cfg.condition_seeds) == (10, 1, 1)
     quick = load_study(None, quick=True)
     assert len(quick.designs) == 3 and quick.scenario == "short"
+    full = load_study(None, full=True)
+    assert full.rates_hz == (1.0, 3.0, 5.0, 10.0, 20.0) and (full.sweep_seeds, full.condition_seeds) == (3, 2)
+    assert full.designs == cfg.designs and full.conditions == cfg.conditions
+    with pytest.raises(StudyConfigError, match="exclude each other"):
+        load_study(None, quick=True, full=True)
 
 
 @pytest.mark.parametrize("data, match", [

@@ -17,6 +17,8 @@ def add_arguments(p):
     p.add_argument("--config", metavar="FILE.toml", help="study file ([study] and [[design]] tables; default study)")
     p.add_argument("--quick", action="store_true",
                    help="3 designs, 3 rates, the 120-s short landing, 2 seeds (a few minutes)")
+    p.add_argument("--full", action="store_true",
+                   help="every rate of 1-20 Hz with 3 seeds per cell and 2 landings per condition (~2x the default)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster (tcp://host:8786) instead of local cores")
     p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
     p.add_argument("--out", required=True, metavar="DIR")
@@ -31,7 +33,7 @@ def run(args):
 
     if args.workers is not None and args.workers < 1:
         raise WorkbenchError(f"--workers must be >= 1, got {args.workers}")
-    cfg = load_study(args.config, quick=args.quick)  # every design is built and judged before any run
+    cfg = load_study(args.config, quick=args.quick, full=args.full)  # every design is built and judged before any run
     n_d = len(cfg.designs)
     print(f"study: {n_d} designs, {cfg.closed_loop_seeds} closed-loop landing(s) each on '{cfg.loop_scenario}', "
           f"{cfg.seeds} Monte Carlo seed(s) in the reference cell and {cfg.sweep_seeds} in each other on "
