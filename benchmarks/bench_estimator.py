@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from estimator import CameraModel, Ekf, FilterParams, OfTrack, Planet  # noqa: E402
 from estimator.blas import single_threaded_blas  # noqa: E402
-from estimator.quaternion import quat_to_rot, rot_to_quat  # noqa: E402
+from sim.quaternion import from_rotation, to_rotation  # noqa: E402
 
 DESCENT_S = 376.0
 IMU_HZ = 50.0
@@ -64,7 +64,7 @@ def _initial(alt=1500.0):
     north = np.cross(up, east)
     R_BtoG = np.stack([east, -north, -up], axis=1)    # camera (= body z) looks down
     p = (R_PLANET + alt) * up
-    return rot_to_quat(R_BtoG.T), p, up
+    return from_rotation(R_BtoG.T), p, up
 
 
 def _new_filter(params):
@@ -77,7 +77,7 @@ def _new_filter(params):
 def _imu_stream(q_GtoB, p, n, rate=2 * math.pi):
     """Readings of a body spinning at ``rate`` about its z axis while hanging under a parachute."""
     t = np.arange(n + 1) / IMU_HZ
-    C = quat_to_rot(q_GtoB)
+    C = to_rotation(q_GtoB)
     g_B = C @ (-_gravity(p) + np.cross(OMEGA, np.cross(OMEGA, p)))
     wm = np.zeros((n + 1, 3))
     am = np.zeros((n + 1, 3))
@@ -105,7 +105,7 @@ def _filter_with_window(params, n_clones=20, steps_between=17):
 
 def _landmarks_seen_by(ekf, cid, n, rng, sigma=1.0):
     q_C, p_C, _ = ekf.clone_pose(cid)
-    R = quat_to_rot(q_C)
+    R = to_rotation(q_C)
     u = rng.uniform(20, CAMERA.width - 20, n)
     v = rng.uniform(20, CAMERA.height - 20, n)
     depth = 1500.0 + rng.uniform(-30, 30, n)
@@ -125,7 +125,7 @@ def _of_tracks(ekf, n_tracks, length, rng, sigma=1.0):
         obs = []
         for c in ids:
             qc, pc, _ = ekf.clone_pose(c)
-            pl = quat_to_rot(qc) @ (L[0] - pc)
+            pl = to_rotation(qc) @ (L[0] - pc)
             obs.append((c, np.array([CAMERA.fx * pl[0] / pl[2] + CAMERA.cx,
                                      CAMERA.fy * pl[1] / pl[2] + CAMERA.cy]) + rng.normal(0, sigma, 2)))
         tracks.append(OfTrack(obs))

@@ -4,7 +4,7 @@ Knows nothing of images or hardware: it consumes IMU samples and feature measure
 Mourikis, Trawny, Roumeliotis, Johnson, Matthies, "Vision-Aided Inertial Navigation for Precise
 Planetary Landing: Analysis and Experiments", RSS 2007; equation numbers below are the paper's.
 Quaternions are JPL (Trawny & Roumeliotis 2005): ``q = [qx, qy, qz, qw]``, ``q_GtoB`` maps G to B,
-error ``q = δq ⊗ q̂``, ``δq ≈ [½δθ; 1]``.
+error ``q = δq ⊗ q̂``, ``δq ≈ [½δθ; 1]``; its algebra is :mod:`sim.quaternion` (the kernels).
 
 Public API
 ----------

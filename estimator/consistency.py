@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .quaternion import quat_error_angle
+from sim.quaternion import quat_error_angle
 
 __all__ = ["nees", "attitude_error", "imu_errors", "imu_nees", "nees_band"]
 

@@ -22,6 +22,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from sim.quaternion import qmul_kernel, qnormalize_kernel, quat_to_rot_kernel, skew_kernel, small_angle_quat_kernel
+
 from .blas import single_threaded_blas
 from .errors import EstimatorError, ImuGapError, ImuOrderError, ImuValueError, UnknownCloneError
 from .health import HealthEvent, HealthMonitor, check_and_repair
@@ -29,7 +31,6 @@ from .measurements import (TRI_BEHIND, TRI_OK, nullspace_project, project_jacobi
                            triangulate)
 from .params import CameraModel, FilterParams, Planet
 from .propagation import cov_kernel, step_kernel
-from .quaternion import qmul_kernel, qnormalize_kernel, quat_to_rot_kernel, skew_kernel, small_angle_quat_kernel
 from .state import CLONE_DIM, IMU_DIM, Clone, State
 from .state_helper import (add_consider, augment_clone, extend_consider, gain_rows, inject_correction,
                            joseph_update, kalman_gain, schmidt_gain, shrink_consider)

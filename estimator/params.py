@@ -18,8 +18,7 @@ import numpy as np
 
 from fixedpoint.errors import ConfigError
 from fixedpoint.settings import from_dict, load_toml, to_dict
-
-from .quaternion import quat_normalize, quat_to_rot
+from sim.quaternion import normalize, quat_to_rot_kernel
 
 __all__ = ["FilterParams", "CameraModel", "Planet"]
 
@@ -238,13 +237,13 @@ class CameraModel:
         p = np.asarray(self.p_CinB, dtype=float).reshape(-1)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ConfigError(f"camera.p_CinB: must be a finite 3-vector, got {self.p_CinB}")
-        object.__setattr__(self, "q_BtoC", tuple(float(v) for v in quat_normalize(q)))
+        object.__setattr__(self, "q_BtoC", tuple(float(v) for v in normalize(q, positive=True)))
         object.__setattr__(self, "p_CinB", tuple(float(v) for v in p))
 
     @property
     def R_BtoC(self) -> np.ndarray:
         """``C(q_BtoC)`` (3, 3)."""
-        return quat_to_rot(self.q_BtoC)
+        return quat_to_rot_kernel(np.asarray(self.q_BtoC, dtype=np.float64))
 
     @classmethod
     def from_object(cls, obj: Any) -> "CameraModel":

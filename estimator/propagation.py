@@ -37,7 +37,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .quaternion import quat_to_rot_kernel, skew_kernel, trawny_step_kernel
+from sim.quaternion import quat_to_rot_kernel, skew_kernel, trawny_step_kernel
 
 __all__ = ["propagate_step", "propagate_state"]
 

@@ -20,8 +20,9 @@ from typing import Hashable, Sequence
 import numpy as np
 import scipy.linalg
 
+from sim.quaternion import qmul_kernel, qnormalize_kernel, small_angle_quat_kernel
+
 from .propagation import cov_kernel
-from .quaternion import qmul_kernel, qnormalize_kernel, small_angle_quat_kernel
 from .state import CLONE_DIM, IMU_DIM, Clone, State
 
 __all__ = [

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fixedpoint.errors import WorkbenchError
+from sim import quaternion as Q
 
 
 class GeometryError(WorkbenchError):
@@ -111,8 +112,7 @@ def ray_to_plane(plane: Plane, K: np.ndarray, R_GtoC: np.ndarray, p_CinG: np.nda
 
 def _small_rot(dtheta: np.ndarray) -> np.ndarray:
     """C(δq) for a small JPL error angle: I - [δθ x] (q_true = δq ⊗ q̂ => R_true = (I - [δθ x]) R̂)."""
-    x, y, z = dtheta
-    return np.eye(3) - np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return np.eye(3) - Q.skew(dtheta)
 
 
 def map_point_jacobian(plane: Plane, K, R_GtoC, p_CinG, xy: np.ndarray, eps_rad: float = 1e-5,

@@ -38,6 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim import quaternion as Q
+
 ML_PHASES = ("ml1", "ml2")
 
 
@@ -121,9 +123,7 @@ def drawn_priors(world, events, sigma_p_m: float, sigma_theta_deg: float = 0.02,
         st = world.trajectory.state(ev.t)
         R, p = world.camera.pose(st.q_GtoB, st.p_BinG)
         dth = th * rng.standard_normal(3)
-        a = float(np.linalg.norm(dth))
-        Kx = np.array([[0, -dth[2], dth[1]], [dth[2], 0, -dth[0]], [-dth[1], dth[0], 0]])
-        dR = np.eye(3) - Kx if a < 1e-12 else np.eye(3) - math.sin(a) / a * Kx + (1 - math.cos(a)) / a ** 2 * Kx @ Kx
+        dR = Q.to_rotation(Q.exp_rotvec(dth))  # exp(-[dth x]): the estimate turned by dth from the truth
         P = np.diag([th ** 2] * 3 + [sigma_p_m ** 2] * 3)
         out.append(CoarseFrame(ev, PoseEstimate(ev.t, k, None, dR @ R, p + sigma_p_m * rng.standard_normal(3), P)))
     return out

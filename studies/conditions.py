@@ -178,7 +178,7 @@ def erroneous_pose(world, t: float, P6, z):
     """A :class:`studies.descend.PoseEstimate` of the camera at ``t`` whose error is ``L z``
     (``L`` the Cholesky factor of ``P6``, the covariance of [δθ_C (rad), p̃_C (m)] as the filter
     keeps it; the attitude error in the JPL convention ``q = δq ⊗ q̂``)."""
-    from estimator.quaternion import quat_inverse, quat_multiply, quat_to_rot, small_angle_quat
+    from sim import quaternion as Q
 
     from .descend import PoseEstimate
 
@@ -189,9 +189,8 @@ def erroneous_pose(world, t: float, P6, z):
     st = world.trajectory.state(float(t))
     q_true = world.camera.q_GtoC(st.q_GtoB)
     _, p_true = world.camera.pose(st.q_GtoB, st.p_BinG)
-    q_est = quat_multiply(quat_inverse(small_angle_quat(d[:3])), q_true)
-    q_est = q_est / np.linalg.norm(q_est)
-    return PoseEstimate(float(t), 0, q_est, quat_to_rot(q_est), p_true + d[3:], P6)
+    q_est = Q.normalize(Q.product(Q.conjugate(Q.small_angle(d[:3])), q_true))
+    return PoseEstimate(float(t), 0, q_est, Q.quat_to_rot_kernel(q_est), p_true + d[3:], P6)
 
 
 # -- task functions ----------------------------------------------------------------------------------

@@ -28,6 +28,7 @@ from estimator import CameraModel, Ekf, FilterParams, MlBatch, Planet, nees
 from estimator.consistency import imu_errors
 from fixedpoint.errors import ConfigError, WorkbenchError
 from frontend.oracle import OracleConfig, OracleFrontend
+from sim import quaternion as Q
 
 FRONTENDS = ("none", "oracle", "float", "fixed")
 MAP_ERRORS = ("consider", "ignore")
@@ -67,10 +68,9 @@ class PoseEstimate:
 
 
 def pose_estimate(ekf, cid) -> PoseEstimate:
-    from estimator.quaternion import quat_to_rot
-
     q, p, t = ekf.clone_pose(cid)
-    return PoseEstimate(float(t), int(cid), q, quat_to_rot(q), p, ekf.covariance(cid))
+    return PoseEstimate(float(t), int(cid), q, Q.quat_to_rot_kernel(np.asarray(q, dtype=np.float64)), p,
+                        ekf.covariance(cid))
 
 
 @dataclass(frozen=True)
@@ -146,18 +146,6 @@ class DescendConfig:
                 raise ConfigError(f"{n} must be >= 0, got {getattr(self, n)}")
 
 
-def _small_quat(dtheta):
-    """JPL error quaternion [½δθ; 1] normalized."""
-    q = np.r_[0.5 * np.asarray(dtheta, float), 1.0]
-    return q / np.linalg.norm(q)
-
-
-def qmul_kernel(q, p):
-    """JPL product q ⊗ p (Trawny & Roumeliotis 2005, eq. 8)."""
-    qv, qw, pv, pw = q[:3], q[3], p[:3], p[3]
-    return np.r_[qw * pv + pw * qv - np.cross(qv, pv), qw * pw - qv @ pv]
-
-
 def initial_estimate(world, imu, cfg: DescendConfig, params: FilterParams, rng):
     """Initial estimate and covariance: truth at the first sample plus an error drawn from P0."""
     st = world.trajectory.state(float(imu.t[0]))
@@ -167,8 +155,7 @@ def initial_estimate(world, imu, cfg: DescendConfig, params: FilterParams, rng):
     P0 = np.diag(s ** 2)
     e = s * rng.standard_normal(15)
     # q_true = δq ⊗ q̂  =>  q̂ = δq⁻¹ ⊗ q_true
-    dq_inv = _small_quat(e[0:3]) * np.array([-1, -1, -1, 1.0])
-    q0 = qmul_kernel(dq_inv, np.asarray(st.q_GtoB, float))
+    q0 = Q.product(Q.conjugate(Q.small_angle(e[0:3])), st.q_GtoB)
     bg0 = imu.bg[0] - e[3:6]
     v0 = np.asarray(st.v_BinG, float) - e[6:9]
     ba0 = imu.ba[0] - e[9:12]
@@ -176,7 +163,7 @@ def initial_estimate(world, imu, cfg: DescendConfig, params: FilterParams, rng):
     # the filter cannot know the true initial biases: it starts from zero with the bias prior
     bg0 = bg0 - imu.bg[0]
     ba0 = ba0 - imu.ba[0]
-    return q0 / np.linalg.norm(q0), bg0, v0, ba0, p0, P0
+    return Q.normalize(q0), bg0, v0, ba0, p0, P0
 
 
 class _Recorder:

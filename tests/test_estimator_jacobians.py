@@ -7,9 +7,9 @@ import scipy.linalg
 
 from estimator import FilterParams, OfTrack, nullspace_project, project_jacobians
 from estimator.propagation import propagate_step
-from estimator.quaternion import quat_error_angle, quat_multiply, quat_to_rot, small_angle_quat
 from estimator.state import State
 from estimator.state_helper import ekf_update
+from sim.quaternion import product, quat_error_angle, small_angle, to_rotation
 from tests.test_estimator_synth import DT_IMU, SynthWorld, boxminus, boxplus, make_filter, true_state
 
 # Error-state perturbations for central differences, per block [δθ, b_g, v, b_a, p]: large enough
@@ -82,13 +82,13 @@ def test_qd_and_phi_match_van_loan_for_constant_dynamics():
     world = SynthWorld(omega_planet=0.05)
     q, p, v, _, _ = world.truth(0.0)
     x0 = np.r_[q, np.zeros(3), v, np.zeros(3), p]
-    C = quat_to_rot(q)
+    C = to_rotation(q)
     wm = C @ world.omega_G
     am = np.array([0.3, -0.2, 9.0])
     psd = np.array([1e-4, 1e-6, 1e-3, 1e-5]) ** 2
     dt = 0.02
     x1, Phi, Qd = propagate_step(x0, wm, am, wm, am, dt, world.omega_G, world.gravity, None, psd)
-    from estimator.quaternion import skew
+    from sim.quaternion import skew
     F = np.zeros((15, 15))
     F[0:3, 0:3] = -skew(wm)
     F[0:3, 3:6] = -np.eye(3)
@@ -122,10 +122,10 @@ def test_augmentation_jacobian_matches_numerical_differentiation():
     ekf = make_filter(world, t0=0.7, P0=np.eye(15), x0=x0)
     cid = ekf.augment()
     q_C, p_C, _ = ekf.clone_pose(cid)
-    R_BtoC = quat_to_rot(world.q_BtoC)
+    R_BtoC = to_rotation(world.q_BtoC)
 
     def clone_of(x):
-        return quat_multiply(world.q_BtoC, x[0:4]), x[13:16] + quat_to_rot(x[0:4]).T @ world.p_CinB
+        return product(world.q_BtoC, x[0:4]), x[13:16] + to_rotation(x[0:4]).T @ world.p_CinB
 
     qc0, pc0 = clone_of(x0)
     np.testing.assert_allclose(q_C, qc0 * np.sign(qc0[3]), atol=1e-14)
@@ -145,7 +145,7 @@ def test_augmentation_jacobian_matches_numerical_differentiation():
 
 
 def _random_pose(rng):
-    q = small_angle_quat(rng.normal(0, 0.3, 3))
+    q = small_angle(rng.normal(0, 0.3, 3))
     return q, rng.normal(0, 5, 3)
 
 
@@ -154,7 +154,7 @@ def test_ml_jacobian_matches_numerical_differentiation():
     rng = np.random.default_rng(11)
     fx, fy, cx, cy = 1115.0, 1138.0, 383.5, 241.5
     q, p = _random_pose(rng)
-    R = quat_to_rot(q)
+    R = to_rotation(q)
     pl = p + (R.T @ np.c_[rng.uniform(-50, 50, (10, 2)), rng.uniform(200, 400, 10)].T).T
     uv, Hth, Hp, pc = project_jacobians(R, p, pl, fx, fy, cx, cy)
     assert np.all(pc[:, 2] > 0)
@@ -162,8 +162,8 @@ def test_ml_jacobian_matches_numerical_differentiation():
     for j in range(3):
         d = np.zeros(3)
         d[j] = e
-        up = project_jacobians(quat_to_rot(quat_multiply(small_angle_quat(d), q)), p, pl, fx, fy, cx, cy)[0]
-        um = project_jacobians(quat_to_rot(quat_multiply(small_angle_quat(-d), q)), p, pl, fx, fy, cx, cy)[0]
+        up = project_jacobians(to_rotation(product(small_angle(d), q)), p, pl, fx, fy, cx, cy)[0]
+        um = project_jacobians(to_rotation(product(small_angle(-d), q)), p, pl, fx, fy, cx, cy)[0]
         np.testing.assert_allclose((up - um) / (2 * e), Hth[:, :, j], rtol=1e-6, atol=1e-4)
         up = project_jacobians(R, p + d, pl, fx, fy, cx, cy)[0]
         um = project_jacobians(R, p - d, pl, fx, fy, cx, cy)[0]
@@ -177,10 +177,10 @@ def _of_setup(rng, M=6):
     pf = np.array([20.0, -10.0, 0.0])
     qs, ps = [], []
     for i in range(M):
-        q = small_angle_quat(rng.normal(0, 0.05, 3))
+        q = small_angle(rng.normal(0, 0.05, 3))
         ps.append(np.array([3.0 * i, 1.0 * i, 300.0 - 4 * i]))
         # camera looks down (−z of G) : rotate 180° about x
-        qs.append(quat_multiply(q, np.array([1.0, 0, 0, 0])))
+        qs.append(product(q, np.array([1.0, 0, 0, 0])))
     return fx, fy, cx, cy, pf, qs, ps
 
 
@@ -191,7 +191,7 @@ def test_of_jacobians_match_numerical_differentiation():
     M = len(qs)
 
     def predict(qs_, ps_, pf_):
-        R = np.array([quat_to_rot(q) for q in qs_])
+        R = np.array([to_rotation(q) for q in qs_])
         return project_jacobians(R, np.array(ps_), pf_, fx, fy, cx, cy)
 
     uv, Hth, Hp, pc = predict(qs, ps, pf)
@@ -203,8 +203,8 @@ def test_of_jacobians_match_numerical_differentiation():
             d[j] = e
             qp = list(qs)
             qm = list(qs)
-            qp[i] = quat_multiply(small_angle_quat(d), qs[i])
-            qm[i] = quat_multiply(small_angle_quat(-d), qs[i])
+            qp[i] = product(small_angle(d), qs[i])
+            qm[i] = product(small_angle(-d), qs[i])
             diff = (predict(qp, ps, pf)[0] - predict(qm, ps, pf)[0]) / (2 * e)
             np.testing.assert_allclose(diff[i], Hth[i, :, j], rtol=1e-6, atol=1e-4)
             assert np.abs(np.delete(diff, i, axis=0)).max() < 1e-6   # only its own clone block
@@ -225,7 +225,7 @@ def test_triangulation_recovers_the_feature():
     from estimator import triangulate
     rng = np.random.default_rng(13)
     fx, fy, cx, cy, pf, qs, ps = _of_setup(rng, M=8)
-    R = np.array([quat_to_rot(q) for q in qs])
+    R = np.array([to_rotation(q) for q in qs])
     P = np.array(ps)
     pc = np.einsum("kij,kj->ki", R, pf - P)
     xy = pc[:, :2] / pc[:, 2:3]
@@ -365,7 +365,7 @@ def test_ml_update_matches_dense_update_with_numerical_jacobian():
     sigma = 1.0
 
     def predict(qC, pC):
-        return project_jacobians(quat_to_rot(qC), pC, L, world.fx, world.fy, world.cx, world.cy)[0].reshape(-1)
+        return project_jacobians(to_rotation(qC), pC, L, world.fx, world.fy, world.cx, world.cy)[0].reshape(-1)
 
     n = st0.n
     H = np.zeros((2 * L.shape[0], n))
@@ -375,8 +375,8 @@ def test_ml_update_matches_dense_update_with_numerical_jacobian():
         e = 1e-6 if j < 3 else 1e-3
         d = np.zeros(6)
         d[j] = e
-        up = predict(quat_multiply(small_angle_quat(d[:3]), c.q_GtoC), c.p_CinG + d[3:])
-        um = predict(quat_multiply(small_angle_quat(-d[:3]), c.q_GtoC), c.p_CinG - d[3:])
+        up = predict(product(small_angle(d[:3]), c.q_GtoC), c.p_CinG + d[3:])
+        um = predict(product(small_angle(-d[:3]), c.q_GtoC), c.p_CinG - d[3:])
         H[:, i0 + j] = (up - um) / (2 * e)
     r = uv.reshape(-1) - predict(c.q_GtoC, c.p_CinG)
     P = st0.P

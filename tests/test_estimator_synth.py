@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from estimator.quaternion import quat_multiply, quat_to_rot, rot_to_quat, skew
+from sim.quaternion import from_rotation, product, skew, to_rotation
 
 
 def _rx(a):
@@ -66,7 +66,7 @@ class SynthWorld:
     cy: float = 241.5
     width: int = 768
     height: int = 484
-    q_BtoC: np.ndarray = field(default_factory=lambda: rot_to_quat(_rz(0.03) @ _rx(0.02)))
+    q_BtoC: np.ndarray = field(default_factory=lambda: from_rotation(_rz(0.03) @ _rx(0.02)))
     p_CinB: np.ndarray = field(default_factory=lambda: np.array([0.10, -0.05, 0.20]))
 
     def __post_init__(self):
@@ -120,12 +120,12 @@ class SynthWorld:
         R_BtoG = self.R0_BtoG @ Rz @ Ry @ Rx
         wB = dph * np.array([1.0, 0, 0]) + dth * (Rx.T @ np.array([0, 1.0, 0])) \
             + dpsi * ((Ry @ Rx).T @ np.array([0, 0, 1.0]))
-        return rot_to_quat(R_BtoG.T), p, vG, aG, wB
+        return from_rotation(R_BtoG.T), p, vG, aG, wB
 
     def imu_exact(self, t):
         """Noise- and bias-free ``(ω_m, a_m)`` at time t (paper IV-B model)."""
         q, p, v, a, wB = self.truth(t)
-        C = quat_to_rot(q)
+        C = to_rotation(q)
         Om = skew(self.omega_G)
         wm = wB + C @ self.omega_G
         am = C @ (a - self.gravity(p) + 2 * Om @ v + Om @ Om @ p)
@@ -159,7 +159,7 @@ class SynthWorld:
     def camera_pose(self, t):
         """True ``(q_GtoC, p_CinG)``."""
         q, p, *_ = self.truth(t)
-        return quat_multiply(self.q_BtoC, q), p + quat_to_rot(q).T @ self.p_CinB
+        return product(self.q_BtoC, q), p + to_rotation(q).T @ self.p_CinB
 
     def landmarks(self, rng, n, t_span=(0.0, 20.0), spread=90.0, relief=15.0):
         """``n`` landmarks (n, 3) in G on the ground (with relief) under the flight path."""
@@ -174,7 +174,7 @@ class SynthWorld:
     def project(self, t, p_LinG, rng=None, sigma_px=0.0):
         """Pixels (K, 2) of landmarks seen at time t and a visibility mask (K,)."""
         q_C, p_C = self.camera_pose(t)
-        pc = (np.asarray(p_LinG) - p_C) @ quat_to_rot(q_C).T
+        pc = (np.asarray(p_LinG) - p_C) @ to_rotation(q_C).T
         with np.errstate(divide="ignore", invalid="ignore"):
             uv = np.stack([self.fx * pc[:, 0] / pc[:, 2] + self.cx, self.fy * pc[:, 1] / pc[:, 2] + self.cy], 1)
         vis = (pc[:, 2] > 1.0) & (uv[:, 0] > 0) & (uv[:, 0] < self.width - 1) & (uv[:, 1] > 0) & (uv[:, 1] < self.height - 1)
@@ -194,7 +194,7 @@ def test_body_rate_matches_finite_difference_of_attitude():
         qb, *_ = w.truth(t + h)
         _, _, _, _, wB = w.truth(t)
         # R_GtoB(t+h) ≈ (I − [ω_B×] 2h) R_GtoB(t−h)  ⇒  [ω_B×] ≈ −(Rb Raᵀ − I)/(2h)
-        D = -(quat_to_rot(qb) @ quat_to_rot(qa).T - np.eye(3)) / (2 * h)
+        D = -(to_rotation(qb) @ to_rotation(qa).T - np.eye(3)) / (2 * h)
         D = 0.5 * (D - D.T)  # the O(h) symmetric part h[ω×]² is not the rate
         w_fd = np.array([D[2, 1], D[0, 2], D[1, 0]])
         np.testing.assert_allclose(w_fd, wB, rtol=0, atol=1e-6 * np.linalg.norm(wB))
@@ -233,16 +233,16 @@ DT_IMU = 0.02
 
 def boxplus(x, dx):
     """Evolving state (16,) ⊞ error (15,) in the filter's convention (q = δq ⊗ q̂)."""
-    from estimator.quaternion import small_angle_quat
+    from sim.quaternion import small_angle
     y = np.array(x, dtype=float)
-    y[0:4] = quat_multiply(small_angle_quat(dx[0:3]), x[0:4])
+    y[0:4] = product(small_angle(dx[0:3]), x[0:4])
     y[4:16] += dx[3:15]
     return y
 
 
 def boxminus(x1, x0):
     """Error (15,) with x1 = error ⊞ x0."""
-    from estimator.quaternion import quat_error_angle
+    from sim.quaternion import quat_error_angle
     return np.r_[quat_error_angle(x1[0:4], x0[0:4]), x1[4:16] - x0[4:16]]
 
 

@@ -89,7 +89,7 @@ def test_augmentation_between_imu_samples_happens_at_the_image_time():
     assert tc == pytest.approx(t_img)
     q_true, p_true = world.camera_pose(t_img)
     assert np.linalg.norm(p_C - p_true) < 2e-3            # m; the body moves ~0.1 m per sample
-    from estimator.quaternion import quat_error_angle
+    from sim.quaternion import quat_error_angle
     assert np.linalg.norm(quat_error_angle(q_true, q_C)) < 1e-5
     with pytest.raises(EstimatorError):
         ekf.augment(t_img - 0.1)                          # not in the past
