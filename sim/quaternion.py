@@ -365,6 +365,8 @@ def exp_rotvec(theta) -> np.ndarray:
     ``dt`` for constant ``w`` (the rotation of the moving frame by ``|w| dt`` about ``w``):
     ``[sin(|theta|/2) theta/|theta|; cos(|theta|/2)]``, whose ``C`` is
     ``cos a I - sin a [n x] + (1 - cos a) n n^T`` (``a = |theta|``, ``n = theta / a``).
+    :func:`trawny_step_kernel` forms this quaternion of ``w_bar dt`` from the rate itself (its
+    own rounding, the estimator's; for the simulator's records this one is kept).
     """
     theta = _as(theta, 3, "theta")
     ang = np.linalg.norm(theta, axis=-1, keepdims=True)
