@@ -532,7 +532,8 @@ def fig_conditions(res, out):
 #: the stage statistics the table above shows; every other plain number a registered stage's
 #: ``StageSpec.stats`` returns goes in the second table
 _SHOWN_STAGE_KEYS = {"fft_sqnr_db", "fft_overflows", "fft_match_agree_rate", "fft_match_cases",
-                     "fft_match_pos_err_max_px", "fft_match_peak_err_max", "fft_match_overflows", "seconds"}
+                     "fft_match_pos_err_max_px", "fft_match_peak_err_max", "fft_match_overflows", "seconds",
+                     "cpu_s"}  # the run's cost (studies.study._dispatch), not a stage's statistic
 
 
 def _other_stage_table(designs) -> list:
