@@ -11,6 +11,10 @@ number of rows, not O(n³).
 - :func:`add_consider`, :func:`schmidt_gain` — consider (Schmidt–Kalman) parameters
 - :func:`inject_correction`     — ``x ← δx ⊞ x``, quaternions by ``q ← δq ⊗ q``
 - :func:`marginalize`           — drop a clone's rows and columns
+- :func:`extend_consider`, :func:`shrink_consider`, :func:`decay_consider` — consider blocks that
+  grow, shrink or partly renew
+- :func:`commit_update`         — an update's covariance and correction, applied
+- :func:`repair_covariance`     — the health check's repair (:mod:`estimator.health`)
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import scipy.linalg
 
 from sim.quaternion import qmul_kernel, qnormalize_kernel, small_angle_quat_kernel
 
+from .health import check_and_repair
 from .propagation import cov_kernel
 from .state import CLONE_DIM, IMU_DIM, Clone, State
 
@@ -38,6 +43,9 @@ __all__ = [
     "extend_consider",
     "shrink_consider",
     "schmidt_gain",
+    "decay_consider",
+    "commit_update",
+    "repair_covariance",
 ]
 
 
@@ -291,6 +299,36 @@ def shrink_consider(state: State, name: str, keep: np.ndarray) -> None:
     if drop.size:
         state.P = _take_symmetric(state.P, np.setdiff1d(np.arange(state.n), drop))
     state.consider[name] = int(keep.sum())
+
+
+def decay_consider(state: State, name: str, c: float, P_stationary: np.ndarray) -> None:
+    """A first-order Gauss–Markov step of consider block ``name``: ``b ← c b + w``,
+    ``cov(w) = (1 − c²) P_stationary``, in place: its rows and columns of ``P`` scaled by ``c``,
+    ``(1 − c²) P_stationary`` added to its own block, and an estimated block's estimate scaled."""
+    sl = state.block_slice(name)
+    Ps = P_stationary
+    P = state.P
+    P[sl, :] *= c
+    P[:, sl] *= c
+    P[sl, sl] += (1.0 - c * c) * 0.5 * (Ps + Ps.T)
+    if name in state.estimated:
+        state.estimated[name] *= c          # the Gauss–Markov step's mean
+
+
+def commit_update(state: State, P_new: np.ndarray, dx: np.ndarray) -> None:
+    """Apply an update computed elsewhere: ``P ← P_new`` (e.g. :func:`joseph_update`'s) and the
+    correction ``δx`` (:func:`inject_correction`). In place."""
+    state.P = P_new
+    inject_correction(state, dx)
+
+
+def repair_covariance(state: State, sym_tol: float, eig_floor: float, fallback_diag: np.ndarray,
+                      psd_tol: float) -> list:
+    """Check ``P`` (symmetry, positive definiteness, finiteness) and replace it by its repair
+    (:func:`estimator.health.check_and_repair`); returns the findings ``[(kind, value, detail)]``."""
+    P, findings = check_and_repair(state.P, sym_tol, eig_floor, fallback_diag, psd_tol)
+    state.P = P
+    return findings
 
 
 def schmidt_gain(state: State, K: np.ndarray) -> np.ndarray:
