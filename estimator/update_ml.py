@@ -22,7 +22,7 @@ from sim.quaternion import quat_to_rot_kernel
 
 from .errors import EstimatorError, UnknownCloneError
 from .measurements import project_jacobians
-from .updater_helper import UpdateReport, bump, chi2_threshold
+from .updater_helper import Updater, UpdateReport, bump, chi2_threshold
 
 __all__ = ["MlBatch", "UpdaterML"]
 
@@ -94,20 +94,8 @@ class _MlBlock:
         return p
 
 
-class UpdaterML:
-    """Mapped-landmark rows for the joint update.
-
-    Parameters
-    ----------
-    params : FilterParams
-    camera : CameraModel
-    pixels : PixelConsider, the camera consider blocks (shared with the OF updater).
-    """
-
-    def __init__(self, params, camera, pixels):
-        self.params = params
-        self.camera = camera
-        self.pixels = pixels
+class UpdaterML(Updater):
+    """Mapped-landmark rows for the joint update (parameters: :class:`Updater`)."""
 
     def rows(self, q_GtoC, p_CinG, uv, p_LinG, sigma, maps=(), p_cov=None, pix=()):
         """Whitened residuals (K, 2) and Jacobians (K, 2, 6) over [δθ_C, p̃_C] — (K, 2, 6 + Σd) with

@@ -24,7 +24,7 @@ from sim.quaternion import quat_to_rot_kernel
 
 from .measurements import TRI_BEHIND, TRI_OK, nullspace_project, project_jacobians, triangulate
 from .state import CLONE_DIM
-from .updater_helper import UpdateReport, bump, chi2_threshold
+from .updater_helper import Updater, UpdateReport, bump, chi2_threshold
 
 __all__ = ["OfTrack", "UpdaterOF"]
 
@@ -47,20 +47,11 @@ class _OfBlock:
     consider: tuple = ()  # ((camera consider block name, (2M−3, d) rows), ...)
 
 
-class UpdaterOF:
-    """Opportunistic-feature rows for the joint update.
-
-    Parameters
-    ----------
-    params : FilterParams
-    camera : CameraModel
-    pixels : PixelConsider, the camera consider blocks (shared with the ML updater).
-    """
+class UpdaterOF(Updater):
+    """Opportunistic-feature rows for the joint update (parameters: :class:`Updater`)."""
 
     def __init__(self, params, camera, pixels):
-        self.params = params
-        self.camera = camera
-        self.pixels = pixels
+        super().__init__(params, camera, pixels)
         self._cache: dict | None = None      # clone rotations for the update in progress
 
     def begin(self) -> None:

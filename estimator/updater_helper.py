@@ -4,6 +4,7 @@ threshold and the camera-calibration blocks that move every measured pixel.
 - :class:`UpdateReport`   — what one :meth:`estimator.ekf.Ekf.update` did
 - :func:`chi2_threshold`  — the gate of section IV-F at a confidence and a number of dof
 - :class:`PixelConsider`  — camera consider blocks: pixel Jacobians and the online correction
+- :class:`Updater`        — what an updater is built from (the ML and OF updaters' base)
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 
 from .errors import EstimatorError
 
-__all__ = ["UpdateReport", "PixelConsider", "bump", "chi2_threshold"]
+__all__ = ["UpdateReport", "PixelConsider", "Updater", "bump", "chi2_threshold"]
 
 
 @lru_cache(maxsize=512)
@@ -100,3 +101,20 @@ class PixelConsider:
                                      f"expected a finite ({uv.shape[0]}, 2, {sl.stop - sl.start}) array")
             out.append((name, J))
         return tuple(out)
+
+
+class Updater:
+    """An updater: turns one kind of measurement into blocks of whitened rows for the joint
+    update, reading the state, never changing it.
+
+    Parameters
+    ----------
+    params : FilterParams
+    camera : CameraModel
+    pixels : PixelConsider, the camera consider blocks (shared by the ML and OF updaters).
+    """
+
+    def __init__(self, params, camera, pixels: PixelConsider):
+        self.params = params
+        self.camera = camera
+        self.pixels = pixels
