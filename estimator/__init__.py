@@ -45,6 +45,11 @@ of the propagated estimate; the gravity gradient is re-evaluated every
 the calling thread (``estimator.blas``), because threaded OpenBLAS on a loaded machine made them
 20–40× slower. Not implemented: first-estimates Jacobians (FEJ).
 
+The parts (OpenVINS ``ov_msckf`` split): ``Ekf`` (:mod:`estimator.ekf`) is the facade and the
+joint update; :class:`~estimator.propagator.Propagator` owns IMU buffering and cloning;
+:class:`~estimator.update_ml.UpdaterML` and :class:`~estimator.update_of.UpdaterOF` turn ML
+batches and OF tracks into gated rows (:mod:`estimator.updater_helper`: what they share).
+
 Lower level (OpenVINS ``StateHelper`` style): ``State``/``Clone`` (passive container) and
 ``propagate_covariance, augment_clone, kalman_gain, joseph_update, ekf_update,
 inject_correction, marginalize`` in :mod:`estimator.state_helper`; ``propagate_step``,
