@@ -433,8 +433,19 @@ class Ekf:
     # --- ML (eqs. 14–17)
     # --- stacking, compression, (iterated) update
     def _apply(self, ml_blocks, of_blocks, iterate: bool, rep: UpdateReport) -> None:
+        """The joint update of section IV-F with the updaters' blocks; every covariance change
+        through :mod:`estimator.state_helper`.
+
+        1. the columns: the touched clones in window order, then the consider blocks the rows touch;
+        2. solve: stack the rows, QR-compress, Kalman gain, Schmidt rows zeroed, ``δx = K r``
+           (iterated on the ML rows when ``iterate``, IEKF);
+        3. post-fit rejection of landmarks (iterated updates) and the solve redone without them;
+        4. Joseph form (:func:`~estimator.state_helper.joseph_update`), rejected if not finite;
+        5. commit ``P⁺`` and ``x ← δx ⊞ x`` (:func:`~estimator.state_helper.commit_update`), check ``P``.
+        """
         st = self.state
         prm = self.params
+        # 1. the columns
         touched: list[int] = []
         for b in ml_blocks:
             if b.clone_id not in touched:
@@ -536,8 +547,8 @@ class Ekf:
                     break
             return result
 
-        result = solve(ml_blocks)
-        # An iterated update starts from a prior so wide that the χ² gate admits anything, so it
+        result = solve(ml_blocks)                      # 2.
+        # 3. An iterated update starts from a prior so wide that the χ² gate admits anything, so it
         # rejects outliers after the fact: a landmark whose post-fit residual is beyond the gate
         # (whitened, 2 dof) is dropped and the update redone from the prior without it.
         for _ in range(3 if iterate and ml_blocks and prm.gate_confidence > 0 else 0):
@@ -568,6 +579,7 @@ class Ekf:
             result = solve(ml_blocks)
         Hc, K, delta, _ = result
         rep.rows_compressed = Hc.shape[0]
+        # 4. Joseph form
         Pn = joseph_update(P, idx, Hc, K, rows=gain_rows(st))
         if not (np.isfinite(delta).all() and np.isfinite(Pn).all()):
             self.counts["updates_rejected_non_finite"] += 1
@@ -575,7 +587,7 @@ class Ekf:
                                            False, "update rejected, state left as before"))
             rep.note = "rejected: non-finite correction"
             return
-        commit_update(st, Pn, delta)                   # P ← P⁺, x ← δx ⊞ x
+        commit_update(st, Pn, delta)                   # 5. P ← P⁺, x ← δx ⊞ x
         self._check_health("update")
         rep.applied = True
 
