@@ -270,8 +270,8 @@ class NodeField:
     def support(self, ne):
         """The kriging support of landmarks at ground ``ne`` (K, 2): their 4 × 4 node cells
         (K, 16, 2), weights (K, 16), unit-σ residual variance (K,), the distinct nodes needed and
-        the footprint's centre and radius. It depends on the field's ``L`` only, so fields of one
-        ``L`` share it (:meth:`MapErrorModel.batch`)."""
+        the footprint's centre and radius. It depends on the field's ``L`` and correlation function
+        only (not its σ), so fields of one correlation model share it (:meth:`MapErrorModel.batch`)."""
         ij0 = np.floor(ne / self.step).astype(np.int64)
         cells = ij0[:, None, :] + self._offs[None, :, :]            # (K, 16, 2)
         c = self._corr(np.hypot(*(ne[:, None, :] - cells * self.step).transpose(2, 0, 1)), self.L)  # (K, 16)
@@ -382,11 +382,12 @@ class MapErrorModel:
         ne = np.atleast_2d(w.local.to_ned(p_LinG))[:, :2]
         grad = mp.slope_ne(p_LinG) if self.rect else None
         blocks, jacs = ["map"], [J]
-        supports = {}                                   # one kriging support per correlation length
+        supports = {}                                   # one kriging support per correlation model
         for field, kind in self.fields:
-            if field.L not in supports:
-                supports[field.L] = field.support(ne)
-            c, Jf = field.rows(ne, self._directions(kind, ne, grad), supports[field.L])
+            key = (field.L, field._corr)                # what NodeField.support depends on
+            if key not in supports:
+                supports[key] = field.support(ne)
+            c, Jf = field.rows(ne, self._directions(kind, ne, grad), supports[key])
             cov = cov + c
             blocks.append(field.name)
             jacs.append(Jf)

@@ -312,7 +312,7 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
     from . import conditions as C
 
     tasks += C.reference_tasks(cfg, add)
-    tasks.sort(key=_cost_order)
+    tasks.sort(key=cost_order)
     recs1 = run_tasks(_dispatch, tasks, out, workers=workers, scheduler=scheduler, desc="stages + closed loop",
                       progress=progress) if tasks else []
     label_of = {k: label for label, k in keys.items()}
@@ -368,7 +368,7 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
     # the conditions pass's frames (every design's front end on the same frames) beside the Monte Carlo
     # a design the closed loop lost (no noise measured) flies the easiest condition only
     lost_in_loop = {n for n in specs if cfg.closed_loop_seeds and noise[n] is None}
-    tasks.sort(key=_cost_order)
+    tasks.sort(key=cost_order)
     tasks += C.frame_tasks(cfg, specs, base_sha, by_key, add, easiest_only=lost_in_loop)  # condition-major: they share worlds
     recs2 = run_tasks(_dispatch, tasks, out, workers=workers, scheduler=scheduler, desc="Monte Carlo + condition frames",
                       progress=progress)
@@ -442,7 +442,7 @@ def study_identity(cfg: StudyConfig) -> dict:
     return d
 
 
-def _cost_order(task: dict) -> float:
+def cost_order(task: dict) -> float:
     """Sort key that runs the longest tasks first (the pool's last minutes then run short ones
     side by side instead of one long one alone): closed loops, then Monte Carlo landings by ML
     rate (a landing's cost grows with its ML updates; the paper's schedule ~2 Hz), then the rest.

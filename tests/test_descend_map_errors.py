@@ -161,3 +161,24 @@ def test_the_retirement_margin_bounds_the_carried_nodes():
     support = {(int(i) + a, int(j) + b) for i, j in np.floor(last / step) for a in range(-1, 3) for b in range(-1, 3)}
     assert carried[0.0] == len(support)
     assert carried[3.0] > carried[0.0]         # 3 L behind the footprint stays
+
+
+def test_fields_of_one_correlation_model_share_their_kriging_support():
+    """MapErrorModel.batch computes NodeField.support once per (L, correlation) and passes it to
+    every field of that model: a field's rows from another field's support (another σ, another
+    direction) must be its own rows, bit for bit."""
+    import numpy as np
+
+    from sim.mapping import field_correlation
+    from studies.descend import NodeField
+    from tests.test_estimator_synth import SynthWorld, make_filter
+
+    ne = np.random.default_rng(5).uniform(-800, 800, (30, 2))
+    d = np.random.default_rng(6).standard_normal((30, 3))
+    own = NodeField(make_filter(SynthWorld()), "f", 7.0, 500.0, field_correlation)
+    shared = NodeField(make_filter(SynthWorld()), "f", 2.0, 500.0, field_correlation)
+    other = NodeField(make_filter(SynthWorld()), "g", 2.0, 500.0, field_correlation)
+    c1, J1 = shared.rows(ne, d, own.support(ne))
+    c2, J2 = other.rows(ne, d)
+    assert np.array_equal(c1, c2) and np.array_equal(J1, J2)
+    assert shared.nodes == other.nodes

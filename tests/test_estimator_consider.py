@@ -140,3 +140,60 @@ def test_joseph_update_on_the_gain_rows_equals_the_full_form():
         assert np.allclose(part, full, rtol=1e-12, atol=1e-12 * np.abs(full).max())
         other = np.setdiff1d(np.arange(n), rows)
         assert np.array_equal(part[np.ix_(other, other)], P[np.ix_(other, other)])
+
+
+def _state_with_blocks(rng):
+    """A State with two consider blocks and two clones, and a random SPD covariance."""
+    from estimator.state import Clone, State
+
+    st = State(t=0.0, x=np.r_[0.0, 0.0, 0.0, 1.0, np.zeros(12)], P=np.zeros((15, 15)))
+    st.consider.update(a=5, b=7)
+    for cid in (3, 4):
+        st.clones[cid] = Clone(cid, 0.0, np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(3))
+    A = rng.standard_normal((st.n, st.n))
+    st.P = A @ A.T
+    return st
+
+
+def test_covariance_resizing_is_the_index_formula_bit_for_bit():
+    """shrink_consider / marginalize copy blocks of index runs and extend_consider / add_consider
+    open a gap by blocks (the speed of state_helper); each must equal the np.ix_ formula exactly."""
+    from estimator import state_helper as sh
+
+    rng = np.random.default_rng(7)
+    # shrink: scattered drops inside block "b" (several runs)
+    st = _state_with_blocks(rng)
+    P0, sl = st.P.copy(), st.block_slice("b")
+    keep = np.array([True, False, True, True, False, False, True])
+    rest = np.setdiff1d(np.arange(st.n), np.arange(sl.start, sl.stop)[~keep])
+    sh.shrink_consider(st, "b", keep)
+    assert np.array_equal(st.P, P0[np.ix_(rest, rest)])
+    # marginalize the older clone (its rows lie between the consider blocks and the newer clone)
+    P0, sl = st.P.copy(), st.block_slice(3)
+    sh.marginalize(st, 3)
+    rest = np.r_[0:sl.start, sl.stop:P0.shape[0]]
+    assert np.array_equal(st.P, P0[np.ix_(rest, rest)])
+    # extend block "a" by 2 entries related to it
+    P0, sl = st.P.copy(), st.block_slice("a")
+    n, at = P0.shape[0], sl.stop
+    B, Pc = rng.standard_normal((2, 5)), np.diag([0.3, 0.4])
+    sh.extend_consider(st, "a", B, Pc)
+    old = np.r_[0:at, at + 2:n + 2]
+    ref = np.empty((n + 2, n + 2))
+    ref[np.ix_(old, old)] = P0
+    cross = P0[:, sl] @ B.T
+    ref[old, at:at + 2] = cross
+    ref[at:at + 2, old] = cross.T
+    nn = B @ cross[sl] + Pc
+    ref[at:at + 2, at:at + 2] = 0.5 * (nn + nn.T)
+    assert np.array_equal(st.P, ref)
+    # add a new block of 3 after the consider blocks: zero cross-covariance
+    P0 = st.P.copy()
+    n, at = P0.shape[0], 15 + st.consider_dim
+    Pb = np.diag([1.0, 2.0, 3.0])
+    sh.add_consider(st, "c", Pb)
+    old = np.r_[0:at, at + 3:n + 3]
+    ref = np.zeros((n + 3, n + 3))
+    ref[np.ix_(old, old)] = P0
+    ref[at:at + 3, at:at + 3] = Pb
+    assert np.array_equal(st.P, ref)

@@ -324,3 +324,12 @@ def test_worlds_that_differ_in_rates_share_terrain_and_maps():
     assert w20.config.schedule.ml2_rate_hz == 20.0 and w.config.schedule.ml2_rate_hz == 1.0
     assert len(w20.image_schedule) > len(w.image_schedule)
     assert [e.t for e in w.image_schedule] == [e.t for e in sim.World(w.config, 11).image_schedule]
+
+
+def test_the_longest_runs_start_first_and_equal_ones_keep_their_order():
+    from studies.study import cost_order
+
+    tasks = [{"kind": "stage", "i": 0}, {"kind": "oracle", "rate": 1.0, "i": 1}, {"kind": "oracle", "rate": PAPER_RATE, "i": 2},
+             {"kind": "loop", "i": 3}, {"kind": "oracle", "rate": 20.0, "i": 4}, {"kind": "oracle", "rate": 20.0, "i": 5},
+             {"kind": "cond_ref", "i": 6}, {"kind": "loop", "i": 7}]
+    assert [t["i"] for t in sorted(tasks, key=cost_order)] == [3, 7, 4, 5, 2, 1, 0, 6]
