@@ -66,39 +66,21 @@ from . import stages
 from .platform import DesignError, Placement, Schedule
 from .resources import Resources
 from .timing_fft import CoreArch, core_timing, fft2_timing, fft_match_timing, map_spectrum_timing
-from .timing_image import ncc_timing, warp_timing
+from .timing_image import Clocked, ncc_timing, warp_timing
 
 
 @dataclass
-class BlockRow:
-    """One block of the frame budget (cycles at ``clock_mhz``)."""
+class BlockRow(Clocked):
+    """One block of the frame budget (cycles at ``clock_mhz``, see
+    :class:`~hdl_models.timing_image.Clocked`): ``ops_per_frame`` operations per image."""
 
-    name: str
-    engine: str
-    clock_mhz: float
-    clock_field: str
-    interval: int
-    latency: int
     ops_per_frame: int
     parts: list = field(default_factory=list)
-    formulas: dict = field(default_factory=dict)
-    notes: list = field(default_factory=list)
 
     @property
     def busy_s(self) -> float:
         """Seconds per frame this block's operations keep it busy: (ops - 1) interval + latency."""
-        if self.ops_per_frame <= 0:
-            return 0.0
-        return ((self.ops_per_frame - 1) * self.interval + self.latency) / (self.clock_mhz * 1e6)
-
-    @property
-    def ops_per_s(self) -> float:
-        """Throughput: operations per second back to back, clock / interval."""
-        return self.clock_mhz * 1e6 / self.interval
-
-    @property
-    def latency_s(self) -> float:
-        return self.latency / (self.clock_mhz * 1e6)
+        return self.seconds(self.clocks(self.ops_per_frame))
 
     def as_dict(self) -> dict:
         return {"name": self.name, "engine": self.engine, "clock_mhz": self.clock_mhz, "clock_field": self.clock_field,
@@ -165,8 +147,9 @@ def _pipeline2(n: int, a: tuple, b: tuple) -> float:
     return a[1] + (n - 1) * max(a[0], b[0]) + b[1]
 
 
-def _sec(op, clock_mhz):
-    return op.interval / (clock_mhz * 1e6), op.latency / (clock_mhz * 1e6)
+def _sec(op):
+    """(interval, latency) of an engine operation in seconds, for :func:`_pipeline2`."""
+    return op.seconds(op.interval), op.latency_s
 
 
 def _frame_buffers(design) -> Resources:
@@ -215,16 +198,16 @@ def _build(design, external: bool):
                  fft2.cycles, fft2.cycles, n_f2, parts=[p.as_dict() for p in fft2.passes],
                  notes=["the matcher's core (same configuration)" if shared_fft2 else
                         "a separate core: [fft] differs from [fft_match.fft]"]),
-        BlockRow(f"warp pre-align ({T}x{T})", "warp", design.warp.clock_mhz, "warp.clock_mhz", pre.interval,
+        BlockRow(f"warp pre-align ({T}x{T})", "warp", pre.clock_mhz, pre.clock_field, pre.interval,
                  pre.latency, n_fm, formulas=dict(pre.formulas), notes=list(pre.notes)),
         BlockRow(f"warp template ({design.ncc.template_size}x{design.ncc.template_size})", "warp",
-                 design.warp.clock_mhz, "warp.clock_mhz", tpl.interval, tpl.latency, n_ml + n_of,
+                 tpl.clock_mhz, tpl.clock_field, tpl.interval, tpl.latency, n_ml + n_of,
                  formulas=dict(tpl.formulas), notes=list(tpl.notes)),
-        BlockRow(f"ncc ML ({design.ncc.template_size} in {design.ncc.window_size})", "ncc", design.ncc.clock_mhz,
-                 "ncc.clock_mhz", corr.interval, corr.latency, n_ml, formulas=dict(corr.formulas),
+        BlockRow(f"ncc ML ({design.ncc.template_size} in {design.ncc.window_size})", "ncc", corr.clock_mhz,
+                 corr.clock_field, corr.interval, corr.latency, n_ml, formulas=dict(corr.formulas),
                  notes=list(corr.notes)),
-        BlockRow(f"ncc OF ({design.ncc.template_size} in {design.ncc.window_size})", "ncc", design.ncc.clock_mhz,
-                 "ncc.clock_mhz", corr.interval, corr.latency, n_of, formulas=dict(corr.formulas)),
+        BlockRow(f"ncc OF ({design.ncc.template_size} in {design.ncc.window_size})", "ncc", corr.clock_mhz,
+                 corr.clock_field, corr.interval, corr.latency, n_of, formulas=dict(corr.formulas)),
     ]
     # -- the registry's other engines (hdl_models.stages: StageSpec.timing) --------------------
     extra = [t for t in (stages.resolve(s.timing)(design) for s in stages.specs() if s.timing) if t is not None]
@@ -250,8 +233,7 @@ def _build(design, external: bool):
     # -- schedule -------------------------------------------------------------------------
     fs = 1e6 * f_mhz
     t_match = match.cycles / fs
-    pre_s, tpl_s, ncc_s = _sec(pre, design.warp.clock_mhz), _sec(tpl, design.warp.clock_mhz), \
-        _sec(corr, design.ncc.clock_mhz)
+    pre_s, tpl_s, ncc_s = _sec(pre), _sec(tpl), _sec(corr)
     t_maps = n_ms * mapspec.cycles / fs
     t_f2 = n_f2 * fft2.cycles / fs
     if plat.schedule is Schedule.PIPELINED:
@@ -461,12 +443,12 @@ def compare_published(design=None) -> list:
 
     nc = NCCConfig(template_size=21, window_size=100)
     op = ncc_timing(nc, plat)
-    hz = nc.clock_mhz * 1e6 / op.frames(100)
+    hz = nc.clock_mhz * 1e6 / op.clocks(100)
     fold = None
     for f in sorted(k for k in range(1, 442) if 441 % k == 0):
         o = ncc_timing(nc, replace(plat, ncc_mac_fold=f))
-        if nc.clock_mhz * 1e6 / o.frames(100) >= 10.0:
-            fold = (f, nc.clock_mhz * 1e6 / o.frames(100))
+        if nc.clock_mhz * 1e6 / o.clocks(100) >= 10.0:
+            fold = (f, nc.clock_mhz * 1e6 / o.clocks(100))
     add(pub["jpl_ncc"], hz, hz >= 10.0,
         f"our full 441-multiplier array at {nc.clock_mhz:g} MHz is {hz / 10:.0f}x the published rate; the "
         f"largest fold still reaching 10 Hz, platform.ncc_mac_fold = {fold[0]} ({441 // fold[0]} multipliers), "

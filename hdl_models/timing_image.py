@@ -72,24 +72,59 @@ from .warp import Mapping, WarpConfig, WeightTable
 
 
 @dataclass
-class OpTiming:
-    """One engine operation: interval and latency in clocks at ``clock_mhz``, and its resources."""
+class Clocked:
+    """What an engine does, timed in clocks of its own clock: the common part of
+    :class:`OpTiming` (one operation of an engine model) and :class:`hdl_models.timing.BlockRow`
+    (one row of the frame budget), so that both count clocks and seconds by the same rule.
+
+    Attributes
+    ----------
+    name, engine : str
+        The operation (or row) and the engine that runs it.
+    clock_mhz : float
+        The engine's clock, MHz.
+    clock_field : str
+        The design field that sets it (``platform.clock_mhz``, ``warp.clock_mhz``, ...).
+    interval, latency : int
+        Clocks between the starts of back-to-back operations; clocks of one operation alone.
+    formulas : dict
+        ``{"interval": text, "latency": text}`` (and the like): how the figures were reached.
+    notes : list of str
+    """
 
     name: str
     engine: str
     clock_mhz: float
+    clock_field: str
     interval: int
     latency: int
-    resources: Resources
-    formulas: dict = field(default_factory=dict)
-    notes: list = field(default_factory=list)
+    # keyword-only: each subclass adds its own positional fields after ``latency``
+    formulas: dict = field(default_factory=dict, kw_only=True)
+    notes: list = field(default_factory=list, kw_only=True)
 
-    def frames(self, k: int) -> int:
-        """Clocks for k operations back to back: (k - 1) interval + latency (0 for k = 0)."""
+    def clocks(self, k: int) -> int:
+        """Clocks for k operations back to back: (k - 1) interval + latency (0 for k <= 0)."""
         return 0 if k <= 0 else (k - 1) * self.interval + self.latency
 
     def seconds(self, cycles: int) -> float:
+        """``cycles`` of the engine's clock, in seconds."""
         return cycles / (self.clock_mhz * 1e6)
+
+    @property
+    def latency_s(self) -> float:
+        return self.seconds(self.latency)
+
+    @property
+    def ops_per_s(self) -> float:
+        """Throughput: operations per second back to back, clock / interval."""
+        return self.clock_mhz * 1e6 / self.interval
+
+
+@dataclass
+class OpTiming(Clocked):
+    """One engine operation (see :class:`Clocked`), and the engine's resources."""
+
+    resources: Resources
 
     def as_dict(self) -> dict:
         return {"name": self.name, "engine": self.engine, "clock_mhz": self.clock_mhz, "interval": self.interval,
@@ -141,7 +176,7 @@ def warp_timing(cfg: WarpConfig, plat: PlatformConfig, out_size: int, name: str 
     notes = []
     if out_size % p:
         notes.append(f"{p} lanes on {out_size}-px rows: the last beat of a row uses {out_size % p} lane(s)")
-    return OpTiming(name, "warp", cfg.clock_mhz, interval, latency, res, f, notes)
+    return OpTiming(name, "warp", cfg.clock_mhz, "warp.clock_mhz", interval, latency, res, formulas=f, notes=notes)
 
 
 def ncc_latency_terms(cfg: NCCConfig, plat: PlatformConfig) -> dict:
@@ -213,4 +248,4 @@ def ncc_timing(cfg: NCCConfig, plat: PlatformConfig, name: str = "ncc") -> OpTim
     idle = 1.0 - (R * R) / float(W * W)
     notes = [f"raster window stream: {100 * idle:.0f} % of the positions streamed are invalid (row and column ends)",
              f"template registers: 2 x {T}x{T} x 8 bit flip-flops (double-buffered), not block RAM"]
-    return OpTiming(name, "ncc", cfg.clock_mhz, interval, latency, res, fm, notes)
+    return OpTiming(name, "ncc", cfg.clock_mhz, "ncc.clock_mhz", interval, latency, res, formulas=fm, notes=notes)

@@ -228,7 +228,7 @@ def test_published_figures_agree_or_are_consistent():
     assert got["jpl_ncc"]["ours"] >= 10 and got["jpl_remap"]["ours"] >= 10
     assert "ncc_mac_fold = 9" in got["jpl_ncc"]["why"]
     nc = replace(FrontendConfig().ncc, template_size=21, window_size=100)
-    hz = lambda f: 150e6 / ncc_timing(nc, replace(PLAT, ncc_mac_fold=f)).frames(100)  # noqa: E731
+    hz = lambda f: 150e6 / ncc_timing(nc, replace(PLAT, ncc_mac_fold=f)).clocks(100)  # noqa: E731
     assert hz(9) >= 10 > hz(21)
     assert all(c["agree"] for c in got.values())
 
