@@ -31,7 +31,7 @@ from vectors.emit import emit_vector_set
 from vectors.format import read_vector_set
 from vectors.golden import GOLDEN_DIR, golden_specs
 from vectors.rtl_replay import (RTL_DIR, have_iverilog, ncc_cycles_formula, ncc_expected_words, replay, replayable,
-                                tb_include_args, write_lut)
+                                write_lut, write_tb_params)
 
 require_tool(have_iverilog(), "iverilog", "apt-get install iverilog")
 
@@ -243,8 +243,7 @@ def test_rsqrt_unit_matches_the_model(tmp_path, lut_bits, steps, frac, rounding)
     exe = tmp_path / "tb.vvp"
     params = {"COUNT": len(x), "XW": xw, "L": lut_bits, "STEPS": steps, "F": frac, "ROUND": int(Rounding[rounding]),
               "LUT_FILE": f'"{lut}"'}
-    cmd = ["iverilog", "-g2005", "-Wall", "-s", "tb_ncc_rsqrt", "-o", str(exe), *tb_include_args()]
-    cmd += [f"-Ptb_ncc_rsqrt.{a}={b}" for a, b in params.items()]
+    cmd = ["iverilog", "-g2005", "-Wall", "-s", "tb_ncc_rsqrt", "-o", str(exe), *write_tb_params(tmp_path, params)]
     cmd += [str(RTL_DIR / f) for f in ("fp_requant.v", "ncc_rsqrt.v", "tb/tb_ncc_rsqrt.v")]
     comp = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert comp.returncode == 0, comp.stderr

@@ -1,7 +1,8 @@
 """Replay vector sets through the reference RTL in ``hdl_models/rtl`` with Icarus Verilog.
 
 Each replayable stage has a testbench that reads the set's ``.hex`` files with ``$readmemh`` and
-compares every output word; its parameters come from the manifest (formats, modes, sizes). The
+compares every output word; its parameters come from the manifest (formats, modes, sizes), in a
+``tb_params.vh`` that :func:`write_tb_params` writes for the run and the bench includes. The
 testbench prints ``MISMATCH ...`` lines and one ``RESULT errors=E words=W`` line, which
 :func:`replay` parses. Needs ``iverilog`` and ``vvp`` on PATH (Debian package ``iverilog``).
 """
@@ -44,6 +45,28 @@ class ReplayResult:
 def tb_include_args() -> list[str]:
     """iverilog's include path for the benches' shared tb/tb_common.vh."""
     return ["-I", str(RTL_DIR / "tb")]
+
+
+#: the file every bench ``include``s for its parameters, written per run by :func:`write_tb_params`
+TB_PARAMS = "tb_params.vh"
+
+
+def write_tb_params(folder: str | Path, params: dict) -> list[str]:
+    """Write a bench's parameters as ``folder/tb_params.vh``; return iverilog's include path for
+    it and for the shared tb/tb_common.vh.
+
+    The benches declare no parameters of their own: each includes this file, so that a bench
+    runs with exactly the parameters its :data:`BENCHES` entry gives, and a name the entry lacks
+    fails the compile instead of taking a default the bench would have to repeat. An integer
+    value is an ``integer`` parameter; a ``str`` is written as it is (a quoted Verilog string,
+    e.g. ``LUT_FILE``).
+    """
+    lines = ["// written by vectors.rtl_replay.write_tb_params from the vector set's manifest"]
+    for name, v in params.items():
+        lines.append(f"parameter {name} = {v};" if isinstance(v, str) else f"parameter integer {name} = {int(v)};")
+    folder = Path(folder)
+    (folder / TB_PARAMS).write_text("\n".join(lines) + "\n")
+    return ["-I", str(folder), *tb_include_args()]
 
 
 def have_iverilog() -> bool:
@@ -216,8 +239,7 @@ def replay(path: str | Path, timeout: float = 300.0, *, stall: bool = False) -> 
         bench = BENCHES[vs.stage]
         top, files, params = bench(vs, tmp, stall) if stall else bench(vs, tmp)
         exe = Path(tmp) / "sim.vvp"
-        cmd = ["iverilog", "-g2012", "-s", top, "-o", str(exe), *tb_include_args()]
-        cmd += [f"-P{top}.{k}={v}" for k, v in params.items()]
+        cmd = ["iverilog", "-g2012", "-s", top, "-o", str(exe), *write_tb_params(tmp, params)]
         cmd += [str(RTL_DIR / f) for f in files]
         comp = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
         if comp.returncode != 0:

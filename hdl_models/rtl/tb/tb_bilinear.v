@@ -1,15 +1,11 @@
 // Replays a `bilinear` vector set through fp_bilinear: reads ax.hex, ay.hex, taps.hex (4 per
 // case, order 00 01 10 11), weights.hex (4 per case) and dst.hex with $readmemh, interpolates one
 // pixel per case and compares the four weights and the output word for word.
-// Parameters (iverilog -P tb_bilinear.NAME=...) come from the manifest; +dir=PATH names the set.
+// Parameters CASES, F, C, TABLE, WROUND, OROUND (fp_bilinear's) come from the manifest in
+// tb_params.vh; +dir=PATH names the set.
 `timescale 1ns/1ps
 module tb_bilinear;
-    parameter integer CASES  = 1;
-    parameter integer F      = 8;
-    parameter integer C      = 16;
-    parameter integer TABLE  = 1;
-    parameter integer WROUND = 2;
-    parameter integer OROUND = 1;
+    `include "tb_params.vh"  // the parameters, from the set (vectors.rtl_replay.write_tb_params)
 
     reg [F-1:0] ax_m  [0:CASES-1];
     reg [F-1:0] ay_m  [0:CASES-1];

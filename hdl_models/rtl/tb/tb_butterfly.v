@@ -1,15 +1,11 @@
 // Replays an `fft_butterfly` vector set through fp_butterfly: reads every port's .hex file with
 // $readmemh, drives one butterfly per case and compares all six output ports word for word.
-// Parameters (iverilog -P tb_butterfly.NAME=...) come from the manifest; +dir=PATH names the set.
+// Parameters CASES, W_IN, T, W_OUT, ROUNDING, OVERFLOW (fp_butterfly's) come from the manifest
+// in tb_params.vh; +dir=PATH names the set.
 // Prints one MISMATCH line per differing word (the first 20) and one RESULT line.
 `timescale 1ns/1ps
 module tb_butterfly;
-    parameter integer CASES    = 1;
-    parameter integer W_IN     = 18;
-    parameter integer T        = 18;
-    parameter integer W_OUT    = 18;
-    parameter integer ROUNDING = 2;
-    parameter integer OVERFLOW = 1;
+    `include "tb_params.vh"  // the parameters, from the set (vectors.rtl_replay.write_tb_params)
 
     reg [W_IN-1:0]  a_re_m [0:CASES-1];
     reg [W_IN-1:0]  a_im_m [0:CASES-1];

@@ -3,33 +3,16 @@
 // den_w (and the beat's row/col order); per case sum_t, sum_tt, den_t, flat, peak, peak_score,
 // and the 3x3 neighbourhood with its edge flags against the expected score map (what the
 // subpixel step reads). The `subpixel` port is not compared: the engine stops at the peak.
-// Parameters (iverilog -P tb_ncc_engine.NAME=...) mirror the manifest; +dir=PATH names the set.
+// Parameters (vectors.rtl_replay.ncc_bench_params) come from the manifest in tb_params.vh: CASES,
+// ncc_engine's T, W, RS_L, RS_STEPS, RS_F, RS_ROUND, NORM_ROUND, SCORE_W, SCORE_FRAC, SCORE_ROUND,
+// SCORE_OVF, LUT_FILE, then STALL, and the set's port words SUM_W, SQ_W, DEN_W, NUM_W, PEAK_W (the
+// engine derives its own from T and prints them, WIDTHS, which rtl_replay compares with these);
+// +dir=PATH names the set.
 // STALL = 1 drops in_valid and pos_ready pseudo-randomly (seeded) to exercise the handshakes.
 `timescale 1ns/1ps
 module tb_ncc_engine;
-    parameter integer CASES       = 1;
-    parameter integer T           = 9;
-    parameter integer W           = 24;
-    parameter integer RS_L        = 10;
-    parameter integer RS_STEPS    = 1;
-    parameter integer RS_F        = 20;
-    parameter integer RS_ROUND    = 1;
-    parameter integer NORM_ROUND  = 2;
-    parameter integer SCORE_W     = 16;
-    parameter integer SCORE_FRAC  = 14;
-    parameter integer SCORE_ROUND = 2;
-    parameter integer SCORE_OVF   = 1;
-    parameter         LUT_FILE    = "ncc_rsqrt_lut.hex";
-    parameter integer STALL       = 0;
-    parameter integer SEED        = 1;
-
-    // the set's port words (defaults: T = 9, W = 24); the engine derives its own from T and
-    // prints them (WIDTHS), which rtl_replay compares with these
-    parameter integer SUM_W       = 15;
-    parameter integer SQ_W        = 23;
-    parameter integer DEN_W       = 29;
-    parameter integer NUM_W       = 30;
-    parameter integer PEAK_W      = 5;
+    `include "tb_params.vh"  // the parameters, from the set (vectors.rtl_replay.write_tb_params)
+    localparam integer SEED = 1;  // of the stalls: every stalled run stalls alike
 
     localparam integer N      = T * T;
     localparam integer R      = W - T + 1;

@@ -1,15 +1,10 @@
 // Replays reciprocal square roots through ncc_rsqrt: x.hex in, y.hex and k.hex expected (written
 // from hdl_models.rsqrt.rsqrt by tests/test_rtl_ncc.py); compares every y and k and the latency.
-// Parameters mirror an RsqrtConfig; +dir=PATH names the directory of the three files.
+// Parameters COUNT, XW and ncc_rsqrt's L, STEPS, F, ROUND, LUT_FILE (an RsqrtConfig) come in
+// tb_params.vh (vectors.rtl_replay.write_tb_params); +dir=PATH names the directory of the three files.
 `timescale 1ns/1ps
 module tb_ncc_rsqrt;
-    parameter integer COUNT    = 1;
-    parameter integer XW       = 34;
-    parameter integer L        = 10;
-    parameter integer STEPS    = 1;
-    parameter integer F        = 20;
-    parameter integer ROUND    = 1;
-    parameter         LUT_FILE = "ncc_rsqrt_lut.hex";
+    `include "tb_params.vh"  // the parameters, from the set (vectors.rtl_replay.write_tb_params)
 
     reg  [XW-1:0]  xs [0:COUNT-1];
     reg  [F+1:0]   ys [0:COUNT-1];

@@ -1,17 +1,10 @@
 // Replays a `requantize` vector set through fp_requant: reads x.hex, y.hex and overflow.hex with
 // $readmemh and compares every output word and every case's overflow count.
-// Parameters (set with iverilog -P tb_requant.NAME=...) mirror the manifest; +dir=PATH names the set.
+// Parameters CASES, LENGTH and fp_requant's IN_W, IN_SIGNED, OUT_W, OUT_SIGNED, SHIFT, ROUNDING,
+// OVERFLOW come from the manifest in tb_params.vh; +dir=PATH names the set.
 `timescale 1ns/1ps
 module tb_requant;
-    parameter integer CASES      = 1;
-    parameter integer LENGTH     = 1;
-    parameter integer IN_W       = 24;
-    parameter integer IN_SIGNED  = 1;
-    parameter integer OUT_W      = 16;
-    parameter integer OUT_SIGNED = 1;
-    parameter integer SHIFT      = 4;
-    parameter integer ROUNDING   = 2;
-    parameter integer OVERFLOW   = 1;
+    `include "tb_params.vh"  // the parameters, from the set (vectors.rtl_replay.write_tb_params)
     localparam integer N = CASES * LENGTH;
 
     reg  [IN_W-1:0]  xs   [0:N-1];
