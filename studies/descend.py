@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from estimator import CameraModel, Ekf, FilterParams, MlBatch, Planet, nees
+from estimator.consistency import attitude_error as quat_error_angle
 from estimator.consistency import imu_errors
 from fixedpoint.errors import ConfigError, WorkbenchError
 from frontend.oracle import OracleConfig, OracleFrontend
@@ -166,11 +167,15 @@ def initial_estimate(world, imu, cfg: DescendConfig, params: FilterParams, rng):
     return Q.normalize(q0), bg0, v0, ba0, p0, P0
 
 
-class _Recorder:
+class TrajectoryRecorder:
+    """The rows of ``trajectory.csv`` (:data:`TRAJECTORY_COLUMNS`) and the errors of the Table II
+    rows: :meth:`record` keeps a sample's estimate and covariance blocks, :meth:`table` computes
+    every row at the end, :meth:`errors` one sample's errors now."""
+
     def __init__(self, world):
         self.world = world
         self.R_GtoN = world.local.R_GtoN
-        self.rows = []
+        self._k, self._x, self._P = [], [], []
 
     def errors(self, ekf, st):
         """NED position/velocity errors (est − true), their 3σ, attitude error, NEES per block."""
@@ -185,16 +190,46 @@ class _Recorder:
             "nees": (nees(e["position"], Pp), nees(e["velocity"], Pv), nees(e["attitude"], Pa)),
         }
 
-    def record(self, ekf, st):
-        w = self.world
-        e = self.errors(ekf, st)
-        true_p = w.local.to_ned(np.asarray(st.p_BinG)[None, :])[0]
-        true_v = self.R_GtoN @ np.asarray(st.v_BinG)
-        self.rows.append(np.concatenate([
-            [float(st.t) if np.ndim(st.t) == 0 else float(np.asarray(st.t).reshape(-1)[0]), float(st.alt)],
-            true_p, true_p + e["p"], true_v, true_v + e["v"], e["sig3_p"], e["sig3_v"],
-            np.degrees(e["att"]), np.degrees(e["sig3_att"]), e["nees"]]))
-        return e
+    def record(self, ekf, k):
+        """Keep what trajectory row ``k`` (an IMU sample) needs; :meth:`table` computes the rows."""
+        st = ekf.state
+        self._k.append(k)
+        self._x.append(st.x[:16].copy())
+        self._P.append(st.P[:15, :15].copy())
+
+    def table(self, truth, t):
+        """The :data:`TRAJECTORY_COLUMNS` rows of every :meth:`record`, (K, C), from the truth at
+        the IMU samples (``truth`` of :meth:`sim.trajectory.Trajectory.state`, times ``t``).
+
+        All rows at once, as :meth:`errors` computes one: each product has the operand shapes it
+        has there (a stack of the same small matrices, so the same BLAS call per row and the same
+        bits; ``tests/test_descend.py`` holds it to the row-by-row form). Row by row, the 3761
+        rows of ``paper`` took ~0.7 CPU-s of a landing's ~10 (numpy's per-call overhead)."""
+        k = np.asarray(self._k, dtype=np.int64)
+        x, P = np.asarray(self._x), np.asarray(self._P)
+        R = self.R_GtoN
+        e_att = quat_error_angle(truth.q_GtoB[k], x[:, 0:4])
+        e_v = np.asarray(truth.v_BinG, dtype=np.float64)[k] - x[:, 7:10]
+        e_p = np.asarray(truth.p_BinG, dtype=np.float64)[k] - x[:, 13:16]
+        Pp, Pv, Pa = P[:, 12:15, 12:15], P[:, 6:9, 6:9], P[:, 0:3, 0:3]
+
+        def rot(A, v):                                 # A @ v per row: (3, 3) @ (3,)
+            return (A @ v[:, :, None])[:, :, 0]
+
+        def sig3(B):                                   # 3 sqrt(diag(R B Rᵀ)) per row
+            return 3 * np.sqrt(np.diagonal(R @ B @ R.T, axis1=1, axis2=2))
+
+        def nees_rows(e, B):                           # eᵀ solve(B, e) per row: (3,) @ (3,)
+            return (e[:, None, :] @ np.linalg.solve(B, e[:, :, None]))[:, 0, 0]
+
+        true_p = (np.asarray(truth.p_BinG, dtype=np.float64)[k] - self.world.local.p_origin_inG)[:, None, :] @ R.T
+        true_p = true_p[:, 0, :]                       # to_ned of one (1, 3) point per row
+        true_v = rot(R, np.asarray(truth.v_BinG, dtype=np.float64)[k])
+        return np.column_stack([
+            np.asarray(t, dtype=np.float64)[k], np.asarray(truth.alt, dtype=np.float64)[k],
+            true_p, true_p + rot(-R, e_p), true_v, true_v + rot(-R, e_v), sig3(Pp), sig3(Pv),
+            np.degrees(e_att), np.degrees(3 * np.sqrt(np.diagonal(Pa, axis1=1, axis2=2))),
+            nees_rows(e_p, Pp), nees_rows(e_v, Pv), nees_rows(e_att, Pa)])
 
 
 def _node_key(ij):
@@ -480,7 +515,7 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
     if fe is not None and hasattr(fe, "start"):
         fe.start(world, seed=int(seed))
     truth = world.trajectory.state(imu.t)
-    rec = _Recorder(world)
+    rec = TrajectoryRecorder(world)
     images, phases = [], {}
     first = {"ml1": None, "ml2": None, "of": None}
     last = {"ml1": None, "ml2": None}
@@ -494,7 +529,11 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
 
     def process(k, ev, cid):
         st = truth_at(k)
-        before = rec.errors(ekf, st)
+        # the Table II rows need the errors before the first image of a phase and after its
+        # images (each is 3 NEES solves and a few products: not for every image when not needed)
+        ml_phases = [ph for ph in ("ml1", "ml2") if ev.ml and (ev.phase == ph or (ph == "ml2" and ev.phase == "ml2+of"))]
+        need_before = any(first[ph] is None for ph in ml_phases) or (ev.of and first["of"] is None)
+        before = rec.errors(ekf, st) if need_before else None
         info = {"t": ev.t, "alt": ev.alt, "phase": ev.phase, "ml_measured": 0, "ml_used": 0, "ml_rejected": 0,
                 "of_ended": 0, "of_used": 0, "of_rejected": 0, "ml_outliers": 0}
         ml, of, sig_ml, sig_of = [], [], None, None
@@ -528,13 +567,12 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
             info["of_rejected"] += r.of_rejected_total
         if not ev.of and cid in ekf.clone_ids:
             ekf.marginalize(cid)  # an ML-only clone has served its one update
-        after = rec.errors(ekf, st)
+        after = rec.errors(ekf, st) if ml_phases else None
         images.append(info)
-        for ph in ("ml1", "ml2"):
-            if ev.ml and (ev.phase == ph or (ph == "ml2" and ev.phase == "ml2+of")):
-                if first[ph] is None:
-                    first[ph] = (ev, before)
-                last[ph] = (ev, after)
+        for ph in ml_phases:
+            if first[ph] is None:
+                first[ph] = (ev, before)
+            last[ph] = (ev, after)
         if ev.of and first["of"] is None:
             first["of"] = (ev, before)
 
@@ -561,7 +599,7 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
             _, ev, cid = pending.pop(0)
             process(k, ev, cid)
         if k % cfg.record_every == 0 or k == K - 1:
-            rec.record(ekf, truth_at(k))
+            rec.record(ekf, k)
         if progress is not None and k % 500 == 0:
             progress(k / K)
     # Table II rows
@@ -572,7 +610,7 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
             phases[name] = _phase_row(name, ev.t, ev.alt, e)
     e_td = rec.errors(ekf, truth_at(K - 1))
     phases["touchdown"] = _phase_row("touchdown", imu.t[-1], truth.alt[-1], e_td)
-    traj = np.array(rec.rows)
+    traj = rec.table(truth, imu.t)
     col = {c: i for i, c in enumerate(TRAJECTORY_COLUMNS)}
     nees_mean = {"position": float(np.mean(traj[:, col["nees_p"]])),
                  "velocity": float(np.mean(traj[:, col["nees_v"]])),

@@ -86,7 +86,9 @@ def read_csv(path: str | Path) -> dict:
     return {h: data[:, i] for i, h in enumerate(header)}
 
 
-def savefig_atomic(fig, path: str | Path, dpi: int = 120) -> Path:
+def savefig_atomic(fig, path: str | Path, dpi: int = 120, tight: bool = True) -> Path:
+    """``fig`` as a PNG file, written atomically. ``tight``: crop to what is drawn
+    (``bbox_inches="tight"``, one more layout pass); a figure laid out by fixed margins needs none."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight" if tight else None)
     return write_bytes_atomic(path, buf.getvalue())

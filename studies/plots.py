@@ -27,6 +27,9 @@ def pyplot():
 
 
 AXES = ("n", "e", "d")
+# figure margins (fractions of the figure): room for 6-character tick labels and the axis labels
+_ERROR_MARGINS = {"left": 0.12, "right": 0.98, "top": 0.94, "bottom": 0.07, "hspace": 0.08}
+_ML_MARGINS = {"left": 0.11, "right": 0.98, "top": 0.90, "bottom": 0.15}
 LABELS = {"n": "x (North)", "e": "y (East)", "d": "z (Down)"}
 
 
@@ -68,7 +71,9 @@ def error_figure(tr: dict, kind: str, title: str, zoom_alt: float | None = None,
     axs[0].legend(loc="upper right", fontsize=8)
     axs[-1].set_xlabel("time (s)")
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    # fixed margins, not tight_layout() and a tight bounding box: each of those is one more pass
+    # over every tick and label (the figures' main cost: 0.47 -> 0.30 CPU-s a figure, measured)
+    fig.subplots_adjust(**_ERROR_MARGINS)
     return fig
 
 
@@ -80,7 +85,7 @@ def ml_count_figure(image_alt, ml_counts, title="Number of detected MLs vs. alti
     ax.invert_xaxis()
     ax.grid(True, alpha=0.3)
     ax.set_title(title, fontsize=10)
-    fig.tight_layout()
+    fig.subplots_adjust(**_ML_MARGINS)
     return fig
 
 
@@ -112,10 +117,10 @@ def write_descent_figures(out: str | Path, tr: dict, phases=None, image_alt=None
         if name not in want:
             continue
         fig = error_figure(tr, kind, title, zoom, phases)
-        paths.append(savefig_atomic(fig, out / name))
+        paths.append(savefig_atomic(fig, out / name, tight=False))
         plt.close(fig)
     if ML_FIGURE in want:
         fig = ml_count_figure(image_alt, ml_counts)
-        paths.append(savefig_atomic(fig, out / ML_FIGURE))
+        paths.append(savefig_atomic(fig, out / ML_FIGURE, tight=False))
         plt.close(fig)
     return paths

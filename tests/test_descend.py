@@ -147,3 +147,42 @@ def test_map_registration_bias_shows_up_at_touchdown():
     biased = run_descent("short", "oracle", seed=3, cfg=DescendConfig(oracle=OracleConfig(map_bias_m=4.0)))["results"]
     assert _phase(biased, "touchdown")["pos_err"] > 1.0 > _phase(clean, "touchdown")["pos_err"]
     assert biased["nees"]["position"] > 10 * clean["nees"]["position"]
+
+
+def test_recorder_table_equals_the_row_by_row_form_bit_for_bit():
+    """The trajectory rows computed at once (``TrajectoryRecorder.table``) are the bits of the row-by-row
+    form (``TrajectoryRecorder.errors`` and ``LocalFrame.to_ned`` per row, as before), on random states."""
+    from types import SimpleNamespace
+
+    from sim import quaternion as Q
+    from sim.frames import LocalFrame
+    from sim.planet import EARTH
+    from studies.descend import TrajectoryRecorder
+
+    rng = np.random.default_rng(7)
+    local = LocalFrame.at(EARTH, 0.3, -1.1)
+    world = SimpleNamespace(local=local)
+    K, n = 40, 27
+    t = 100.0 + 0.02 * np.arange(K)
+    truth = SimpleNamespace(q_GtoB=Q.normalize(rng.standard_normal((K, 4))),
+                            v_BinG=rng.standard_normal((K, 3)) * 20,
+                            p_BinG=local.p_origin_inG + rng.standard_normal((K, 3)) * 3000,
+                            alt=rng.uniform(0, 4000, K))
+    rec, expect = TrajectoryRecorder(world), []
+    for k in range(0, K, 3):
+        x = np.concatenate([Q.normalize(rng.standard_normal(4)), rng.standard_normal(12)])
+        A = rng.standard_normal((n, n))
+        ekf = SimpleNamespace(state=SimpleNamespace(x=x, P=A @ A.T + n * np.eye(n)))
+        ekf.P = ekf.state.P
+        rec.record(ekf, k)
+        st = SimpleNamespace(t=t[k], q_GtoB=truth.q_GtoB[k], v_BinG=truth.v_BinG[k], p_BinG=truth.p_BinG[k],
+                             alt=truth.alt[k])
+        e = rec.errors(ekf, st)
+        true_p = local.to_ned(np.asarray(st.p_BinG)[None, :])[0]
+        true_v = local.R_GtoN @ np.asarray(st.v_BinG)
+        expect.append(np.concatenate([[float(st.t), float(st.alt)], true_p, true_p + e["p"], true_v, true_v + e["v"],
+                                      e["sig3_p"], e["sig3_v"], np.degrees(e["att"]), np.degrees(e["sig3_att"]),
+                                      e["nees"]]))
+    got = rec.table(truth, t)
+    assert got.shape == (len(expect), len(TRAJECTORY_COLUMNS))
+    assert np.array_equal(got.view(np.uint64), np.array(expect).view(np.uint64))
