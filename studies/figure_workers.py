@@ -1,6 +1,6 @@
 """Descent figures drawn by worker processes, off a single landing's critical path.
 
-``visinav descend`` (one run) spends ~1.2 s importing matplotlib and ~3 s drawing its five
+``visinav descend`` (one run) spends ~1.2 s importing matplotlib and ~1 s drawing its five
 figures after the landing, on one core. :class:`FigureWorkers` starts two processes when the
 landing starts: they import matplotlib (and warm its fonts) while the landing flies, then each
 draws its share of the figures with :func:`studies.plots.write_descent_figures`, the same code as
