@@ -42,17 +42,27 @@ def _find_setters() -> list:
     return fns
 
 
-@contextmanager
-def single_threaded_blas():
-    """Run the block with one BLAS thread on the calling thread; restores the previous count."""
+def _all_setters() -> list:
     global _setters
     if _setters is None:
         import numpy.linalg  # noqa: F401  (make sure both copies are loaded before scanning)
         import scipy.linalg  # noqa: F401
         _setters = _find_setters()
-    prev = [f(1) for f in _setters]
+    return _setters
+
+
+@contextmanager
+def blas_threads_local(n: int):
+    """Run the block with ``n`` (>= 1) BLAS threads on the calling thread; restores the previous count."""
+    setters = _all_setters()
+    prev = [f(int(n)) for f in setters]
     try:
         yield
     finally:
-        for f, p in zip(_setters, prev):
+        for f, p in zip(setters, prev):
             f(max(int(p), 1))
+
+
+def single_threaded_blas():
+    """Run the block with one BLAS thread on the calling thread; restores the previous count."""
+    return blas_threads_local(1)

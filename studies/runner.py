@@ -13,6 +13,15 @@ Keys name what defines a run: :func:`run_key` derives them from a label and a ha
 two configurations never share a result file. Paths inside tasks and results are relative to
 the output directory (the task function gets it as ``task["root"]``), so a study moved or
 resumed from another working directory still finds its files.
+
+Workers start warm: inside :func:`keep_workers` every :func:`run_tasks` call runs on the same
+workers (one local process pool, one Dask client per scheduler), and each worker process runs a
+``warm`` function once when it starts (a pool initializer locally, a Dask worker plugin on a
+cluster, :mod:`studies.dask_worker`). A study's phases then pay process start-up, imports and
+numba kernel loading once per worker process, not once per phase, and a worker keeps its
+per-process caches (the worlds of :func:`sim.load_world`) from one phase to the next. Every run's
+BLAS calls use ``VISINAV_BLAS_THREADS`` threads (default 1) on the task's own thread, wherever it
+runs (:func:`_call`).
 """
 
 from __future__ import annotations
@@ -27,6 +36,7 @@ import threading
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable
 
@@ -176,11 +186,78 @@ def _safe_key(key: str) -> str:
     return key
 
 
+def blas_threads() -> int:
+    """BLAS threads per run: ``VISINAV_BLAS_THREADS`` (default 1; see :mod:`studies.cli`)."""
+    try:
+        return max(1, int(os.environ.get("VISINAV_BLAS_THREADS", "1")))
+    except ValueError:
+        return 1
+
+
+@contextmanager
+def _task_blas():
+    # A Dask worker runs tasks on threads of a process whose BLAS was loaded before any setting of
+    # ours, so the count is set where the run executes: on its thread (estimator.blas).
+    from estimator.blas import blas_threads_local
+
+    with blas_threads_local(blas_threads()):
+        yield
+
+
+class _Kept:
+    """The workers :func:`keep_workers` keeps: a local pool (and its size) and Dask clients."""
+
+    def __init__(self, warm):
+        self.warm, self.pool, self.size, self.clients = warm, None, 0, {}
+
+    def close(self, wait: bool = True):
+        if self.pool is not None:
+            self.pool.shutdown(wait=wait, cancel_futures=not wait)
+            self.pool = None
+        for c in self.clients.values():
+            c.close()
+        self.clients = {}
+
+
+_kept: _Kept | None = None
+
+
+@contextmanager
+def keep_workers(warm: Callable[[], None] | None = None):
+    """Run every :func:`run_tasks` call inside the block on the same, warm workers.
+
+    Parameters
+    ----------
+    warm : callable or None, picklable (a module-level function)
+        Run once in each worker process when it starts (imports, kernels), before its first
+        task. Locally it is the pool's initializer; on Dask a worker plugin (it also runs on
+        workers that join later).
+
+    A nested block uses the outer block's workers. The workers are shut down when the block ends.
+    """
+    global _kept
+    if _kept is not None:
+        yield
+        return
+    _kept = _Kept(warm)
+    try:
+        yield
+    finally:
+        k, _kept = _kept, None
+        k.close()
+
+
+def _warm_worker(warm):
+    if warm is not None:
+        warm()
+
+
 def _call(fn, task, root=None):
     """Run one task; never raises (the error travels back as a record). ``root`` (the output
     directory, absolute) is handed to ``fn`` as ``task["root"]`` but not recorded."""
     try:
-        result = fn(task if root is None else {**task, "root": root})
+        with _task_blas():
+            result = fn(task if root is None else {**task, "root": root})
         return {"key": task["key"], "ok": True, "task": task, "result": result}
     except Exception as exc:  # noqa: BLE001 - recorded, reported, not lost
         return {"key": task["key"], "ok": False, "task": task,
@@ -250,7 +327,9 @@ def run_tasks(fn: Callable[[dict], dict], tasks: list[dict], out: str | Path | N
                 for t in todo:
                     keep(_call(fn, t, root))
             else:
-                _run_local(fn, todo, min(workers or os.cpu_count() or 1, len(todo)), keep, root)
+                # kept workers serve later calls too: their pool has the full size
+                n = workers or os.cpu_count() or 1
+                _run_local(fn, todo, n if _kept is not None else min(n, len(todo)), keep, root)
     finally:
         if bar is not None:
             bar.close()
@@ -264,10 +343,21 @@ def _run_local(fn, todo, workers, keep, root=None):
     """The tasks on a pool of ``workers`` spawned processes. Ctrl-C or SIGTERM stops the workers
     too (a worker would otherwise finish its descent, minutes, after its parent was gone); the
     results kept so far stay, and the same command resumes."""
-    ctx = mp.get_context("spawn")  # numba's worker threads and fork do not mix
     main = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGTERM, raise_terminated) if main else None
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    kept = _kept
+    if kept is not None and kept.pool is not None and kept.size != workers:
+        kept.pool.shutdown()
+        kept.pool = None
+    if kept is not None and kept.pool is not None:
+        pool = kept.pool
+    else:
+        ctx = mp.get_context("spawn")  # numba's worker threads and fork do not mix
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_warm_worker,
+                                   initargs=(kept.warm if kept is not None else None,))
+        if kept is not None:
+            kept.pool, kept.size = pool, workers
+    broken = False
     try:
         futs = {pool.submit(_call, fn, t, root): t for t in todo}
         for f in as_completed(futs):
@@ -276,6 +366,7 @@ def _run_local(fn, todo, workers, keep, root=None):
             except BrokenProcessPool:
                 # a worker killed (OOM killer, kill -9): the run is recorded as failed with its
                 # task, the others' results stay; a broken pool fails the runs still pending too
+                broken = True
                 t = futs[f]
                 rec = {"key": t["key"], "ok": False, "task": t,
                        "error": "worker process died (killed, or out of memory) during this run or one beside "
@@ -285,9 +376,14 @@ def _run_local(fn, todo, workers, keep, root=None):
         for proc in list((getattr(pool, "_processes", None) or {}).values()):
             proc.terminate()
         pool.shutdown(wait=False, cancel_futures=True)
+        if kept is not None:
+            kept.pool = None
         raise
     else:
-        pool.shutdown()
+        if kept is None or broken:  # a broken pool runs nothing more: the next call starts a new one
+            pool.shutdown()
+            if kept is not None:
+                kept.pool = None
     finally:
         if main:
             signal.signal(signal.SIGTERM, old)
@@ -298,17 +394,25 @@ def _run_dask(fn, todo, scheduler, keep, root=None):
         from dask.distributed import Client, as_completed as dask_completed
     except ImportError:
         raise RunnerError("--scheduler needs dask.distributed: pip install 'visinav-workbench[cluster]'") from None
+    from .dask_worker import register_warm
+
+    kept = _kept
     own = not hasattr(scheduler, "submit")
-    try:
-        client = Client(scheduler, timeout=10) if own else scheduler
-    except (OSError, TimeoutError) as exc:
-        raise RunnerError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+    client = kept.clients.get(scheduler) if (kept is not None and own) else None
+    if client is None:
+        try:
+            client = Client(scheduler, timeout=10) if own else scheduler
+        except (OSError, TimeoutError) as exc:
+            raise RunnerError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+        register_warm(client, kept.warm if kept is not None else None)
+        if kept is not None and own:
+            kept.clients[scheduler] = client
     try:
         futs = [client.submit(_call, fn, t, root, key=f"visinav-{t['key']}", pure=False) for t in todo]
         for f in dask_completed(futs):
             keep(f.result())
     finally:
-        if own:
+        if own and (kept is None or kept.clients.get(scheduler) is not client):
             client.close()
 
 

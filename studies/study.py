@@ -32,7 +32,7 @@ import numpy as np
 from fixedpoint.settings import to_dict
 
 from .io import write_json_atomic
-from .runner import run_tasks
+from .runner import keep_workers, run_tasks
 from .study_config import DesignSpec, StudyConfig, design_spec, rate_overrides
 
 SCHEMA = "visinav-study/1"
@@ -273,8 +273,7 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
     import sim
 
     from .io import open_run_dir
-    from .montecarlo import result_path
-    from .runner import claim_out, file_digest, run_key
+    from .runner import claim_out
 
     log = log or (lambda m: print(m, file=sys.stderr))
     out = Path(out)
@@ -288,6 +287,29 @@ def run_study(cfg: StudyConfig, out, *, scheduler=None, workers=None, progress: 
     claim_out(out, "identity.json", ident, "study")
     write_json_atomic(out / "study.json", {"schema": SCHEMA, "config": _config_dict(cfg)})
     workers = workers or cfg.workers
+    # the three phases' runs on the same warm workers (one process start-up, import and kernel
+    # load per worker; the worlds stay in their caches), shut down when the study ends
+    with keep_workers(warm_worker):
+        return _run_phases(cfg, out, t0, specs, hw, imu_hz, workers, scheduler, progress, log)
+
+
+def warm_worker() -> None:
+    """Import, once per worker process, what every study run uses (the simulator, the filter,
+    the front end's stages and their numba kernels' modules, matplotlib's file backend)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import estimator  # noqa: F401
+    import frontend.pipeline  # noqa: F401
+    import sim  # noqa: F401
+
+    from . import conditions, landing  # noqa: F401
+
+
+def _run_phases(cfg, out, t0, specs, hw, imu_hz, workers, scheduler, progress, log) -> dict:
+    from .montecarlo import result_path
+    from .runner import file_digest, run_key
+
     base_sha = {n: file_digest(s.base) for n, s in specs.items()}
     keys: dict[str, str] = {}  # readable label -> run key (label + hash of the task)
 

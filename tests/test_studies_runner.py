@@ -1,6 +1,7 @@
 """The task runner: parallel, results kept as they finish, failures recorded, resume, Dask."""
 
 import json
+import os
 
 import pytest
 
@@ -95,3 +96,50 @@ def test_sigterm_stops_the_local_workers_too(tmp_path):
     while time.time() < deadline and any(_alive(p) for p in pids):
         time.sleep(0.2)
     assert not any(_alive(p) for p in pids)
+
+
+_WARMED = 0  # how often warm_mark ran in this process
+
+
+def warm_mark():
+    global _WARMED
+    _WARMED += 1
+
+
+def pid_and_warm(task):
+    import os
+
+    return {"pid": os.getpid(), "warmed": _WARMED}
+
+
+def test_keep_workers_keeps_warm_processes_across_calls(tmp_path):
+    """Inside keep_workers, the calls of a study's phases run on one pool whose processes each
+    ran the warm function once, before their first task; outside, each call starts cold."""
+    from studies.runner import keep_workers
+
+    tasks = lambda p: [{"key": f"{p}{i}", "x": i} for i in range(6)]  # noqa: E731
+    with keep_workers(warm_mark):
+        first = run_tasks(pid_and_warm, tasks("a"), tmp_path / "1", workers=2, progress=False)
+        second = run_tasks(pid_and_warm, tasks("b"), tmp_path / "2", workers=2, progress=False)
+    pids = {r["result"]["pid"] for r in first + second}
+    assert len(pids) <= 2 and os.getpid() not in pids
+    assert {r["result"]["pid"] for r in second} <= {r["result"]["pid"] for r in first}
+    assert {r["result"]["warmed"] for r in first + second} == {1}
+    cold = run_tasks(pid_and_warm, tasks("c"), tmp_path / "3", workers=2, progress=False)
+    assert {r["result"]["warmed"] for r in cold} == {0}
+    assert not {r["result"]["pid"] for r in cold} & pids  # that pool was shut down with the block
+
+
+def test_keep_workers_warms_dask_workers(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    from studies.runner import keep_workers
+
+    global _WARMED
+    _WARMED = 0
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        with keep_workers(warm_mark):
+            recs = run_tasks(pid_and_warm, [{"key": f"k{i}", "x": i} for i in range(4)], tmp_path,
+                             scheduler=client, progress=False)
+    # in-process workers share this module: the plugin ran once per worker, before the tasks
+    assert {r["result"]["warmed"] for r in recs} == {2}
