@@ -77,26 +77,23 @@ l2 error after stage s obeys ||e_s|| <= 2**-k_s sqrt2 ((1 + eps) ||e_{s-1}|| + e
 + delta sqrt(2N), since an exact radix-2 stage is sqrt 2 times a unitary map (x_s: the exact,
 equally scaled signal). The measured error is 10-30 % of this bound in every mode.
 
-**Execution.** Transforms of at least :data:`PARALLEL_MIN_SAMPLES` samples run on
-``numba.get_num_threads()`` threads (:func:`run_blocks`); the bits do not depend on it.
+**Execution.** A transform's passes run through :func:`hdl_models.parallel.run`, on one thread
+per :data:`SAMPLES_PER_THREAD` samples up to the setting (``NUMBA_NUM_THREADS``); the bits do not
+depend on it.
 """
 
 from __future__ import annotations
 
-import contextlib
 import functools
-import itertools
-import threading
-from concurrent.futures import ThreadPoolExecutor
 
-import numba
 import numpy as np
 
 from fixedpoint import Format, Overflow, Rounding, quantize
+from fixedpoint.threads import threads_for
 
 from . import fft2d_kernels as K2
 from . import fft_kernels as K
-from . import scratch
+from . import parallel, scratch
 from .contracts.fft import (FFTArch, FFTConfig, FFTError, FFTResult, FFTScaling, check_cfg, check_input,
                              check_inverse, check_values)
 
@@ -224,69 +221,10 @@ def _raise_if_out_of_range(counts: np.ndarray, re, im, cfg: FFTConfig) -> None:
         raise FFTError(f"fft input does not fit {cfg.input}")  # pragma: no cover
 
 
-#: Below this many samples a call runs on the calling thread alone: handing work to another thread
-#: costs more than a small FFT takes, and far more when another process holds the other core.
-PARALLEL_MIN_SAMPLES = 1 << 17
-#: Chunks per worker of a parallel pass (dynamic scheduling: a worker a neighbour's process slows
-#: down simply takes fewer chunks).
-_CHUNKS_PER_WORKER = 8
-_POOL: ThreadPoolExecutor | None = None
-_POOL_LOCK = threading.Lock()
-
-
-def _pool(workers: int) -> ThreadPoolExecutor:
-    global _POOL
-    with _POOL_LOCK:
-        if _POOL is None or _POOL._max_workers < workers:
-            _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="hdl-fft")
-        return _POOL
-
-
-def run_blocks(fn, n_items: int, *args, samples: int | None = None) -> None:
-    """Run ``fn(lo, hi, *args)`` over [0, n_items) in dynamically scheduled chunks, on the calling
-    thread plus ``numba.get_num_threads() - 1`` pool threads (``fn`` is a ``nogil`` kernel writing
-    disjoint outputs). Serial below :data:`PARALLEL_MIN_SAMPLES` samples or with one thread.
-
-    Threads that block when idle, rather than numba's spinning parallel regions: the machine's two
-    cores are shared, and a region that waits for a descheduled thread made 2 threads slower than 1.
-    The thread count is the setting's (``NUMBA_NUM_THREADS``, ``numba.set_num_threads``; a study
-    worker runs with one), never a guess from the machine's load, so that a call's time does not
-    depend on what else runs. The bits never depend on the thread count.
-    """
-    workers = numba.get_num_threads()
-    if workers <= 1 or n_items <= 1 or (samples is not None and samples < PARALLEL_MIN_SAMPLES):
-        if n_items:
-            fn(0, n_items, *args)
-        return
-    nchunks = min(n_items, _CHUNKS_PER_WORKER * workers)
-    counter = itertools.count()
-
-    def work():
-        while True:
-            i = next(counter)  # atomic under the GIL
-            if i >= nchunks:
-                return
-            fn(i * n_items // nchunks, (i + 1) * n_items // nchunks, *args)
-
-    futures = [_pool(workers - 1).submit(work) for _ in range(workers - 1)]
-    work()
-    for f in futures:
-        f.result()
-
-
-@contextlib.contextmanager
-def serial_below(samples: int):
-    """Run numba's parallel kernels (e.g. fixedpoint's) on one thread inside the block when
-    ``samples`` is small."""
-    if samples >= PARALLEL_MIN_SAMPLES or numba.get_num_threads() == 1:
-        yield
-        return
-    old = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(old)
+#: Samples of a transform that pay for a thread (:func:`hdl_models.parallel.run`): handing work
+#: to another thread costs more than a small FFT takes, and far more when another process holds
+#: the other core; below 2**17 samples a transform runs on the calling thread alone.
+SAMPLES_PER_THREAD = 1 << 16
 
 
 def _align_args(sa: np.ndarray, rnd: int):
@@ -311,10 +249,10 @@ def _run_pass(re2d, im2d, cfg: FFTConfig, w: int, sched, inverse: bool):
     counts = np.zeros(nf, np.int64)
     totals = np.zeros(nf, np.int64)
     shifts = np.zeros((nf, m), np.int64)
-    run_blocks(K.frames_block, nf, re2d, im2d, _storage(cfg.scaling, w, m), m, _zs(m), rev, cwr, cwi, twr, twi,
-               cfg.twiddle_width - 1,
-               _MODE[cfg.scaling], np.asarray(sched, dtype=np.int64), w, int(cfg.rounding),
-               int(cfg.overflow), counts, totals, shifts, samples=re2d.size)
+    parallel.run(K.frames_block, nf, re2d, im2d, _storage(cfg.scaling, w, m), m, _zs(m), rev, cwr, cwi, twr, twi,
+                 cfg.twiddle_width - 1,
+                 _MODE[cfg.scaling], np.asarray(sched, dtype=np.int64), w, int(cfg.rounding),
+                 int(cfg.overflow), counts, totals, shifts, per_thread=SAMPLES_PER_THREAD, work=re2d.size)
     return counts, totals, shifts
 
 
@@ -336,7 +274,7 @@ def fft(re, im, cfg: FFTConfig, inverse: bool = False) -> FFTResult:
     FFTResult with raw int64 outputs in ``cfg.output_format(1)``; ``exponent`` and ``overflow``
     have the batch shape, ``stage_shifts`` [..., m].
     """
-    with serial_below(int(np.size(re))):
+    with threads_for(int(np.size(re)), SAMPLES_PER_THREAD):
         return _fft(re, im, cfg, inverse)
 
 
@@ -358,7 +296,7 @@ def fft2(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = False) 
     FFTResult with raw int64 outputs in ``cfg.output_format(2)``, natural order [..., N, N];
     ``exponent`` (E_1 + E_2) and ``overflow`` per frame; row/column exponents and stage shifts.
     """
-    with serial_below(int(np.size(re))):
+    with threads_for(int(np.size(re)), SAMPLES_PER_THREAD):
         return fft2_core(re, im, cfg, inverse, trace=trace)
 
 
@@ -432,9 +370,9 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
     ct = np.zeros(nf * n, np.int64)
     t1 = np.zeros(nf * n, np.int64)
     s1 = np.zeros((nf * n, m), np.int64)
-    run_blocks(K2.row_block, nf * (n // min(K2.G, n)), x3r, x3i, mr, mi, yr, yi, trace, _storage(cfg.scaling, cfg.input.word, m), m,
-               zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.row_schedule(), np.int64), cfg.input.word, rnd,
-               ovf, d, cfg.transpose_width, c1, ct, t1, s1, samples=nf * n * n)
+    parallel.run(K2.row_block, nf * (n // min(K2.G, n)), x3r, x3i, mr, mi, yr, yi, trace,
+                 _storage(cfg.scaling, cfg.input.word, m), m, zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.row_schedule(), np.int64), cfg.input.word, rnd,
+                 ovf, d, cfg.transpose_width, c1, ct, t1, s1, per_thread=SAMPLES_PER_THREAD, work=nf * n * n)
     _raise_if_out_of_range(c1, xr, xi, cfg)
     er = (t1 if bfp else np.zeros_like(t1)).reshape(nf, n)
     e1 = er.max(axis=1) if n else np.zeros(nf, np.int64)
@@ -445,9 +383,9 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
     c2 = np.zeros(nf * n, np.int64)
     t2 = np.zeros(nf * n, np.int64)
     s2 = np.zeros((nf * n, m), np.int64)
-    run_blocks(K2.col_block, nf * (n // B), mr, mi, zr, zi, ur, ui, trace, *_align_args(e1[:, None] - er, rnd),
-               cproto, m, zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.column_schedule(), np.int64),
-               cfg.transpose_width, rnd, ovf, c2, t2, s2, samples=nf * n * n)
+    parallel.run(K2.col_block, nf * (n // B), mr, mi, zr, zi, ur, ui, trace, *_align_args(e1[:, None] - er, rnd),
+                 cproto, m, zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.column_schedule(), np.int64),
+                 cfg.transpose_width, rnd, ovf, c2, t2, s2, per_thread=SAMPLES_PER_THREAD, work=nf * n * n)
     scratch.give_back(mr, mi)
     ec = (t2 if bfp else np.zeros_like(t2)).reshape(nf, n)
     e2 = ec.max(axis=1) if n else np.zeros(nf, np.int64)
@@ -456,7 +394,8 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
         raise AssertionError("int32 outputs of a wider format")  # pragma: no cover
     outr = np.empty((nf, n, n), out_dtype)
     outi = np.empty((0, 0, 0) if real_only else (nf, n, n), out_dtype)
-    run_blocks(K2.align_block, nf * n, zr, zi, outr, outi, *_align_args(e2[:, None] - ec, rnd), samples=nf * n * n)
+    parallel.run(K2.align_block, nf * n, zr, zi, outr, outi, *_align_args(e2[:, None] - ec, rnd),
+                 per_thread=SAMPLES_PER_THREAD, work=nf * n * n)
     scratch.give_back(zr, zi)
     tr = {}
     if trace:

@@ -70,9 +70,11 @@ from __future__ import annotations
 import numpy as np
 
 from fixedpoint import Format, Overflow, requantize
+from fixedpoint.threads import threads_for
 
 from . import fft_match_kernels as MK
-from .fft import FFTResult, fft2, fft2_core, run_blocks, serial_below
+from . import parallel
+from .fft import SAMPLES_PER_THREAD, FFTResult, fft2, fft2_core
 from .contracts.fft_match import (FFTError, FFTMatchConfig, FFTMatchResult, MapSpectrum, check_cfg, check_images,
                                   check_map, check_template, map_digest, match_inputs)
 from .fft_config import FFTConfig
@@ -129,7 +131,7 @@ def map_spectrum(map_u8, cfg: FFTMatchConfig) -> MapSpectrum:
     MapSpectrum (raw integers).
     """
     cfg = check_cfg(cfg)
-    with serial_below(cfg.map_size ** 2):
+    with threads_for(cfg.map_size ** 2, SAMPLES_PER_THREAD):
         return _map_spectrum(check_map(map_u8, cfg), cfg)
 
 
@@ -147,8 +149,8 @@ def _map_spectrum(I: np.ndarray, cfg: FFTMatchConfig) -> MapSpectrum:
     A = n * Q - S * S
     y = np.empty_like(A)
     e = np.empty_like(A)
-    run_blocks(MK.rsqrt_block, A.size, A.reshape(-1), cfg.rsqrt_mantissa_bits, cfg.rsqrt_bits, y.reshape(-1),
-               e.reshape(-1), samples=M * M)
+    parallel.run(MK.rsqrt_block, A.size, A.reshape(-1), cfg.rsqrt_mantissa_bits, cfg.rsqrt_bits, y.reshape(-1),
+                 e.reshape(-1), work=M * M, per_thread=SAMPLES_PER_THREAD)
     status = {"overflow": {"map_fft": int(spec.overflow)}, "exponent": {"map": int(spec.exponent)},
               "flat_windows": int(np.count_nonzero(A == 0))}
     return MapSpectrum(spec.re, spec.im, spec.fmt, int(spec.exponent), mean, S, A, y, e, cfg, map_digest(I), status)
@@ -176,7 +178,7 @@ def fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum: MapSpectru
     surface [M-T+1, M-T+1], status.
     """
     cfg = check_cfg(cfg)
-    with serial_below(cfg.map_size ** 2):
+    with threads_for(cfg.map_size ** 2, SAMPLES_PER_THREAD):
         return _fft_match(template_u8, map_u8, cfg, map_spectrum, trace)
 
 
@@ -199,7 +201,7 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     narrow = not trace and fc.output_format(2).word <= 32
     rows = None if trace else t
     frame = np.zeros((M if trace else t, M), np.int64)
-    with serial_below(t * t):  # (a parallel region for a template's samples costs more than it saves)
+    with threads_for(t * t, SAMPLES_PER_THREAD):  # (waking threads for a template costs more than it saves)
         frame[:t, :t] = _to_fft_input(Tm - mu_t, fc, cfg.rounding)
     ft = fft2_core(frame, np.zeros_like(frame), fc, out_dtype=np.int32 if narrow else np.int64, raw=True, rows=rows)
     y_t, e_t = (int(v) for v in _rsqrt_scalar(a_t, cfg))
@@ -207,13 +209,14 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     # 7. cross power, block normalized into the FFT's input word
     spec = (ft.re.reshape(-1), ft.im.reshape(-1), ms.re.reshape(-1), ms.im.reshape(-1))
     orm = np.empty(M, np.int64)  # one entry per row
-    run_blocks(MK.cross_or_block, M, *spec, M, orm, samples=M * M)
+    parallel.run(MK.cross_or_block, M, *spec, M, orm, work=M * M, per_thread=SAMPLES_PER_THREAD)
     s_p = MK.cross_shift(int(np.bitwise_or.reduce(orm)), w)
     pdt = np.int32 if not trace and w <= 32 else np.int64
     pr = np.empty(M * M, pdt)
     pi = np.empty(M * M, pdt)
     cnt = np.empty(M, np.int64)
-    run_blocks(MK.normalize_block, M, *spec, s_p, w, int(cfg.rounding), M, pr, pi, cnt, samples=M * M)
+    parallel.run(MK.normalize_block, M, *spec, s_p, w, int(cfg.rounding), M, pr, pi, cnt, work=M * M,
+                 per_thread=SAMPLES_PER_THREAD)
     ov_p = int(cnt.sum())
     # 8. inverse FFT
     pr = pr.reshape(M, M)
@@ -230,9 +233,9 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     counts = np.zeros((K, 2), np.int64)
     row_max = np.empty(K, np.int64)
     row_arg = np.empty(K, np.int64)
-    run_blocks(MK.scores_block, K, corr.re, -E, cfmt.word, n, r, ms.box_sum, ms.rsqrt_y, ms.rsqrt_e, y_t, e_t,
-               cfg.rsqrt_mantissa_bits, cfg.rsqrt_bits, cfg.score.frac, cfg.score.word, int(cfg.rounding),
-               c_int, b, sc, counts, row_max, row_arg, samples=M * M)
+    parallel.run(MK.scores_block, K, corr.re, -E, cfmt.word, n, r, ms.box_sum, ms.rsqrt_y, ms.rsqrt_e, y_t, e_t,
+                 cfg.rsqrt_mantissa_bits, cfg.rsqrt_bits, cfg.score.frac, cfg.score.word, int(cfg.rounding),
+                 c_int, b, sc, counts, row_max, row_arg, work=M * M, per_thread=SAMPLES_PER_THREAD)
     ov_c, ov_s = (int(v) for v in counts.sum(axis=0))
     row, col, peak, second, found = MK.peaks_rows(sc, row_max, row_arg, cfg.exclusion_radius)
     status = {

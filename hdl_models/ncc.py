@@ -46,12 +46,12 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from fixedpoint import Rounding
 from fixedpoint.kernels import fit
-from fixedpoint.threads import threads_for
 
+from . import parallel
 from .contracts.ncc import (CASE_COUNTS, MAX_SUM, NCCConfig, NCCError, NCCResult, Subpixel, assemble_result,
                             check_cfg, check_inputs, exact_bits)
 from .shared_kernels import box_sum, integral_images, msb, requant_signed, shift_round_call
@@ -323,13 +323,13 @@ def _kernel(key: tuple):
                 u = shift_round_call(m[j] * t, F, rround)
                 y[j] = shift_round_call(yy * (three - u), F + 1, rround)
 
-    @njit(cache=True, parallel=True)
-    def kernel(T, Wd, acc_proto, score, peak, sub, pscore, counts, sums_case, sums_pos, keep):
+    @njit(cache=True, nogil=True)
+    def kernel(lo, hi, T, Wd, acc_proto, score, peak, sub, pscore, counts, sums_case, sums_pos, keep):
         N, th, tw = T.shape
         wh, ww = Wd.shape[1], Wd.shape[2]
         r1, r2 = wh - th + 1, ww - tw + 1
         n = th * tw
-        for k in prange(N):
+        for k in range(lo, hi):  # templates [lo, hi) (hdl_models.parallel.run)
             t = T[k]
             w = Wd[k]
             # template sums and its normalization, once per template
@@ -431,7 +431,7 @@ def ncc(templates_u8, windows_u8, cfg: NCCConfig | None = None, *, keep_sums: bo
     counts = np.zeros((N, len(CASE_COUNTS)), np.int64)
     sums_case = np.zeros((N, 3) if keep_sums else (1, 3), np.int64)
     sums_pos = np.zeros((N, 5, r1, r2) if keep_sums else (1, 5, 1, 1), np.int64)
-    with threads_for(N * r1 * r2 * n, MACS_PER_THREAD):
-        _kernel(_key(cfg))(t, w, acc_proto, score, peak, sub, pscore, counts, sums_case, sums_pos, keep_sums)
+    parallel.run(_kernel(_key(cfg)), N, t, w, acc_proto, score, peak, sub, pscore, counts, sums_case, sums_pos,
+                 keep_sums, work=N * r1 * r2 * n, per_thread=MACS_PER_THREAD)
     return assemble_result(score, peak, sub, pscore, counts, sums_case, sums_pos, keep_sums, single,
                    cfg.score_fmt, cfg.subpixel_fmt)

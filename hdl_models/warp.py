@@ -97,7 +97,7 @@ The model returns :class:`WarpResult`: the data (raw int64 in their formats) and
 receives, the status it returns); :mod:`hdl_models.warp_spec` holds the spec rows, the readable
 row kernels that mirror the datapath above; :mod:`hdl_models.warp_fast` the tuned rows (the same
 bits) and the per-configuration kernels; :mod:`hdl_models.warp_recip` the divider and
-:mod:`hdl_models.warp_threads` the work pool.
+:mod:`hdl_models.parallel` runs its rows.
 """
 
 from __future__ import annotations
@@ -109,7 +109,7 @@ from fixedpoint.threads import threads_for
 
 from .contracts.warp import (Mapping, WarpConfig, WarpError, WarpResult, WeightTable, broadcast_warps, check_cfg,
                              check_flag, check_out_shape, check_source, normalize_homography, output_corners)
-from .warp_fast import chunks, kernels, run_framed
+from .warp_fast import kernels, run_framed
 from .warp_recip import lut_for
 from .warp_spec import kernel_key, table_kernel
 
@@ -297,8 +297,7 @@ def interpolate(src_u8, coords_raw, cfg: WarpConfig | None = None) -> tuple[np.n
         srcb = src[None]
     dst = np.empty(c.shape[:-1], dtype=np.uint8)
     counts = np.zeros((dst.shape[0] * dst.shape[1], len(_COUNT_NAMES)), dtype=np.int64)
-    with threads_for(dst.size, PIXELS_PER_THREAD):
-        run_framed(kernels(kernel_key(cfg))[1], srcb, cfg, (src_of, c, dst, counts), chunks(dst))
+    run_framed(kernels(kernel_key(cfg))[1], srcb, cfg, (src_of, c, dst, counts), dst, PIXELS_PER_THREAD)
     border = counts[:, _C_BORDER].reshape(dst.shape[0], dst.shape[1]).sum(axis=1)
     if single:
         return dst[0], np.asarray(border[0])
@@ -342,9 +341,8 @@ def warp_raw(src_u8, H_raw, out_shape, cfg: WarpConfig | None = None, *, keep_co
     dst = np.empty((n, ty, tx), dtype=np.uint8)  # (u8.0; the coordinates in cfg.coord_dtype)
     coords = np.empty((n if check_flag(keep_coords, "keep_coords") else 0, ty, tx, 2), dtype=cfg.coord_dtype)
     counts = np.zeros((n * ty, len(_COUNT_NAMES)), dtype=np.int64)
-    with threads_for(dst.size, PIXELS_PER_THREAD):
-        run_framed(kernels(kernel_key(cfg))[0], srcb, cfg, (src_of, np.ascontiguousarray(hb), lut_for(cfg.recip), dst,
-                                                        coords, counts), chunks(dst))
+    run_framed(kernels(kernel_key(cfg))[0], srcb, cfg,
+               (src_of, np.ascontiguousarray(hb), lut_for(cfg.recip), dst, coords, counts), dst, PIXELS_PER_THREAD)
     return _result(dst, coords if keep_coords else None, hb, cfg, counts, single)
 
 

@@ -5,8 +5,8 @@ The same bits as the spec rows of :mod:`hdl_models.warp_spec` (the datapath of
 tap loads, one vector pass for the interpolation, 32-bit products and lanes where the
 configuration's bounds allow them. A row whose precondition fails (a saturating register, a
 change of binade of w along the row, an output beyond 8 bits) falls back to the spec rows.
-:func:`kernels` makes a configuration's two kernels, which claim rows through
-:mod:`hdl_models.warp_threads`.
+:func:`kernels` makes a configuration's two kernels, block kernels over output rows that
+:func:`run_framed` runs through :func:`hdl_models.parallel.run`.
 """
 
 from __future__ import annotations
@@ -16,16 +16,11 @@ import functools
 import numpy as np
 from numba import njit
 
-from . import scratch
+from . import parallel, scratch
 from .contracts.warp import WarpConfig
 from .shared_kernels import msb, shift_round_call
 from .warp_recip import recip_lut
 from .warp_spec import row_start, spec_rows, weights
-from .warp_threads import atomic_add, run_shared
-
-#: Output rows per chunk of work a thread claims (warp_threads.run_shared): the last chunk a
-#: thread finishes is what the other may wait for (4 rows of 1024 px: about 20 us).
-ROWS_PER_TASK = 4
 
 
 @njit(cache=True, inline="always")
@@ -40,21 +35,6 @@ def _tap_address(a, b, F, sx, sy, px):
 def _frame_dims(psrc):
     """(rows, cols, row pitch) of the sources framed by :func:`_padded`."""
     return psrc.shape[1] - 4, psrc.shape[2] - 4, psrc.shape[2]
-
-
-@njit(cache=True, inline="always")
-def _claim(ctl, nrows):
-    """Rows [lo, hi) of the next chunk of ROWS_PER_TASK rows this thread claims through ``ctl``
-    (see warp_threads.run_shared); lo >= hi once every chunk is claimed."""
-    lo = atomic_add(ctl, 0, 1) * ROWS_PER_TASK
-    return lo, min(nrows, lo + ROWS_PER_TASK)
-
-
-@njit(cache=True, inline="always")
-def _claim_next(ctl, nrows):
-    """Marks the chunk in hand done (``ctl[1]``) and claims the next (:func:`_claim`)."""
-    atomic_add(ctl, 1, 1)
-    return _claim(ctl, nrows)
 
 
 @njit(cache=True, inline="always")
@@ -182,19 +162,14 @@ def _padded(src: np.ndarray, value: int) -> np.ndarray:
     return out
 
 
-def run_framed(kernel, srcb: np.ndarray, cfg: WarpConfig, args: tuple, nchunks: int) -> None:
-    """``kernel(framed sources, *args)`` through :func:`warp_threads.run_shared`."""
+def run_framed(kernel, srcb: np.ndarray, cfg: WarpConfig, args: tuple, dst: np.ndarray, per_thread: float) -> None:
+    """``kernel(lo, hi, framed sources, *args)`` over the output rows of ``dst`` [n, rows, cols]
+    through :func:`hdl_models.parallel.run`, one thread per ``per_thread`` output pixels."""
     framed = _padded(srcb, cfg.border_value)
     try:
-        run_shared(kernel, (framed,) + args, nchunks)
+        parallel.run(kernel, dst.shape[0] * dst.shape[1], framed, *args, work=dst.size, per_thread=per_thread)
     finally:
         scratch.give_back(framed)
-
-
-def chunks(dst: np.ndarray) -> int:
-    """Work chunks of a kernel call: ROWS_PER_TASK output rows each."""
-    rows = dst.shape[0] * dst.shape[1]
-    return (rows + ROWS_PER_TASK - 1) // ROWS_PER_TASK
 
 
 @functools.lru_cache(maxsize=64)
@@ -424,48 +399,42 @@ def kernels(key: tuple):
         return nd, nb
 
     @njit(cache=True, nogil=True)
-    def warp_kernel(psrc, src_of, h, lut, dst, coords, counts, ctl):
-        """Warp rows in chunks of ROWS_PER_TASK claimed through ``ctl`` (see warp_threads.run_shared)."""
+    def warp_kernel(lo, hi, psrc, src_of, h, lut, dst, coords, counts):
+        """Warp output rows [lo, hi) of the batch (row g: warp g // ty, row g % ty)."""
         n, ty, tx = dst.shape
         sy, sx, px = _frame_dims(psrc)
         buf, taps, X32, Y32, I, T = _row_buffers(5, tx)
         keep = coords.shape[0] == n  # else the coordinates only pass through a row buffer
         cbuf = np.empty(2 * tx, coords.dtype)
-        lo, hi = _claim(ctl, n * ty)
-        while lo < hi:
-            for g in range(lo, hi):
-                k, y = divmod(g, ty)
-                crow = coords[k, y].reshape(-1) if keep else cbuf
-                ok, nn, nc = fast_coords_row(h[k], y, lut, crow, X32, Y32, buf[4], I, sx, sy, px)
-                nbad = 0
-                if not ok:
-                    X, Y = buf[0], buf[1]
-                    nn, nc, nbad = coords_row(h[k], y, lut, X, Y, buf[2], buf[3], buf[4])
-                    _stage_row(X, Y, X32, Y32, I, F, sx, sy, px)
-                    for x in range(tx):
-                        _put_xy(crow, x, X[x], Y[x], True)
-                nd, nb = interp_rows(psrc, src_of[k], X32, Y32, I, T, buf, taps, dst[k, y], crow, keep, sx, sy, px)
-                counts[g, 0] = nb
-                counts[g, 1] = nn
-                counts[g, 2] = nc
-                counts[g, 3] = nd
-                counts[g, 4] = nbad
-            lo, hi = _claim_next(ctl, n * ty)
+        for g in range(lo, hi):
+            k, y = divmod(g, ty)
+            crow = coords[k, y].reshape(-1) if keep else cbuf
+            ok, nn, nc = fast_coords_row(h[k], y, lut, crow, X32, Y32, buf[4], I, sx, sy, px)
+            nbad = 0
+            if not ok:
+                X, Y = buf[0], buf[1]
+                nn, nc, nbad = coords_row(h[k], y, lut, X, Y, buf[2], buf[3], buf[4])
+                _stage_row(X, Y, X32, Y32, I, F, sx, sy, px)
+                for x in range(tx):
+                    _put_xy(crow, x, X[x], Y[x], True)
+            nd, nb = interp_rows(psrc, src_of[k], X32, Y32, I, T, buf, taps, dst[k, y], crow, keep, sx, sy, px)
+            counts[g, 0] = nb
+            counts[g, 1] = nn
+            counts[g, 2] = nc
+            counts[g, 3] = nd
+            counts[g, 4] = nbad
 
     @njit(cache=True, nogil=True)
-    def interp_kernel(psrc, src_of, coords, dst, counts, ctl):
-        """Interpolate rows at given coordinates, in chunks claimed as :func:`warp_kernel` does."""
+    def interp_kernel(lo, hi, psrc, src_of, coords, dst, counts):
+        """Interpolate output rows [lo, hi) at given coordinates (rows numbered as in :func:`warp_kernel`)."""
         n, ty, tx = dst.shape
         sy, sx, px = _frame_dims(psrc)
         buf, taps, X32, Y32, I, T = _row_buffers(2, tx)
-        lo, hi = _claim(ctl, n * ty)
-        while lo < hi:
-            for g in range(lo, hi):
-                k, y = divmod(g, ty)
-                _stage_row(coords[k, y, :, 0], coords[k, y, :, 1], X32, Y32, I, F, sx, sy, px)
-                nd, nb = interp_rows(psrc, src_of[k], X32, Y32, I, T, buf, taps, dst[k, y], X32, False, sx, sy, px)
-                counts[g, 0] = nb
-                counts[g, 3] = nd
-            lo, hi = _claim_next(ctl, n * ty)
+        for g in range(lo, hi):
+            k, y = divmod(g, ty)
+            _stage_row(coords[k, y, :, 0], coords[k, y, :, 1], X32, Y32, I, F, sx, sy, px)
+            nd, nb = interp_rows(psrc, src_of[k], X32, Y32, I, T, buf, taps, dst[k, y], X32, False, sx, sy, px)
+            counts[g, 0] = nb
+            counts[g, 3] = nd
 
     return warp_kernel, interp_kernel
