@@ -28,8 +28,14 @@ How (and why this design, of the two the models had):
   warp's old pool claimed them inside the kernel through an LLVM atomic counter, which saves
   that call (some microseconds) per chunk but needs a claim loop in every kernel; and a generic
   jitted claim loop calling ``fn`` is not kept by numba's disk cache (a closure over, or an
-  argument of, dispatcher type is recompiled in every process). With a few chunks per thread the
-  call costs well under 1 % (measured: see the commit that made this module).
+  argument of, dispatcher type is recompiled in every process). A chunk's call costs about
+  1.3 us, under 1 % of a chunk of a call big enough for two threads.
+- Measured on this 2-core machine under load (about 9 runnable processes), one kernel of 1024
+  items on 2 threads, median of 150 interleaved calls: for 1.3 ms of serial work, the FFT's old
+  ``ThreadPoolExecutor`` pool 10.7 ms, the warp's atomic pool (4 items a chunk) 1.43 ms, this
+  runner 1.58 ms (64 chunks) and 4.1 ms (16 chunks); for 43 ms of work 47.8, 39.4, 43.5 and
+  40.1 ms. (Below about 0.5 ms of work a thread does not pay at all under such load, hence
+  ``per_thread``.)
 - **Fork-safe**: a forked child forgets the parent's helper threads (which it does not have)
   and starts its own.
 - **Errors propagate**: an exception in any chunk stops the claiming of new chunks, and
