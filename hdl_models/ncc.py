@@ -49,7 +49,6 @@ import numpy as np
 from numba import njit
 
 from fixedpoint import Rounding
-from fixedpoint.jitcache import pin
 from fixedpoint.kernels import fit
 
 from . import parallel
@@ -395,7 +394,6 @@ def _kernel(key: tuple):
             finish_case(k, score[k], st, stt, den_t, nflat, nnorm, nsat, quadratic, P, pw, pround, peak, sub, pscore,
                         counts, sums_case, keep)
 
-    pin(kernel, f"hdl_models.ncc._kernel{key!r}/kernel")  # one cache entry for every process
     return kernel
 
 

@@ -16,8 +16,6 @@ import functools
 import numpy as np
 from numba import njit
 
-from fixedpoint.jitcache import pin
-
 from . import parallel, scratch
 from .contracts.warp import WarpConfig
 from .shared_kernels import msb, shift_round_call
@@ -439,7 +437,4 @@ def kernels(key: tuple):
             counts[g, 0] = nb
             counts[g, 3] = nd
 
-    # the same cache entry in every process (fixedpoint.jitcache)
-    pin(warp_kernel, f"hdl_models.warp_fast.kernels{key!r}/warp_kernel")
-    pin(interp_kernel, f"hdl_models.warp_fast.kernels{key!r}/interp_kernel")
     return warp_kernel, interp_kernel
