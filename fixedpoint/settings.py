@@ -151,12 +151,30 @@ def from_dict(cls: type, data: dict | None, where: str = "") -> Any:
         raise ConfigError(f"{where + ': ' if where else ''}{exc}") from None
 
 
+#: Field metadata of a field added to a configuration after manifests recording it were committed:
+#: :func:`to_dict` writes it only when it differs from its default, so a manifest (a golden set, a
+#: study's record) of a design that leaves it alone stays byte-identical; reading such a record
+#: back gives the default, so nothing is lost.
+RECORD_IF_SET = {"record": "if_set"}
+
+
+def _default(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    return f.default_factory() if f.default_factory is not dataclasses.MISSING else dataclasses.MISSING
+
+
+def _recorded(obj: Any, f: dataclasses.Field) -> bool:
+    return f.metadata.get("record") != "if_set" or getattr(obj, f.name) != _default(f)
+
+
 def to_dict(obj: Any) -> Any:
-    """A dataclass tree as plain JSON/TOML-able values (enums by name, formats as text)."""
+    """A dataclass tree as plain JSON/TOML-able values (enums by name, formats as text); a field
+    marked :data:`RECORD_IF_SET` only when it is not at its default."""
     if hasattr(obj, "parse") and hasattr(obj, "word") and hasattr(obj, "frac"):
         return str(obj)  # a fixed-point Format, as its text form "s16.15"
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj) if _recorded(obj, f)}
     if isinstance(obj, enum.Enum):
         return obj.name
     if isinstance(obj, (list, tuple)):

@@ -45,6 +45,9 @@ from dataclasses import dataclass, field, replace
 
 from fixedpoint import Format, Overflow, Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
+from fixedpoint.settings import RECORD_IF_SET
+
+from .units.params import RsqrtAlgorithm
 
 #: Point sizes of the core (the LogiCORE FFT offers 8 .. 65536; 4096 bounds the model's memory).
 MIN_SIZE, MAX_SIZE = 8, 4096
@@ -330,6 +333,12 @@ class FFTMatchConfig:
     rsqrt_bits : int
         R, bits of the reciprocal square root y = floor(2**P / sqrt(m)), P = K + R - 1, which lies in
         [2**(R-1), 2**R]; K + R <= 32 (default 20).
+    rsqrt_algorithm : RsqrtAlgorithm
+        The rsqrt unit (:mod:`hdl_models.units.rsqrt`): DIGIT_RECURRENCE (default: the exact floor
+        above, mantissa 2K bits) or NEWTON (the seed ROM + Newton unit at its defaults, a 10-bit
+        ROM and one step, with ``frac`` = R: the same y and e to within its measured error,
+        2**-18.9 at R = 20; R <= 28, the unit's widest frac, since K >= 4). Recorded in manifests
+        only when NEWTON.
     score : Format
         Format of the score surface and the peak (default s16.14; +1.0 must fit for an exact match).
     rounding : Rounding
@@ -347,6 +356,7 @@ class FFTMatchConfig:
     fft: FFTConfig = field(default_factory=FFTConfig)
     rsqrt_mantissa_bits: int = 22
     rsqrt_bits: int = 20
+    rsqrt_algorithm: RsqrtAlgorithm = field(default=RsqrtAlgorithm.DIGIT_RECURRENCE, metadata=RECORD_IF_SET)
     score: Format = Format(16, 14)
     rounding: Rounding = Rounding.HALF_EVEN
     exclusion_radius: int = 8
@@ -354,6 +364,7 @@ class FFTMatchConfig:
 
     def __post_init__(self):
         _coerce_enum(self, "rounding", Rounding)
+        _coerce_enum(self, "rsqrt_algorithm", RsqrtAlgorithm)
         _coerce_format(self, "score")
         if not isinstance(self.fft, FFTConfig):
             raise ConfigError(f"fft_match.fft must be an FFT configuration table, got {self.fft!r}")

@@ -39,7 +39,10 @@ n = T*T, M = 2**m, w = ``fft.input.word``, rho(x, k) = x / 2**k rounded by ``rou
    A > 0: e = bitlen(A) - 2K rounded up to even, m = A >> e (truncating; A << -e when e < 0), so
    2**(2K-2) <= m < 2**(2K); y = floor(2**P / sqrt(m)) exactly, i.e. isqrt(floor(2**(2P) / m))
    (a divider and a digit-recurrence square root; any implementation giving this floor matches).
-   Then 1/sqrt(A) ~= y 2**-(P + e/2) and 2**(R-1) <= y <= 2**R.
+   Then 1/sqrt(A) ~= y 2**-(P + e/2) and 2**(R-1) <= y <= 2**R. That is the DIGIT_RECURRENCE
+   algorithm of the shared unit (:mod:`hdl_models.units.rsqrt`, mantissa 2K - 2 fractional bits,
+   e = 2k - 2K + 2 of its exponent k); ``rsqrt_algorithm`` = NEWTON takes its NEWTON algorithm
+   (frac = R) instead, whose y is within the unit's measured error of this one.
 
 **Correlation**:
 
@@ -76,6 +79,9 @@ from .fft import FFTResult, fft2, fft2_core, run_blocks, serial_below
 from .contracts.fft_match import (FFTError, FFTMatchConfig, FFTMatchResult, MapSpectrum, check_cfg, check_images,
                                   check_map, check_template, map_digest, match_inputs)
 from .fft_config import FFTConfig
+from .units.box_sums import box_sums
+from .units.params import RsqrtAlgorithm
+from .units.rsqrt import RsqrtConfig, rsqrt, rsqrt_digits_block
 
 __all__ = ["FFTMatchConfig", "FFTMatchResult", "MapSpectrum", "FFTError", "map_spectrum", "fft_match",
            "corr_format", "numerator_format", "box_var_format", "check_images", "check_template",
@@ -143,12 +149,9 @@ def _map_spectrum(I: np.ndarray, cfg: FFTMatchConfig) -> MapSpectrum:
     K = M - t + 1
     S = np.empty((K, K), np.int64)
     Q = np.empty((K, K), np.int64)
-    MK.box_sums(Ic, t, S, Q)
+    box_sums(Ic, t, S, Q)
     A = n * Q - S * S
-    y = np.empty_like(A)
-    e = np.empty_like(A)
-    run_blocks(MK.rsqrt_block, A.size, A.reshape(-1), cfg.rsqrt_mantissa_bits, cfg.rsqrt_bits, y.reshape(-1),
-               e.reshape(-1), samples=M * M)
+    y, e = _rsqrt_energies(A, cfg, M * M)
     status = {"overflow": {"map_fft": int(spec.overflow)}, "exponent": {"map": int(spec.exponent)},
               "flat_windows": int(np.count_nonzero(A == 0))}
     return MapSpectrum(spec.re, spec.im, spec.fmt, int(spec.exponent), mean, S, A, y, e, cfg, map_digest(I), status)
@@ -255,10 +258,24 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
                           status, tr)
 
 
+def _rsqrt_energies(A: np.ndarray, cfg: FFTMatchConfig, samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """(y, e) of the energies A >= 0 by the rsqrt unit of ``cfg.rsqrt_algorithm``, in the matcher's
+    exponent e = 2k - (2K - 2) of the unit's k (y = e = 0 where A = 0, a flat window)."""
+    mfrac = cfg.rsqrt_mantissa_bits - 2
+    if cfg.rsqrt_algorithm is RsqrtAlgorithm.NEWTON:
+        y, k = rsqrt(A, 0, RsqrtConfig(frac=cfg.rsqrt_bits))
+    else:
+        y = np.empty_like(A)
+        k = np.empty_like(A)
+        run_blocks(rsqrt_digits_block, A.size, A.reshape(-1), 0, mfrac, cfg.rsqrt_bits, y.reshape(-1), k.reshape(-1),
+                   samples=samples)
+    k *= 2
+    k -= mfrac
+    k[A == 0] = 0
+    return y, k
+
+
 def _rsqrt_scalar(a: int, cfg: FFTMatchConfig):
     """The rsqrt unit on one value (the template energy), through the same kernel."""
-    arr = np.array([a], np.int64)
-    y = np.empty(1, np.int64)
-    e = np.empty(1, np.int64)
-    MK.rsqrt_block(0, 1, arr, cfg.rsqrt_mantissa_bits, cfg.rsqrt_bits, y, e)
+    y, e = _rsqrt_energies(np.array([a], np.int64), cfg, 1)
     return int(y[0]), int(e[0])

@@ -1,7 +1,8 @@
 """numba kernels of the FFT map matcher (datapath specified in :mod:`hdl_models.fft_match`).
 
-All integer: box sums by integral images, the exactly rounded (floor) reciprocal square root by
-digit recurrence, the block normalizer of the cross power, the score datapath and the peak search.
+All integer: the block normalizer of the cross power, the score datapath and the peak search.
+The box sums and the reciprocal square root are the shared units (:mod:`hdl_models.units.box_sums`,
+:mod:`hdl_models.units.rsqrt`).
 Rounding points go through :func:`fixedpoint.kernels.shift_round` / ``requant`` / ``fit``.
 """
 
@@ -12,106 +13,7 @@ from numba import njit
 
 from fixedpoint.kernels import HALF_EVEN, SATURATE, TRUNCATE, fit, requant, shift_round
 
-from .fft_kernels import ones_magnitude, bitlen
-from .shared_kernels import box_sum, integral_images
-
-
-@njit(cache=True)
-def box_sums(img, t, s_out, q_out):
-    """Sums of ``img`` and of its squares over every t x t window (valid placements).
-
-    ``img`` [M, M] int64 (here |values| <= 255); ``s_out, q_out`` [M-t+1, M-t+1] int64. Exact:
-    an integral image of M*M*255**2 < 2**63 for M <= 4096.
-    """
-    M = img.shape[0]
-    ii = np.zeros((M + 1, M + 1), np.int64)
-    jj = np.zeros((M + 1, M + 1), np.int64)
-    integral_images(img, ii, jj)
-    K = M - t + 1
-    for y in range(K):
-        for x in range(K):
-            s_out[y, x] = box_sum(ii, y, x, t, t)
-            q_out[y, x] = box_sum(jj, y, x, t, t)
-
-
-@njit(cache=True, inline="always")
-def isqrt(q, bits):
-    """floor(sqrt(q)) of an integer 0 <= q < 2**(2*bits) (bits <= 31), by the restoring digit
-    recurrence: one result bit per step, ``bits`` steps, as a hardware square-rooter. Written
-    branch-free (the comparisons select), so the steps pipeline."""
-    r = np.int64(0)
-    bit = np.int64(1) << np.int64(2 * bits - 2)
-    for _ in range(bits):
-        t = r + bit
-        ge = np.int64(q >= t)
-        q -= t * ge
-        r = (r >> np.int64(1)) + bit * ge
-        bit >>= np.int64(2)
-    return r
-
-
-@njit(cache=True, inline="always")
-def rsqrt(a, k2, rbits):
-    """Reciprocal square root of an integer a > 0: (y, e) with 1/sqrt(a) ~= y * 2**-(P + e/2).
-
-    Normalize: e = bitlen(a) - k2, raised to even; m = a >> e (truncating; a << -e when e < 0), so
-    2**(k2-2) <= m < 2**k2. Then y = floor(2**P / sqrt(m)) = isqrt(floor(2**(2P) / m)) exactly,
-    P = k2/2 + rbits - 1, and 2**(rbits-1) <= y <= 2**rbits.
-    """
-    e = bitlen(a) - k2
-    if e & 1:
-        e += 1
-    if e >= 0:
-        m = a >> e
-    else:
-        m = a << (-e)
-    p2 = k2 + 2 * rbits - 2  # 2P
-    q = (np.int64(1) << p2) // m  # <= 2**(2 rbits): m >= 2**(k2-2)
-    return isqrt(q, rbits + 1), e
-
-
-#: Values per tile of :func:`rsqrt_block`: the digit recurrence runs step by step over a tile, so
-#: that each step is one vectorized loop (the recurrence itself is serial per value).
-_TILE = 64
-
-
-@njit(cache=True, nogil=True)
-def rsqrt_block(lo, hi, a, k2, rbits, y_out, e_out):
-    """:func:`rsqrt` of a[lo:hi] where a > 0; y = e = 0 where a == 0 (a flat window).
-
-    The same results as :func:`rsqrt` value by value (``tests/test_fft_match.py`` checks them
-    against Python's ``math.isqrt``), computed a tile at a time.
-    """
-    q = np.zeros(_TILE, np.int64)
-    r = np.zeros(_TILE, np.int64)
-    p2 = k2 + 2 * rbits - 2
-    bits = rbits + 1  # q <= 2**(2 rbits) < 2**(2 bits)
-    for t0 in range(lo, hi, _TILE):
-        t1 = min(hi, t0 + _TILE)
-        nt = t1 - t0
-        for j in range(nt):
-            x = a[t0 + j]
-            if x > 0:
-                e = bitlen(x) - k2
-                if e & 1:
-                    e += 1
-                m = x >> e if e >= 0 else x << (-e)
-                q[j] = (np.int64(1) << p2) // m
-                e_out[t0 + j] = e
-            else:
-                q[j] = 0
-                e_out[t0 + j] = 0
-            r[j] = 0
-        bit = np.int64(1) << np.int64(2 * bits - 2)
-        for _ in range(bits):
-            for j in range(nt):
-                t = r[j] + bit
-                ge = q[j] >= t
-                q[j] = q[j] - t if ge else q[j]
-                r[j] = (r[j] >> 1) + bit if ge else r[j] >> 1
-            bit >>= np.int64(2)
-        for j in range(nt):
-            y_out[t0 + j] = r[j]  # isqrt(0) = 0: a flat window keeps y = 0
+from .fft_kernels import ones_magnitude
 
 
 @njit(cache=True, inline="always")

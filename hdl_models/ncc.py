@@ -18,7 +18,7 @@ Datapath, one configuration :class:`NCCConfig` (all integers, int64 raw values):
    den_t = n Stt - St**2, den_w = n Spp - Sp**2 (unsigned): all fit ``acc_word`` bits exactly
    (checked: the widest intermediates, n Stp and St Sp, reach 255**2 n**2, 34 bits for 21x21,
    and the signed numerator needs one more: 35 bits, against the DSP48's 48).
-2. Normalization through the reciprocal square root unit (``rsqrt``, :mod:`hdl_models.rsqrt`):
+2. Normalization through the reciprocal square root unit (``rsqrt``, :mod:`hdl_models.units.rsqrt`):
    1/sqrt(den_t) ~= yt 2**-(F + kt) once per template, 1/sqrt(den_w) ~= yw 2**-(F + kw) per
    position; their product c = requant(yt * yw, F -> F, ``norm_rounding``) is a (F + 2)-bit
    register, and score = requant(num * c, shift F + kt + kw - S, ``score_fmt``,
@@ -54,8 +54,9 @@ from fixedpoint.threads import threads_for
 
 from .contracts.ncc import (CASE_COUNTS, MAX_SUM, NCCConfig, NCCError, NCCResult, Subpixel, assemble_result,
                             check_cfg, check_inputs, exact_bits)
-from .shared_kernels import box_sum, integral_images, msb, requant_signed, shift_round_call
-from .rsqrt import RsqrtConfig, lut_for, rsqrt_raw
+from .shared_kernels import msb, requant_signed, shift_round_call
+from .units.box_sums import box_sum, integral_images
+from .units.rsqrt import RsqrtConfig, lut_for, rsqrt_digits_block, rsqrt_unit_raw
 
 __all__ = ["NCCConfig", "NCCError", "NCCResult", "Subpixel", "CASE_COUNTS", "exact_bits", "check_inputs",
            "div_round", "first_max", "subpixel_offsets", "template_sums", "finish_case", "ncc"]
@@ -232,12 +233,6 @@ def finish_case(k, s, st, stt, den_t, nflat, nnorm, nsat, quadratic, P, pw, prou
 
 
 @njit(cache=True)
-def _rsqrt1(x, lut, L, steps, F, rounding):
-    """One reciprocal square root of an integer (the unit of hdl_models.rsqrt, x_frac = 0)."""
-    return rsqrt_raw(x, 0, lut, L, steps, F, rounding)
-
-
-@njit(cache=True)
 def _mac(t, w, acc):
     """The MAC array: acc[i, j] += sum over the template of t[a, b] * w[i + a, j + b] (exact).
 
@@ -280,7 +275,7 @@ def _key(cfg: NCCConfig) -> tuple:
     return (rc.lut_bits, rc.newton_steps, rc.frac, int(rc.rounding), int(cfg.norm_rounding),
             cfg.score_fmt.word, cfg.score_fmt.frac, int(cfg.score_rounding), int(cfg.score_overflow),
             cfg.subpixel is Subpixel.QUADRATIC, cfg.subpixel_fmt.word, cfg.subpixel_fmt.frac,
-            int(cfg.subpixel_rounding), cfg.template_size)
+            int(cfg.subpixel_rounding), cfg.template_size, rc.digits)
 
 
 @functools.lru_cache(maxsize=32)
@@ -290,7 +285,7 @@ def _kernel(key: tuple):
     Like synthesis: each configuration gets its own datapath, so the mode branches of the
     primitives fold away; numba caches the machine code per configuration on disk.
     """
-    (L, steps, F, rround, nround, sw, S, sround, sover, quadratic, pw, P, pround, tmax) = key
+    (L, steps, F, rround, nround, sw, S, sround, sover, quadratic, pw, P, pround, tmax, DIGITS) = key
     first = 1 << (L - 2)
     # largest rsqrt exponent of a denominator of the design's largest template
     KMAX = (exact_bits(tmax * tmax)["den"][1] - 1) // 2
@@ -301,9 +296,15 @@ def _kernel(key: tuple):
     def rsqrt_row(d, y, k, m):
         """1/sqrt of a row of positive integers d (zeros give 0); in vectorizable passes.
 
-        The datapath of hdl_models.rsqrt.rsqrt_raw with x_frac = 0, step for step (tested equal).
+        The datapath of hdl_models.units.rsqrt.rsqrt_raw with x_frac = 0, step for step (tested equal);
+        with DIGITS the unit's digit recurrence (M = R = F) over the row.
         """
         n = d.size
+        if DIGITS:
+            for j in range(n):
+                m[j] = max(d[j], np.int64(1))
+            rsqrt_digits_block(0, n, m, 0, F, F, y, k)
+            return
         for j in range(n):
             x = max(d[j], np.int64(1))
             p = msb(x)
@@ -335,7 +336,7 @@ def _kernel(key: tuple):
             # template sums and its normalization, once per template
             st, stt = template_sums(t)
             den_t = n * stt - st * st
-            yt, kt = _rsqrt1(den_t, LUT, L, steps, F, rround)
+            yt, kt = rsqrt_unit_raw(den_t, 0, LUT, L, steps, F, rround, DIGITS)
             # window box sums from integral images (the hardware's running sums give the same)
             ii = np.zeros((wh + 1, ww + 1), np.int64)
             ii2 = np.zeros((wh + 1, ww + 1), np.int64)

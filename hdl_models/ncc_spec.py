@@ -8,7 +8,9 @@ position (i, j), as the module docstring of :mod:`hdl_models.ncc` states it:
 
 1. ``St, Stt`` of the template; ``Sp, Spp, Stp`` of the window patch at (i, j) (exact sums);
 2. ``num = n Stp - St Sp``, ``den_t = n Stt - St²``, ``den_w = n Spp - Sp²``;
-3. ``(yt, kt) = rsqrt(den_t)``, ``(yw, kw) = rsqrt(den_w)`` (:func:`hdl_models.rsqrt.rsqrt_raw`);
+3. ``(yt, kt) = rsqrt(den_t)``, ``(yw, kw) = rsqrt(den_w)`` (:func:`hdl_models.units.rsqrt.rsqrt_raw`,
+   or :func:`~hdl_models.units.rsqrt.rsqrt_digits_raw` with M = R = F for ``rsqrt.algorithm`` =
+   DIGIT_RECURRENCE);
 4. ``c = requant(yt yw, F, F + 3 bits, norm_rounding, SATURATE)``, 0 for a flat window;
 5. ``score = requant(num c, F + kt + kw - S, score_fmt, score_rounding, score_overflow)``;
 6. the first maximum (row-major) and its subpixel offsets (:func:`hdl_models.ncc.subpixel_offsets`).
@@ -23,13 +25,13 @@ from fixedpoint.kernels import SATURATE, requant
 
 from .contracts.ncc import CASE_COUNTS, NCCConfig, NCCResult, Subpixel, assemble_result, check_cfg, check_inputs
 from .ncc import finish_case, template_sums
-from .rsqrt import lut_for, rsqrt_raw
+from .units.rsqrt import lut_for, rsqrt_unit_raw
 
 __all__ = ["ncc_spec"]
 
 
 @njit(cache=True)
-def _spec_kernel(T, Wd, lut, L, steps, F, rround, nround, sw, S, sround, sover, quadratic, pw, P, pround,
+def _spec_kernel(T, Wd, lut, L, steps, F, rround, digits, nround, sw, S, sround, sover, quadratic, pw, P, pround,
                  score, peak, sub, pscore, counts, sums_case, sums_pos):
     N, th, tw = T.shape
     r1, r2 = Wd.shape[1] - th + 1, Wd.shape[2] - tw + 1
@@ -39,7 +41,7 @@ def _spec_kernel(T, Wd, lut, L, steps, F, rround, nround, sw, S, sround, sover, 
         w = Wd[k]
         st, stt = template_sums(t)
         den_t = n * stt - st * st
-        yt, kt = rsqrt_raw(den_t, 0, lut, L, steps, F, rround)
+        yt, kt = rsqrt_unit_raw(den_t, 0, lut, L, steps, F, rround, digits)
         nflat = 0
         nnorm = 0
         nsat = 0
@@ -57,7 +59,7 @@ def _spec_kernel(T, Wd, lut, L, steps, F, rround, nround, sw, S, sround, sover, 
                 num = n * stp - st * sp
                 den = n * spp - sp * sp
                 flat = den <= 0
-                yw, kw = rsqrt_raw(max(den, np.int64(1)), 0, lut, L, steps, F, rround)
+                yw, kw = rsqrt_unit_raw(max(den, np.int64(1)), 0, lut, L, steps, F, rround, digits)
                 c, o1 = requant(yt * yw, F, F + 3, True, nround, SATURATE)
                 if flat:
                     c = np.int64(0)
@@ -90,7 +92,8 @@ def ncc_spec(templates_u8, windows_u8, cfg: NCCConfig | None = None, *, keep_sum
     sums_case = np.zeros((N, 3), np.int64)
     sums_pos = np.zeros((N, 5, r1, r2), np.int64)
     rc = cfg.rsqrt
-    _spec_kernel(t, w, lut_for(rc), rc.lut_bits, rc.newton_steps, rc.frac, int(rc.rounding), int(cfg.norm_rounding),
+    _spec_kernel(t, w, lut_for(rc), rc.lut_bits, rc.newton_steps, rc.frac, int(rc.rounding), rc.digits,
+                 int(cfg.norm_rounding),
                  cfg.score_fmt.word, cfg.score_fmt.frac, int(cfg.score_rounding), int(cfg.score_overflow),
                  cfg.subpixel is Subpixel.QUADRATIC, cfg.subpixel_fmt.word, cfg.subpixel_fmt.frac,
                  int(cfg.subpixel_rounding), score, peak, sub, pscore, counts, sums_case, sums_pos)

@@ -40,6 +40,8 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from fixedpoint.errors import ConfigError
+
 RTL_DIR = Path(__file__).resolve().parent / "rtl"
 
 #: Yosys options: 7-series, flattened inside each block (as Vivado's default
@@ -66,9 +68,9 @@ def _ncc_lut_name(params: dict) -> tuple:
 
 
 def _ncc_data(params: dict) -> tuple:
-    """ncc_engine's rsqrt seed ROM (hdl_models.rsqrt.rsqrt_lut, the model's table): the ROM's
+    """ncc_engine's rsqrt seed ROM (hdl_models.units.rsqrt.rsqrt_lut, the model's table): the ROM's
     contents decide what synthesis keeps of it, so it is the real table, not a placeholder."""
-    from .rsqrt import rsqrt_lut_text
+    from .units.rsqrt import rsqrt_lut_text
 
     lb, fr, name = _ncc_lut_name(params)
     d = rtl_defaults("ncc_engine")
@@ -356,6 +358,9 @@ def ncc_engine_params(ncc, T: int | None = None, W: int | None = None) -> dict:
     """ncc_engine's integer RTL parameters for an :class:`hdl_models.ncc.NCCConfig` (sides T, W
     instead of the configuration's when given)."""
     rs = ncc.rsqrt
+    if rs.digits:
+        raise ConfigError("ncc_engine's rsqrt unit (ncc_rsqrt.v) is the NEWTON algorithm: ncc.rsqrt.algorithm = "
+                          "DIGIT_RECURRENCE has no RTL")
     return {"T": int(T if T is not None else ncc.template_size), "W": int(W if W is not None else ncc.window_size),
             "RS_L": rs.lut_bits, "RS_STEPS": rs.newton_steps, "RS_F": rs.frac, "RS_ROUND": int(rs.rounding),
             "NORM_ROUND": int(ncc.norm_rounding), "SCORE_W": ncc.score_fmt.word, "SCORE_FRAC": ncc.score_fmt.frac,
@@ -394,7 +399,8 @@ def design_params(design) -> dict:
                             OROUND=int(w.out_rounding)))
     add("fp_requant", dict(IN_W=w.coef_bits + 10, IN_SIGNED=0, OUT_W=8, OUT_SIGNED=0, SHIFT=w.coef_bits,
                            ROUNDING=int(w.out_rounding), OVERFLOW=1))
-    add("ncc_engine", ncc_engine_params(design.ncc))
+    if not design.ncc.rsqrt.digits:  # (the engine's RTL has the NEWTON rsqrt only)
+        add("ncc_engine", ncc_engine_params(design.ncc))
     return out
 
 

@@ -13,7 +13,7 @@ integer coordinates, H mapping *output* pixels to *source* pixels. Two blocks, o
   denominator W = h20 x + h21 y + h22 are exact integers of Fh fractional bits. Hardware makes
   them incrementally (add h00 per column, h01 per row: adders only); nothing is dropped on the
   way, so the increments equal the direct products bit for bit, in hw + bits(max(Tx, Ty)) + 1
-  bits. Then 1/W through the LUT + Newton reciprocal (``recip``, :mod:`hdl_models.warp_recip`):
+  bits. Then 1/W through the LUT + Newton reciprocal (``recip``, :mod:`hdl_models.units.recip`):
   1/W ~= r * 2**-(Fr + e); the numerators are requantized into the multiplier's operand register
   ``num_fmt`` (s{nw}.{Fn}, default s32.8, ``num_rounding``, saturating); and
   X = requant(Un * r, Fn + Fr + e - F) into the coordinate format (``coord_rounding``,
@@ -96,7 +96,7 @@ The model returns :class:`WarpResult`: the data (raw int64 in their formats) and
 **Modules**: this one is the public API and the host side (the homography the hardware
 receives, the status it returns); :mod:`hdl_models.warp_spec` holds the spec rows, the readable
 row kernels that mirror the datapath above; :mod:`hdl_models.warp_fast` the tuned rows (the same
-bits) and the per-configuration kernels; :mod:`hdl_models.warp_recip` the divider and
+bits) and the per-configuration kernels; :mod:`hdl_models.units.recip` the divider and
 :mod:`hdl_models.warp_threads` the work pool.
 """
 
@@ -110,7 +110,7 @@ from fixedpoint.threads import threads_for
 from .contracts.warp import (Mapping, WarpConfig, WarpError, WarpResult, WeightTable, broadcast_warps, check_cfg,
                              check_flag, check_out_shape, check_source, normalize_homography, output_corners)
 from .warp_fast import chunks, kernels, run_framed
-from .warp_recip import lut_for
+from .units.recip import lut_for
 from .warp_spec import kernel_key, table_kernel
 
 # columns of the per-row counters the kernels fill (indices written literally in warp_spec / warp_fast)

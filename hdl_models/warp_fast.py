@@ -19,7 +19,7 @@ from numba import njit
 from . import scratch
 from .contracts.warp import WarpConfig
 from .shared_kernels import msb, shift_round_call
-from .warp_recip import recip_lut
+from .units.recip import recip_lut
 from .warp_spec import row_start, spec_rows, weights
 from .warp_threads import atomic_add, run_shared
 

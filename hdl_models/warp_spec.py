@@ -106,7 +106,7 @@ def spec_rows(key: tuple):
         In passes over row buffers, so that the arithmetic passes vectorize: normalizer and ROM
         address; ROM reads; Newton steps; numerators and final products. u = (h01 y + h02) + h00 x
         equals the hardware's running sum (exact integers) without a loop-carried dependency.
-        The reciprocal passes are hdl_models.warp_recip.recip_raw step for step (tested equal).
+        The reciprocal passes are hdl_models.units.recip.recip_raw step for step (tested equal).
         """
         tx = X.size
         h00, h10, h20, u0, v0, w0 = row_start(h, y)

@@ -12,7 +12,7 @@ Also here: the two small ncc golden sets (ncc_small_parabola, ncc_small_quadrati
 engine parameters from their manifests via vectors.testbench.register_dut) replayed through the
 engine with vectors.testbench's scoreboard, 19 words per case and 8 per position as the $readmemh
 bench compares (the `subpixel` port excepted: the engine stops at the peak); and ncc_rsqrt.v alone
-(tests/cocotb_ncc/ncc_rsqrt_cocotb.py) against hdl_models.rsqrt.rsqrt called live on its edge
+(tests/cocotb_ncc/ncc_rsqrt_cocotb.py) against hdl_models.units.rsqrt.rsqrt called live on its edge
 inputs and 1,024 seeded random ones, at two unit configurations, plus a broken seed ROM that must fail.
 
 And, through the bench's listed_cases_match_the_model (every word against the live model): real-image
@@ -130,7 +130,7 @@ def test_engine_replays_the_small_golden_sets(tmp_path, group):
 
 
 # ------------------------------------------------------------------------------------------------
-# ncc_rsqrt alone against hdl_models.rsqrt.rsqrt, live: the default unit (XW = 34: the default
+# ncc_rsqrt alone against hdl_models.units.rsqrt.rsqrt, live: the default unit (XW = 34: the default
 # design's den words) and another (6-bit ROM, 2 Newton steps, 24 fractional bits, HALF_EVEN, XW =
 # 29: the small golden sets' den words)
 
@@ -156,7 +156,7 @@ def test_rsqrt_unit_matches_the_live_model(tmp_path, name):
 def test_rsqrt_bench_catches_a_wrong_unit(tmp_path):
     """The default unit with one seed ROM word one LSB high (address 300 of 768): the bench
     names the y word that differs; the parameters the run checks are unchanged."""
-    from hdl_models.rsqrt import rsqrt_lut_text
+    from hdl_models.units.rsqrt import rsqrt_lut_text
 
     xw, rs = RSQRT_RUNS["default"]
     words = rsqrt_lut_text(rs["lut_bits"], rs["frac"]).splitlines()
@@ -243,14 +243,14 @@ def _rom_cover_of(name: str):
 
 
 def _rom_cover(section):
-    from hdl_models.rsqrt import rsqrt_lut
+    from hdl_models.units.rsqrt import rsqrt_lut
 
     cfg = from_dict(NCCConfig, section, "ncc")
     ts, ws, covered = rom_cover_cases(cfg, ROM_SEED)
     rs = cfg.rsqrt
     assert covered.size == 3 * (1 << (rs.lut_bits - 2)) and covered.all()
     # rom_index is the unit's own addressing: with no Newton step y is the word it names
-    from hdl_models.rsqrt import RsqrtConfig, rsqrt
+    from hdl_models.units.rsqrt import RsqrtConfig, rsqrt
 
     den = ncc(ts, ws, cfg, keep_sums=True).sums["den_w"].ravel()
     y0, _ = rsqrt(np.maximum(den, 1), 0, RsqrtConfig(rs.lut_bits, 0, rs.frac, rs.rounding))
@@ -271,7 +271,7 @@ def test_rom_cover_catches_a_wrong_rom_word(tmp_path):
     """The engine built with seed ROM word BAD_WORD one LSB high, the model with the right ROM:
     the ROM cover must fail on a score (the small golden sets do not: only the rsqrt-alone test
     did before)."""
-    from hdl_models.rsqrt import rsqrt_lut_text
+    from hdl_models.units.rsqrt import rsqrt_lut_text
 
     rs = ROM_VISIBLE["rsqrt"]
     words = rsqrt_lut_text(rs["lut_bits"], rs["frac"]).splitlines()

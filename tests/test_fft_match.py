@@ -151,6 +151,43 @@ def test_config_errors_name_the_field():
         FFTMatchConfig(score="s16.0")
     with pytest.raises(ConfigError, match="vector_template_size"):
         FFTMatchConfig(vector_template_size=100)
+    with pytest.raises(ConfigError, match="fft_match.rsqrt_algorithm: 'cordic' is not one of NEWTON, DIGIT_RECURRENCE"):
+        from_dict(FFTMatchConfig, {"rsqrt_algorithm": "cordic"}, "fft_match")
+
+
+def test_the_newton_rsqrt_runs_the_matcher_within_the_units_error():
+    """fft_match.rsqrt_algorithm = NEWTON really runs the stage: map_spectrum stores the energies'
+    (y, e) in the digit recurrence's convention (e the same, y within the two units' errors), and
+    the score surface stays within the resulting error of the default's, with the same peaks."""
+    import math
+
+    from hdl_models.units.params import RsqrtAlgorithm
+    from hdl_models.units.rsqrt import RsqrtConfig, digits_error_bound, max_relative_error
+
+    base = FFTMatchConfig(template_size=24, fft=FFTConfig(size=128))
+    newton = FFTMatchConfig(template_size=24, fft=FFTConfig(size=128), rsqrt_algorithm="newton")
+    assert newton.rsqrt_algorithm is RsqrtAlgorithm.NEWTON
+    R, mfrac = base.rsqrt_bits, base.rsqrt_mantissa_bits - 2
+    err = max_relative_error(RsqrtConfig(frac=R)) + digits_error_bound(mfrac, R)
+    rng = np.random.default_rng(12)
+    img = cv2.GaussianBlur(rng.integers(0, 256, (160, 160)).astype(np.uint8), (5, 5), 1.2)
+    mp = img[:128, :128].copy()
+    mp[:30, :40] = 50  # flat windows
+    msa, msb = map_spectrum(mp, base), map_spectrum(mp, newton)
+    assert np.array_equal(msa.box_var, msb.box_var) and np.array_equal(msa.rsqrt_e, msb.rsqrt_e)
+    flat = msa.box_var == 0
+    assert flat.any() and not msb.rsqrt_y[flat].any() and msb.rsqrt_y[~flat].all()
+    assert np.abs(msb.rsqrt_y - msa.rsqrt_y).max() <= math.ceil(err * 2 ** R)
+    S = base.score.frac
+    # |score| <= 1; y_T y_I moves by 2 err, and p', the score and b' round once more each
+    bound = math.floor((2 * err + 2.0 ** -(R - 2)) * 2 ** S) + 2
+    worst = 0
+    for y0, x0 in ((40, 50), (70, 20), (10, 90)):
+        tp = mp[y0:y0 + 24, x0:x0 + 24].copy()
+        a, b = fft_match(tp, mp, base), fft_match(tp, mp, newton)
+        assert a.offset == b.offset == (y0, x0)
+        worst = max(worst, int(np.abs(a.score - b.score).max()))
+    assert 0 < worst <= bound
 
 
 def test_rsqrt_unit_is_the_exact_floor():
@@ -159,15 +196,18 @@ def test_rsqrt_unit_is_the_exact_floor():
     designs; and 1/sqrt(A) ~= y 2**-(P + e/2) to the stated precision."""
     import math
 
-    from hdl_models.fft_match_kernels import rsqrt_block
+    from hdl_models.units.rsqrt import rsqrt_digits_block
 
     rng = np.random.default_rng(8)
     edge = [1, 2, 3, 4, 5, 2 ** 20 - 1, 2 ** 20, 2 ** 21 + 1, 2 ** 22 - 1, 2 ** 22, 2 ** 40 + 12345, 2 ** 60 - 1]
     a = np.array(edge + list(rng.integers(1, 2 ** 60, 3000)) + [0], np.int64)
     for k2, rbits in ((22, 20), (16, 12), (32, 16)):
         y = np.empty_like(a)
-        e = np.empty_like(a)
-        rsqrt_block(0, a.size, a, k2, rbits, y, e)
+        k = np.empty_like(a)
+        # the shared unit's digit recurrence, mantissa 2K - 2 fractional bits, in the matcher's
+        # exponent convention e = 2k - (2K - 2) (what map_spectrum stores)
+        rsqrt_digits_block(0, a.size, a, 0, k2 - 2, rbits, y, k)
+        e = np.where(a > 0, 2 * k - (k2 - 2), 0)
         P = k2 // 2 + rbits - 1
         for ai, yi, ei in zip(a.tolist(), y.tolist(), e.tolist()):
             if ai == 0:

@@ -1,5 +1,6 @@
 """NCC correlator: scores against the exact NCC and OpenCV, peaks, subpixel, datapath, bad input."""
 
+import math
 from fractions import Fraction
 
 import cv2
@@ -12,7 +13,8 @@ from fixedpoint import Format, Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
 from frontend import ncc_ref, warp_ncc_stats
 from hdl_models.ncc import NCCConfig, NCCError, NCCResult, Subpixel, div_round, ncc
-from hdl_models.rsqrt import RsqrtConfig, rsqrt
+from hdl_models.units.params import RsqrtAlgorithm
+from hdl_models.units.rsqrt import RsqrtConfig, digits_error_bound, max_relative_error, rsqrt
 from tests.fixedpoint_oracle import exact_round
 
 
@@ -160,6 +162,26 @@ def test_scores_follow_the_documented_datapath(results):
             assert fixed.score[k].reshape(-1)[idx[m]] == want[0]
 
 
+def test_the_digit_recurrence_rsqrt_scores_within_the_units_error_of_newton():
+    """ncc.rsqrt.algorithm = DIGIT_RECURRENCE really runs the stage: every score within the two
+    units' documented errors of the default (NEWTON) scores, and the same integer peaks."""
+    t, w, _ = warp_ncc_stats.ncc_cases(40, seed=31, template=21, window=60)
+    t[0] = 90  # a flat template
+    w[1, 10:40, :] = 17  # flat window positions
+    base = NCCConfig()
+    digits = NCCConfig(rsqrt=RsqrtConfig(algorithm=RsqrtAlgorithm.DIGIT_RECURRENCE))
+    a, b = ncc(t, w, base), ncc(t, w, digits)
+    F, S = base.rsqrt.frac, base.score_fmt.frac
+    # |score| <= 1: each of c = yt yw's two factors moves by at most the sum of the units' errors,
+    # c's rounding by 2**-F; then one more score rounding on each side
+    rel = 2 * (max_relative_error(base.rsqrt) + digits_error_bound(F, F)) + 2.0 ** -(F - 1)
+    bound = math.floor(rel * 2 ** S) + 1
+    d = np.abs(a.score - b.score)
+    assert 0 < d.max() <= bound
+    assert np.array_equal(a.peak, b.peak)
+    assert a.status["flat_windows"] == b.status["flat_windows"] > 0
+
+
 def test_flat_windows_and_templates_score_zero():
     rng = np.random.default_rng(3)
     t = rng.integers(0, 256, (3, 9, 9), dtype=np.uint8)
@@ -293,9 +315,11 @@ def _designs():
     yield NCCConfig(subpixel=Subpixel.QUADRATIC, norm_rounding=Rounding.TRUNCATE, score_rounding=Rounding.HALF_UP)
     yield NCCConfig(rsqrt=RsqrtConfig(lut_bits=6, newton_steps=0, frac=12), score_fmt=Format(10, 8),
                     score_overflow=fp.Overflow.WRAP, subpixel_fmt=Format(8, 4), subpixel_rounding=Rounding.HALF_AWAY)
+    yield NCCConfig(rsqrt=RsqrtConfig(algorithm=RsqrtAlgorithm.DIGIT_RECURRENCE))
+    yield NCCConfig(rsqrt=RsqrtConfig(frac=13, algorithm=RsqrtAlgorithm.DIGIT_RECURRENCE), score_fmt=Format(10, 8))
 
 
-@pytest.mark.parametrize("cfg", list(_designs()), ids=["default", "quadratic", "narrow_wrap"])
+@pytest.mark.parametrize("cfg", list(_designs()), ids=["default", "quadratic", "narrow_wrap", "digits", "digits_odd"])
 def test_the_tuned_kernel_equals_the_spec_kernel_bit_for_bit(cfg):
     from hdl_models.ncc_spec import ncc_spec
 

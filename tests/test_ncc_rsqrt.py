@@ -1,4 +1,5 @@
-"""The reciprocal-square-root unit (LUT + Newton) that normalizes the NCC scores."""
+"""The reciprocal-square-root unit's NEWTON algorithm (seed ROM + Newton; hdl_models.units.rsqrt), which
+normalizes the NCC scores: accuracy per field, the ROM, errors. Bit-exact checks: tests/test_units.py."""
 
 import math
 
@@ -7,7 +8,8 @@ import pytest
 
 from fixedpoint import Rounding
 from fixedpoint.errors import ConfigError
-from hdl_models.rsqrt import RsqrtConfig, lut_for, max_relative_error, msb_index, rsqrt, rsqrt_lut
+from hdl_models.units.lod import msb_index
+from hdl_models.units.rsqrt import RsqrtConfig, lut_for, max_relative_error, rsqrt, rsqrt_lut
 
 
 def test_default_accuracy_and_the_effect_of_each_field():

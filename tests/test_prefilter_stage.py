@@ -13,7 +13,7 @@ import pytest
 from fixedpoint import Rounding
 from fixedpoint.errors import ConfigError
 from hdl_models.config import FrontendConfig
-from hdl_models.rsqrt import RsqrtConfig, rsqrt
+from hdl_models.units.rsqrt import RsqrtConfig, rsqrt
 from hdl_models.stages.prefilter import model, reference
 from hdl_models.stages.prefilter.contract import (C_FRAC, FilterShape, PrefilterConfig, PrefilterError, gaussian_kernel,
                                                   kernel_taps, log_rom)
@@ -39,7 +39,7 @@ def test_the_log_rom_and_the_taps_are_what_they_claim():
 
 def _exact(tpl, cfg: PrefilterConfig, shape: FilterShape) -> dict:
     """The engine in Python integers and Fractions, pixel by pixel (the rsqrt unit is the shared one,
-    verified on its own in tests/test_ncc_rsqrt.py)."""
+    verified on its own in tests/test_units.py and tests/test_ncc_rsqrt.py)."""
     H, W = tpl.shape
     rom = [int(math.floor(math.log1p(g) * 2 ** cfg.log_frac + 0.5)) for g in range(256)]
     x = [[rom[v] if shape.log else int(v) for v in row] for row in tpl.tolist()]

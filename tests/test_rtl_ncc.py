@@ -7,7 +7,7 @@ bench, vectors.rtl_replay's, which also measures the cycle count against the doc
 real-image cases emitted from the model (photographs of scikit-image, shipped with the installed
 package) are replayed; edited golden words must fail, handshake
 stalls must not matter; the rsqrt unit alone is replayed under five more configurations. The
-rsqrt seed ROM is written from hdl_models.rsqrt (the model's own table) beside the compiled bench.
+rsqrt seed ROM is written from hdl_models.units.rsqrt (the model's own table) beside the compiled bench.
 """
 
 from __future__ import annotations
@@ -230,7 +230,7 @@ def rsqrt_inputs(xw: int, count: int, seed: int = 7) -> np.ndarray:
 
 @pytest.mark.parametrize("lut_bits,steps,frac,rounding", RSQRT_CONFIGS)
 def test_rsqrt_unit_matches_the_model(tmp_path, lut_bits, steps, frac, rounding):
-    from hdl_models.rsqrt import RsqrtConfig, rsqrt
+    from hdl_models.units.rsqrt import RsqrtConfig, rsqrt
 
     xw = exact_bits(21 * 21)["den"][1]  # the default design's denominators
     cfg = RsqrtConfig(lut_bits, steps, frac, Rounding[rounding])

@@ -12,7 +12,7 @@ from fixedpoint.errors import ConfigError, WorkbenchError
 from frontend import warp_ncc_stats, warp_ref
 from hdl_models.warp import (Mapping, WarpConfig, WarpError, WeightTable, affine_approximation, interpolate,
                              normalize_homography, quantize_homography, warp, warp_raw, weight_table)
-from hdl_models.warp_recip import RecipConfig, max_relative_error, reciprocal
+from hdl_models.units.recip import RecipConfig, max_relative_error, reciprocal
 from tests.fixedpoint_oracle import exact_round
 
 OPENCV = WarpConfig.opencv_compatible()

@@ -83,9 +83,9 @@ def _bilinear_bench(vs, work=None):
 
 
 def write_lut(path: Path, lut_bits: int, frac: int) -> Path:
-    """The seed ROM of hdl_models.rsqrt as a $readmemh file
-    (:func:`hdl_models.rsqrt.rsqrt_lut_text`)."""
-    from hdl_models.rsqrt import rsqrt_lut_text
+    """The seed ROM of hdl_models.units.rsqrt as a $readmemh file
+    (:func:`hdl_models.units.rsqrt.rsqrt_lut_text`)."""
+    from hdl_models.units.rsqrt import rsqrt_lut_text
 
     path = Path(path)
     path.write_text(rsqrt_lut_text(lut_bits, frac))
@@ -114,6 +114,9 @@ def ncc_bench_params(manifest: dict, lut_file: Path, stall: bool = False) -> dic
     if ports["peak"]["word"] != max(1, (w - 1).bit_length()):
         raise RtlError("ncc port peak is not the engine's PEAK_W")
     rs = cfg["rsqrt"]
+    if rs.get("algorithm", "NEWTON") != "NEWTON":  # (recorded only when not the default)
+        raise RtlError(f"ncc_engine's rsqrt unit (ncc_rsqrt.v) is the NEWTON algorithm; a set of ncc.rsqrt.algorithm = "
+                       f"{rs['algorithm']} has no RTL to replay")
     sf = Format.parse(cfg["score_fmt"])
     return {"CASES": manifest["cases"], "T": t, "W": w, "RS_L": rs["lut_bits"], "RS_STEPS": rs["newton_steps"],
             "RS_F": rs["frac"], "RS_ROUND": int(Rounding[rs["rounding"]]),

@@ -17,7 +17,7 @@ import numpy as np
 from fixedpoint import Format, Overflow, Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
 
-from ..rsqrt import RsqrtConfig
+from ..units.rsqrt import RsqrtConfig
 from .common import check_section, check_signed_formats, value_property
 from .images import stack_u8
 

@@ -17,7 +17,7 @@ import numpy as np
 from fixedpoint import Format, Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
 
-from ..warp_recip import RecipConfig
+from ..units.recip import RecipConfig
 from .common import check_section, check_signed_formats, real_value, value_property
 from .images import check_u8
 

@@ -58,7 +58,7 @@ def moon_cases(seed: int, n: int, T: int, W: int, min_std: float = 8.0) -> tuple
 
 def rom_index(den, lut_bits: int, frac: int) -> np.ndarray:
     """The seed-ROM word (0 .. 3 * 2**(L-2) - 1) that rsqrt(max(den, 1)) reads, as
-    hdl_models.rsqrt.rsqrt_raw and ncc_rsqrt.v address it (x_frac = 0): the top L bits of the
+    hdl_models.units.rsqrt.rsqrt_raw and ncc_rsqrt.v address it (x_frac = 0): the top L bits of the
     mantissa m = x * 2**(F - 2k), k = floor(msb(x) / 2), less the unused first quarter."""
     x = np.maximum(np.asarray(den, dtype=np.int64), 1)
     p = np.floor(np.log2(x.astype(np.float64))).astype(np.int64)

@@ -1,4 +1,4 @@
-"""cocotb bench of hdl_models/rtl/ncc_rsqrt.v alone with hdl_models.rsqrt.rsqrt as the live scoreboard.
+"""cocotb bench of hdl_models/rtl/ncc_rsqrt.v alone with hdl_models.units.rsqrt.rsqrt as the live scoreboard.
 
 The request (vectors.testbench.bench_request, from tests/test_cocotb_ncc.py) gives one run: the
 input width XW, the rsqrt section (lut_bits, newton_steps, frac, rounding) the unit is built with,
@@ -6,7 +6,7 @@ the number of random inputs and the seed. Every input - the edges first (0, 1, 2
 of two and its neighbours, the largest XW-bit word), then seeded random values, log-uniform over
 the bit lengths and uniform over the range - is started in the unit and its y, k and latency
 (start to done: 2 + 4 * newton_steps clocks, ncc_rsqrt.v's header) are compared with the model
-called live on the same input (hdl_models.rsqrt.rsqrt, x_frac = 0: what ncc_engine asks of it).
+called live on the same input (hdl_models.units.rsqrt.rsqrt, x_frac = 0: what ncc_engine asks of it).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from cocotb.clock import Clock
 from cocotb.triggers import FallingEdge, ReadOnly, RisingEdge
 
 from fixedpoint import Format, Rounding
-from hdl_models.rsqrt import RsqrtConfig, rsqrt
+from hdl_models.units.rsqrt import RsqrtConfig, rsqrt
 from vectors.testbench import Scoreboard, bench_runs, read_parameters
 
 RUNS = {r["name"]: r for r in bench_runs()}
@@ -83,6 +83,6 @@ async def random_vs_model(dut, run):
         board.check("y", i, int(y[0]), dut.y.value.to_unsigned())
         board.check("k", i, int(k[0]), dut.k.value.to_unsigned())
         board.check("latency", i, latency, min(n - 1, 255))  # clocks after the edge that took start
-    board.assert_ok(f"ncc_rsqrt XW={xw} {rs} vs hdl_models.rsqrt")
+    board.assert_ok(f"ncc_rsqrt XW={xw} {rs} vs hdl_models.units.rsqrt")
     dut._log.info("NCC_RSQRT %s: inputs=%d (edges %d) words=%d mismatches=0 cpu_s=%.1f", run, len(x),
                   len(x) - int(req["random"]), sum(board.words.values()), time.process_time() - t0)

@@ -22,6 +22,7 @@ from numba import njit
 from fixedpoint.kernels import SATURATE, requant, shift_round
 
 from ...shared_kernels import reflect101
+from ...units.box_sums import reflect101_sums
 from .contract import (GRAD_EXACT_BITS, HarrisConfig, HarrisResult, check_image, k_raw, response_lsb_exp,
                        sum_shift)
 
@@ -46,7 +47,8 @@ def _datapath_kernel(img, block, g_shift, grad_bits, s_shift, sum_bits, kq, k_fr
             gx[r, c] = vx
             gy[r, c] = vy
             counts[0] += np.int64(ox) + np.int64(oy)
-    # 2. the products; 3. their box sums, rows first, then columns (exact integers: any order)
+    # 2. the products; 3. their box sums, rows first, then columns (exact integers: any order;
+    # the separable unit of hdl_models.units.box_sums)
     h = block // 2
     pxx = gx * gx
     pxy = gx * gy
@@ -54,8 +56,8 @@ def _datapath_kernel(img, block, g_shift, grad_bits, s_shift, sum_bits, kq, k_fr
     sxx = np.empty((H, W), np.int64)
     sxy = np.empty((H, W), np.int64)
     syy = np.empty((H, W), np.int64)
-    _window_sums(pxx, pxy, pyy, h, 1, sxx, sxy, syy)
-    _window_sums(sxx, sxy, syy, h, 0, pxx, pxy, pyy)
+    reflect101_sums(pxx, pxy, pyy, h, 1, sxx, sxy, syy)
+    reflect101_sums(sxx, sxy, syy, h, 0, pxx, pxy, pyy)
     for r in range(H):
         for c in range(W):
             va, oa = requant(pxx[r, c], s_shift, sum_bits, True, rounding, SATURATE)
@@ -71,27 +73,6 @@ def _datapath_kernel(img, block, g_shift, grad_bits, s_shift, sum_bits, kq, k_fr
             v, o = requant(resp, out_shift, out_bits, True, rounding, overflow)
             R[r, c] = v
             counts[2] += np.int64(o)
-
-
-@njit(cache=True)
-def _window_sums(a, b, c, h, axis, out_a, out_b, out_c):
-    """Sums of ``a, b, c`` (H, W) over the ``2 h + 1`` samples around each along ``axis``
-    (reflect-101 at the ends), into ``out_*``."""
-    H, W = a.shape
-    for r in range(H):
-        for col in range(W):
-            sa = np.int64(0)
-            sb = np.int64(0)
-            sc = np.int64(0)
-            for k in range(-h, h + 1):
-                rr = reflect101(r + k, H) if axis == 0 else r
-                cc = reflect101(col + k, W) if axis == 1 else col
-                sa += a[rr, cc]
-                sb += b[rr, cc]
-                sc += c[rr, cc]
-            out_a[r, col] = sa
-            out_b[r, col] = sb
-            out_c[r, col] = sc
 
 
 def harris_datapath(image, cfg: HarrisConfig) -> dict:

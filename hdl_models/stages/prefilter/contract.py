@@ -41,7 +41,7 @@ from fixedpoint import Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
 
 from ...contracts.images import check_u8
-from ...rsqrt import RsqrtConfig
+from ...units.rsqrt import RsqrtConfig
 
 __all__ = ["PrefilterError", "PrefilterConfig", "PrefilterResult", "FilterShape", "check_template", "radius",
            "kernel_taps", "gaussian_kernel", "log_rom", "x_bits", "check_pipeline", "C_FRAC"]
@@ -90,7 +90,7 @@ class PrefilterConfig:
     gain_frac : int
         Fractional bits of the normalization gain, 8..24 (default 16).
     rsqrt : RsqrtConfig
-        The reciprocal-square-root unit of the gain (:mod:`hdl_models.rsqrt`, default ROM of 10
+        The reciprocal-square-root unit of the gain (:mod:`hdl_models.units.rsqrt`, default ROM of 10
         address bits, one Newton step, 20 fractional bits).
     rounding : Rounding
         How every cast rounds (default HALF_EVEN).

@@ -20,7 +20,7 @@ from numba import njit
 
 from fixedpoint.kernels import SATURATE, fit, shift_round
 
-from ...rsqrt import rsqrt
+from ...units.rsqrt import rsqrt
 from ...shared_kernels import reflect101
 from .contract import (C_FRAC, FilterShape, PrefilterConfig, PrefilterError, PrefilterResult, check_template,
                        kernel_taps, log_rom)

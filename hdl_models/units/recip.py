@@ -1,4 +1,4 @@
-"""Fixed-point reciprocal: leading-one normalizer, seed ROM, Newton steps (the warp's divider).
+"""The reciprocal unit: leading-one normalizer, seed ROM, Newton steps (the warp's divider).
 
 The projective divide of :mod:`hdl_models.warp` (x = u / w) is a multiplication by 1/w; this is
 the unit that makes 1/w, reusable by any stage. Given a positive raw value ``x`` with ``x_frac``
@@ -8,9 +8,9 @@ fractional bits, value X = x * 2**-x_frac, it returns a mantissa ``r`` and an ex
 
 Datapath (``frac`` = F, ``lut_bits`` = L):
 
-1. **Normalize**: p = msb index of x, e = p - x_frac, so X = m * 2**e with m in [1, 2);
-   m_raw = x * 2**(F - p) keeps the top F + 1 bits of x (truncating any below: the register
-   keeps its width, and truncation cannot carry m up to 2).
+1. **Normalize** (:func:`~.lod.msb_index`): p = msb index of x, e = p - x_frac, so X = m * 2**e
+   with m in [1, 2); m_raw = x * 2**(F - p) keeps the top F + 1 bits of x (truncating any below:
+   the register keeps its width, and truncation cannot carry m up to 2).
 2. **Seed ROM**: address m_raw >> (F + 1 - L), the top L bits of the mantissa; the lower half of
    the addresses never occurs (m >= 1), so the ROM holds 2**(L-1) words of F + 1 bits. Word a
    covers m in [a0, a0 + 2**(1-L)) and holds round(2**F * 2 / (2 a0 + 2**(1-L))), the minimax
@@ -21,8 +21,9 @@ Datapath (``frac`` = F, ``lut_bits`` = L):
 
 Accuracy: the seed's relative error is at most about 2**-L; a step turns e into -e**2; the
 datapath adds a few LSBs of 2**-F. The defaults (L = 10, one step, F = 24) measure 2**-19.9
-(:func:`max_relative_error`): 0.004 px at a coordinate of 4000 px. ``x <= 0`` gives ``(0, 0)``; the warp never divides by w <= 0 (it
-refuses homographies that map an output pixel behind the camera).
+(:func:`max_relative_error`): 0.004 px at a coordinate of 4000 px. ``x <= 0`` gives ``(0, 0)``;
+the warp never divides by w <= 0 (it refuses homographies that map an output pixel behind the
+camera).
 """
 
 from __future__ import annotations
@@ -32,21 +33,22 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from fixedpoint import Rounding
 from fixedpoint.kernels import shift_round
 
-# the rsqrt unit's bound on frac: the reciprocal runs on its kernels (run_unit, rom)
-from .rsqrt import MAX_FRAC, array_form, check_newton_unit, mantissa_samples, msb_index, rom, run_unit
+from .lod import msb_index
+from .seed_newton import NewtonUnitConfig, array_form, mantissa_samples, rom, run_unit
+
+__all__ = ["RecipConfig", "recip_raw", "recip_lut", "lut_for", "reciprocal", "max_relative_error"]
 
 
 @dataclass(frozen=True)
-class RecipConfig:
-    """A reciprocal unit.
+class RecipConfig(NewtonUnitConfig):
+    """A reciprocal unit (the fields of :class:`~.seed_newton.NewtonUnitConfig`).
 
     Attributes
     ----------
     lut_bits : int
-        Seed ROM address bits L (default 10: 512 words of F + 1 bits, one BRAM).
+        Seed ROM address bits L (default 10: 512 words of F + 1 bits, one BRAM); 1..min(16, frac + 1).
     newton_steps : int
         Newton iterations (default 1: the seed error of about 2**-10 becomes about 2**-20).
     frac : int
@@ -56,13 +58,8 @@ class RecipConfig:
         Rounding of the Newton products (default HALF_UP).
     """
 
-    lut_bits: int = 10
-    newton_steps: int = 1
+    SECTION = "recip"
     frac: int = 24
-    rounding: Rounding = Rounding.HALF_UP
-
-    def __post_init__(self):
-        check_newton_unit(self, "recip", 1, 1)
 
 
 @njit(cache=True, inline="always")

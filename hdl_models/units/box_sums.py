@@ -1,0 +1,87 @@
+"""Box sums: exact sums of an image (and of its squares) over rectangular windows.
+
+Two architectures, both exact integers (so any order of the additions gives the same bits):
+
+- **Integral images** (:func:`integral_images`, :func:`box_sum`, :func:`box_sums`): ii[r, c] =
+  sum of img[:r, :c], then a window sum is four reads and three adds. The NCC correlator's
+  window sums (Sp, Spp: the hardware's running column sums give the same numbers) and the FFT
+  matcher's map side (S, Q of every T x T placement). Word lengths: an integral image of an
+  M x M image of |values| <= V needs bitlen(M**2 V**2) bits for the squares; int64 is exact for
+  M <= 4096 at V = 255 (M**2 * 255**2 < 2**63), which the stages' size limits keep.
+- **Separable line sums with reflect-101 borders** (:func:`reflect101_sums`): the sum of the
+  2h + 1 samples around each along one axis, the edges mirrored (OpenCV's ``BORDER_REFLECT_101``);
+  run along rows, then columns, it gives the (2h+1) x (2h+1) box sums of the Harris engine
+  (:mod:`hdl_models.stages.harris.model`: line buffers and an adder tree in hardware). Exact in
+  int64 for any products the Harris configuration admits.
+
+``tests/test_units.py`` checks every function against sums of Python integers.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..shared_kernels import reflect101
+
+__all__ = ["integral_images", "box_sum", "box_sums", "reflect101_sums"]
+
+
+@njit(cache=True, inline="always")
+def integral_images(img, ii, jj):
+    """Integral images of ``img`` [R, C] and of its squares into ``ii, jj`` [R + 1, C + 1] int64,
+    zero in their first row and column: ii[r, c] = sum of img[:r, :c] (exact integers)."""
+    for r in range(img.shape[0]):
+        rs = np.int64(0)
+        rq = np.int64(0)
+        for c in range(img.shape[1]):
+            v = np.int64(img[r, c])
+            rs += v
+            rq += v * v
+            ii[r + 1, c + 1] = ii[r, c + 1] + rs
+            jj[r + 1, c + 1] = jj[r, c + 1] + rq
+
+
+@njit(cache=True, inline="always")
+def box_sum(ii, r, c, h, w):
+    """Sum over the h x w box at (r, c) from an integral image ``ii``."""
+    return ii[r + h, c + w] - ii[r, c + w] - ii[r + h, c] + ii[r, c]
+
+
+@njit(cache=True)
+def box_sums(img, t, s_out, q_out):
+    """Sums of ``img`` and of its squares over every t x t window (valid placements).
+
+    ``img`` [M, M] int64 (|values| <= 255 in the FFT matcher); ``s_out, q_out`` [M-t+1, M-t+1]
+    int64. Exact: an integral image of M*M*255**2 < 2**63 for M <= 4096.
+    """
+    M = img.shape[0]
+    ii = np.zeros((M + 1, M + 1), np.int64)
+    jj = np.zeros((M + 1, M + 1), np.int64)
+    integral_images(img, ii, jj)
+    K = M - t + 1
+    for y in range(K):
+        for x in range(K):
+            s_out[y, x] = box_sum(ii, y, x, t, t)
+            q_out[y, x] = box_sum(jj, y, x, t, t)
+
+
+@njit(cache=True)
+def reflect101_sums(a, b, c, h, axis, out_a, out_b, out_c):
+    """Sums of ``a, b, c`` (H, W) over the ``2 h + 1`` samples around each along ``axis``
+    (reflect-101 at the ends; ``h`` < the side along ``axis``), into ``out_*``."""
+    H, W = a.shape
+    for r in range(H):
+        for col in range(W):
+            sa = np.int64(0)
+            sb = np.int64(0)
+            sc = np.int64(0)
+            for k in range(-h, h + 1):
+                rr = reflect101(r + k, H) if axis == 0 else r
+                cc = reflect101(col + k, W) if axis == 1 else col
+                sa += a[rr, cc]
+                sb += b[rr, cc]
+                sc += c[rr, cc]
+            out_a[r, col] = sa
+            out_b[r, col] = sb
+            out_c[r, col] = sc
