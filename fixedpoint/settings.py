@@ -144,8 +144,13 @@ def from_dict(cls: type, data: dict | None, where: str = "") -> Any:
     try:
         return cls(**kwargs)
     except ConfigError as exc:
-        if where and not str(exc).startswith(where):
-            raise ConfigError(f"{where}.{exc}") from None
+        msg = str(exc)
+        if where and not msg.startswith(where):
+            parent, _, own = where.rpartition(".")
+            if parent and msg.startswith(own + "."):
+                # the table's own check names its fields "table.field": prefix what lies above it
+                raise ConfigError(f"{parent}.{msg}") from None
+            raise ConfigError(f"{where}.{msg}") from None
         raise
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"{where + ': ' if where else ''}{exc}") from None

@@ -182,6 +182,23 @@ def test_the_digit_recurrence_rsqrt_scores_within_the_units_error_of_newton():
     assert a.status["flat_windows"] == b.status["flat_windows"] > 0
 
 
+def test_the_engine_rtl_is_refused_a_digit_recurrence_design():
+    """ncc_engine's RTL has the NEWTON rsqrt only: synthesis parameters and replays refuse the other."""
+    from hdl_models import synth
+    from hdl_models.config import FrontendConfig
+    from vectors.rtl_replay import RtlError, ncc_bench_params
+
+    digits = NCCConfig(rsqrt=RsqrtConfig(algorithm=RsqrtAlgorithm.DIGIT_RECURRENCE))
+    with pytest.raises(ConfigError, match="ncc.rsqrt.algorithm = DIGIT_RECURRENCE has no RTL"):
+        synth.ncc_engine_params(digits)
+    assert not synth.design_params(FrontendConfig(ncc=digits))["ncc_engine"]
+    assert synth.design_params(FrontendConfig())["ncc_engine"]
+    manifest = {"config": {"rsqrt": {"algorithm": "DIGIT_RECURRENCE"}, "template_size": 4, "window_size": 8},
+                "ports": [{"name": "template", "shape": [1, 4, 4]}, {"name": "window", "shape": [1, 8, 8]}]}
+    with pytest.raises(RtlError, match="no RTL to replay"):
+        ncc_bench_params(manifest, "lut.hex")
+
+
 def test_flat_windows_and_templates_score_zero():
     rng = np.random.default_rng(3)
     t = rng.integers(0, 256, (3, 9, 9), dtype=np.uint8)

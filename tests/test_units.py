@@ -141,6 +141,17 @@ def test_rsqrt_algorithm_is_a_checked_field_recorded_only_when_set():
         RS.rsqrt_digits(np.array([3]), 0, 30, 20)
 
 
+def test_a_units_errors_name_its_field_in_the_design_once():
+    from hdl_models.config import FrontendConfig
+
+    for d, msg in (({"ncc": {"rsqrt": {"frac": 24, "algorithm": "digit_recurrence"}}}, r"ncc\.rsqrt\.frac must be at most 20"),
+                   ({"prefilter": {"rsqrt": {"lut_bits": 1}}}, r"prefilter\.rsqrt\.lut_bits must be in 2\.\.16"),
+                   ({"warp": {"recip": {"newton_steps": 5}}}, r"warp\.recip\.newton_steps must be in 0\.\.4"),
+                   ({"fft_match": {"rsqrt_algorithm": "x"}}, r"fft_match\.rsqrt_algorithm: 'x' is not one of")):
+        with pytest.raises(ConfigError, match="^" + msg):
+            from_dict(FrontendConfig, d)
+
+
 # -- reciprocal ----------------------------------------------------------------------------------
 def recip_reference(x: int, x_frac: int, cfg: RC.RecipConfig) -> tuple[int, int]:
     """The reciprocal's datapath in Python integers (the ROM is the model's)."""

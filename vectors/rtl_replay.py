@@ -97,6 +97,10 @@ def ncc_bench_params(manifest: dict, lut_file: Path, stall: bool = False) -> dic
     from hdl_models.ncc import exact_bits
 
     cfg = manifest["config"]
+    rs = cfg["rsqrt"]
+    if rs.get("algorithm", "NEWTON") != "NEWTON":  # (recorded only when not the default)
+        raise RtlError(f"ncc_engine's rsqrt unit (ncc_rsqrt.v) is the NEWTON algorithm; a set of ncc.rsqrt.algorithm = "
+                       f"{rs['algorithm']} has no RTL to replay")
     ports = {p["name"]: p for p in manifest["ports"]}
     t = ports["template"]["shape"][1]
     w = ports["window"]["shape"][1]
@@ -113,10 +117,6 @@ def ncc_bench_params(manifest: dict, lut_file: Path, stall: bool = False) -> dic
             raise RtlError(f"ncc port {name} is not {bits} bits (signed {signed}) as the engine derives it")
     if ports["peak"]["word"] != max(1, (w - 1).bit_length()):
         raise RtlError("ncc port peak is not the engine's PEAK_W")
-    rs = cfg["rsqrt"]
-    if rs.get("algorithm", "NEWTON") != "NEWTON":  # (recorded only when not the default)
-        raise RtlError(f"ncc_engine's rsqrt unit (ncc_rsqrt.v) is the NEWTON algorithm; a set of ncc.rsqrt.algorithm = "
-                       f"{rs['algorithm']} has no RTL to replay")
     sf = Format.parse(cfg["score_fmt"])
     return {"CASES": manifest["cases"], "T": t, "W": w, "RS_L": rs["lut_bits"], "RS_STEPS": rs["newton_steps"],
             "RS_F": rs["frac"], "RS_ROUND": int(Rounding[rs["rounding"]]),
