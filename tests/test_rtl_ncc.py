@@ -253,3 +253,17 @@ def test_rsqrt_unit_matches_the_model(tmp_path, lut_bits, steps, frac, rounding)
     assert m, run.stdout[-500:]
     assert int(m.group(1)) == 0, [ln for ln in run.stdout.splitlines() if ln.startswith("MISMATCH")][:5]
     assert int(m.group(2)) == 2 * len(x)
+
+
+def test_the_rsqrt_unit_golden_sets_replay_through_ncc_rsqrt():
+    """The registry's rsqrt unit sets (``visinav vectors replay``): the NEWTON ones through
+    tb_ncc_rsqrt, every y and k; the DIGIT_RECURRENCE one is refused (no RTL)."""
+    from vectors.golden import golden_specs
+    from vectors.rtl_replay import RtlError, replay
+
+    specs = {s.name: s for s in golden_specs() if s.stage == "rsqrt"}
+    for name in ("rsqrt_newton", "rsqrt_newton_narrow"):
+        res = replay(specs[name].directory)
+        assert res.ok and res.words == 2 * 2 * 256, (name, res.mismatches[:3])
+    with pytest.raises(RtlError, match="no RTL to replay"):
+        replay(specs["rsqrt_digit_recurrence"].directory)

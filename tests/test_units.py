@@ -152,6 +152,25 @@ def test_a_units_errors_name_its_field_in_the_design_once():
             from_dict(FrontendConfig, d)
 
 
+def test_the_rsqrt_unit_vectors_are_the_unit():
+    """The registry's ``rsqrt`` sets (the ncc section's unit alone) hold the Python-integer unit,
+    for both algorithms and a narrow NEWTON unit; inputs cover every power of two of XW bits."""
+    from vectors.format import read_vector_set
+    from vectors.golden import golden_specs
+
+    specs = [s for s in golden_specs() if s.stage == "rsqrt"]
+    assert {s.name for s in specs} == {"rsqrt_newton", "rsqrt_digit_recurrence", "rsqrt_newton_narrow"}
+    for spec in specs:
+        cfg = spec.design().ncc.rsqrt
+        vs = read_vector_set(spec.directory)
+        x = vs.data["x"].reshape(-1).tolist()
+        assert {1 << p for p in range(34)} <= set(x) and min(x) == 1  # XW = 34 at 21 x 21
+        ref = digits_reference if cfg.digits else newton_reference
+        want = [ref(v, 0, cfg.frac, cfg.frac) if cfg.digits else ref(v, 0, cfg) for v in x]
+        got = list(zip(vs.data["y"].reshape(-1).tolist(), vs.data["k"].reshape(-1).tolist()))
+        assert got == want, spec.name
+
+
 # -- reciprocal ----------------------------------------------------------------------------------
 def recip_reference(x: int, x_frac: int, cfg: RC.RecipConfig) -> tuple[int, int]:
     """The reciprocal's datapath in Python integers (the ROM is the model's)."""

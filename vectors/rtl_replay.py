@@ -15,6 +15,8 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from fixedpoint import Format, Overflow, Rounding
 
 from .format import VectorError, read_vector_set
@@ -172,13 +174,33 @@ def _ncc_check(vs, log: str, res: "ReplayResult", stall: bool) -> None:
         raise RtlError(f"{vs.path}: {res.cycles_per_case} clocks per case, ncc_engine.v documents {doc}")
 
 
+def _rsqrt_bench(vs, work):
+    """tb_ncc_rsqrt over the set's x, y, k (every case's values in one stream)."""
+    rs = vs.manifest["config"]["rsqrt"]
+    if rs.get("algorithm", "NEWTON") != "NEWTON":
+        raise RtlError(f"ncc_rsqrt.v is the NEWTON algorithm; a set of ncc.rsqrt.algorithm = {rs['algorithm']} "
+                       f"has no RTL to replay")
+    lut = write_lut(Path(work) / "rsqrt_lut.hex", rs["lut_bits"], rs["frac"])
+    params = {"COUNT": int(np.prod(vs.ports["x"].shape)), "XW": vs.ports["x"].fmt.word, "L": rs["lut_bits"],
+              "STEPS": rs["newton_steps"], "F": rs["frac"], "ROUND": int(Rounding[rs["rounding"]]),
+              "LUT_FILE": f'"{lut}"'}
+    return "tb_ncc_rsqrt", ["fp_requant.v", "ncc_rsqrt.v", "tb/tb_ncc_rsqrt.v"], params
+
+
+def _rsqrt_check(vs, log: str, res: "ReplayResult", stall: bool) -> None:
+    """Every y and k compared (two words a value)."""
+    want = 2 * int(np.prod(vs.ports["x"].shape))
+    if res.errors == 0 and res.words != want:
+        raise RtlError(f"{vs.path}: {res.words} words compared, {want} expected")
+
+
 #: stage name -> function(vector set, work folder) -> (top module, RTL files relative to RTL_DIR,
 #: parameters); the work folder holds data files a bench writes (the ncc seed ROM; the others
 #: write none and vectors.testbench calls them with the set alone)
 BENCHES = {"requantize": _requantize_bench, "fft_butterfly": _butterfly_bench, "bilinear": _bilinear_bench,
-           "ncc": _ncc_bench}
+           "ncc": _ncc_bench, "rsqrt": _rsqrt_bench}
 #: stage name -> function(vector set, log, ReplayResult, stall): checks beyond the word comparison
-_CHECKS = {"ncc": _ncc_check}
+_CHECKS = {"ncc": _ncc_check, "rsqrt": _rsqrt_check}
 #: stages whose bench takes STALL (seeded in_valid gaps and output back-pressure)
 _STALLABLE = {"ncc"}
 

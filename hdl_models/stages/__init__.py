@@ -38,7 +38,8 @@ __all__ = ["REGISTRY", "StageSpec", "StageTiming", "specs", "get", "for_role", "
            "folder_roles"]
 
 #: Every stage, in the order of the design's sections (the one line a new stage adds).
-REGISTRY = ("requantize", "warp", "ncc", "fft2", "fft_match", "fft_butterfly", "bilinear", "harris", "prefilter")
+REGISTRY = ("requantize", "warp", "ncc", "fft2", "fft_match", "fft_butterfly", "bilinear", "harris", "prefilter",
+            "rsqrt")
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,9 @@
 =====================  ========================================================================
 
 Each module's docstring gives the unit's datapath, word lengths and accuracy;
-``tests/test_units.py`` checks each bit for bit against Python-integer arithmetic. The RTL of
-the NEWTON rsqrt is ``rtl/ncc_rsqrt.v`` (its vectors: ``tests/test_rtl_ncc.py``). Nothing is
+``tests/test_units.py`` checks each bit for bit against Python-integer arithmetic. The rsqrt has
+vectors of its own through the stage registry (stage ``rsqrt``, :mod:`vectors.stages.rsqrt`: the
+``ncc`` section's unit, golden sets for both algorithms), and the NEWTON ones replay through its
+RTL, ``rtl/ncc_rsqrt.v`` (``visinav vectors replay``; ``tests/test_rtl_ncc.py``). Nothing is
 imported here, so that a stage imports only the units it instantiates.
 """
