@@ -7,7 +7,7 @@ bench, vectors.rtl_replay's, which also measures the cycle count against the doc
 real-image cases emitted from the model (photographs of scikit-image, shipped with the installed
 package) are replayed; edited golden words must fail, handshake
 stalls must not matter; the rsqrt unit alone is replayed under five more configurations. The
-rsqrt seed ROM is written from hdl_models.rsqrt (the model's own table) beside the compiled bench.
+rsqrt seed ROM is written from hdl_models.units.rsqrt (the model's own table) beside the compiled bench.
 """
 
 from __future__ import annotations
@@ -230,7 +230,7 @@ def rsqrt_inputs(xw: int, count: int, seed: int = 7) -> np.ndarray:
 
 @pytest.mark.parametrize("lut_bits,steps,frac,rounding", RSQRT_CONFIGS)
 def test_rsqrt_unit_matches_the_model(tmp_path, lut_bits, steps, frac, rounding):
-    from hdl_models.rsqrt import RsqrtConfig, rsqrt
+    from hdl_models.units.rsqrt import RsqrtConfig, rsqrt
 
     xw = exact_bits(21 * 21)["den"][1]  # the default design's denominators
     cfg = RsqrtConfig(lut_bits, steps, frac, Rounding[rounding])
@@ -252,3 +252,17 @@ def test_rsqrt_unit_matches_the_model(tmp_path, lut_bits, steps, frac, rounding)
     assert m, run.stdout[-500:]
     assert int(m.group(1)) == 0, [ln for ln in run.stdout.splitlines() if ln.startswith("MISMATCH")][:5]
     assert int(m.group(2)) == 2 * len(x)
+
+
+def test_the_rsqrt_unit_golden_sets_replay_through_ncc_rsqrt():
+    """The registry's rsqrt unit sets (``visinav vectors replay``): the NEWTON ones through
+    tb_ncc_rsqrt, every y and k; the DIGIT_RECURRENCE one is refused (no RTL)."""
+    from vectors.golden import golden_specs
+    from vectors.rtl_replay import RtlError, replay
+
+    specs = {s.name: s for s in golden_specs() if s.stage == "rsqrt"}
+    for name in ("rsqrt_newton", "rsqrt_newton_narrow"):
+        res = replay(specs[name].directory)
+        assert res.ok and res.words == 2 * 2 * 256, (name, res.mismatches[:3])
+    with pytest.raises(RtlError, match="no RTL to replay"):
+        replay(specs["rsqrt_digit_recurrence"].directory)
