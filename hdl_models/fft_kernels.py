@@ -35,6 +35,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import intrinsic
 
+from fixedpoint.jitcache import keyed
 from fixedpoint.kernels import HALF_EVEN, SATURATE, TRUNCATE, fit, shift_round
 
 SCALED, UNSCALED, BFP = 0, 1, 2
@@ -353,6 +354,7 @@ def _fstage_variant(rnd, narrow):
     """:func:`_fstage` compiled for one rounding mode and multiplier width (compile-time
     constants), its loops vectorized 512 bits wide where the CPU has them."""
     @njit(cache=True)
+    @keyed((rnd, narrow))
     def fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh):
         _wide_vectors()
         return _fstage(xr, xi, L, nblk, twr, twi, perblock, F, sh, rnd, narrow)

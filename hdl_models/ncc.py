@@ -49,6 +49,7 @@ import numpy as np
 from numba import njit
 
 from fixedpoint import Rounding
+from fixedpoint.jitcache import keyed, pin
 from fixedpoint.kernels import fit
 
 from . import parallel
@@ -293,6 +294,7 @@ def _kernel(key: tuple):
     LUT = lut_for(RsqrtConfig(L, steps, F, Rounding(rround)))  # the seed ROM, a constant
 
     @njit(cache=True)
+    @keyed(key)
     def rsqrt_row(d, y, k, m):
         """1/sqrt of a row of positive integers d (zeros give 0); in vectorizable passes.
 
@@ -325,6 +327,7 @@ def _kernel(key: tuple):
                 y[j] = shift_round_call(yy * (three - u), F + 1, rround)
 
     @njit(cache=True, nogil=True)
+    @keyed(key)
     def kernel(lo, hi, T, Wd, acc_proto, score, peak, sub, pscore, counts, sums_case, sums_pos, keep):
         N, th, tw = T.shape
         wh, ww = Wd.shape[1], Wd.shape[2]
@@ -395,6 +398,7 @@ def _kernel(key: tuple):
             finish_case(k, score[k], st, stt, den_t, nflat, nnorm, nsat, quadratic, P, pw, pround, peak, sub, pscore,
                         counts, sums_case, keep)
 
+    pin(kernel, f"hdl_models.ncc._kernel{key!r}/kernel")  # one cache entry for every process
     return kernel
 
 

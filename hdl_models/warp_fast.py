@@ -16,6 +16,8 @@ import functools
 import numpy as np
 from numba import njit
 
+from fixedpoint.jitcache import keyed, pin
+
 from . import parallel, scratch
 from .contracts.warp import WarpConfig
 from .shared_kernels import msb, shift_round_call
@@ -199,6 +201,7 @@ def kernels(key: tuple):
     lanes32 = exact_w and 8 + 2 * F + ws <= 30 and C <= 30
 
     @njit(cache=True)
+    @keyed(key)
     def fast_coords_row(h, y, lut, crow, X, Y, r0, I, sx, sy, px):
         """Fast coordinate row; returns (ok, num, coord overflows). ok False: nothing is valid.
 
@@ -299,6 +302,7 @@ def kernels(key: tuple):
         return True, 0, 0
 
     @njit(cache=True)
+    @keyed(key)
     def fast_interp_row(flat, X, Y, I, T0, T1, dst_row, crow, keep, sx, sy, px):
         """Fast interpolation of one row from X, Y and the tap addresses I; returns (ok, overflows, border).
 
@@ -385,6 +389,7 @@ def kernels(key: tuple):
         return True, 0, nb
 
     @njit(cache=True)
+    @keyed(key)
     def interp_rows(psrc, src, X32, Y32, I, T, buf, taps, dst_row, crow, keep, sx, sy, px):
         """The interpolation of a staged row (X32, Y32 and their tap addresses I) from framed
         source ``src``: the fast row, or the spec row where it fails; returns (overflows, border)."""
@@ -399,6 +404,7 @@ def kernels(key: tuple):
         return nd, nb
 
     @njit(cache=True, nogil=True)
+    @keyed(key)
     def warp_kernel(lo, hi, psrc, src_of, h, lut, dst, coords, counts):
         """Warp output rows [lo, hi) of the batch (row g: warp g // ty, row g % ty)."""
         n, ty, tx = dst.shape
@@ -425,6 +431,7 @@ def kernels(key: tuple):
             counts[g, 4] = nbad
 
     @njit(cache=True, nogil=True)
+    @keyed(key)
     def interp_kernel(lo, hi, psrc, src_of, coords, dst, counts):
         """Interpolate output rows [lo, hi) at given coordinates (rows numbered as in :func:`warp_kernel`)."""
         n, ty, tx = dst.shape
@@ -437,4 +444,7 @@ def kernels(key: tuple):
             counts[g, 0] = nb
             counts[g, 3] = nd
 
+    # the same cache entry in every process (fixedpoint.jitcache)
+    pin(warp_kernel, f"hdl_models.warp_fast.kernels{key!r}/warp_kernel")
+    pin(interp_kernel, f"hdl_models.warp_fast.kernels{key!r}/interp_kernel")
     return warp_kernel, interp_kernel

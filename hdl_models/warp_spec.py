@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from fixedpoint.jitcache import keyed
+
 from .contracts.warp import Mapping, WarpConfig, WeightTable
 from .shared_kernels import msb, requant_sat, shift_round_call
 
@@ -100,6 +102,7 @@ def spec_rows(key: tuple):
     (affine, Fh, nw, Fn, nround, lbits, steps, Fr, rround, F, cw, cround, C, table, wround, oround) = key
 
     @njit(cache=True)
+    @keyed(key)
     def coords_row(h, y, lut, X, Y, m, e, r):
         """Raw source coordinates X, Y of output row y; returns (num, coord, w<=0) counts.
 
@@ -161,6 +164,7 @@ def spec_rows(key: tuple):
         return nn, nc, nbad
 
     @njit(cache=True)
+    @keyed(key)
     def interp_row(pimg, X, Y, dst_row, taps):
         """Bilinear interpolation of one output row; returns (output overflows, border pixels).
 

@@ -20,6 +20,7 @@ from numba import njit
 
 from fixedpoint import Rounding
 from fixedpoint.errors import ConfigError
+from fixedpoint.jitcache import keyed, pin
 
 from .params import MAX_FRAC
 
@@ -85,9 +86,11 @@ def array_form(scalar):
     frac, rounding) -> (mantissa, exponent)``: ``loop(x, x_frac, lut, lut_bits, steps, frac,
     rounding, mantissa, exponent)`` over 1-D arrays (what :func:`run_unit` calls)."""
     @njit(cache=True)
+    @keyed((scalar.py_func.__module__, scalar.py_func.__qualname__))
     def loop(x, x_frac, lut, lut_bits, steps, frac, rounding, y, k):
         for i in range(x.size):
             y[i], k[i] = scalar(x[i], x_frac, lut, lut_bits, steps, frac, rounding)
+    pin(loop, f"hdl_models.units.seed_newton.array_form/{scalar.py_func.__module__}.{scalar.py_func.__qualname__}")
     return loop
 
 
