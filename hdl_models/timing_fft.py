@@ -88,6 +88,7 @@ from dataclasses import dataclass, field
 from .fft_config import FFTArch, FFTConfig, FFTMatchConfig, FFTScaling, stage_widths
 from .platform import DesignError, PlatformConfig
 from .resources import Resources, butterfly_resources
+from .units.params import RsqrtAlgorithm
 
 
 class CoreArch(enum.Enum):
@@ -329,6 +330,14 @@ def _bits(x: int) -> int:
     return max(1, int(x).bit_length())
 
 
+def check_match_rsqrt(cfg: FFTMatchConfig) -> None:
+    """The matcher's timing and resources model its digit-recurrence rsqrt (a pipelined divider
+    and square root); another algorithm is refused rather than costed as that one."""
+    if cfg.rsqrt_algorithm is not RsqrtAlgorithm.DIGIT_RECURRENCE:
+        raise DesignError(f"fft_match.rsqrt_algorithm = {cfg.rsqrt_algorithm.value}: the matcher's timing and "
+                          f"resources are modelled for the digit_recurrence unit only; time a digit_recurrence design")
+
+
 def fft_match_words(cfg: FFTMatchConfig) -> dict:
     """Words of the matcher's datapath registers under ``cfg`` (bits; signed where it matters)."""
     from .fft_match import corr_format  # imports the numba kernels: only when timing a matcher
@@ -358,6 +367,7 @@ def fft_match_timing(cfg: FFTMatchConfig, plat: PlatformConfig, *, external: boo
     ``arch`` overrides ``cfg.fft.arch`` (to compare core architectures; radix-4 burst gives the
     timing of a core with other bits).
     """
+    check_match_rsqrt(cfg)
     sec = "fft_match.fft"
     fc = cfg.fft
     check_butterfly_width(fc, plat, sec)
@@ -421,6 +431,7 @@ def map_spectrum_timing(cfg: FFTMatchConfig, plat: PlatformConfig, *, external: 
     digit-recurrence square root (fabric, one result per clock per lane) in a pass over the K**2
     placements; S**2 and n Q take DSP products.
     """
+    check_match_rsqrt(cfg)
     fc = cfg.fft
     clock_hz = clock_hz or plat.clock_hz
     P, M, T = plat.fft_cores, fc.size, cfg.template_size

@@ -68,6 +68,7 @@ from dataclasses import dataclass, field
 from .ncc import NCCConfig, Subpixel, exact_bits
 from .platform import DesignError, PlatformConfig
 from .resources import Resources, bilinear_resources
+from .units.params import RsqrtAlgorithm
 from .warp import Mapping, WarpConfig, WeightTable
 
 
@@ -192,6 +193,10 @@ def ncc_latency_terms(cfg: NCCConfig, plat: PlatformConfig) -> dict:
 
 
 def check_ncc(cfg: NCCConfig, plat: PlatformConfig) -> None:
+    if cfg.rsqrt.algorithm is not RsqrtAlgorithm.NEWTON:
+        # the latency and resource terms below are the seed-ROM + Newton unit's (as the RTL's)
+        raise DesignError(f"ncc.rsqrt.algorithm = {cfg.rsqrt.algorithm.value}: the correlator's timing and "
+                          f"resources are modelled for the newton unit only (as its RTL); time a newton design")
     T, W = cfg.template_size, cfg.window_size
     f = plat.ncc_mac_fold
     if (T * T) % f:

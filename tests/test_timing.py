@@ -327,3 +327,25 @@ def test_rate_bad_design_is_one_line_and_exit_2(tmp_path, capsys, toml, fragment
     assert main(["rate", "--config", str(f)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and fragment in err and "Traceback" not in err
+
+
+def test_timing_refuses_an_rsqrt_algorithm_it_does_not_model():
+    """The correlator is costed as its newton unit, the matcher as its digit recurrence: a design
+    with the other algorithm is refused, naming the field, not costed as the wrong unit."""
+    from hdl_models.contracts.ncc import NCCConfig
+    from hdl_models.fft_config import FFTMatchConfig
+    from hdl_models.platform import DesignError, PlatformConfig
+    from hdl_models.timing_fft import fft_match_timing, map_spectrum_timing
+    from hdl_models.timing_image import ncc_timing
+    from hdl_models.units.params import RsqrtAlgorithm
+    from hdl_models.units.rsqrt import RsqrtConfig
+
+    plat = PlatformConfig()
+    ncc_timing(NCCConfig(), plat)
+    with pytest.raises(DesignError, match=r"ncc\.rsqrt\.algorithm = digit_recurrence"):
+        ncc_timing(NCCConfig(rsqrt=RsqrtConfig(algorithm=RsqrtAlgorithm.DIGIT_RECURRENCE)), plat)
+    fft_match_timing(FFTMatchConfig(), plat, external=False)
+    bad = FFTMatchConfig(rsqrt_algorithm=RsqrtAlgorithm.NEWTON)
+    for f in (fft_match_timing, map_spectrum_timing):
+        with pytest.raises(DesignError, match=r"fft_match\.rsqrt_algorithm = newton"):
+            f(bad, plat, external=False)
