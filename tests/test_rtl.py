@@ -12,12 +12,22 @@ import pytest
 from tests._tools import require_tool
 
 from vectors.golden import GOLDEN_DIR, golden_specs
-from vectors.rtl_replay import have_iverilog, replay, replayable
+from vectors.rtl_replay import RtlError, have_iverilog, replay, replayable, rtl_gap
 
 require_tool(have_iverilog(), "iverilog", "apt-get install iverilog")
 
 pytestmark = pytest.mark.rtl
-SPECS = [s for s in golden_specs() if s.stage in replayable()]
+
+
+def _gap(spec):
+    import json
+
+    return rtl_gap(json.loads((GOLDEN_DIR / spec.name / "manifest.json").read_text()))
+
+
+_REPLAYABLE = [s for s in golden_specs() if s.stage in replayable()]
+SPECS = [s for s in _REPLAYABLE if _gap(s) is None]
+NO_RTL = [s for s in _REPLAYABLE if _gap(s) is not None]
 
 
 @pytest.mark.parametrize("spec", SPECS, ids=lambda s: s.name)
@@ -25,6 +35,13 @@ def test_golden_set_replays_through_rtl(spec):
     res = replay(GOLDEN_DIR / spec.name)
     assert res.ok, res.mismatches[:5]
     assert res.words > 0
+
+
+@pytest.mark.parametrize("spec", NO_RTL, ids=lambda s: s.name)
+def test_a_set_without_rtl_is_refused_naming_why(spec):
+    assert "has no RTL" in _gap(spec)
+    with pytest.raises(RtlError, match="has no RTL to replay"):
+        replay(GOLDEN_DIR / spec.name)
 
 
 def test_one_changed_word_fails_the_replay(tmp_path):

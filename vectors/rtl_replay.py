@@ -117,15 +117,28 @@ def write_lut(path: Path, lut_bits: int, frac: int) -> Path:
     return path
 
 
+def rtl_gap(manifest: dict) -> str | None:
+    """Why a set of a replayable stage has no RTL to replay through (None: it has one).
+
+    The reference RTL's rsqrt unit (``ncc_rsqrt.v``, inside ``ncc_engine.v`` too) is the NEWTON
+    algorithm; a set made with ``ncc.rsqrt.algorithm = DIGIT_RECURRENCE`` has none.
+    """
+    rs = (manifest.get("config") or {}).get("rsqrt")
+    if isinstance(rs, dict) and rs.get("algorithm", "NEWTON") != "NEWTON":  # (recorded only when not the default)
+        return (f"ncc_rsqrt.v is the NEWTON algorithm; a set of ncc.rsqrt.algorithm = {rs['algorithm']} "
+                f"has no RTL to replay")
+    return None
+
+
 def ncc_bench_params(manifest: dict, lut_file: Path, stall: bool = False) -> dict:
     """tb_ncc_engine parameters from an ncc set's manifest (sizes from the port shapes)."""
     from hdl_models.ncc import exact_bits
 
     cfg = manifest["config"]
     rs = cfg["rsqrt"]
-    if rs.get("algorithm", "NEWTON") != "NEWTON":  # (recorded only when not the default)
-        raise RtlError(f"ncc_engine's rsqrt unit (ncc_rsqrt.v) is the NEWTON algorithm; a set of ncc.rsqrt.algorithm = "
-                       f"{rs['algorithm']} has no RTL to replay")
+    gap = rtl_gap(manifest)
+    if gap:
+        raise RtlError(gap)
     ports = {p["name"]: p for p in manifest["ports"]}
     t = ports["template"]["shape"][1]
     w = ports["window"]["shape"][1]
@@ -200,9 +213,9 @@ def _ncc_check(vs, log: str, res: "ReplayResult", stall: bool) -> None:
 def _rsqrt_bench(vs, work):
     """tb_ncc_rsqrt over the set's x, y, k (every case's values in one stream)."""
     rs = vs.manifest["config"]["rsqrt"]
-    if rs.get("algorithm", "NEWTON") != "NEWTON":
-        raise RtlError(f"ncc_rsqrt.v is the NEWTON algorithm; a set of ncc.rsqrt.algorithm = {rs['algorithm']} "
-                       f"has no RTL to replay")
+    gap = rtl_gap(vs.manifest)
+    if gap:
+        raise RtlError(gap)
     lut = write_lut(Path(work) / "rsqrt_lut.hex", rs["lut_bits"], rs["frac"])
     params = {"COUNT": int(np.prod(vs.ports["x"].shape)), "XW": vs.ports["x"].fmt.word, "L": rs["lut_bits"],
               "STEPS": rs["newton_steps"], "F": rs["frac"], "ROUND": int(Rounding[rs["rounding"]]),
