@@ -5,7 +5,7 @@ runner (:func:`hdl_models.parallel.run`) and numba's ``prange`` regions (:func:`
 fixedpoint's array kernels, the NCC float reference).
 
 The most a call uses is the setting: ``NUMBA_NUM_THREADS`` (or ``numba.set_num_threads`` in
-this thread; a study worker runs with one), never a guess from the machine's load, so that a
+this thread), never a guess from the machine's load, so that a
 call's time does not depend on what else runs. Below that, waking a thread has to pay: on a
 machine whose cores are busy with other work a wake-up takes a scheduler time slice (measured
 here: 4-8 ms for a region whose work is 10 us), which dwarfs a small call such as warping 100

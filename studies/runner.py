@@ -210,9 +210,9 @@ class _Kept:
     def __init__(self, warm):
         self.warm, self.pool, self.size, self.clients = warm, None, 0, {}
 
-    def close(self, wait: bool = True):
+    def close(self):
         if self.pool is not None:
-            self.pool.shutdown(wait=wait, cancel_futures=not wait)
+            self.pool.shutdown()
             self.pool = None
         for c in self.clients.values():
             c.close()
@@ -245,11 +245,6 @@ def keep_workers(warm: Callable[[], None] | None = None):
     finally:
         k, _kept = _kept, None
         k.close()
-
-
-def _warm_worker(warm):
-    if warm is not None:
-        warm()
 
 
 def _call(fn, task, root=None):
@@ -353,8 +348,8 @@ def _run_local(fn, todo, workers, keep, root=None):
         pool = kept.pool
     else:
         ctx = mp.get_context("spawn")  # numba's worker threads and fork do not mix
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_warm_worker,
-                                   initargs=(kept.warm if kept is not None else None,))
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                   initializer=kept.warm if kept is not None else None)
         if kept is not None:
             kept.pool, kept.size = pool, workers
     broken = False
