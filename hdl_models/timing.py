@@ -77,6 +77,14 @@ class BlockRow(Clocked):
     ops_per_frame: int
     parts: list = field(default_factory=list)
 
+    @classmethod
+    def of_op(cls, name: str, op, ops_per_frame: int, *, notes: bool = True) -> "BlockRow":
+        """The row of ``ops_per_frame`` operations of an engine operation ``op``
+        (:class:`~hdl_models.timing_image.OpTiming`): its engine, clock, interval, latency,
+        formulas and (unless ``notes`` is False) notes."""
+        return cls(name, op.engine, op.clock_mhz, op.clock_field, op.interval, op.latency, ops_per_frame,
+                   formulas=dict(op.formulas), notes=list(op.notes) if notes else [])
+
     @property
     def busy_s(self) -> float:
         """Seconds per frame this block's operations keep it busy: (ops - 1) interval + latency."""
@@ -185,6 +193,7 @@ def _build(design, external: bool):
     core = match.core
     rows_1d = (math.ceil(T / plat.fft_cores) * plat.fft_cores if plat.fft_skip_zero_rows else M) + 3 * M
     pc = "platform.clock_mhz"
+    nt, nw = design.ncc.template_size, design.ncc.window_size
     rows = [
         BlockRow(f"fft core ({fm.fft.arch.name.lower()}, N={M})", "fft", f_mhz, pc, core.frame_cycles,
                  core.latency, n_fm * rows_1d + n_ms * 2 * M, formulas=dict(core.formulas),
@@ -198,16 +207,10 @@ def _build(design, external: bool):
                  fft2.cycles, fft2.cycles, n_f2, parts=[p.as_dict() for p in fft2.passes],
                  notes=["the matcher's core (same configuration)" if shared_fft2 else
                         "a separate core: [fft] differs from [fft_match.fft]"]),
-        BlockRow(f"warp pre-align ({T}x{T})", "warp", pre.clock_mhz, pre.clock_field, pre.interval,
-                 pre.latency, n_fm, formulas=dict(pre.formulas), notes=list(pre.notes)),
-        BlockRow(f"warp template ({design.ncc.template_size}x{design.ncc.template_size})", "warp",
-                 tpl.clock_mhz, tpl.clock_field, tpl.interval, tpl.latency, n_ml + n_of,
-                 formulas=dict(tpl.formulas), notes=list(tpl.notes)),
-        BlockRow(f"ncc ML ({design.ncc.template_size} in {design.ncc.window_size})", "ncc", corr.clock_mhz,
-                 corr.clock_field, corr.interval, corr.latency, n_ml, formulas=dict(corr.formulas),
-                 notes=list(corr.notes)),
-        BlockRow(f"ncc OF ({design.ncc.template_size} in {design.ncc.window_size})", "ncc", corr.clock_mhz,
-                 corr.clock_field, corr.interval, corr.latency, n_of, formulas=dict(corr.formulas)),
+        BlockRow.of_op(f"warp pre-align ({T}x{T})", pre, n_fm),
+        BlockRow.of_op(f"warp template ({nt}x{nt})", tpl, n_ml + n_of),
+        BlockRow.of_op(f"ncc ML ({nt} in {nw})", corr, n_ml),
+        BlockRow.of_op(f"ncc OF ({nt} in {nw})", corr, n_of, notes=False),  # (the ML row carries them)
     ]
     # -- the registry's other engines (hdl_models.stages: StageSpec.timing) --------------------
     extra = [t for t in (stages.resolve(s.timing)(design) for s in stages.specs() if s.timing) if t is not None]
