@@ -72,16 +72,18 @@ def test_a_parameter_the_replay_does_not_give_fails_the_compile(tmp_path):
     import subprocess
 
     from vectors.format import read_vector_set
-    from vectors.rtl_replay import BENCHES, RTL_DIR, write_tb_params
+    from vectors.rtl_replay import BENCHES, RTL_DIR, set_memories, write_tb_params
 
     spec = next(s for s in SPECS if s.stage == "requantize")
-    top, files, params = BENCHES["requantize"](read_vector_set(GOLDEN_DIR / spec.name))
-    include = write_tb_params(tmp_path, {**params, "LUT": '"a.hex"'})
+    vs = read_vector_set(GOLDEN_DIR / spec.name)
+    top, files, params = BENCHES["requantize"](vs)
+    mems = set_memories(vs.manifest)
+    include = write_tb_params(tmp_path, {**params, "LUT": '"a.hex"'}, mems)
     text = (tmp_path / "tb_params.vh").read_text().splitlines()
     assert text[1:] == [f"parameter integer {k} = {int(v)};" for k, v in params.items()] + ['parameter LUT = "a.hex";']
     assert include[:2] == ["-I", str(tmp_path)]
     del params["SHIFT"]
-    cmd = ["iverilog", "-g2012", "-s", top, "-o", str(tmp_path / "tb.vvp"), *write_tb_params(tmp_path, params),
+    cmd = ["iverilog", "-g2012", "-s", top, "-o", str(tmp_path / "tb.vvp"), *write_tb_params(tmp_path, params, mems),
            *[str(RTL_DIR / f) for f in files]]
     comp = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert comp.returncode != 0 and "SHIFT" in comp.stderr, comp.stderr

@@ -243,7 +243,8 @@ def test_rsqrt_unit_matches_the_model(tmp_path, lut_bits, steps, frac, rounding)
     exe = tmp_path / "tb.vvp"
     params = {"COUNT": len(x), "XW": xw, "L": lut_bits, "STEPS": steps, "F": frac, "ROUND": int(Rounding[rounding]),
               "LUT_FILE": f'"{lut}"'}
-    cmd = ["iverilog", "-g2005", "-Wall", "-s", "tb_ncc_rsqrt", "-o", str(exe), *write_tb_params(tmp_path, params)]
+    mems = [(name, f"{name}.hex", bits, len(x)) for name, bits in (("x", xw), ("y", frac + 2), ("k", 8))]
+    cmd = ["iverilog", "-g2005", "-Wall", "-s", "tb_ncc_rsqrt", "-o", str(exe), *write_tb_params(tmp_path, params, mems)]
     cmd += [str(RTL_DIR / f) for f in ("fp_requant.v", "ncc_rsqrt.v", "tb/tb_ncc_rsqrt.v")]
     comp = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert comp.returncode == 0, comp.stderr

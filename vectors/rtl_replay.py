@@ -2,8 +2,8 @@
 
 Each replayable stage has a testbench that reads the set's ``.hex`` files with ``$readmemh`` and
 compares every output word; its parameters come from the manifest (formats, modes, sizes), in a
-``tb_params.vh`` that :func:`write_tb_params` writes for the run and the bench includes. The
-testbench prints ``MISMATCH ...`` lines and one ``RESULT errors=E words=W`` line, which
+``tb_params.vh``, and its port memories with their loader task ``tb_load`` in a ``tb_ports.vh``,
+both written for the run by :func:`write_tb_params` and included by the bench. The testbench prints ``MISMATCH ...`` lines and one ``RESULT errors=E words=W`` line, which
 :func:`replay` parses. Needs ``iverilog`` and ``vvp`` on PATH (Debian package ``iverilog``).
 """
 
@@ -51,23 +51,53 @@ def tb_include_args() -> list[str]:
 
 #: the file every bench ``include``s for its parameters, written per run by :func:`write_tb_params`
 TB_PARAMS = "tb_params.vh"
+#: the file every bench ``include``s (after tb_common.vh) for its port memories and ``tb_load``
+TB_PORTS = "tb_ports.vh"
 
 
-def write_tb_params(folder: str | Path, params: dict) -> list[str]:
-    """Write a bench's parameters as ``folder/tb_params.vh``; return iverilog's include path for
-    it and for the shared tb/tb_common.vh.
+def set_memories(manifest: dict) -> list[tuple[str, str, int, int]]:
+    """``(port, file, word, depth)`` of every port of a vector set: one bench memory each, as
+    wide as the port's word (``$readmemh`` silently drops the bits of a word wider than its
+    memory) and one word a line deep (a port of shape (N, k) is k consecutive lines a case)."""
+    return [(p["name"], p["file"], int(p["word"]), int(np.prod(p["shape"]))) for p in manifest["ports"]]
 
-    The benches declare no parameters of their own: each includes this file, so that a bench
-    runs with exactly the parameters its :data:`BENCHES` entry gives, and a name the entry lacks
-    fails the compile instead of taking a default the bench would have to repeat. An integer
-    value is an ``integer`` parameter; a ``str`` is written as it is (a quoted Verilog string,
-    e.g. ``LUT_FILE``).
+
+def write_tb_params(folder: str | Path, params: dict, memories) -> list[str]:
+    """Write a bench's parameters as ``folder/tb_params.vh`` and its port memories as
+    ``folder/tb_ports.vh``; return iverilog's include path for them and for the shared
+    tb/tb_common.vh.
+
+    The benches declare no parameters and no port memories of their own: each includes these
+    files, so that a bench runs with exactly the parameters its :data:`BENCHES` entry gives (a
+    name the entry lacks fails the compile instead of taking a default the bench would have to
+    repeat) and reads every port into a memory of the port's own word. An integer value is an
+    ``integer`` parameter; a ``str`` is written as it is (a quoted Verilog string, e.g.
+    ``LUT_FILE``).
+
+    Parameters
+    ----------
+    folder : path
+        Where the two files go (the run's work folder).
+    params : dict
+        Parameter name -> int or Verilog string literal.
+    memories : iterable of (port, file, word, depth)
+        One memory ``<port>_m [0:depth-1]`` of ``word`` bits each, filled from ``+dir=/file``
+        by the task ``tb_load`` (which reads ``+dir=`` first, ``tb_open`` of tb_common.vh, which
+        tb_ports.vh includes); :func:`set_memories` gives them for a vector set.
     """
-    lines = ["// written by vectors.rtl_replay.write_tb_params from the vector set's manifest"]
+    head = "// written by vectors.rtl_replay.write_tb_params from the vector set's manifest"
+    lines = [head]
     for name, v in params.items():
         lines.append(f"parameter {name} = {v};" if isinstance(v, str) else f"parameter integer {name} = {int(v)};")
+    mems = list(memories)
+    ports = [head, '`include "tb_common.vh"']
+    ports += [f"reg [{word - 1}:0] {port}_m [0:{depth - 1}];" for port, _, word, depth in mems]
+    ports += ["task tb_load;", "    begin", "        tb_open;"]
+    ports += [f'        $readmemh({{dir, "/{file}"}}, {port}_m);' for port, file, _, _ in mems]
+    ports += ["    end", "endtask"]
     folder = Path(folder)
     (folder / TB_PARAMS).write_text("\n".join(lines) + "\n")
+    (folder / TB_PORTS).write_text("\n".join(ports) + "\n")
     return ["-I", str(folder), *tb_include_args()]
 
 
@@ -277,7 +307,8 @@ def replay(path: str | Path, timeout: float = 300.0, *, stall: bool = False) -> 
         bench = BENCHES[vs.stage]
         top, files, params = bench(vs, tmp, stall) if stall else bench(vs, tmp)
         exe = Path(tmp) / "sim.vvp"
-        cmd = ["iverilog", "-g2012", "-s", top, "-o", str(exe), *write_tb_params(tmp, params)]
+        cmd = ["iverilog", "-g2012", "-s", top, "-o", str(exe),
+               *write_tb_params(tmp, params, set_memories(vs.manifest))]
         cmd += [str(RTL_DIR / f) for f in files]
         comp = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
         if comp.returncode != 0:

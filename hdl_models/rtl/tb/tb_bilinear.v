@@ -1,17 +1,11 @@
 // Replays a `bilinear` vector set through fp_bilinear: reads ax.hex, ay.hex, taps.hex (4 per
-// case, order 00 01 10 11), weights.hex (4 per case) and dst.hex with $readmemh, interpolates one
-// pixel per case and compares the four weights and the output word for word.
+// case, order 00 01 10 11), weights.hex (4 per case) and dst.hex with $readmemh (tb_load),
+// interpolates one pixel per case and compares the four weights and the output word for word.
 // Parameters CASES, F, C, TABLE, WROUND, OROUND (fp_bilinear's) come from the manifest in
 // tb_params.vh; +dir=PATH names the set.
 `timescale 1ns/1ps
 module tb_bilinear;
     `include "tb_params.vh"  // the parameters, from the set (vectors.rtl_replay.write_tb_params)
-
-    reg [F-1:0] ax_m  [0:CASES-1];
-    reg [F-1:0] ay_m  [0:CASES-1];
-    reg [7:0]   tap_m [0:4*CASES-1];
-    reg [C:0]   w_m   [0:4*CASES-1];
-    reg [7:0]   dst_m [0:CASES-1];
 
     reg  [F-1:0] ax, ay;
     reg  [7:0]   p00, p01, p10, p11;
@@ -23,23 +17,18 @@ module tb_bilinear;
         .ax(ax), .ay(ay), .p00(p00), .p01(p01), .p10(p10), .p11(p11),
         .w00(w00), .w01(w01), .w10(w10), .w11(w11), .dst(dst));
 
-    `include "tb_common.vh"
+    `include "tb_ports.vh"  // tb_common.vh, the <port>_m memories and tb_load (write_tb_params)
 
     initial begin
-        tb_open;
-        $readmemh({dir, "/ax.hex"}, ax_m);
-        $readmemh({dir, "/ay.hex"}, ay_m);
-        $readmemh({dir, "/taps.hex"}, tap_m);
-        $readmemh({dir, "/weights.hex"}, w_m);
-        $readmemh({dir, "/dst.hex"}, dst_m);
+        tb_load;  // +dir= and every port's .hex
         for (i = 0; i < CASES; i = i + 1) begin
             ax = ax_m[i]; ay = ay_m[i];
-            p00 = tap_m[4 * i]; p01 = tap_m[4 * i + 1]; p10 = tap_m[4 * i + 2]; p11 = tap_m[4 * i + 3];
+            p00 = taps_m[4 * i]; p01 = taps_m[4 * i + 1]; p10 = taps_m[4 * i + 2]; p11 = taps_m[4 * i + 3];
             #1;
-            check("weights", i, 0, w_m[4 * i], w00);
-            check("weights", i, 1, w_m[4 * i + 1], w01);
-            check("weights", i, 2, w_m[4 * i + 2], w10);
-            check("weights", i, 3, w_m[4 * i + 3], w11);
+            check("weights", i, 0, weights_m[4 * i], w00);
+            check("weights", i, 1, weights_m[4 * i + 1], w01);
+            check("weights", i, 2, weights_m[4 * i + 2], w10);
+            check("weights", i, 3, weights_m[4 * i + 3], w11);
             check("dst", i, 0, dst_m[i], dst);
         end
         tb_result;

@@ -7,21 +7,6 @@
 module tb_butterfly;
     `include "tb_params.vh"  // the parameters, from the set (vectors.rtl_replay.write_tb_params)
 
-    reg [W_IN-1:0]  a_re_m [0:CASES-1];
-    reg [W_IN-1:0]  a_im_m [0:CASES-1];
-    reg [W_IN-1:0]  b_re_m [0:CASES-1];
-    reg [W_IN-1:0]  b_im_m [0:CASES-1];
-    reg [T-1:0]     w_re_m [0:CASES-1];
-    reg [T-1:0]     w_im_m [0:CASES-1];
-    reg [0:0]       inv_m  [0:CASES-1];
-    reg [1:0]       sh_m   [0:CASES-1];
-    reg [W_OUT-1:0] x_re_m [0:CASES-1];
-    reg [W_OUT-1:0] x_im_m [0:CASES-1];
-    reg [W_OUT-1:0] y_re_m [0:CASES-1];
-    reg [W_OUT-1:0] y_im_m [0:CASES-1];
-    reg [2:0]       ovf_m  [0:CASES-1];
-    reg [W_OUT-2:0] mag_m  [0:CASES-1];
-
     reg  [W_IN-1:0]  a_re, a_im, b_re, b_im;
     reg  [T-1:0]     w_re, w_im;
     reg              inverse;
@@ -36,34 +21,20 @@ module tb_butterfly;
         .inverse(inverse), .shift(shift), .x_re(x_re), .x_im(x_im), .y_re(y_re), .y_im(y_im),
         .ovf_count(ovf_count), .mag_or(mag_or));
 
-    `include "tb_common.vh"
+    `include "tb_ports.vh"  // tb_common.vh, the <port>_m memories and tb_load (write_tb_params)
 
     initial begin
-        tb_open;
-        $readmemh({dir, "/a_re.hex"}, a_re_m);
-        $readmemh({dir, "/a_im.hex"}, a_im_m);
-        $readmemh({dir, "/b_re.hex"}, b_re_m);
-        $readmemh({dir, "/b_im.hex"}, b_im_m);
-        $readmemh({dir, "/w_re.hex"}, w_re_m);
-        $readmemh({dir, "/w_im.hex"}, w_im_m);
-        $readmemh({dir, "/inverse.hex"}, inv_m);
-        $readmemh({dir, "/shift.hex"}, sh_m);
-        $readmemh({dir, "/x_re.hex"}, x_re_m);
-        $readmemh({dir, "/x_im.hex"}, x_im_m);
-        $readmemh({dir, "/y_re.hex"}, y_re_m);
-        $readmemh({dir, "/y_im.hex"}, y_im_m);
-        $readmemh({dir, "/overflow.hex"}, ovf_m);
-        $readmemh({dir, "/mag_or.hex"}, mag_m);
+        tb_load;  // +dir= and every port's .hex
         for (i = 0; i < CASES; i = i + 1) begin
             a_re = a_re_m[i]; a_im = a_im_m[i]; b_re = b_re_m[i]; b_im = b_im_m[i];
-            w_re = w_re_m[i]; w_im = w_im_m[i]; inverse = inv_m[i][0]; shift = sh_m[i];
+            w_re = w_re_m[i]; w_im = w_im_m[i]; inverse = inverse_m[i][0]; shift = shift_m[i];
             #1;
             check("x_re", i, 0, x_re_m[i], x_re);
             check("x_im", i, 0, x_im_m[i], x_im);
             check("y_re", i, 0, y_re_m[i], y_re);
             check("y_im", i, 0, y_im_m[i], y_im);
-            check("overflow", i, 0, ovf_m[i], ovf_count);
-            check("mag_or", i, 0, mag_m[i], mag_or);
+            check("overflow", i, 0, overflow_m[i], ovf_count);
+            check("mag_or", i, 0, mag_or_m[i], mag_or);
         end
         tb_result;
     end

@@ -1,6 +1,7 @@
-// Shared by the replay benches, `include'd inside the bench module (vectors/rtl_replay.py
-// compiles them with -I on this folder): the +dir= set folder, the word compare and the RESULT
-// line rtl_replay parses, so every bench reports mismatches and totals the same way.
+// Shared by the replay benches, `include'd inside the bench module by its tb_ports.vh
+// (vectors.rtl_replay.write_tb_params; iverilog -I on this folder): the +dir= set folder, the
+// word compare and the RESULT line rtl_replay parses, so every bench reports mismatches and
+// totals the same way.
     reg [1023:0] dir;           // +dir=PATH: the vector set's folder
     integer errors = 0, words = 0;
 

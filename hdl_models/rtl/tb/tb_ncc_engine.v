@@ -18,21 +18,6 @@ module tb_ncc_engine;
     localparam integer R      = W - T + 1;
     localparam integer RR     = R * R;
 
-    reg [7:0]         tpix   [0:CASES*N-1];
-    reg [7:0]         wpix   [0:CASES*W*W-1];
-    reg [SCORE_W-1:0] e_score [0:CASES*RR-1];
-    reg [SUM_W-1:0]   e_sw   [0:CASES*RR-1];
-    reg [SQ_W-1:0]    e_sww  [0:CASES*RR-1];
-    reg [SQ_W-1:0]    e_stw  [0:CASES*RR-1];
-    reg [NUM_W-1:0]   e_num  [0:CASES*RR-1];
-    reg [DEN_W-1:0]   e_denw [0:CASES*RR-1];
-    reg [SUM_W-1:0]   e_st   [0:CASES-1];
-    reg [SQ_W-1:0]    e_stt  [0:CASES-1];
-    reg [DEN_W-1:0]   e_dent [0:CASES-1];
-    reg [15:0]        e_flat [0:CASES-1];
-    reg [PEAK_W-1:0]  e_peak [0:2*CASES-1];
-    reg [SCORE_W-1:0] e_ps   [0:CASES-1];
-
     reg clk = 0, rst = 1;
     always #5 clk = ~clk;
 
@@ -70,30 +55,16 @@ module tb_ncc_engine;
     reg [SCORE_W-1:0] en;
     reg [PEAK_W-1:0]  e_row, e_col;
 
-    `include "tb_common.vh"
+    `include "tb_ports.vh"  // tb_common.vh, the <port>_m memories and tb_load (write_tb_params)
 
     // stimulus: every case's template then window, one pixel per accepted beat (its own loop
     // variable ci: c belongs to the output side)
     initial begin
-        tb_open;
         seed = SEED;
         // the engine's derived port widths, which the test compares with the manifest's words
         $display("WIDTHS sum=%0d sq=%0d den=%0d num=%0d peak=%0d", dut.SUM_W, dut.SQ_W, dut.DEN_W, dut.NUM_W,
                  dut.PEAK_W);
-        $readmemh({dir, "/template.hex"}, tpix);
-        $readmemh({dir, "/window.hex"}, wpix);
-        $readmemh({dir, "/score.hex"}, e_score);
-        $readmemh({dir, "/sum_w.hex"}, e_sw);
-        $readmemh({dir, "/sum_ww.hex"}, e_sww);
-        $readmemh({dir, "/sum_tw.hex"}, e_stw);
-        $readmemh({dir, "/num.hex"}, e_num);
-        $readmemh({dir, "/den_w.hex"}, e_denw);
-        $readmemh({dir, "/sum_t.hex"}, e_st);
-        $readmemh({dir, "/sum_tt.hex"}, e_stt);
-        $readmemh({dir, "/den_t.hex"}, e_dent);
-        $readmemh({dir, "/flat.hex"}, e_flat);
-        $readmemh({dir, "/peak.hex"}, e_peak);
-        $readmemh({dir, "/peak_score.hex"}, e_ps);
+        tb_load;  // +dir= and every port's .hex
         repeat (3) @(posedge clk);
         rst <= 0;
         for (ci = 0; ci < CASES; ci = ci + 1) begin
@@ -103,7 +74,7 @@ module tb_ncc_engine;
                     @(posedge clk);
                 end
                 in_valid <= 1;
-                in_pixel <= (i < N) ? tpix[ci * N + i] : wpix[ci * W * W + i - N];
+                in_pixel <= (i < N) ? template_m[ci * N + i] : window_m[ci * W * W + i - N];
                 @(posedge clk);
                 while (!in_ready) @(posedge clk);
                 if (i == 0) t_first[ci] = cyc;  // cyc read here is this edge's count
@@ -128,41 +99,41 @@ module tb_ncc_engine;
                 e_row = beats / R;
                 e_col = beats % R;
                 if ({pos_row, pos_col, score, sum_w, sum_ww, sum_tw, num, den_w} ===
-                    {e_row, e_col, e_score[idx],
-                     e_sw[idx], e_sww[idx], e_stw[idx], e_num[idx], e_denw[idx]} &&
+                    {e_row, e_col, score_m[idx],
+                     sum_w_m[idx], sum_ww_m[idx], sum_tw_m[idx], num_m[idx], den_w_m[idx]} &&
                     beats < RR)
                     words = words + 8;
                 else begin
                 check("pos_row", c, beats, beats / R, pos_row);
                 check("pos_col", c, beats, beats % R, pos_col);
-                check("score", c, beats, e_score[idx], score);
-                check("sum_w", c, beats, e_sw[idx], sum_w);
-                check("sum_ww", c, beats, e_sww[idx], sum_ww);
-                check("sum_tw", c, beats, e_stw[idx], sum_tw);
-                check("num", c, beats, e_num[idx], num);
-                check("den_w", c, beats, e_denw[idx], den_w);
+                check("score", c, beats, score_m[idx], score);
+                check("sum_w", c, beats, sum_w_m[idx], sum_w);
+                check("sum_ww", c, beats, sum_ww_m[idx], sum_ww);
+                check("sum_tw", c, beats, sum_tw_m[idx], sum_tw);
+                check("num", c, beats, num_m[idx], num);
+                check("den_w", c, beats, den_w_m[idx], den_w);
                 end
                 beats = beats + 1;
             end
             if (done) begin  // registered at the previous edge
                 cycles = cycles + (cyc - t_first[c]);
                 check("beats", c, 0, RR, beats);
-                check("sum_t", c, 0, e_st[c], sum_t);
-                check("sum_tt", c, 0, e_stt[c], sum_tt);
-                check("den_t", c, 0, e_dent[c], den_t);
-                check("flat", c, 0, e_flat[c], flat);
-                check("peak", c, 0, e_peak[2 * c], peak_row);
-                check("peak", c, 1, e_peak[2 * c + 1], peak_col);
-                check("peak_score", c, 0, e_ps[c], peak_score);
-                pr = e_peak[2 * c];
-                pc = e_peak[2 * c + 1];
+                check("sum_t", c, 0, sum_t_m[c], sum_t);
+                check("sum_tt", c, 0, sum_tt_m[c], sum_tt);
+                check("den_t", c, 0, den_t_m[c], den_t);
+                check("flat", c, 0, flat_m[c], flat);
+                check("peak", c, 0, peak_m[2 * c], peak_row);
+                check("peak", c, 1, peak_m[2 * c + 1], peak_col);
+                check("peak_score", c, 0, peak_score_m[c], peak_score);
+                pr = peak_m[2 * c];
+                pc = peak_m[2 * c + 1];
                 check("nbr_row_ok", c, 0, (pr > 0 && pr < R - 1), nbr_row_ok);
                 check("nbr_col_ok", c, 0, (pc > 0 && pc < R - 1), nbr_col_ok);
                 for (dr = -1; dr <= 1; dr = dr + 1)
                     for (dc = -1; dc <= 1; dc = dc + 1) begin
                         rr = pr + dr;
                         cc = pc + dc;
-                        en = (rr >= 0 && rr < R && cc >= 0 && cc < R) ? e_score[c * RR + rr * R + cc] : 0;
+                        en = (rr >= 0 && rr < R && cc >= 0 && cc < R) ? score_m[c * RR + rr * R + cc] : 0;
                         check("nbr", c, (dr + 1) * 3 + dc + 1, en, nbr[((dr + 1) * 3 + dc + 1) * SCORE_W +: SCORE_W]);
                     end
                 beats = 0;

@@ -6,9 +6,6 @@
 module tb_ncc_rsqrt;
     `include "tb_params.vh"  // the parameters, from the set (vectors.rtl_replay.write_tb_params)
 
-    reg  [XW-1:0]  xs [0:COUNT-1];
-    reg  [F+1:0]   ys [0:COUNT-1];
-    reg  [7:0]     ks [0:COUNT-1];
     reg            clk = 0, rst = 1, start = 0;
     reg  [XW-1:0]  x = 0;
     wire [F+1:0]   y;
@@ -20,17 +17,14 @@ module tb_ncc_rsqrt;
     ncc_rsqrt #(.XW(XW), .L(L), .STEPS(STEPS), .F(F), .ROUND(ROUND), .LUT_FILE(LUT_FILE))
         dut (.clk(clk), .rst(rst), .start(start), .x(x), .y(y), .k(k), .done(done));
 
-    `include "tb_common.vh"
+    `include "tb_ports.vh"  // tb_common.vh, the <port>_m memories and tb_load (write_tb_params)
 
     initial begin
-        tb_open;
-        $readmemh({dir, "/x.hex"}, xs);
-        $readmemh({dir, "/y.hex"}, ys);
-        $readmemh({dir, "/k.hex"}, ks);
+        tb_load;  // +dir= and every port's .hex
         repeat (2) @(posedge clk);
         rst <= 0;
         for (i = 0; i < COUNT; i = i + 1) begin
-            x <= xs[i];
+            x <= x_m[i];
             start <= 1;
             @(posedge clk);
             start <= 0;
@@ -39,8 +33,8 @@ module tb_ncc_rsqrt;
                 @(posedge clk);
                 lat = lat + 1;
             end
-            check("y", 0, i, ys[i], y);
-            check("k", 0, i, ks[i], k);
+            check("y", 0, i, y_m[i], y);
+            check("k", 0, i, k_m[i], k);
             // done is seen one clock after it is registered: latency 2 + 4 * STEPS (not a word)
             if (lat != 3 + 4 * STEPS) begin
                 if (errors < 20)

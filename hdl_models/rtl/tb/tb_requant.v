@@ -5,11 +5,7 @@
 `timescale 1ns/1ps
 module tb_requant;
     `include "tb_params.vh"  // the parameters, from the set (vectors.rtl_replay.write_tb_params)
-    localparam integer N = CASES * LENGTH;
 
-    reg  [IN_W-1:0]  xs   [0:N-1];
-    reg  [OUT_W-1:0] ys   [0:N-1];
-    reg  [15:0]      ovfs [0:CASES-1];
     reg  [IN_W-1:0]  x;
     wire [OUT_W-1:0] y;
     wire             ovf;
@@ -18,23 +14,20 @@ module tb_requant;
     fp_requant #(.IN_W(IN_W), .IN_SIGNED(IN_SIGNED), .OUT_W(OUT_W), .OUT_SIGNED(OUT_SIGNED),
                  .SHIFT(SHIFT), .ROUNDING(ROUNDING), .OVERFLOW(OVERFLOW)) dut (.x(x), .y(y), .ovf(ovf));
 
-    `include "tb_common.vh"
+    `include "tb_ports.vh"  // tb_common.vh, the <port>_m memories and tb_load (write_tb_params)
 
     initial begin
-        tb_open;
-        $readmemh({dir, "/x.hex"}, xs);
-        $readmemh({dir, "/y.hex"}, ys);
-        $readmemh({dir, "/overflow.hex"}, ovfs);
+        tb_load;  // +dir= and every port's .hex
         for (c = 0; c < CASES; c = c + 1) begin
             count = 0;
             for (i = 0; i < LENGTH; i = i + 1) begin
-                x = xs[c * LENGTH + i];
+                x = x_m[c * LENGTH + i];
                 #1;
-                check("y", c, i, ys[c * LENGTH + i], y);
+                check("y", c, i, y_m[c * LENGTH + i], y);
                 count = count + ovf;
             end
             // the set's overflow count saturates at 16 bits
-            check("overflow", c, 0, ovfs[c], (count < 65535) ? count : 16'hffff);
+            check("overflow", c, 0, overflow_m[c], (count < 65535) ? count : 16'hffff);
         end
         tb_result;
     end
