@@ -31,20 +31,15 @@ module fp_butterfly #(
     parameter integer ROUNDING = 2,   // 0 TRUNCATE, 2 HALF_EVEN (the FFT IP cores' two options)
     parameter integer OVERFLOW = 1    // 0 WRAP, 1 SATURATE
 ) (
-    input  wire [W_IN-1:0]  a_re,
-    input  wire [W_IN-1:0]  a_im,
-    input  wire [W_IN-1:0]  b_re,
-    input  wire [W_IN-1:0]  b_im,
-    input  wire [T-1:0]     w_re,
-    input  wire [T-1:0]     w_im,
-    input  wire             inverse,
-    input  wire [1:0]       shift,
-    output wire [W_OUT-1:0] x_re,
-    output wire [W_OUT-1:0] x_im,
-    output wire [W_OUT-1:0] y_re,
-    output wire [W_OUT-1:0] y_im,
-    output wire [2:0]       ovf_count,
-    output wire [W_OUT-2:0] mag_or
+    input  wire [W_IN-1:0]  a_re, a_im,  // a
+    input  wire [W_IN-1:0]  b_re, b_im,  // b, multiplied by the twiddle
+    input  wire [T-1:0]     w_re, w_im,  // the twiddle W
+    input  wire             inverse,     // use conj(W)
+    input  wire [1:0]       shift,       // the stage's run-time right shift, 0..3
+    output wire [W_OUT-1:0] x_re, x_im,  // x = fit(rho(A + P))
+    output wire [W_OUT-1:0] y_re, y_im,  // y = fit(rho(A - P))
+    output wire [2:0]       ovf_count,   // out-of-range fits, 0..4
+    output wire [W_OUT-2:0] mag_or       // OR of the four outputs' one's-complement magnitudes
 );
     localparam integer F  = T - 1;
     // exact sums: |A| < 2**(W_IN-1+F), |P| <= 2 * 2**(W_IN-1) * 2**F: W_IN + T + 1 bits; one spare
@@ -98,11 +93,8 @@ endmodule
 // instances (constant shifts) and a multiplexer, as a barrel shifter in front of one rounder would
 // give the same bits.
 module fp_round_shift4 #(
-    parameter integer IN_W     = 38,
-    parameter integer OUT_W    = 18,
-    parameter integer BASE     = 17,
-    parameter integer ROUNDING = 2,
-    parameter integer OVERFLOW = 1
+    // fp_butterfly's: the exact sum's word, W_OUT, F and the modes (defaults: the 18-bit design)
+    parameter integer IN_W = 38, OUT_W = 18, BASE = 17, ROUNDING = 2, OVERFLOW = 1
 ) (
     input  wire [IN_W-1:0]  x,
     input  wire [1:0]       shift,
