@@ -37,10 +37,12 @@ study can change it.
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass
+from functools import partial
 
 from fixedpoint.errors import ConfigError
+
+from .contracts.common import check_int, check_number
 
 
 class DesignError(ConfigError):
@@ -126,18 +128,8 @@ class Placement(enum.Enum):
     EXTERNAL = "external"
 
 
-def _int(name, v, lo, hi):
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise ConfigError(f"platform.{name} must be an integer, got {v!r}")
-    if not lo <= v <= hi:
-        raise ConfigError(f"platform.{name} must be in {lo}..{hi}, got {v}")
-
-
-def _num(name, v, lo, hi, lo_open=True):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ConfigError(f"platform.{name} must be a finite number, got {v!r}")
-    if (v <= lo if lo_open else v < lo) or v > hi:
-        raise ConfigError(f"platform.{name} must be in {'(' if lo_open else '['}{lo}, {hi}], got {v}")
+_int = partial(check_int, "platform")
+_num = partial(check_number, "platform")
 
 
 @dataclass(frozen=True)

@@ -145,8 +145,8 @@ def test_a_units_errors_name_its_field_in_the_design_once():
     from hdl_models.config import FrontendConfig
 
     for d, msg in (({"ncc": {"rsqrt": {"frac": 24, "algorithm": "digit_recurrence"}}}, r"ncc\.rsqrt\.frac must be at most 20"),
-                   ({"prefilter": {"rsqrt": {"lut_bits": 1}}}, r"prefilter\.rsqrt\.lut_bits must be in 2\.\.16"),
-                   ({"warp": {"recip": {"newton_steps": 5}}}, r"warp\.recip\.newton_steps must be in 0\.\.4"),
+                   ({"prefilter": {"rsqrt": {"lut_bits": 1}}}, r"prefilter\.rsqrt\.lut_bits must be an integer in 2\.\.16"),
+                   ({"warp": {"recip": {"newton_steps": 5}}}, r"warp\.recip\.newton_steps must be an integer in 0\.\.4"),
                    ({"fft_match": {"rsqrt_algorithm": "x"}}, r"fft_match\.rsqrt_algorithm: 'x' is not one of")):
         with pytest.raises(ConfigError, match="^" + msg):
             from_dict(FrontendConfig, d)
@@ -198,14 +198,18 @@ def test_reciprocal_is_its_datapath_bit_for_bit(cfg):
 
 
 def test_the_two_seed_rom_units_share_their_checks_but_not_their_bounds():
-    with pytest.raises(ConfigError, match=r"recip.lut_bits must be in 1..16, got 0"):
+    with pytest.raises(ConfigError, match=r"recip.lut_bits must be an integer in 1..16, got 0"):
         RC.RecipConfig(lut_bits=0)
-    with pytest.raises(ConfigError, match=r"rsqrt.lut_bits must be in 2..16 \(at most the frac"):
+    with pytest.raises(ConfigError, match=r"rsqrt.lut_bits must be an integer in 2..16 \(at most the frac"):
         RS.RsqrtConfig(lut_bits=1)
-    with pytest.raises(ConfigError, match="recip.frac must be in 2..28"):
+    with pytest.raises(ConfigError, match="recip.frac must be an integer in 2..28"):
         RC.RecipConfig(frac=29)
     with pytest.raises(ConfigError, match="recip.rounding must be a Rounding"):
         RC.RecipConfig(rounding="HALF_UP")
+    # a word length is an integer: 20.5 and true were taken (20.5 passed the range test)
+    for bad in (20.5, True, "20"):
+        with pytest.raises(ConfigError, match=f"rsqrt.frac must be an integer in 2..28.*got {bad!r}"):
+            RS.RsqrtConfig(frac=bad)
     assert RC.RecipConfig().frac == 24 and RS.RsqrtConfig().frac == 20
 
 

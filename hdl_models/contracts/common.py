@@ -1,11 +1,13 @@
-"""What the stage contracts share: the configuration check of a stage call and the real values
-of a result's raw words.
+"""What the stage contracts share: the configuration check of a stage call, the checks of a
+configuration's integer and number fields, and the real values of a result's raw words.
 
 A result carries raw integers with their format when fixed and float64 values (format None)
 when float; every ``*_value`` accessor converts the same way, here.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -21,6 +23,23 @@ def check_section(cfg, cls: type, error: type[Exception], what: str, *, default:
     if not isinstance(cfg, cls):
         raise error(f"cfg must be {what}, got {type(cfg).__name__}")
     return cfg
+
+
+def check_int(section: str, name: str, v, lo: int, hi: int, why: str = "") -> None:
+    """ConfigError ``section.name must be an integer in lo..hi{why}, got v`` unless ``v`` is an
+    int (a bool is not: ``true`` in a TOML file is no word length) with lo <= v <= hi."""
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        raise ConfigError(f"{section}.{name} must be an integer in {lo}..{hi}{why}, got {v!r}")
+
+
+def check_number(section: str, name: str, v, lo: float, hi: float, *, lo_open: bool = True,
+                 error: type[Exception] = ConfigError) -> None:
+    """``error`` (a ConfigError unless the value is a call's argument) unless ``v`` is a finite
+    int or float (not a bool) in (lo, hi], or [lo, hi] when not ``lo_open``."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise error(f"{section}.{name} must be a finite number, got {v!r}")
+    if (v <= lo if lo_open else v < lo) or v > hi:
+        raise error(f"{section}.{name} must be in {'(' if lo_open else '['}{lo}, {hi}], got {v}")
 
 
 def check_signed_formats(cfg, section: str, names: tuple, example: str, why: str = "") -> None:

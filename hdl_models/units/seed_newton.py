@@ -22,6 +22,7 @@ from fixedpoint import Rounding
 from fixedpoint.errors import ConfigError
 from fixedpoint.jitcache import keyed, pin
 
+from ..contracts.common import check_int
 from .params import MAX_FRAC
 
 __all__ = ["NewtonUnitConfig", "rom", "array_form", "run_unit", "mantissa_samples"]
@@ -61,14 +62,10 @@ class NewtonUnitConfig:
     def __post_init__(self):
         """``frac`` in 2..MAX_FRAC, ``lut_bits`` in LUT_LO..min(16, frac + LUT_OVER_FRAC),
         ``newton_steps`` in 0..4, ``rounding`` a Rounding; ConfigError ``section.field ...``."""
-        def within(name, lo, hi, why=""):
-            v = getattr(self, name)
-            if not lo <= v <= hi:
-                raise ConfigError(f"{self.SECTION}.{name} must be in {lo}..{hi}{why}, got {v!r}")
-
-        within("frac", 2, MAX_FRAC, self.FRAC_WHY)
-        within("lut_bits", self.LUT_LO, min(16, self.frac + self.LUT_OVER_FRAC), self.LUT_WHY)
-        within("newton_steps", 0, 4)
+        check_int(self.SECTION, "frac", self.frac, 2, MAX_FRAC, self.FRAC_WHY)
+        check_int(self.SECTION, "lut_bits", self.lut_bits, self.LUT_LO, min(16, self.frac + self.LUT_OVER_FRAC),
+                  self.LUT_WHY)
+        check_int(self.SECTION, "newton_steps", self.newton_steps, 0, 4)
         if not isinstance(self.rounding, Rounding):
             raise ConfigError(f"{self.SECTION}.rounding must be a Rounding, got {self.rounding!r}")
 

@@ -38,6 +38,7 @@ import numpy as np
 from fixedpoint import Overflow, Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
 
+from ...contracts.common import check_int
 from ...contracts.images import check_u8
 
 __all__ = ["HarrisError", "HarrisConfig", "HarrisResult", "GRAD_EXACT_BITS", "check_image", "sum_shift",
@@ -110,9 +111,9 @@ class HarrisConfig:
 
     def __post_init__(self):
         def need(name, lo, hi, odd=False):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi or (odd and v % 2 == 0):
-                raise ConfigError(f"harris.{name} must be {'an odd' if odd else 'an'} integer in {lo}..{hi}, got {v!r}")
+            check_int("harris", name, getattr(self, name), lo, hi)
+            if odd and getattr(self, name) % 2 == 0:
+                raise ConfigError(f"harris.{name} must be an odd integer in {lo}..{hi}, got {getattr(self, name)!r}")
 
         need("block_size", 3, 9, odd=True)
         need("k_frac", 4, 20)

@@ -40,6 +40,7 @@ import numpy as np
 from fixedpoint import Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
 
+from ...contracts.common import check_int, check_number
 from ...contracts.images import check_u8
 from ...units.rsqrt import RsqrtConfig
 
@@ -65,9 +66,7 @@ class FilterShape:
 
     def __post_init__(self):
         for n in ("inner_sigma_px", "outer_sigma_px", "clip_sigma"):
-            v = getattr(self, n)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise PrefilterError(f"prefilter {n} must be finite and > 0, got {v!r}")
+            check_number("prefilter", n, getattr(self, n), 0.0, math.inf, error=PrefilterError)
         if not self.outer_sigma_px > self.inner_sigma_px:
             raise PrefilterError(f"prefilter outer_sigma_px {self.outer_sigma_px} must exceed inner_sigma_px "
                                  f"{self.inner_sigma_px}")
@@ -125,9 +124,7 @@ class PrefilterConfig:
         for name, lo, hi in (("log_frac", 2, 12), ("coef_frac", 6, 18), ("guard_bits", 0, 8), ("gain_frac", 8, 24),
                              ("max_radius_px", 1, 32), ("max_template_px", 8, 256), ("pixels_per_clock", 1, 8),
                              ("vector_size", 8, 256)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-                raise ConfigError(f"prefilter.{name} must be an integer in {lo}..{hi}, got {v!r}")
+            check_int("prefilter", name, getattr(self, name), lo, hi)
         if self.gain_frac > self.rsqrt.frac + C_FRAC:
             raise ConfigError(f"prefilter.gain_frac = {self.gain_frac} exceeds prefilter.rsqrt.frac + {C_FRAC}")
         # the exact statistics: x < 2**x_bits (ln 256 < 8: 3 + log_frac bits; grey levels: 8), the
