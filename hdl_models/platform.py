@@ -37,12 +37,11 @@ study can change it.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
-from functools import partial
+from dataclasses import dataclass, field, fields
 
 from fixedpoint.errors import ConfigError
 
-from .contracts.common import check_int, check_number
+from .contracts.common import check_bool, check_int, check_number
 
 
 class DesignError(ConfigError):
@@ -128,8 +127,23 @@ class Placement(enum.Enum):
     EXTERNAL = "external"
 
 
-_int = partial(check_int, "platform")
-_num = partial(check_number, "platform")
+def _integer(default: int, lo: int, hi: int):
+    """A platform field that must be an integer in lo..hi (checked by ``__post_init__``)."""
+    return field(default=default, metadata={"check": lambda name, v: check_int("platform", name, v, lo, hi)})
+
+
+def _number(default: float, lo: float, hi: float):
+    """A platform field that must be a finite number in (lo, hi]."""
+    return field(default=default, metadata={"check": lambda name, v: check_number("platform", name, v, lo, hi)})
+
+
+#: the most of one kind of work an image may bring (FFT matches, templates, transforms)
+MAX_PER_FRAME = 100_000
+
+
+def _per_frame(default: int):
+    """A count of work items per image, 0..MAX_PER_FRAME."""
+    return _integer(default, 0, MAX_PER_FRAME)
 
 
 @dataclass(frozen=True)
@@ -205,67 +219,52 @@ class PlatformConfig:
         Memories at most this deep go to distributed RAM (LUTs), not block RAM (default 64).
     """
 
-    clock_mhz: float = 150.0
+    clock_mhz: float = _number(150.0, 0.0, 1000.0)
     device: str = "XC7K325T"
-    max_utilization: float = 1.0
+    max_utilization: float = _number(1.0, 0.0, 1.0)
     target_rates_hz: tuple[float, ...] = (5.0, 20.0)
-    fft_matches_per_frame: int = 1
-    map_spectra_per_frame: int = 0
-    ml_templates_per_frame: int = 80
-    of_templates_per_frame: int = 50
-    fft2_per_frame: int = 0
-    fft_cores: int = 1
-    fft_stage_pipeline: int = 6
+    fft_matches_per_frame: int = _per_frame(1)
+    map_spectra_per_frame: int = _per_frame(0)
+    ml_templates_per_frame: int = _per_frame(80)
+    of_templates_per_frame: int = _per_frame(50)
+    fft2_per_frame: int = _per_frame(0)
+    fft_cores: int = _integer(1, 1, 64)
+    fft_stage_pipeline: int = _integer(6, 1, 64)
     fft_skip_zero_rows: bool = True
-    ncc_mac_fold: int = 1
+    ncc_mac_fold: int = _integer(1, 1, 65536)
     schedule: Schedule = Schedule.PIPELINED
-    image_width: int = 768
-    image_height: int = 484
-    frame_buffers: int = 2
+    image_width: int = _integer(768, 16, 16384)
+    image_height: int = _integer(484, 16, 16384)
+    frame_buffers: int = _integer(2, 1, 8)
     memory: Placement = Placement.AUTO
-    ext_mem_gbyte_s: float = 12.8
-    ext_mem_efficiency: float = 0.7
-    ext_mem_mbyte: float = 1024.0
-    dsp_pipeline: int = 3
-    bram_read_latency: int = 2
-    lutram_max_depth: int = 64
+    ext_mem_gbyte_s: float = _number(12.8, 0.0, 10_000.0)
+    ext_mem_efficiency: float = _number(0.7, 0.0, 1.0)
+    ext_mem_mbyte: float = _number(1024.0, 0.0, 1e7)
+    dsp_pipeline: int = _integer(3, 1, 16)
+    bram_read_latency: int = _integer(2, 1, 8)
+    lutram_max_depth: int = _integer(64, 0, 1024)
 
     def __post_init__(self):
-        _num("clock_mhz", self.clock_mhz, 0.0, 1000.0)
+        for f in fields(self):  # the ranges declared with the fields
+            if "check" in f.metadata:
+                f.metadata["check"](f.name, getattr(self, f.name))
         if not isinstance(self.device, str) or self.device.upper() not in DEVICES:
             raise ConfigError(f"platform.device {self.device!r} is not a known device (known: "
                               f"{', '.join(DEVICES)})")
         object.__setattr__(self, "device", self.device.upper())
-        _num("max_utilization", self.max_utilization, 0.0, 1.0)
         rates = tuple(self.target_rates_hz)
         object.__setattr__(self, "target_rates_hz", rates)
         if not rates:
             raise ConfigError("platform.target_rates_hz needs at least one rate")
         for i, r in enumerate(rates):
-            _num(f"target_rates_hz[{i}]", r, 0.0, 1e6)
-        for name in ("fft_matches_per_frame", "map_spectra_per_frame", "ml_templates_per_frame",
-                     "of_templates_per_frame", "fft2_per_frame"):
-            _int(name, getattr(self, name), 0, 100_000)
-        _int("fft_cores", self.fft_cores, 1, 64)
+            check_number("platform", f"target_rates_hz[{i}]", r, 0.0, 1e6)
         if self.fft_cores & (self.fft_cores - 1):
             raise ConfigError(f"platform.fft_cores must be a power of two (the rows of a 2-D transform "
                               f"are dealt to the cores), got {self.fft_cores}")
-        _int("fft_stage_pipeline", self.fft_stage_pipeline, 1, 64)
-        if not isinstance(self.fft_skip_zero_rows, bool):
-            raise ConfigError(f"platform.fft_skip_zero_rows must be true or false, got {self.fft_skip_zero_rows!r}")
-        _int("ncc_mac_fold", self.ncc_mac_fold, 1, 65536)
+        check_bool("platform", "fft_skip_zero_rows", self.fft_skip_zero_rows)
         for name, cls in (("schedule", Schedule), ("memory", Placement)):
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(f"platform.{name} must be one of {', '.join(m.name for m in cls)}")
-        _int("image_width", self.image_width, 16, 16384)
-        _int("image_height", self.image_height, 16, 16384)
-        _int("frame_buffers", self.frame_buffers, 1, 8)
-        _num("ext_mem_gbyte_s", self.ext_mem_gbyte_s, 0.0, 10_000.0)
-        _num("ext_mem_efficiency", self.ext_mem_efficiency, 0.0, 1.0)
-        _num("ext_mem_mbyte", self.ext_mem_mbyte, 0.0, 1e7)
-        _int("dsp_pipeline", self.dsp_pipeline, 1, 16)
-        _int("bram_read_latency", self.bram_read_latency, 1, 8)
-        _int("lutram_max_depth", self.lutram_max_depth, 0, 1024)
 
     @property
     def spec(self) -> DeviceSpec:

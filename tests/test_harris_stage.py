@@ -147,6 +147,8 @@ def test_bad_input_is_refused_by_both_sides_with_one_message():
     ({"sum_bits": 32, "k_frac": 12}, "does not fit 63 bits"),
     ({"grad_bits": 12}, "harris.grad_bits must be an integer in 4..11"),
     ({"vector_size": 8, "block_size": 9}, "harris.vector_size = 8 is smaller"),
+    ({"on_fpga": "no"}, "harris.on_fpga must be true or false, got 'no'"),  # was taken as true
+    ({"sum_bits": 26.0}, "harris.sum_bits must be an integer in 8..32, got 26.0"),
 ])
 def test_impossible_configurations_name_their_field(kw, msg):
     with pytest.raises(ConfigError, match=msg.replace("(", r"\(").replace(")", r"\)")):

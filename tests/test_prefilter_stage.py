@@ -129,6 +129,14 @@ def test_bad_input_is_refused_by_both_sides():
                 side.prefilter(bad, cfg)
     with pytest.raises(PrefilterError, match="outer_sigma_px 1.0 must exceed inner_sigma_px 2.0"):
         model.prefilter(np.zeros((40, 40), np.uint8), cfg, inner_sigma_px=2.0, outer_sigma_px=1.0)
+    # a bool sigma was taken as 1.0, a string log as true
+    for kw, msg in ((dict(inner_sigma_px=True), "prefilter.inner_sigma_px must be a finite number, got True"),
+                    (dict(clip_sigma=-1.0), r"prefilter.clip_sigma must be in \(0.0, inf\], got -1.0"),
+                    (dict(log="no"), "prefilter.log must be true or false, got 'no'")):
+        with pytest.raises(PrefilterError, match=msg):
+            FilterShape(**kw)
+    with pytest.raises(ConfigError, match="prefilter.on_fpga must be true or false, got 'no'"):
+        PrefilterConfig(on_fpga="no")
     with pytest.raises(PrefilterError, match="needs a kernel radius of 24 px|exceeds the engine's line buffers"):
         model.prefilter(np.zeros((64, 64), np.uint8), cfg, outer_sigma_px=6.0)
     with pytest.raises(PrefilterError, match="exceeds prefilter.max_template_px = 128"):

@@ -42,6 +42,12 @@ def check_number(section: str, name: str, v, lo: float, hi: float, *, lo_open: b
         raise error(f"{section}.{name} must be in {'(' if lo_open else '['}{lo}, {hi}], got {v}")
 
 
+def check_bool(section: str, name: str, v, error: type[Exception] = ConfigError) -> None:
+    """``error`` unless ``v`` is True or False (a string "no" would count as true)."""
+    if not isinstance(v, bool):
+        raise error(f"{section}.{name} must be true or false, got {v!r}")
+
+
 def check_signed_formats(cfg, section: str, names: tuple, example: str, why: str = "") -> None:
     """ConfigError ``section.name: ...`` unless each field ``name`` of ``cfg`` is a signed Format
     (``example``: one in the error's words; ``why``: what needs the sign)."""

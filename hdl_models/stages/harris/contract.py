@@ -38,7 +38,7 @@ import numpy as np
 from fixedpoint import Overflow, Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
 
-from ...contracts.common import check_int
+from ...contracts.common import check_bool, check_int
 from ...contracts.images import check_u8
 
 __all__ = ["HarrisError", "HarrisConfig", "HarrisResult", "GRAD_EXACT_BITS", "check_image", "sum_shift",
@@ -115,6 +115,7 @@ class HarrisConfig:
             if odd and getattr(self, name) % 2 == 0:
                 raise ConfigError(f"harris.{name} must be an odd integer in {lo}..{hi}, got {getattr(self, name)!r}")
 
+        check_bool("harris", "on_fpga", self.on_fpga)
         need("block_size", 3, 9, odd=True)
         need("k_frac", 4, 20)
         need("grad_bits", 4, GRAD_EXACT_BITS)

@@ -40,7 +40,7 @@ import numpy as np
 from fixedpoint import Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
 
-from ...contracts.common import check_int, check_number
+from ...contracts.common import check_bool, check_int, check_number
 from ...contracts.images import check_u8
 from ...units.rsqrt import RsqrtConfig
 
@@ -70,6 +70,7 @@ class FilterShape:
         if not self.outer_sigma_px > self.inner_sigma_px:
             raise PrefilterError(f"prefilter outer_sigma_px {self.outer_sigma_px} must exceed inner_sigma_px "
                                  f"{self.inner_sigma_px}")
+        check_bool("prefilter", "log", self.log, PrefilterError)
 
 
 @dataclass(frozen=True)
@@ -125,6 +126,7 @@ class PrefilterConfig:
                              ("max_radius_px", 1, 32), ("max_template_px", 8, 256), ("pixels_per_clock", 1, 8),
                              ("vector_size", 8, 256)):
             check_int("prefilter", name, getattr(self, name), lo, hi)
+        check_bool("prefilter", "on_fpga", self.on_fpga)
         if self.gain_frac > self.rsqrt.frac + C_FRAC:
             raise ConfigError(f"prefilter.gain_frac = {self.gain_frac} exceeds prefilter.rsqrt.frac + {C_FRAC}")
         # the exact statistics: x < 2**x_bits (ln 256 < 8: 3 + log_frac bits; grey levels: 8), the
