@@ -34,6 +34,25 @@ def _tap_address(a, b, F, sx, sy, px):
 
 
 @njit(cache=True, inline="always")
+def _addresses(X, Y, I, F, sx, sy, px):
+    """The tap addresses of a row of 32-bit coordinates, in 32-bit lanes (8 to an AVX2 register).
+
+    The same flat indices as :func:`_tap_address`, for a frame of fewer than 2**31 pixels (the
+    caller's ``small``): every intermediate, the clamped floors and y0 * px + x0, fits 32 bits.
+    """
+    f = np.int32(F)
+    lo = np.int32(-2)
+    two = np.int32(2)
+    sx32 = np.int32(sx)
+    sy32 = np.int32(sy)
+    px32 = np.int32(px)
+    for x in range(X.size):
+        x0 = np.int32(min(max(np.int32(X[x] >> f), lo), sx32) + two)
+        y0 = np.int32(min(max(np.int32(Y[x] >> f), lo), sy32) + two)
+        I[x] = np.int32(y0 * px32) + x0
+
+
+@njit(cache=True, inline="always")
 def _frame_dims(psrc):
     """(rows, cols, row pitch) of the sources framed by :func:`_padded`."""
     return psrc.shape[1] - 4, psrc.shape[2] - 4, psrc.shape[2]
@@ -42,10 +61,10 @@ def _frame_dims(psrc):
 @njit(cache=True, inline="always")
 def _row_buffers(nbuf, tx):
     """A thread's row buffers: ``nbuf`` int64 rows, the four tap rows (uint8), the 32-bit X, Y
-    rows, the tap addresses and the two packed tap-pair rows."""
+    rows, the tap addresses and the row of the four taps of each pixel packed into 32 bits."""
     b32 = np.empty((2, tx), np.int32)
     return (np.empty((nbuf, tx), np.int64), np.empty((4, tx), np.uint8), b32[0], b32[1], np.empty(tx, np.int64),
-            np.empty((2, tx), np.uint16))
+            np.empty(tx, np.uint32))
 
 
 @njit(cache=True, inline="always")
@@ -202,8 +221,11 @@ def kernels(key: tuple):
 
     @njit(cache=True)
     @keyed(key)
-    def fast_coords_row(h, y, lut, crow, X, Y, r0, I, sx, sy, px):
+    def fast_coords_row(h, y, lut, crow, X, Y, r0, I, sx, sy, px, small):
         """Fast coordinate row; returns (ok, num, coord overflows). ok False: nothing is valid.
+
+        The tap addresses I follow in a second pass over the 32-bit X, Y (32-bit lanes when the
+        frame is ``small``, below 2**31 pixels), which keeps the 64-bit pass short.
 
         Preconditions checked on the row's ends (U, V, W are affine, every rounding is monotone):
         w > 0 and one binade of w (the normalizer's shift and e are constant), numerators inside
@@ -225,7 +247,6 @@ def kernels(key: tuple):
                 b = _rsh_c(v, Fh - F, cround)
                 X[x] = a
                 Y[x] = b
-                I[x] = _tap_address(a, b, F, sx, sy, px)
                 u += h00
                 v += h10
         else:
@@ -282,8 +303,11 @@ def kernels(key: tuple):
             u = u0
             v = v0
             w = w0
+            uls = np.uint64(ls)
+            urs = np.uint64(rs)
             for x in range(tx):
-                mm = (w << ls) >> rs
+                # w > 0 over the row (checked at its ends): logical shifts, no sign handling
+                mm = np.int64((np.uint64(w) << uls) >> urs)
                 r = r0[x]
                 for _ in range(steps):
                     t = _rsh_c(_mulu(mm, r, narrow), Fr, rround)
@@ -293,17 +317,21 @@ def kernels(key: tuple):
                 cor |= (a + K) | (b + K)
                 X[x] = a
                 Y[x] = b
-                I[x] = _tap_address(a, b, F, sx, sy, px)
                 u += h00
                 v += h10
                 w += h20
             if cor >> cw:
                 return False, 0, 0
+        if small:
+            _addresses(X, Y, I, F, sx, sy, px)
+        else:
+            for x in range(tx):
+                I[x] = _tap_address(X[x], Y[x], F, sx, sy, px)
         return True, 0, 0
 
     @njit(cache=True)
     @keyed(key)
-    def fast_interp_row(flat, X, Y, I, T0, T1, dst_row, crow, keep, sx, sy, px):
+    def fast_interp_row(flat, X, Y, I, T, dst_row, crow, keep, sx, sy, px):
         """Fast interpolation of one row from X, Y and the tap addresses I; returns (ok, overflows, border).
 
         With ``keep``, also writes the coordinates X, Y out to ``crow`` (x, y interleaved), in the
@@ -312,10 +340,13 @@ def kernels(key: tuple):
         tx = X.size
         upx = np.uint64(px)
         one = np.uint64(1)
-        for x in range(tx):  # tap loads (scalar): two 16-bit pairs per pixel
+        s8 = np.uint32(8)
+        s16 = np.uint32(16)
+        for x in range(tx):  # tap loads (scalar): two 16-bit pairs per pixel, one 32-bit store
             i = np.uint64(I[x])
-            T0[x] = np.uint16(flat[i]) | (np.uint16(flat[i + one]) << np.uint16(8))
-            T1[x] = np.uint16(flat[i + upx]) | (np.uint16(flat[i + upx + one]) << np.uint16(8))
+            lo = np.uint32(flat[i]) | (np.uint32(flat[i + one]) << s8)
+            hi = np.uint32(flat[i + upx]) | (np.uint32(flat[i + upx + one]) << s8)
+            T[x] = lo | (hi << s16)
         mask = (np.int64(1) << F) - 1
         onef = np.int64(1) << F
         xmax = np.int64(sx - 1) << F
@@ -325,6 +356,7 @@ def kernels(key: tuple):
         nb = 0
         vor = 0
         if lanes32:
+            nb32 = np.int32(0)  # (a 32-bit count keeps the whole pass in 32-bit lanes)
             m32 = np.int32(mask)
             one32 = np.int32(onef)
             ux32 = np.uint32(xmax)
@@ -336,12 +368,11 @@ def kernels(key: tuple):
                 _put_xy(crow, x, xx, yy, keep)
                 ax = np.int32(xx & m32)
                 ay = np.int32(yy & m32)
-                t0 = np.int32(T0[x])
-                t1 = np.int32(T1[x])
-                p0 = np.int32(t0 & np.int32(255))
-                p1 = np.int32(t0 >> np.int32(8))
-                p2 = np.int32(t1 & np.int32(255))
-                p3 = np.int32(t1 >> np.int32(8))
+                tt = T[x]
+                p0 = np.int32(tt & np.uint32(255))
+                p1 = np.int32((tt >> s8) & np.uint32(255))
+                p2 = np.int32((tt >> s16) & np.uint32(255))
+                p3 = np.int32(tt >> np.uint32(24))
                 bx0 = np.int32(one32 - ax)
                 top = np.int32(np.int32(p0 * bx0) + np.int32(p1 * ax))
                 bot = np.int32(np.int32(p2 * bx0) + np.int32(p3 * ax))
@@ -352,22 +383,21 @@ def kernels(key: tuple):
                 v = np.int32(_rsh_c(acc, C, oround))
                 vor32 = np.int32(vor32 | v)
                 dst_row[x] = v
-                nb += np.int64((np.uint32(xx) > ux32) | (np.uint32(yy) > uy32))
+                nb32 = np.int32(nb32 + np.int32((np.uint32(xx) > ux32) | (np.uint32(yy) > uy32)))
             if vor32 & ~np.int32(255):
                 return False, 0, 0
-            return True, 0, nb
+            return True, 0, np.int64(nb32)
         for x in range(tx):
             xx = np.int64(X[x])
             yy = np.int64(Y[x])
             _put_xy(crow, x, xx, yy, keep)
             ax = xx & mask
             ay = yy & mask
-            t0 = np.int64(T0[x])
-            t1 = np.int64(T1[x])
-            p0 = t0 & 255
-            p1 = t0 >> 8
-            p2 = t1 & 255
-            p3 = t1 >> 8
+            tt = np.int64(T[x])
+            p0 = tt & 255
+            p1 = (tt >> 8) & 255
+            p2 = (tt >> 16) & 255
+            p3 = tt >> 24
             if exact_w:
                 # all operands non-negative and below 2**32 (products of 9- and 8-bit values)
                 bx0 = onef - ax
@@ -394,7 +424,7 @@ def kernels(key: tuple):
         """The interpolation of a staged row (X32, Y32 and their tap addresses I) from framed
         source ``src``: the fast row, or the spec row where it fails; returns (overflows, border)."""
         pimg = psrc[src]
-        ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst_row, crow, keep, sx, sy, px)
+        ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T, dst_row, crow, keep, sx, sy, px)
         if not ok:
             X, Y = buf[0], buf[1]
             for x in range(X32.size):
@@ -411,11 +441,12 @@ def kernels(key: tuple):
         sy, sx, px = _frame_dims(psrc)
         buf, taps, X32, Y32, I, T = _row_buffers(5, tx)
         keep = coords.shape[0] == n  # else the coordinates only pass through a row buffer
+        small = psrc.shape[1] * px < 1 << 31  # tap addresses in 32-bit lanes
         cbuf = np.empty(2 * tx, coords.dtype)
         for g in range(lo, hi):
             k, y = divmod(g, ty)
             crow = coords[k, y].reshape(-1) if keep else cbuf
-            ok, nn, nc = fast_coords_row(h[k], y, lut, crow, X32, Y32, buf[4], I, sx, sy, px)
+            ok, nn, nc = fast_coords_row(h[k], y, lut, crow, X32, Y32, buf[4], I, sx, sy, px, small)
             nbad = 0
             if not ok:
                 X, Y = buf[0], buf[1]
