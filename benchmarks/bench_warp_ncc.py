@@ -20,37 +20,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from contextlib import contextmanager
-
 try:
-    from benchmarks.common import best_time, markdown_table, row
+    from benchmarks.common import best_of_turns, best_time, markdown_table, one_thread, row
 except ImportError:  # run as a script from benchmarks/
-    from common import best_time, markdown_table, row
-
-
-def _best_pair(ours, peer, repeat: int) -> tuple[float, float]:
-    """Best wall times of ``ours`` and ``peer``, measured alternately (load drifts hit both alike)."""
-    a = b = float("inf")
-    for _ in range(repeat):
-        a = min(a, best_time(ours, 1))
-        b = min(b, best_time(peer, 1))
-    return a, b
-
-
-@contextmanager
-def _one_thread():
-    """numba and OpenCV on one thread each, restored afterwards."""
-    import cv2
-    import numba
-
-    nb, cv = numba.get_num_threads(), cv2.getNumThreads()
-    numba.set_num_threads(1)
-    cv2.setNumThreads(1)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(nb)
-        cv2.setNumThreads(cv)
+    from common import best_of_turns, best_time, markdown_table, one_thread, row
 
 
 def _ncc_rows(quick: bool, repeat: int) -> list[dict]:
@@ -69,10 +42,10 @@ def _ncc_rows(quick: bool, repeat: int) -> list[dict]:
     def opencv():
         return [cv2.matchTemplate(w[k], t[k], cv2.TM_CCOEFF_NORMED) for k in range(n)]
 
-    ours, peer = _best_pair(lambda: ncc(t, w, cfg), opencv, repeat)
+    ours, peer = best_of_turns([lambda: ncc(t, w, cfg), opencv], repeat)
     ref = best_time(lambda: ncc_ref.ncc(t, w, cfg), repeat)
-    with _one_thread():
-        ours1, peer1 = _best_pair(lambda: ncc(t, w, cfg), opencv, repeat)
+    with one_thread():
+        ours1, peer1 = best_of_turns([lambda: ncc(t, w, cfg), opencv], repeat)
     cv = np.stack(opencv())
     err = float(np.abs(fixed.score_value - cv).max())
     label = f"ncc fixed, {n} templates 21x21 in 100x100"
@@ -103,16 +76,16 @@ def _warp_rows(quick: bool, repeat: int) -> list[dict]:
     def opencv():
         return cv2.warpPerspective(src, H, (size, size), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
 
-    ours, peer = _best_pair(lambda: warp(src, H, (size, size), proj, keep_coords=False), opencv, repeat)
-    ours_c, peer_c = _best_pair(lambda: warp(src, H, (size, size), proj), opencv, repeat)
+    ours, peer = best_of_turns([lambda: warp(src, H, (size, size), proj, keep_coords=False), opencv], repeat)
+    ours_c, peer_c = best_of_turns([lambda: warp(src, H, (size, size), proj), opencv], repeat)
     ours_aff = best_time(lambda: warp(src, H, (size, size), aff, keep_coords=False), repeat)
     fixed = warp(src, H, (size, size), proj)
     fl = warp_ref.warp(src, H, (size, size), proj)
     inside = (fl.coords >= 1).all(axis=-1) & (fl.coords <= size - 2).all(axis=-1)
     within = float(np.mean(np.abs(fixed.dst_value - fl.dst)[inside] <= 1.0))
     ref = best_time(lambda: warp_ref.warp(src, H, (size, size), proj), max(2, repeat // 2))
-    with _one_thread():
-        ours1, peer1 = _best_pair(lambda: warp(src, H, (size, size), proj, keep_coords=False), opencv, repeat)
+    with one_thread():
+        ours1, peer1 = best_of_turns([lambda: warp(src, H, (size, size), proj, keep_coords=False), opencv], repeat)
     rows = [
         row(f"warp fixed PROJECTIVE {size}x{size}", ours, "s", "cv2.warpPerspective INTER_LINEAR", peer,
             target="<= 3x OpenCV", note=f"{size * size / ours / 1e6:.0f} M px/s; {100 * within:.3f} % of interior "
@@ -133,7 +106,7 @@ def _warp_rows(quick: bool, repeat: int) -> list[dict]:
         return [cv2.warpPerspective(tsrc[k], tH[k], (21, 21), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
                 for k in range(n)]
 
-    ours_t, peer_t = _best_pair(lambda: warp(tsrc, tH, (21, 21), proj, keep_coords=False), opencv_templates, repeat)
+    ours_t, peer_t = best_of_turns([lambda: warp(tsrc, tH, (21, 21), proj, keep_coords=False), opencv_templates], repeat)
     rows.append(row(f"warp fixed, {n} templates 21x21", ours_t, "s", "cv2.warpPerspective per template", peer_t,
                     note="one call for the batch (host-side H checks included) vs one OpenCV call each"))
     return rows

@@ -7,6 +7,7 @@ their ratio. ``ratio`` is ours / peer for times (below 1: we are faster).
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 
 
 def best_time(fn, repeat: int = 5, number: int = 1) -> float:
@@ -18,6 +19,30 @@ def best_time(fn, repeat: int = 5, number: int = 1) -> float:
             fn()
         best = min(best, (time.perf_counter() - t0) / number)
     return best
+
+
+def best_of_turns(fns, repeat: int) -> list[float]:
+    """Best wall time of each of ``fns`` over ``repeat`` rounds that call them in turn: ours and
+    its peers interleaved, so that load drifts of the shared machine hit them alike."""
+    rounds = [[best_time(fn, 1) for fn in fns] for _ in range(repeat)]
+    return [min(times) for times in zip(*rounds)]
+
+
+@contextmanager
+def one_thread():
+    """numba and OpenCV on one thread each (the per-core cost, which load disturbs much less than
+    a parallel region whose second thread is descheduled), restored afterwards."""
+    import cv2
+    import numba
+
+    nb, cv = numba.get_num_threads(), cv2.getNumThreads()
+    numba.set_num_threads(1)
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(nb)
+        cv2.setNumThreads(cv)
 
 
 def row(name, value, unit, peer=None, peer_value=None, target=None, note=""):
