@@ -55,8 +55,8 @@ from fixedpoint.kernels import fit
 from . import parallel
 from .contracts.ncc import (CASE_COUNTS, MAX_SUM, NCCConfig, NCCError, NCCResult, Subpixel, assemble_result,
                             check_cfg, check_inputs, exact_bits)
-from .shared_kernels import msb, requant_signed, shift_round_call
-from .units.box_sums import box_sum, integral_images
+from .shared_kernels import msb, mulu, requant_signed, rsh_c, shift_round_call
+from .units.box_sums import running_box_rows
 from .units.rsqrt import RsqrtConfig, lut_for, rsqrt_digits_block, rsqrt_unit_raw
 
 __all__ = ["NCCConfig", "NCCError", "NCCResult", "Subpixel", "CASE_COUNTS", "exact_bits", "check_inputs",
@@ -271,6 +271,33 @@ def _mac(t, w, acc):
 # kernels, specialized per configuration
 
 
+def _narrow_newton(lut: np.ndarray, L: int, steps: int, F: int) -> bool:
+    """Whether every product of the rsqrt row's Newton step has operands in [0, 2**31).
+
+    Then the row multiplies 32 x 32 -> 64-bit (a vector instruction; a full 64-bit product has
+    none in AVX2) and rounds with the branch-free shift, whose integers equal shift_round's below
+    2**62. One step only (a second one's operand is the first one's result). Bounded per ROM word
+    a: y = lut[a] for mantissas m in [lo_a, hi_a] (t = rnd(y**2) is one value per word, u =
+    rnd(m t) grows with m); every rounding is covered by a margin of 1.
+    """
+    if steps != 1 or F + 2 > 31:
+        return False
+    y = lut.astype(np.int64)
+    if y.min() < 0 or y.max() >= 1 << 31:
+        return False
+    span = 1 << (F + 2 - L)
+    lo = (np.arange(len(y), dtype=np.int64) + (1 << (L - 2))) * span
+    hi = lo + (span - 1)
+    t_hi = ((y * y) >> F) + 1
+    if t_hi.max() >= 1 << 31:
+        return False
+    t_lo = (y * y) >> F
+    three = 3 << F
+    d_lo = three - (((hi * t_hi) >> F) + 1)  # smallest 3 - u of the word
+    d_hi = three - ((lo * t_lo) >> F)
+    return bool(d_lo.min() >= 0 and d_hi.max() < 1 << 31)
+
+
 def _key(cfg: NCCConfig) -> tuple:
     rc = cfg.rsqrt
     return (rc.lut_bits, rc.newton_steps, rc.frac, int(rc.rounding), int(cfg.norm_rounding),
@@ -292,6 +319,7 @@ def _kernel(key: tuple):
     KMAX = (exact_bits(tmax * tmax)["den"][1] - 1) // 2
     FAST = F + 2 * KMAX + 2 <= 63
     LUT = lut_for(RsqrtConfig(L, steps, F, Rounding(rround)))  # the seed ROM, a constant
+    NARROW = (not DIGITS) and _narrow_newton(LUT, L, steps, F)
 
     @njit(cache=True)
     @keyed(key)
@@ -319,6 +347,13 @@ def _kernel(key: tuple):
         for j in range(n):
             y[j] = LUT[y[j]]
         three = np.int64(3) << F
+        if NARROW:  # the same integers, in vector instructions (_narrow_newton)
+            for j in range(n):
+                yy = y[j]
+                t = rsh_c(mulu(yy, yy, True), F, rround)
+                u = rsh_c(mulu(m[j], t, True), F, rround)
+                y[j] = rsh_c(mulu(yy, three - u, True), F + 1, rround)
+            return
         for _ in range(steps):
             for j in range(n):
                 yy = y[j]
@@ -340,10 +375,11 @@ def _kernel(key: tuple):
             st, stt = template_sums(t)
             den_t = n * stt - st * st
             yt, kt = rsqrt_unit_raw(den_t, 0, LUT, L, steps, F, rround, DIGITS)
-            # window box sums from integral images (the hardware's running sums give the same)
-            ii = np.zeros((wh + 1, ww + 1), np.int64)
-            ii2 = np.zeros((wh + 1, ww + 1), np.int64)
-            integral_images(w, ii, ii2)
+            # window box sums, a row at a time: the hardware's running column sums
+            col = np.empty(ww, np.int64)
+            col2 = np.empty(ww, np.int64)
+            sp_row = np.empty(r2, np.int64)
+            spp_row = np.empty(r2, np.int64)
             # the MAC array: sum t*w per position, accumulated row-wise so the inner loop vectorizes
             acc = np.zeros((r1, r2), acc_proto.dtype)
             _mac(t, w, acc)
@@ -356,15 +392,16 @@ def _kernel(key: tuple):
             nsat = 0
             nnorm = 0
             for i in range(r1):
+                running_box_rows(w, i, th, tw, col, col2, sp_row, spp_row)
                 for j in range(r2):
-                    sp = box_sum(ii, i, j, th, tw)
-                    spp = box_sum(ii2, i, j, th, tw)
+                    sp = sp_row[j]
+                    spp = spp_row[j]
                     num[j] = n * np.int64(acc[i, j]) - st * sp
                     den[j] = n * spp - sp * sp
                 if keep:
                     for j in range(r2):
-                        sums_pos[k, 0, i, j] = box_sum(ii, i, j, th, tw)
-                        sums_pos[k, 1, i, j] = box_sum(ii2, i, j, th, tw)
+                        sums_pos[k, 0, i, j] = sp_row[j]
+                        sums_pos[k, 1, i, j] = spp_row[j]
                         sums_pos[k, 2, i, j] = acc[i, j]
                         sums_pos[k, 3, i, j] = num[j]
                         sums_pos[k, 4, i, j] = den[j]
@@ -375,12 +412,15 @@ def _kernel(key: tuple):
                     # 2 KMAX - kt - kw followed by the constant right shift F + 2 KMAX - S: the
                     # same single rounding, but the rounding shift is a constant. It fits: |num c|
                     # < 2**(F + kt + kw + 1) since |score| <= 1, so the shifted value stays below
-                    # 2**(F + 2 KMAX + 1) <= 2**62 (FAST is decided from that bound).
+                    # 2**(F + 2 KMAX + 1) <= 2**62 (FAST is decided from that bound). Both
+                    # roundings are the branch-free shift (the integers of shift_round below
+                    # 2**62; yt yw < 2**(2F + 2), F <= 28), then the register range: requant_signed.
                     for j in range(r2):
                         flat = den[j] <= 0
-                        c, o1 = requant_signed(yt * yw[j], F, F + 3, nround, 1)
+                        c, o1 = fit(rsh_c(yt * yw[j], F, nround), F + 3, True, 1)
                         c = 0 if flat else c
-                        s, o2 = requant_signed((num[j] * c) << (2 * KMAX - kt - kw[j]), F + 2 * KMAX - S, sw, sround, sover)
+                        s, o2 = fit(rsh_c((num[j] * c) << (2 * KMAX - kt - kw[j]), F + 2 * KMAX - S, sround), sw, True,
+                                    sover)
                         srow[j] = s
                         nflat += np.int64(flat)
                         nnorm += np.int64(o1)

@@ -2,7 +2,7 @@
 
 Read this to know what the correlator computes; :func:`hdl_models.ncc.ncc` computes the same bits
 faster (a per-configuration kernel, the MAC array accumulated over whole score rows, window sums
-from integral images, the rsqrt over a row in vectorizable passes, the score's barrel shift as a
+as running column sums, the rsqrt over a row in vectorizable passes, the score's barrel shift as a
 constant shift) and ``tests/test_ncc.py`` holds the two equal bit for bit. Per template k and
 position (i, j), as the module docstring of :mod:`hdl_models.ncc` states it:
 

@@ -5,12 +5,16 @@
   :mod:`hdl_models.units.lod`): kernels call the primitives through these small wrappers rather
   than inlining them in numba's IR (which is slow to compile); LLVM inlines the wrappers and
   folds the constant formats and modes of a configuration's kernels.
+- Branch-free forms for vector loops, where a kernel knows its operands' ranges: :func:`mulu`
+  (a 32 x 32-bit product), :func:`rsh_c` and :func:`rsh_v` (rounded right shifts, the integers of
+  ``shift_round`` for |x| < 2**62).
 - :func:`reflect101`: the border rule of the window engines (OpenCV's ``BORDER_REFLECT_101``),
   the Harris engine's and the template pre-filter's.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from fixedpoint.kernels import SATURATE, requant, shift_round
@@ -51,3 +55,39 @@ def reflect101(i, n):
     if i >= n:
         return 2 * n - 2 - i
     return i
+
+
+@njit(cache=True, inline="always")
+def mulu(a, b, narrow):
+    """a * b; with ``narrow`` (both known to lie in [0, 2**32)) as a 32 x 32 -> 64-bit product."""
+    if narrow:
+        return np.int64(np.uint64(np.uint32(a)) * np.uint64(np.uint32(b)))
+    return np.int64(a) * np.int64(b)
+
+
+@njit(cache=True, inline="always")
+def rsh_c(x, s, rounding):
+    """x / 2**s rounded, s a constant >= 0: :func:`fixedpoint.kernels.shift_round` for
+    |x| < 2**62, branch-free."""
+    if s <= 0:
+        return np.int64(x)
+    return rsh_v(x, s, rounding)
+
+
+@njit(cache=True, inline="always")
+def rsh_v(x, s, rounding):
+    """x / 2**s rounded for 1 <= s <= 62 (s may vary at run time) and |x| < 2**62.
+
+    floor((x + c) / 2**s) with c = 2**(s-1) (HALF_UP), 2**(s-1) - 1 + (floor(x / 2**s) odd)
+    (HALF_EVEN), 2**(s-1) - 1 + (x >= 0) (HALF_AWAY), 0 (TRUNCATE): the same integers as
+    :func:`fixedpoint.kernels.shift_round`, without its branches on the shift.
+    """
+    x = np.int64(x)
+    half = np.int64(1) << (s - 1)
+    if rounding == 1:
+        return (x + half) >> s
+    if rounding == 2:
+        return (x + (half - 1) + ((x >> s) & 1)) >> s
+    if rounding == 3:
+        return (x + (half - 1) + np.int64(x >= 0)) >> s
+    return x >> s

@@ -20,7 +20,7 @@ from fixedpoint.jitcache import keyed, pin
 
 from . import parallel, scratch
 from .contracts.warp import WarpConfig
-from .shared_kernels import msb, shift_round_call
+from .shared_kernels import msb, mulu as _mulu, rsh_c as _rsh_c, rsh_v as _rsh_v, shift_round_call
 from .units.recip import recip_lut
 from .warp_spec import row_start, spec_rows, weights
 
@@ -87,14 +87,6 @@ def _put_xy(crow, x, a, b, keep):
 
 
 @njit(cache=True, inline="always")
-def _mulu(a, b, narrow):
-    """a * b; with ``narrow`` (both known to lie in [0, 2**32)) as a 32 x 32 -> 64-bit product."""
-    if narrow:
-        return np.int64(np.uint64(np.uint32(a)) * np.uint64(np.uint32(b)))
-    return np.int64(a) * np.int64(b)
-
-
-@njit(cache=True, inline="always")
 def _muls(a, b, narrow):
     """a * b; with ``narrow`` (both known to lie in [-2**31, 2**31)) as a signed 32 x 32 product."""
     if narrow:
@@ -128,33 +120,6 @@ def _narrow_products(lbits: int, steps: int, Fr: int, nw: int) -> bool:
     rmax = ((lut * dmax) >> Fr) + 1
     rmin = (lut * dmin) >> Fr
     return bool(rmin.min() >= 0 and rmax.max() < 1 << 31)
-
-
-@njit(cache=True, inline="always")
-def _rsh_c(x, s, rounding):
-    """x / 2**s rounded, s a constant >= 0: :func:`shift_round` for |x| < 2**62, branch-free."""
-    if s <= 0:
-        return np.int64(x)
-    return _rsh_v(x, s, rounding)
-
-
-@njit(cache=True, inline="always")
-def _rsh_v(x, s, rounding):
-    """x / 2**s rounded for 1 <= s <= 62 (s may vary at run time) and |x| < 2**62.
-
-    floor((x + c) / 2**s) with c = 2**(s-1) (HALF_UP), 2**(s-1) - 1 + (floor(x / 2**s) odd)
-    (HALF_EVEN), 2**(s-1) - 1 + (x >= 0) (HALF_AWAY), 0 (TRUNCATE): the same integers as
-    :func:`fixedpoint.kernels.shift_round`, without its branches on the shift.
-    """
-    x = np.int64(x)
-    half = np.int64(1) << (s - 1)
-    if rounding == 1:
-        return (x + half) >> s
-    if rounding == 2:
-        return (x + (half - 1) + ((x >> s) & 1)) >> s
-    if rounding == 3:
-        return (x + (half - 1) + np.int64(x >= 0)) >> s
-    return x >> s
 
 
 @njit(cache=True, inline="always")

@@ -227,6 +227,21 @@ def test_integral_image_box_sums_are_the_window_sums():
     assert 4096 * 4096 * 255 ** 2 < 2 ** 63
 
 
+def test_running_box_rows_are_the_window_sums():
+    # the NCC's form: column sums carried from row to row, then a sliding sum along the row
+    rng = np.random.default_rng(8)
+    img = rng.integers(0, 256, (19, 26)).astype(np.uint8)
+    rows = img.astype(int).tolist()
+    for h, w in ((1, 1), (5, 7), (19, 3), (4, 26)):
+        col, col2 = np.empty(26, np.int64), np.empty(26, np.int64)
+        s, q = np.empty(26 - w + 1, np.int64), np.empty(26 - w + 1, np.int64)
+        for i in range(19 - h + 1):
+            B.running_box_rows(img, i, h, w, col, col2, s, q)
+            for j in range(26 - w + 1):
+                win = [v for r in rows[i:i + h] for v in r[j:j + w]]
+                assert s[j] == sum(win) and q[j] == sum(v * v for v in win)
+
+
 def test_reflect101_line_sums_are_the_mirrored_window_sums():
     rng = np.random.default_rng(7)
     a, b, c = (rng.integers(-(1 << 20), 1 << 20, (9, 14)).astype(np.int64) for _ in range(3))

@@ -8,6 +8,9 @@ Two architectures, both exact integers (so any order of the additions gives the 
   matcher's map side (S, Q of every T x T placement). Word lengths: an integral image of an
   M x M image of |values| <= V needs bitlen(M**2 V**2) bits for the squares; int64 is exact for
   M <= 4096 at V = 255 (M**2 * 255**2 < 2**63), which the stages' size limits keep.
+- **Running sums** (:func:`running_box_rows`): the hardware's form, column sums over the window
+  height updated by one row in and one out, then a sliding sum along the row; one row of window
+  sums at a time, without an integral image (the NCC correlator's Sp, Spp). The same integers.
 - **Separable line sums with reflect-101 borders** (:func:`reflect101_sums`): the sum of the
   2h + 1 samples around each along one axis, the edges mirrored (OpenCV's ``BORDER_REFLECT_101``);
   run along rows, then columns, it gives the (2h+1) x (2h+1) box sums of the Harris engine
@@ -24,7 +27,7 @@ from numba import njit
 
 from ..shared_kernels import reflect101
 
-__all__ = ["integral_images", "box_sum", "box_sums", "reflect101_sums"]
+__all__ = ["integral_images", "box_sum", "box_sums", "running_box_rows", "reflect101_sums"]
 
 
 @njit(cache=True, inline="always")
@@ -64,6 +67,45 @@ def box_sums(img, t, s_out, q_out):
         for x in range(K):
             s_out[y, x] = box_sum(ii, y, x, t, t)
             q_out[y, x] = box_sum(jj, y, x, t, t)
+
+
+@njit(cache=True)
+def running_box_rows(img, i, h, w, col, col2, s, q):
+    """Row ``i`` of the h x w box sums of ``img`` [R, C] (uint8 or integers) and of its squares:
+    s[j], q[j] = the sums over img[i:i + h, j:j + w] for j in [0, C - w] (exact int64).
+
+    ``col, col2`` [C] int64 hold the column sums over rows [i, i + h) between calls: computed
+    for i = 0, updated by one row in and one out for i > 0 (call with i = 0, 1, 2, ...). Each
+    row is then a sliding sum: one add and one subtract per position. Exact for any values whose
+    h x w sums of squares stay below 2**63.
+    """
+    C = img.shape[1]
+    if i == 0:
+        col[:] = 0
+        col2[:] = 0
+        for a in range(h):
+            for c in range(C):
+                v = np.int64(img[a, c])
+                col[c] += v
+                col2[c] += v * v
+    else:
+        for c in range(C):
+            vin = np.int64(img[i + h - 1, c])
+            vout = np.int64(img[i - 1, c])
+            col[c] += vin - vout
+            col2[c] += vin * vin - vout * vout
+    a = np.int64(0)
+    b = np.int64(0)
+    for c in range(w):
+        a += col[c]
+        b += col2[c]
+    s[0] = a
+    q[0] = b
+    for j in range(1, C - w + 1):
+        a += col[j + w - 1] - col[j - 1]
+        b += col2[j + w - 1] - col2[j - 1]
+        s[j] = a
+        q[j] = b
 
 
 @njit(cache=True)
