@@ -170,34 +170,69 @@ def quantize_homography(H, out_shape, cfg: WarpConfig | None = None) -> np.ndarr
     return raw
 
 
+@njit(cache=True)
+def _raw_h_scan(hr, affine, one, ty, tx):
+    """The numeric part of :func:`_check_raw_h` in one pass (numpy's small-array calls cost more
+    than the arithmetic): per homography, whether the float determinant leaves it clearly
+    non-singular, and the first fault; returns (near_singular [N], code, homography, corner, bound).
+
+    code 0: none; 1: AFFINE with a last row other than (0, 0, 1); 2: w <= 0 at output corner
+    ``corner`` (PROJECTIVE; exact in int64: |h| < 2**47, coordinates < 2**14). ``bound`` is
+    max |h_i0| (tx - 1) + |h_i1| (ty - 1) + |h_i2| over the rows, in int64 as numpy computes it.
+    """
+    n = hr.shape[0]
+    near = np.zeros(n, np.bool_)
+    code = 0
+    at = 0
+    corner = 0
+    bound = np.int64(0)
+    cx = (0, tx - 1, 0, tx - 1)
+    cy = (0, 0, ty - 1, ty - 1)
+    for i in range(n):
+        m = hr[i].astype(np.float64)
+        det = (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]) - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
+               + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
+        scale = 1.0
+        for r in range(3):
+            scale *= np.sqrt(m[r, 0] * m[r, 0] + m[r, 1] * m[r, 1] + m[r, 2] * m[r, 2])
+        near[i] = not (abs(det) > 1e-6 * scale)
+        for r in range(3):
+            bound = max(bound, abs(hr[i, r, 0]) * (tx - 1) + abs(hr[i, r, 1]) * (ty - 1) + abs(hr[i, r, 2]))
+        if code:
+            continue
+        if affine:
+            if not (hr[i, 2, 0] == 0 and hr[i, 2, 1] == 0 and hr[i, 2, 2] == one):
+                code = 1
+                at = i
+        else:
+            for j in range(4):
+                if not (hr[i, 2, 0] * cx[j] + hr[i, 2, 1] * cy[j] + hr[i, 2, 2] > 0):
+                    code = 2
+                    at = i
+                    corner = j
+                    break
+    return near, code, at, corner, bound
+
+
 def _check_raw_h(hr: np.ndarray, cfg: WarpConfig, ty: int, tx: int) -> None:
+    near, code, at, corner, bound = _raw_h_scan(hr, cfg.mapping is Mapping.AFFINE, 1 << cfg.h_fmt.frac, ty, tx)
     # singular: a float determinant far from zero settles it; near zero, the exact one decides
-    hf = hr.astype(np.float64)
-    det = np.linalg.det(hf)
-    scale = np.prod(np.linalg.norm(hf, axis=2), axis=1)
-    for i in np.flatnonzero(~(np.abs(det) > 1e-6 * scale)):
+    for i in np.flatnonzero(near):
         m = [[int(v) for v in row] for row in hr[i]]
         exact = (m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
                  + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]))
         if exact == 0:
             raise WarpError(f"homography {i} is singular (its raw coefficients have determinant 0)")
-    if cfg.mapping is Mapping.AFFINE:
-        last = np.array([0, 0, 1 << cfg.h_fmt.frac], dtype=np.int64)
-        bad = ~np.all(hr[:, 2] == last, axis=1)
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise WarpError(f"AFFINE mapping needs homographies whose last row is (0, 0, 1); homography {i} "
-                            f"has raw {hr[i, 2].tolist()} (build it with affine_approximation(), or use PROJECTIVE)")
-    else:
-        c = output_corners(ty, tx).astype(np.int64)  # |h| < 2**47 and coordinates < 2**14: exact in int64
-        w = hr[:, 2, 0, None] * c[:, 0] + hr[:, 2, 1, None] * c[:, 1] + hr[:, 2, 2, None]
-        if not (w > 0).all():
-            i, j = (int(v) for v in np.argwhere(~(w > 0))[0])
-            raise WarpError(f"homography {i} maps output pixel ({int(c[j, 0])}, {int(c[j, 1])}) to w <= 0 "
-                            f"(behind the camera); the reciprocal needs w > 0")
+    if code == 1:
+        raise WarpError(f"AFFINE mapping needs homographies whose last row is (0, 0, 1); homography {at} "
+                        f"has raw {hr[at, 2].tolist()} (build it with affine_approximation(), or use PROJECTIVE)")
+    if code == 2:
+        c = output_corners(ty, tx)
+        raise WarpError(f"homography {at} maps output pixel ({int(c[corner, 0])}, {int(c[corner, 1])}) to w <= 0 "
+                        f"(behind the camera); the reciprocal needs w > 0")
     growth = max(tx, ty).bit_length() + 1
     # |U| <= |h00| tx + |h01| ty + |h02|: must stay exact in the int64 accumulators
-    bound = int(np.max(np.abs(hr[:, :, 0]) * (tx - 1) + np.abs(hr[:, :, 1]) * (ty - 1) + np.abs(hr[:, :, 2]), initial=0))
+    bound = int(bound)
     if bound.bit_length() + 1 > 63:
         raise WarpError(f"the coordinate accumulators would need {bound.bit_length() + 1} bits "
                         f"(h_fmt {cfg.h_fmt} + {growth} growth bits); at most 63 are exact")
@@ -335,11 +370,18 @@ def warp_raw(src_u8, H_raw, out_shape, cfg: WarpConfig | None = None, *, keep_co
             hr = as_raw(H_raw, cfg.h_fmt, "homography raw coefficients")
     except FixedPointError as exc:
         raise WarpError(str(exc)) from None
-    srcb, hb, src_of, single = broadcast_warps(src, hr, "H_raw")
+    return _warp_checked(src, hr, ty, tx, cfg, keep_coords, "H_raw")
+
+
+def _warp_checked(src, hr, ty, tx, cfg, keep_coords, what):
+    """:func:`warp_raw` after its argument checks (``src``, ``cfg``, the output shape and the raw
+    coefficients' range already checked: :func:`warp` does not check twice what it made)."""
+    srcb, hb, src_of, single = broadcast_warps(src, hr, what)
     _check_raw_h(hb, cfg, ty, tx)
+    keep_coords = check_flag(keep_coords, "keep_coords")
     n = hb.shape[0]
     dst = np.empty((n, ty, tx), dtype=np.uint8)  # (u8.0; the coordinates in cfg.coord_dtype)
-    coords = np.empty((n if check_flag(keep_coords, "keep_coords") else 0, ty, tx, 2), dtype=cfg.coord_dtype)
+    coords = np.empty((n if keep_coords else 0, ty, tx, 2), dtype=cfg.coord_dtype)
     counts = np.zeros((n * ty, len(_COUNT_NAMES)), dtype=np.int64)
     run_framed(kernels(kernel_key(cfg))[0], srcb, cfg,
                (src_of, np.ascontiguousarray(hb), lut_for(cfg.recip), dst, coords, counts), dst, PIXELS_PER_THREAD)
@@ -375,4 +417,5 @@ def warp(src_u8, H, out_shape, cfg: WarpConfig | None = None, *, keep_coords: bo
     if Ha.shape[-2:] != (3, 3) or Ha.ndim not in (2, 3):
         raise WarpError(f"H must be [3, 3] or [N, 3, 3], got shape {Ha.shape}")
     broadcast_warps(src, Ha, "H")  # shape agreement first, for a clear message
-    return warp_raw(src, quantize_homography(Ha, (ty, tx), cfg), (ty, tx), cfg, keep_coords=keep_coords)
+    # quantize_homography's raw coefficients lie inside h_fmt (it refuses any beyond)
+    return _warp_checked(src, quantize_homography(Ha, (ty, tx), cfg), ty, tx, cfg, keep_coords, "H_raw")
