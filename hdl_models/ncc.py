@@ -104,15 +104,14 @@ def first_max(s):
     ``cv2.minMaxLoc``): the integer peak of a score surface. The kernel's form of the contract's
     rule, :func:`hdl_models.contracts.ncc.first_max`, and tested against it."""
     best = s[0, 0]
-    bi = 0
-    bj = 0
+    for i in range(s.shape[0]):  # the maximum (a reduction that vectorizes), then its first place
+        for j in range(s.shape[1]):
+            best = max(best, s[i, j])
     for i in range(s.shape[0]):
         for j in range(s.shape[1]):
-            if s[i, j] > best:
-                best = s[i, j]
-                bi = i
-                bj = j
-    return best, bi, bj
+            if s[i, j] == best:
+                return best, i, j
+    return best, 0, 0
 
 
 @njit(cache=True)
@@ -320,6 +319,8 @@ def _kernel(key: tuple):
     FAST = F + 2 * KMAX + 2 <= 63
     LUT = lut_for(RsqrtConfig(L, steps, F, Rounding(rround)))  # the seed ROM, a constant
     NARROW = (not DIGITS) and _narrow_newton(LUT, L, steps, F)
+    # every sum (St, Sp, Spp, Stp) and n below 2**31: their products as 32 x 32-bit ones
+    NSUMS = MAX_SUM * tmax * tmax < 1 << 31
 
     @njit(cache=True)
     @keyed(key)
@@ -335,14 +336,14 @@ def _kernel(key: tuple):
                 m[j] = max(d[j], np.int64(1))
             rsqrt_digits_block(0, n, m, 0, F, F, y, k)
             return
+        for j in range(n):  # (the leading-one detector a pass of its own: both passes vectorize)
+            k[j] = msb(max(d[j], np.int64(1))) >> 1
         for j in range(n):
-            x = max(d[j], np.int64(1))
-            p = msb(x)
-            kk = p >> 1
+            x = np.uint64(max(d[j], np.int64(1)))
+            kk = k[j]
             sh = F - 2 * kk
-            mm = (x << max(sh, 0)) >> max(-sh, 0)
+            mm = np.int64((x << np.uint64(max(sh, 0))) >> np.uint64(max(-sh, 0)))
             m[j] = mm
-            k[j] = kk
             y[j] = (mm >> (F + 2 - L)) - first  # ROM address
         for j in range(n):
             y[j] = LUT[y[j]]
@@ -396,8 +397,8 @@ def _kernel(key: tuple):
                 for j in range(r2):
                     sp = sp_row[j]
                     spp = spp_row[j]
-                    num[j] = n * np.int64(acc[i, j]) - st * sp
-                    den[j] = n * spp - sp * sp
+                    num[j] = mulu(n, acc[i, j], NSUMS) - mulu(st, sp, NSUMS)
+                    den[j] = mulu(n, spp, NSUMS) - mulu(sp, sp, NSUMS)
                 if keep:
                     for j in range(r2):
                         sums_pos[k, 0, i, j] = sp_row[j]
@@ -414,10 +415,11 @@ def _kernel(key: tuple):
                     # < 2**(F + kt + kw + 1) since |score| <= 1, so the shifted value stays below
                     # 2**(F + 2 KMAX + 1) <= 2**62 (FAST is decided from that bound). Both
                     # roundings are the branch-free shift (the integers of shift_round below
-                    # 2**62; yt yw < 2**(2F + 2), F <= 28), then the register range: requant_signed.
+                    # 2**62; 0 <= yt, yw < 2**(F + 1), F <= 28, so yt yw is a 32 x 32-bit
+                    # product below 2**58), then the register range: requant_signed.
                     for j in range(r2):
                         flat = den[j] <= 0
-                        c, o1 = fit(rsh_c(yt * yw[j], F, nround), F + 3, True, 1)
+                        c, o1 = fit(rsh_c(mulu(yt, yw[j], True), F, nround), F + 3, True, 1)
                         c = 0 if flat else c
                         s, o2 = fit(rsh_c((num[j] * c) << (2 * KMAX - kt - kw[j]), F + 2 * KMAX - S, sround), sw, True,
                                     sover)
