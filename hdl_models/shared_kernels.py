@@ -6,8 +6,8 @@
   than inlining them in numba's IR (which is slow to compile); LLVM inlines the wrappers and
   folds the constant formats and modes of a configuration's kernels.
 - Branch-free forms for vector loops, where a kernel knows its operands' ranges: :func:`mulu`
-  (a 32 x 32-bit product), :func:`rsh_c` and :func:`rsh_v` (rounded right shifts, the integers of
-  ``shift_round`` for |x| < 2**62).
+  (a 32 x 32-bit product), :func:`rsh_c`, :func:`rsh_v` and :func:`rsh_sum` (rounded right shifts,
+  the integers of ``shift_round`` for |x| < 2**62).
 - :func:`reflect101`: the border rule of the window engines (OpenCV's ``BORDER_REFLECT_101``),
   the Harris engine's and the template pre-filter's.
 """
@@ -82,12 +82,19 @@ def rsh_v(x, s, rounding):
     (HALF_EVEN), 2**(s-1) - 1 + (x >= 0) (HALF_AWAY), 0 (TRUNCATE): the same integers as
     :func:`fixedpoint.kernels.shift_round`, without its branches on the shift.
     """
+    return rsh_sum(x, s, rounding) >> s
+
+
+@njit(cache=True, inline="always")
+def rsh_sum(x, s, rounding):
+    """x + c, the sum whose floor / 2**s is :func:`rsh_v` (its rounding constant c added): for a
+    kernel that shifts it itself (e.g. only the low bits of the result are kept)."""
     x = np.int64(x)
     half = np.int64(1) << (s - 1)
     if rounding == 1:
-        return (x + half) >> s
+        return x + half
     if rounding == 2:
-        return (x + (half - 1) + ((x >> s) & 1)) >> s
+        return x + (half - 1) + ((x >> s) & 1)
     if rounding == 3:
-        return (x + (half - 1) + np.int64(x >= 0)) >> s
-    return x >> s
+        return x + (half - 1) + np.int64(x >= 0)
+    return x

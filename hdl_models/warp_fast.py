@@ -20,7 +20,7 @@ from fixedpoint.jitcache import keyed, pin
 
 from . import parallel, scratch
 from .contracts.warp import WarpConfig
-from .shared_kernels import msb, mulu as _mulu, rsh_c as _rsh_c, rsh_v as _rsh_v, shift_round_call
+from .shared_kernels import msb, mulu as _mulu, rsh_c as _rsh_c, rsh_sum, rsh_v as _rsh_v, shift_round_call
 from .units.recip import recip_lut
 from .warp_spec import row_start, spec_rows, weights
 
@@ -120,6 +120,15 @@ def _narrow_products(lbits: int, steps: int, Fr: int, nw: int) -> bool:
     rmax = ((lut * dmax) >> Fr) + 1
     rmin = (lut * dmin) >> Fr
     return bool(rmin.min() >= 0 and rmax.max() < 1 << 31)
+
+
+@njit(cache=True, inline="always")
+def _newton(mm, r, two, steps, Fr, rround, narrow):
+    """The reciprocal's Newton steps from seed r for mantissa mm (two = 2**(Fr+1))."""
+    for _ in range(steps):
+        t = _rsh_c(_mulu(mm, r, narrow), Fr, rround)
+        r = _rsh_c(_mulu(r, two - t, narrow), Fr, rround)
+    return r
 
 
 @njit(cache=True, inline="always")
@@ -270,23 +279,42 @@ def kernels(key: tuple):
             w = w0
             uls = np.uint64(ls)
             urs = np.uint64(rs)
-            for x in range(tx):
-                # w > 0 over the row (checked at its ends): logical shifts, no sign handling
-                mm = np.int64((np.uint64(w) << uls) >> urs)
-                r = r0[x]
-                for _ in range(steps):
-                    t = _rsh_c(_mulu(mm, r, narrow), Fr, rround)
-                    r = _rsh_c(_mulu(r, two - t, narrow), Fr, rround)
-                a = _rsh_v(_muls(_rsh_c(u, Fh - Fn, nround), r, narrow), sh, cround)
-                b = _rsh_v(_muls(_rsh_c(v, Fh - Fn, nround), r, narrow), sh, cround)
-                cor |= (a + K) | (b + K)
-                X[x] = a
-                Y[x] = b
-                u += h00
-                v += h10
-                w += h20
-            if cor >> cw:
-                return False, 0, 0
+            if narrow and sh <= 32 and cw + sh <= 62:
+                # The final shift as a logical one: a coordinate is 32 bits, the low 32 bits of
+                # the rounded sum shifted right by sh <= 32 are the same either way; its range is
+                # checked on the sum instead (a in [-K, K) <=> sum + K 2**sh in [0, 2**(cw+sh));
+                # |sum| < 2**62 + 2**sh with narrow products, so nothing overflows).
+                ush = np.uint64(sh)
+                Ks = K << sh
+                ucor = np.uint64(0)
+                for x in range(tx):
+                    mm = np.int64((np.uint64(w) << uls) >> urs)  # w > 0 over the row: logical
+                    r = _newton(mm, r0[x], two, steps, Fr, rround, True)
+                    sa = rsh_sum(_muls(_rsh_c(u, Fh - Fn, nround), r, True), sh, cround)
+                    sb = rsh_sum(_muls(_rsh_c(v, Fh - Fn, nround), r, True), sh, cround)
+                    ucor |= np.uint64(sa + Ks) | np.uint64(sb + Ks)
+                    X[x] = np.int32(np.uint64(sa) >> ush)
+                    Y[x] = np.int32(np.uint64(sb) >> ush)
+                    u += h00
+                    v += h10
+                    w += h20
+                if ucor >> np.uint64(cw + sh):
+                    return False, 0, 0
+            else:
+                for x in range(tx):
+                    # w > 0 over the row (checked at its ends): logical shifts, no sign handling
+                    mm = np.int64((np.uint64(w) << uls) >> urs)
+                    r = _newton(mm, r0[x], two, steps, Fr, rround, narrow)
+                    a = _rsh_v(_muls(_rsh_c(u, Fh - Fn, nround), r, narrow), sh, cround)
+                    b = _rsh_v(_muls(_rsh_c(v, Fh - Fn, nround), r, narrow), sh, cround)
+                    cor |= (a + K) | (b + K)
+                    X[x] = a
+                    Y[x] = b
+                    u += h00
+                    v += h10
+                    w += h20
+                if cor >> cw:
+                    return False, 0, 0
         if small:
             _addresses(X, Y, I, F, sx, sy, px)
         else:
