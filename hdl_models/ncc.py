@@ -236,8 +236,9 @@ def finish_case(k, s, st, stt, den_t, nflat, nnorm, nsat, quadratic, P, pw, prou
 def _mac(t, w, acc):
     """The MAC array: acc[i, j] += sum over the template of t[a, b] * w[i + a, j + b] (exact).
 
-    Accumulated three template pixels at a time over whole score rows, so that the inner loop
-    is a vectorizable multiply-add of window rows with few accumulator loads and stores.
+    Accumulated seven (then three, then one) template pixels at a time over whole score rows, so
+    that the inner loop is a vectorizable multiply-add of window rows with few accumulator loads
+    and stores and few loop starts (seven: 5 % faster than three for 21 x 21 templates).
     ``acc``'s dtype (int32 when the largest sum fits, int64 otherwise) sets the SIMD width;
     the products of two 8-bit pixels are formed in that width.
     """
@@ -246,6 +247,17 @@ def _mac(t, w, acc):
     z = acc.dtype.type(0)
     for a in range(th):
         b = 0
+        while b + 7 <= tw:
+            t0, t1, t2, t3 = z + t[a, b], z + t[a, b + 1], z + t[a, b + 2], z + t[a, b + 3]
+            t4, t5, t6 = z + t[a, b + 4], z + t[a, b + 5], z + t[a, b + 6]
+            for i in range(r1):
+                row = w[i + a]
+                arow = acc[i]
+                for j in range(r2):
+                    arow[j] += (t0 * (z + row[j + b]) + t1 * (z + row[j + b + 1]) + t2 * (z + row[j + b + 2])
+                                + t3 * (z + row[j + b + 3]) + t4 * (z + row[j + b + 4]) + t5 * (z + row[j + b + 5])
+                                + t6 * (z + row[j + b + 6]))
+            b += 7
         while b + 3 <= tw:
             t0 = z + t[a, b]
             t1 = z + t[a, b + 1]
