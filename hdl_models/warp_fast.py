@@ -20,7 +20,7 @@ from fixedpoint.jitcache import keyed, pin
 
 from . import parallel, scratch
 from .contracts.warp import WarpConfig
-from .shared_kernels import msb, shift_round_call
+from .shared_kernels import msb, mulu as _mulu, rsh_c as _rsh_c, rsh_sum, rsh_v as _rsh_v, shift_round_call
 from .units.recip import recip_lut
 from .warp_spec import row_start, spec_rows, weights
 
@@ -34,6 +34,25 @@ def _tap_address(a, b, F, sx, sy, px):
 
 
 @njit(cache=True, inline="always")
+def _addresses(X, Y, I, F, sx, sy, px):
+    """The tap addresses of a row of 32-bit coordinates, in 32-bit lanes (8 to an AVX2 register).
+
+    The same flat indices as :func:`_tap_address`, for a frame of fewer than 2**31 pixels (the
+    caller's ``small``): every intermediate, the clamped floors and y0 * px + x0, fits 32 bits.
+    """
+    f = np.int32(F)
+    lo = np.int32(-2)
+    two = np.int32(2)
+    sx32 = np.int32(sx)
+    sy32 = np.int32(sy)
+    px32 = np.int32(px)
+    for x in range(X.size):
+        x0 = np.int32(min(max(np.int32(X[x] >> f), lo), sx32) + two)
+        y0 = np.int32(min(max(np.int32(Y[x] >> f), lo), sy32) + two)
+        I[x] = np.int32(y0 * px32) + x0
+
+
+@njit(cache=True, inline="always")
 def _frame_dims(psrc):
     """(rows, cols, row pitch) of the sources framed by :func:`_padded`."""
     return psrc.shape[1] - 4, psrc.shape[2] - 4, psrc.shape[2]
@@ -42,10 +61,10 @@ def _frame_dims(psrc):
 @njit(cache=True, inline="always")
 def _row_buffers(nbuf, tx):
     """A thread's row buffers: ``nbuf`` int64 rows, the four tap rows (uint8), the 32-bit X, Y
-    rows, the tap addresses and the two packed tap-pair rows."""
+    rows, the tap addresses and the row of the four taps of each pixel packed into 32 bits."""
     b32 = np.empty((2, tx), np.int32)
     return (np.empty((nbuf, tx), np.int64), np.empty((4, tx), np.uint8), b32[0], b32[1], np.empty(tx, np.int64),
-            np.empty((2, tx), np.uint16))
+            np.empty(tx, np.uint32))
 
 
 @njit(cache=True, inline="always")
@@ -65,14 +84,6 @@ def _put_xy(crow, x, a, b, keep):
     if keep:
         crow[2 * x] = a
         crow[2 * x + 1] = b
-
-
-@njit(cache=True, inline="always")
-def _mulu(a, b, narrow):
-    """a * b; with ``narrow`` (both known to lie in [0, 2**32)) as a 32 x 32 -> 64-bit product."""
-    if narrow:
-        return np.int64(np.uint64(np.uint32(a)) * np.uint64(np.uint32(b)))
-    return np.int64(a) * np.int64(b)
 
 
 @njit(cache=True, inline="always")
@@ -112,30 +123,12 @@ def _narrow_products(lbits: int, steps: int, Fr: int, nw: int) -> bool:
 
 
 @njit(cache=True, inline="always")
-def _rsh_c(x, s, rounding):
-    """x / 2**s rounded, s a constant >= 0: :func:`shift_round` for |x| < 2**62, branch-free."""
-    if s <= 0:
-        return np.int64(x)
-    return _rsh_v(x, s, rounding)
-
-
-@njit(cache=True, inline="always")
-def _rsh_v(x, s, rounding):
-    """x / 2**s rounded for 1 <= s <= 62 (s may vary at run time) and |x| < 2**62.
-
-    floor((x + c) / 2**s) with c = 2**(s-1) (HALF_UP), 2**(s-1) - 1 + (floor(x / 2**s) odd)
-    (HALF_EVEN), 2**(s-1) - 1 + (x >= 0) (HALF_AWAY), 0 (TRUNCATE): the same integers as
-    :func:`fixedpoint.kernels.shift_round`, without its branches on the shift.
-    """
-    x = np.int64(x)
-    half = np.int64(1) << (s - 1)
-    if rounding == 1:
-        return (x + half) >> s
-    if rounding == 2:
-        return (x + (half - 1) + ((x >> s) & 1)) >> s
-    if rounding == 3:
-        return (x + (half - 1) + np.int64(x >= 0)) >> s
-    return x >> s
+def _newton(mm, r, two, steps, Fr, rround, narrow):
+    """The reciprocal's Newton steps from seed r for mantissa mm (two = 2**(Fr+1))."""
+    for _ in range(steps):
+        t = _rsh_c(_mulu(mm, r, narrow), Fr, rround)
+        r = _rsh_c(_mulu(r, two - t, narrow), Fr, rround)
+    return r
 
 
 @njit(cache=True, inline="always")
@@ -202,8 +195,11 @@ def kernels(key: tuple):
 
     @njit(cache=True)
     @keyed(key)
-    def fast_coords_row(h, y, lut, crow, X, Y, r0, I, sx, sy, px):
+    def fast_coords_row(h, y, lut, crow, X, Y, r0, I, sx, sy, px, small):
         """Fast coordinate row; returns (ok, num, coord overflows). ok False: nothing is valid.
+
+        The tap addresses I follow in a second pass over the 32-bit X, Y (32-bit lanes when the
+        frame is ``small``, below 2**31 pixels), which keeps the 64-bit pass short.
 
         Preconditions checked on the row's ends (U, V, W are affine, every rounding is monotone):
         w > 0 and one binade of w (the normalizer's shift and e are constant), numerators inside
@@ -225,7 +221,6 @@ def kernels(key: tuple):
                 b = _rsh_c(v, Fh - F, cround)
                 X[x] = a
                 Y[x] = b
-                I[x] = _tap_address(a, b, F, sx, sy, px)
                 u += h00
                 v += h10
         else:
@@ -282,28 +277,54 @@ def kernels(key: tuple):
             u = u0
             v = v0
             w = w0
+            uls = np.uint64(ls)
+            urs = np.uint64(rs)
+            if narrow and sh <= 32 and cw + sh <= 62:
+                # The final shift as a logical one: a coordinate is 32 bits, the low 32 bits of
+                # the rounded sum shifted right by sh <= 32 are the same either way; its range is
+                # checked on the sum instead (a in [-K, K) <=> sum + K 2**sh in [0, 2**(cw+sh));
+                # |sum| < 2**62 + 2**sh with narrow products, so nothing overflows).
+                ush = np.uint64(sh)
+                Ks = K << sh
+                ucor = np.uint64(0)
+                for x in range(tx):
+                    mm = np.int64((np.uint64(w) << uls) >> urs)  # w > 0 over the row: logical
+                    r = _newton(mm, r0[x], two, steps, Fr, rround, True)
+                    sa = rsh_sum(_muls(_rsh_c(u, Fh - Fn, nround), r, True), sh, cround)
+                    sb = rsh_sum(_muls(_rsh_c(v, Fh - Fn, nround), r, True), sh, cround)
+                    ucor |= np.uint64(sa + Ks) | np.uint64(sb + Ks)
+                    X[x] = np.int32(np.uint64(sa) >> ush)
+                    Y[x] = np.int32(np.uint64(sb) >> ush)
+                    u += h00
+                    v += h10
+                    w += h20
+                if ucor >> np.uint64(cw + sh):
+                    return False, 0, 0
+            else:
+                for x in range(tx):
+                    # w > 0 over the row (checked at its ends): logical shifts, no sign handling
+                    mm = np.int64((np.uint64(w) << uls) >> urs)
+                    r = _newton(mm, r0[x], two, steps, Fr, rround, narrow)
+                    a = _rsh_v(_muls(_rsh_c(u, Fh - Fn, nround), r, narrow), sh, cround)
+                    b = _rsh_v(_muls(_rsh_c(v, Fh - Fn, nround), r, narrow), sh, cround)
+                    cor |= (a + K) | (b + K)
+                    X[x] = a
+                    Y[x] = b
+                    u += h00
+                    v += h10
+                    w += h20
+                if cor >> cw:
+                    return False, 0, 0
+        if small:
+            _addresses(X, Y, I, F, sx, sy, px)
+        else:
             for x in range(tx):
-                mm = (w << ls) >> rs
-                r = r0[x]
-                for _ in range(steps):
-                    t = _rsh_c(_mulu(mm, r, narrow), Fr, rround)
-                    r = _rsh_c(_mulu(r, two - t, narrow), Fr, rround)
-                a = _rsh_v(_muls(_rsh_c(u, Fh - Fn, nround), r, narrow), sh, cround)
-                b = _rsh_v(_muls(_rsh_c(v, Fh - Fn, nround), r, narrow), sh, cround)
-                cor |= (a + K) | (b + K)
-                X[x] = a
-                Y[x] = b
-                I[x] = _tap_address(a, b, F, sx, sy, px)
-                u += h00
-                v += h10
-                w += h20
-            if cor >> cw:
-                return False, 0, 0
+                I[x] = _tap_address(X[x], Y[x], F, sx, sy, px)
         return True, 0, 0
 
     @njit(cache=True)
     @keyed(key)
-    def fast_interp_row(flat, X, Y, I, T0, T1, dst_row, crow, keep, sx, sy, px):
+    def fast_interp_row(flat, X, Y, I, T, dst_row, crow, keep, sx, sy, px):
         """Fast interpolation of one row from X, Y and the tap addresses I; returns (ok, overflows, border).
 
         With ``keep``, also writes the coordinates X, Y out to ``crow`` (x, y interleaved), in the
@@ -312,10 +333,13 @@ def kernels(key: tuple):
         tx = X.size
         upx = np.uint64(px)
         one = np.uint64(1)
-        for x in range(tx):  # tap loads (scalar): two 16-bit pairs per pixel
+        s8 = np.uint32(8)
+        s16 = np.uint32(16)
+        for x in range(tx):  # tap loads (scalar): two 16-bit pairs per pixel, one 32-bit store
             i = np.uint64(I[x])
-            T0[x] = np.uint16(flat[i]) | (np.uint16(flat[i + one]) << np.uint16(8))
-            T1[x] = np.uint16(flat[i + upx]) | (np.uint16(flat[i + upx + one]) << np.uint16(8))
+            lo = np.uint32(flat[i]) | (np.uint32(flat[i + one]) << s8)
+            hi = np.uint32(flat[i + upx]) | (np.uint32(flat[i + upx + one]) << s8)
+            T[x] = lo | (hi << s16)
         mask = (np.int64(1) << F) - 1
         onef = np.int64(1) << F
         xmax = np.int64(sx - 1) << F
@@ -325,6 +349,7 @@ def kernels(key: tuple):
         nb = 0
         vor = 0
         if lanes32:
+            nb32 = np.int32(0)  # (a 32-bit count keeps the whole pass in 32-bit lanes)
             m32 = np.int32(mask)
             one32 = np.int32(onef)
             ux32 = np.uint32(xmax)
@@ -336,12 +361,11 @@ def kernels(key: tuple):
                 _put_xy(crow, x, xx, yy, keep)
                 ax = np.int32(xx & m32)
                 ay = np.int32(yy & m32)
-                t0 = np.int32(T0[x])
-                t1 = np.int32(T1[x])
-                p0 = np.int32(t0 & np.int32(255))
-                p1 = np.int32(t0 >> np.int32(8))
-                p2 = np.int32(t1 & np.int32(255))
-                p3 = np.int32(t1 >> np.int32(8))
+                tt = T[x]
+                p0 = np.int32(tt & np.uint32(255))
+                p1 = np.int32((tt >> s8) & np.uint32(255))
+                p2 = np.int32((tt >> s16) & np.uint32(255))
+                p3 = np.int32(tt >> np.uint32(24))
                 bx0 = np.int32(one32 - ax)
                 top = np.int32(np.int32(p0 * bx0) + np.int32(p1 * ax))
                 bot = np.int32(np.int32(p2 * bx0) + np.int32(p3 * ax))
@@ -352,22 +376,21 @@ def kernels(key: tuple):
                 v = np.int32(_rsh_c(acc, C, oround))
                 vor32 = np.int32(vor32 | v)
                 dst_row[x] = v
-                nb += np.int64((np.uint32(xx) > ux32) | (np.uint32(yy) > uy32))
+                nb32 = np.int32(nb32 + np.int32((np.uint32(xx) > ux32) | (np.uint32(yy) > uy32)))
             if vor32 & ~np.int32(255):
                 return False, 0, 0
-            return True, 0, nb
+            return True, 0, np.int64(nb32)
         for x in range(tx):
             xx = np.int64(X[x])
             yy = np.int64(Y[x])
             _put_xy(crow, x, xx, yy, keep)
             ax = xx & mask
             ay = yy & mask
-            t0 = np.int64(T0[x])
-            t1 = np.int64(T1[x])
-            p0 = t0 & 255
-            p1 = t0 >> 8
-            p2 = t1 & 255
-            p3 = t1 >> 8
+            tt = np.int64(T[x])
+            p0 = tt & 255
+            p1 = (tt >> 8) & 255
+            p2 = (tt >> 16) & 255
+            p3 = tt >> 24
             if exact_w:
                 # all operands non-negative and below 2**32 (products of 9- and 8-bit values)
                 bx0 = onef - ax
@@ -394,7 +417,7 @@ def kernels(key: tuple):
         """The interpolation of a staged row (X32, Y32 and their tap addresses I) from framed
         source ``src``: the fast row, or the spec row where it fails; returns (overflows, border)."""
         pimg = psrc[src]
-        ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T[0], T[1], dst_row, crow, keep, sx, sy, px)
+        ok, nd, nb = fast_interp_row(pimg.reshape(-1), X32, Y32, I, T, dst_row, crow, keep, sx, sy, px)
         if not ok:
             X, Y = buf[0], buf[1]
             for x in range(X32.size):
@@ -411,11 +434,12 @@ def kernels(key: tuple):
         sy, sx, px = _frame_dims(psrc)
         buf, taps, X32, Y32, I, T = _row_buffers(5, tx)
         keep = coords.shape[0] == n  # else the coordinates only pass through a row buffer
+        small = psrc.shape[1] * px < 1 << 31  # tap addresses in 32-bit lanes
         cbuf = np.empty(2 * tx, coords.dtype)
         for g in range(lo, hi):
             k, y = divmod(g, ty)
             crow = coords[k, y].reshape(-1) if keep else cbuf
-            ok, nn, nc = fast_coords_row(h[k], y, lut, crow, X32, Y32, buf[4], I, sx, sy, px)
+            ok, nn, nc = fast_coords_row(h[k], y, lut, crow, X32, Y32, buf[4], I, sx, sy, px, small)
             nbad = 0
             if not ok:
                 X, Y = buf[0], buf[1]
