@@ -25,7 +25,10 @@ Implementation notes that do not change a bit:
   register (scaled mode only) is re-run with every value fitted and counted by the reference loop
   (:func:`_stages`, :func:`stage_checked`) - the same bits, since fit() is the identity in range.
 * An all-zero frame (e.g. the rows of a zero-padded template below the template) transforms to
-  zeros with no shift in every mode; it is skipped, which is exact.
+  zeros with no shift in every mode; it is skipped, which is exact. A frame whose samples beyond
+  the first n / 2**p are zero (the template's rows, and its columns in the 2-D column pass)
+  meets only zero b operands in its first p stages: they run on the first n / 2**p samples and
+  are then replicated (:func:`_replicated_stages`), which is exact too.
 * 2-D: the row, column and output passes are :mod:`hdl_models.fft2d_kernels`.
 """
 
@@ -367,14 +370,69 @@ _fstage_tr = _fstage_variant(TRUNCATE, False)
 _fstage_tr32 = _fstage_variant(TRUNCATE, True)
 
 
+@njit(cache=True, inline="always")
+def _leading_stages(tr, ti, n, m, zs):
+    """How many leading stages of the natural-order frame ``tr, ti`` see only zeros as their b
+    operand: p (<= zs, z order) with every non-zero sample among the first n / 2**p (0 if the
+    last sample is non-zero, the usual case, at the cost of one test)."""
+    top = n
+    while top > 1 and tr[top - 1] == 0 and ti[top - 1] == 0:
+        top -= 1
+    p = np.int64(0)
+    while p < zs and top <= (n >> (p + 1)):
+        p += 1
+    return p
+
+
+@njit(cache=True)
+def _replicated_stages(tr, ti, p, n, mode, shift_sch, w, rnd, shifts, mag):
+    """The first p z-order stages of a frame whose samples beyond the first L = n / 2**p are zero
+    (:func:`_leading_stages`), exactly: stage s pairs elements n / 2**(s+1) apart, so its b
+    operands are zeros, and both outputs of a butterfly are rho(a 2**F, F + k_s) = rho(a, k_s)
+    (the same rational, rounded once by the same rule). After p stages, element j holds u[j mod L],
+    u the first L samples rounded stage by stage; the shifts k_s see the same values (copies and
+    zeros), so they and the range checks are those of the full stages. In place on ``tr, ti``;
+    returns (sum of shifts, magnitude bound of the last output, ok) - ok False when a stage
+    wrote a value outside its register (the caller re-runs the frame checked)."""
+    L = n >> p
+    total = np.int64(0)
+    for s in range(p):
+        k, ws = _stage_shift(mode, s, shift_sch, w, mag)
+        shifts[s] = k
+        total += k
+        mx = np.int64(0)
+        mn = np.int64(-1)
+        for j in range(L):
+            a = shift_round(tr[j], k, rnd)
+            b = shift_round(ti[j], k, rnd)
+            tr[j] = a
+            ti[j] = b
+            mx = max(mx, max(a, b))
+            mn = min(mn, min(a, b))
+        mag = max(mx, ~mn)
+        if bitlen(mag) > ws - 1:
+            return total, mag, False
+    for j in range(L, n):
+        tr[j] = tr[j - L]
+        ti[j] = ti[j - L]
+    return total, mag, True
+
+
 @njit(cache=True)
 def _fstages(xr, xi, tr, ti, m, zs, rev, cwr, cwi, F, mode, shift_sch, w, rnd, shifts, mag, narrow):
     """All stages of the frame in ``tr, ti`` (natural order), unchecked, result in ``xr, xi``
     (as _stages). ``mag``: magnitude bound of the input (max, not OR: the same bit length).
-    Returns (sum of shifts, ok); ok is False as soon as a stage wrote a value outside its register."""
+    Returns (sum of shifts, ok); ok is False as soon as a stage wrote a value outside its register.
+    The leading stages of a frame whose tail is zero (a zero-padded template's rows and columns)
+    run as :func:`_replicated_stages`, the same bits."""
     n = np.int64(1) << m
+    p = _leading_stages(tr, ti, n, m, zs)
     total = np.int64(0)
-    for s in range(m):
+    if p > 0:
+        total, mag, ok = _replicated_stages(tr, ti, p, n, mode, shift_sch, w, rnd, shifts, mag)
+        if not ok:
+            return total, False
+    for s in range(p, m):
         ar, ai = _stage_data(s, zs, xr, xi, tr, ti, rev)
         h = np.int64(1) << s
         o = h - 1  # stage s's compact twiddles: cwr[o:o + h]

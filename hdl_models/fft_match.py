@@ -81,7 +81,7 @@ from .fft import SAMPLES_PER_THREAD, FFTResult, fft2, fft2_core
 from .contracts.fft_match import (FFTError, FFTMatchConfig, FFTMatchResult, MapSpectrum, check_cfg, check_images,
                                   check_map, check_template, map_digest, match_inputs)
 from .fft_config import FFTConfig
-from .units.box_sums import box_sums
+from .units.box_sums import box_sums_block
 from .units.params import RsqrtAlgorithm
 from .units.rsqrt import RsqrtConfig, rsqrt, rsqrt_digits_block
 
@@ -151,7 +151,7 @@ def _map_spectrum(I: np.ndarray, cfg: FFTMatchConfig) -> MapSpectrum:
     K = M - t + 1
     S = np.empty((K, K), np.int64)
     Q = np.empty((K, K), np.int64)
-    box_sums(Ic, t, S, Q)
+    parallel.run(box_sums_block, K, Ic, t, S, Q, work=M * M, per_thread=SAMPLES_PER_THREAD)
     A = n * Q - S * S
     y, e = _rsqrt_energies(A, cfg, M * M)
     status = {"overflow": {"map_fft": int(spec.overflow)}, "exponent": {"map": int(spec.exponent)},

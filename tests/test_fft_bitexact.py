@@ -192,6 +192,29 @@ def test_fft1d_bit_exact(size, inverse, kw):
             assert int(res.exponent[f]) == (sum(shifts) if bfp else 0)
 
 
+@pytest.mark.parametrize("inverse", [False, True])
+@pytest.mark.parametrize("kw", CONFIGS_1D, ids=lambda d: ",".join(f"{k}={v}" for k, v in d.items()))
+def test_fft1d_zero_tail_frames_bit_exact(inverse, kw):
+    """Frames whose samples beyond the first n / 2**p are zero (the kernels run their first p
+    stages on those samples and replicate them): every support length around the powers of two,
+    ties and full-range values, scaled schedules that overflow in the replicated stages."""
+    cfg = make_cfg(32, **kw)
+    rng = np.random.default_rng(17 + inverse)
+    for kind in ("full", "gauss", "extreme", "small"):
+        re, im = frames(rng, cfg, 12, kind, 1)
+        for f, top in enumerate((1, 2, 3, 4, 5, 7, 8, 9, 15, 16, 17, 31)):
+            re[f, top:] = 0
+            im[f, top:] = 0
+            if f % 3 == 1:  # a real frame, as the template's rows
+                im[f] = 0
+        res = fft(re, im, cfg, inverse=inverse)
+        for f in range(re.shape[0]):
+            x = [(int(a), int(b)) for a, b in zip(re[f], im[f])]
+            y, count, shifts = oracle_fft1(x, cfg, inverse, cfg.input.word, cfg.row_schedule())
+            assert list(zip(res.re[f].tolist(), res.im[f].tolist())) == y, f"{kind} frame {f}"
+            assert int(res.overflow[f]) == count and res.stage_shifts[f].tolist() == shifts
+
+
 def test_scaled_overflow_is_detected_in_the_oracle_cases():
     """The 'full' and 'extreme' data do overflow the no-shift schedule (so the count is exercised)."""
     cfg = make_cfg(16, scaling="SCALED", schedule=(0, 0, 0, 0))
@@ -236,6 +259,26 @@ def test_fft2d_bit_exact(size, inverse, kw):
             U = [list(zip(res.trace["col_in_re"][f, c].tolist(), res.trace["col_in_im"][f, c].tolist()))
                  for c in range(size)]
             assert U == tr["U"]
+
+
+@pytest.mark.parametrize("kw", CONFIGS_2D, ids=lambda d: ",".join(f"{k}={v}" for k, v in d.items()))
+def test_fft2d_zero_padded_template_frames_bit_exact(kw):
+    """A real block at the top left of a zero frame (the matcher's template): its rows and
+    columns have zero tails, in the row pass and in the column pass."""
+    cfg = make_cfg(16, **kw)
+    rng = np.random.default_rng(23)
+    for kind in ("full", "gauss", "small"):
+        re, im = frames(rng, cfg, 3, kind, 2)
+        im[:] = 0
+        for f, (h, w) in enumerate(((2, 2), (4, 3), (5, 8))):
+            re[f, h:] = 0
+            re[f, :, w:] = 0
+        res = fft2(re, im, cfg)
+        for f in range(re.shape[0]):
+            X = [[(int(re[f, r, c]), 0) for c in range(16)] for r in range(16)]
+            out, exponent, count, _ = oracle_fft2(X, cfg, False)
+            assert [list(zip(res.re[f, r].tolist(), res.im[f, r].tolist())) for r in range(16)] == out, kind
+            assert int(res.exponent[f]) == exponent and int(res.overflow[f]) == count
 
 
 def test_2d_bfp_rows_with_different_exponents_are_aligned():

@@ -105,6 +105,25 @@ def test_digit_recurrence_rsqrt_is_the_exact_floor(mfrac, rbits):
             assert tuple(int(a) for a in RS.rsqrt_digits_raw(v, xf, mfrac, rbits)) == (yy, kk)
 
 
+@pytest.mark.parametrize("mfrac,rbits", [(20, 20), (8, 26), (0, 29), (14, 16), (2, 3), (28, 16), (30, 15)])
+def test_seeded_digit_recurrence_is_the_exact_floor_on_every_mantissa(mfrac, rbits):
+    """The float-seeded vector form of the unit (used where ``_seeded_ok``; (30, 15) takes the
+    narrow-free branch, (8, 26) the widest seed) is the exact floor on a dense set of mantissas
+    with every exact power of two among them, and on values of every width; the digit recurrence
+    still serves the widths outside it."""
+    assert RS._seeded_ok(mfrac, rbits)
+    assert not RS._seeded_ok(30, 16) and not RS._seeded_ok(0, 30) and not RS._seeded_ok(14, 2)
+    step = max(1, (3 << mfrac) // 200000)
+    m = np.unique(np.concatenate([np.arange(1 << mfrac, 1 << (mfrac + 2), step),
+                                  (1 << mfrac) + np.arange(-0, 3), (1 << (mfrac + 2)) - np.arange(1, 4),
+                                  [2 << mfrac, (2 << mfrac) + 1, (2 << mfrac) - 1]])).astype(np.int64)
+    y, k = RS.rsqrt_digits(m, mfrac, mfrac, rbits)
+    assert y.tolist() == [digits_reference(int(v), mfrac, mfrac, rbits)[0] for v in m] and not k.any()
+    x = _edge_values(np.random.default_rng(7), count=2000) + [0, -1]
+    y, k = RS.rsqrt_digits(np.array(x, np.int64), 5, mfrac, rbits)
+    assert list(zip(y.tolist(), k.tolist())) == [digits_reference(v, 5, mfrac, rbits) for v in x]
+
+
 def test_digit_recurrence_error_is_within_its_bound_and_below_the_exact_value():
     for mfrac, rbits in ((20, 20), (12, 20), (22, 10)):
         m = np.arange(1 << mfrac, 1 << (mfrac + 2), max(1, (3 << mfrac) // 50000), dtype=np.int64)
@@ -223,6 +242,12 @@ def test_integral_image_box_sums_are_the_window_sums():
             for x in range(0, K, 2):
                 win = [v for r in rows[y:y + t] for v in r[x:x + t]]
                 assert s[y, x] == sum(win) and q[y, x] == sum(v * v for v in win)
+        # any band of window rows (the parallel form) gives the same rows
+        s2 = np.full((K, K), -1, np.int64)
+        q2 = np.full((K, K), -1, np.int64)
+        for lo, hi in ((0, 1), (1, K // 2), (K // 2, K)):
+            B.box_sums_block(lo, hi, img, t, s2, q2)
+        assert np.array_equal(s2, s) and np.array_equal(q2, q)
     # the largest map the FFT matcher admits stays exact: M*M*255**2 < 2**63 for M = 4096
     assert 4096 * 4096 * 255 ** 2 < 2 ** 63
 

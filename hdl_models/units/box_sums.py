@@ -2,12 +2,14 @@
 
 Two architectures, both exact integers (so any order of the additions gives the same bits):
 
-- **Integral images** (:func:`integral_images`, :func:`box_sum`, :func:`box_sums`): ii[r, c] =
-  sum of img[:r, :c], then a window sum is four reads and three adds. The NCC correlator's
-  window sums (Sp, Spp: the hardware's running column sums give the same numbers) and the FFT
-  matcher's map side (S, Q of every T x T placement). Word lengths: an integral image of an
+- **Integral images** (:func:`integral_images`, :func:`box_sum`): ii[r, c] = sum of img[:r, :c],
+  then a window sum is four reads and three adds (the NCC correlator's window sums, Sp, Spp: the
+  hardware's running column sums give the same numbers). Word lengths: an integral image of an
   M x M image of |values| <= V needs bitlen(M**2 V**2) bits for the squares; int64 is exact for
   M <= 4096 at V = 255 (M**2 * 255**2 < 2**63), which the stages' size limits keep.
+- **Running column sums** (:func:`box_sums`, :func:`box_sums_block`): the FFT matcher's map side
+  (S, Q of every T x T placement), in bands of window rows that run in parallel; the same
+  integers as the integral images (the partial sums are smaller).
 - **Separable line sums with reflect-101 borders** (:func:`reflect101_sums`): the sum of the
   2h + 1 samples around each along one axis, the edges mirrored (OpenCV's ``BORDER_REFLECT_101``);
   run along rows, then columns, it gives the (2h+1) x (2h+1) box sums of the Harris engine
@@ -24,7 +26,7 @@ from numba import njit
 
 from ..shared_kernels import reflect101
 
-__all__ = ["integral_images", "box_sum", "box_sums", "reflect101_sums"]
+__all__ = ["integral_images", "box_sum", "box_sums", "box_sums_block", "reflect101_sums"]
 
 
 @njit(cache=True, inline="always")
@@ -53,17 +55,49 @@ def box_sums(img, t, s_out, q_out):
     """Sums of ``img`` and of its squares over every t x t window (valid placements).
 
     ``img`` [M, M] int64 (|values| <= 255 in the FFT matcher); ``s_out, q_out`` [M-t+1, M-t+1]
-    int64. Exact: an integral image of M*M*255**2 < 2**63 for M <= 4096.
+    int64. Exact: every partial sum is below M*M*255**2 < 2**63 for M <= 4096. (The window
+    rows computed by :func:`box_sums_block`, in one call.)
     """
-    M = img.shape[0]
-    ii = np.zeros((M + 1, M + 1), np.int64)
-    jj = np.zeros((M + 1, M + 1), np.int64)
-    integral_images(img, ii, jj)
-    K = M - t + 1
-    for y in range(K):
+    box_sums_block(0, s_out.shape[0], img, t, s_out, q_out)
+
+
+@njit(cache=True, nogil=True)
+def box_sums_block(lo, hi, img, t, s_out, q_out):
+    """Rows lo..hi-1 of :func:`box_sums` (a band of window rows, for :func:`hdl_models.parallel.run`).
+
+    Separable, exact integers (so the same numbers as the integral images): column sums over the
+    t rows of the band's first window row, updated by one row in and one out per window row (the
+    running column sums of a line-buffer design); each row of window sums is the difference of a
+    prefix sum of the column sums t apart. Every loop but the prefix sum vectorizes.
+    """
+    W = img.shape[1]
+    K = s_out.shape[1]
+    cs = np.zeros(W, np.int64)
+    cq = np.zeros(W, np.int64)
+    ps = np.zeros(W + 1, np.int64)
+    pq = np.zeros(W + 1, np.int64)
+    if hi <= lo:
+        return
+    for r in range(lo, lo + t):
+        for c in range(W):
+            v = np.int64(img[r, c])
+            cs[c] += v
+            cq[c] += v * v
+    for y in range(lo, hi):
+        if y > lo:  # slide the column sums down one row
+            for c in range(W):
+                a = np.int64(img[y + t - 1, c])
+                b = np.int64(img[y - 1, c])
+                cs[c] += a - b
+                cq[c] += a * a - b * b
+        for c in range(W):
+            ps[c + 1] = ps[c] + cs[c]
+            pq[c + 1] = pq[c] + cq[c]
+        so = s_out[y]
+        qo = q_out[y]
         for x in range(K):
-            s_out[y, x] = box_sum(ii, y, x, t, t)
-            q_out[y, x] = box_sum(jj, y, x, t, t)
+            so[x] = ps[x + t] - ps[x]
+            qo[x] = pq[x + t] - pq[x]
 
 
 @njit(cache=True)

@@ -215,11 +215,76 @@ def rsqrt_digits_raw(x, x_frac, mfrac, rbits):
 _TILE = 64
 
 
+@njit(cache=True, inline="always")
+def _seeded_ok(mfrac, rbits):
+    """Whether :func:`_seeded_block` is exact for these widths: the seed within 2**-21 of the
+    exact value (R <= 29), and every product of the exact test, (y + 1)**2 m with y <= 2**R + 1
+    and m < 2**(M + 2), below 2**63."""
+    return mfrac + 2 * rbits <= 60 and 3 <= rbits <= 29
+
+
+@njit(cache=True, inline="always")
+def _exact_floor(y, m, lim):
+    """y corrected to max{y : y**2 m <= lim}, for a y within one of it (exact integers)."""
+    y -= np.int64(y * y * m > lim)
+    y += np.int64((y + 1) * (y + 1) * m <= lim)
+    return y
+
+
+@njit(cache=True, inline="always")
+def _seeded_block(lo, hi, x, x_frac, mfrac, p2, lim, c, narrow, y_out, k_out):
+    """y, k of x[lo:hi] (x <= 0: y = k = 0) as a float seed and an exact test, a tile at a time.
+
+    The unit's y = floor(2**(p2/2) / sqrt(m)) = max{y : y**2 m <= 2**p2} (p2 = M + 2R) is
+    isqrt(floor(2**p2 / m)) (``y**2 <= floor(z)`` iff ``y**2 <= z``). The seed z = c / sqrt(m) in
+    float64 (c = 2**(p2/2)) is within 2**-21 of the exact value (a few 2**-53 relative, on a value
+    below 2**30), so floor(z) is y unless z lies within 2**-20 of an integer; such a tile (rare:
+    an exact power of two, or about 2**-19 of the values) is corrected by the exact integer test
+    :func:`_exact_floor`. The seed loop vectorizes (no divider, no serial recurrence): the model's
+    fast form of DIGIT_RECURRENCE, with the same bits (the datapath is the floor, see the module
+    docstring). ``narrow``: m and y below 2**31 (M <= 28, R <= 29), whose int32 conversions AVX2
+    has as vector instructions."""
+    eps = 2.0 ** -20
+    mt = np.empty(_TILE, np.int64)
+    for t0 in range(lo, hi, _TILE):
+        nt = min(hi, t0 + _TILE) - t0
+        for j in range(nt):  # (the normalizer and the seed in separate loops: each vectorizes)
+            v = x[t0 + j]
+            m, k = normalize(max(v, np.int64(1)), x_frac, mfrac)
+            mt[j] = m
+            k_out[t0 + j] = k if v > 0 else 0
+        near = False
+        for j in range(nt):
+            if narrow:
+                z = c / np.sqrt(np.float64(np.int32(mt[j])))
+                y = np.int64(np.int32(z))
+            else:
+                z = c / np.sqrt(np.float64(mt[j]))
+                y = np.int64(z)
+            f = z - np.float64(y)
+            near |= (f < eps) | (f > 1.0 - eps)
+            y_out[t0 + j] = y if x[t0 + j] > 0 else 0
+        if near:
+            for j in range(nt):
+                if x[t0 + j] > 0:
+                    y_out[t0 + j] = _exact_floor(y_out[t0 + j], mt[j], lim)
+
+
 @njit(cache=True, nogil=True)
 def rsqrt_digits_block(lo, hi, x, x_frac, mfrac, rbits, y_out, k_out):
     """:func:`rsqrt_digits_raw` of x[lo:hi] into ``y_out, k_out`` (x <= 0: y = k = 0), a tile
     at a time (the same results value by value; ``tests/test_units.py`` checks them against
-    Python's ``math.isqrt``)."""
+    Python's ``math.isqrt``). Where :func:`_seeded_ok`, through :func:`_seeded_block` (a
+    vectorizing loop, the same floor)."""
+    if _seeded_ok(mfrac, rbits):
+        p2 = mfrac + 2 * rbits
+        lim = np.int64(1) << p2
+        c = np.sqrt(np.float64(lim))
+        if mfrac <= 28 and rbits <= 29:
+            _seeded_block(lo, hi, x, x_frac, mfrac, p2, lim, c, True, y_out, k_out)
+        else:
+            _seeded_block(lo, hi, x, x_frac, mfrac, p2, lim, c, False, y_out, k_out)
+        return
     q = np.zeros(_TILE, np.int64)
     r = np.zeros(_TILE, np.int64)
     p2 = mfrac + 2 * rbits
