@@ -4,7 +4,9 @@
   default design (18-bit), against ``numpy.fft.fft2`` of the same data (complex128);
 * fixed ``fft_match`` of a 128 x 128 template in a 1024 x 1024 map (default design), against the
   same match done with numpy float FFTs (``frontend.fft_match_ref``) and against
-  ``cv2.matchTemplate(TM_CCOEFF_NORMED)``; also the per-template cost with a stored map spectrum.
+  ``cv2.matchTemplate(TM_CCOEFF_NORMED)``; also the per-template cost with a stored map spectrum;
+  and the OpenCV-peer rows of issue 17 (stored and computed, default threads and one thread each:
+  targets <= 1x and <= 2x cv2.matchTemplate).
 
 Targets (2-core machine): the bit-accurate 2-D FFT at least as fast as numpy.fft.fft2, the
 bit-accurate match within 1.5x of the numpy float match. The two cores are shared with other
@@ -17,23 +19,13 @@ from __future__ import annotations
 import numpy as np
 
 try:
-    from benchmarks.common import best_time, markdown_table, row
+    from benchmarks.common import best_times, markdown_table, one_thread, row
 except ImportError:  # run as a script from benchmarks/
-    from common import best_time, markdown_table, row
+    from common import best_times, markdown_table, one_thread, row
 
 from fixedpoint import Format
 from hdl_models.fft import FFTConfig, fft2
 from hdl_models.fft_config import FFTMatchConfig
-
-
-def best_times(fns, repeat: int) -> list[float]:
-    """Best wall time of each of ``fns`` over ``repeat`` rounds that call them in turn: ours and its
-    peer interleaved, so that the load of the shared machine hits both alike."""
-    best = [float("inf")] * len(fns)
-    for _ in range(repeat):
-        for i, fn in enumerate(fns):
-            best[i] = min(best[i], best_time(fn, repeat=1))
-    return best
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -75,6 +67,33 @@ def run(quick: bool = False) -> list[dict]:
                             lambda: fft_match_ref.fft_match(tp, mp, cfg, ms_float)], repeat)
     rows.append(row(f"fft_match {t}x{t} in {n}x{n}, stored map spectrum", ours, "s",
                     "same, numpy float FFTs", flt, target="<= 1.5x numpy match"))
+    rows += _opencv_rows(fixed_match, tp, mp, cfg, ms_fixed, f"fft_match {t}x{t} in {n}x{n}", repeat)
+    return rows
+
+
+def _opencv_rows(fixed_match, tp, mp, cfg, ms, label: str, repeat: int) -> list[dict]:
+    """The OpenCV-peer rows of issue 17: the match with its map spectrum stored and computed
+    against ``cv2.matchTemplate(TM_CCOEFF_NORMED)`` (which computes the map side every call), with
+    the default threads of both libraries and with one thread each (the per-core cost)."""
+    import cv2
+
+    def opencv():
+        return cv2.matchTemplate(mp, tp, cv2.TM_CCOEFF_NORMED)
+
+    rows = []
+    for threads, ctx in (("", None), (", 1 thread each", one_thread)):
+        if ctx is None:
+            stored, computed, cvt = best_times([lambda: fixed_match.fft_match(tp, mp, cfg, ms),
+                                                lambda: fixed_match.fft_match(tp, mp, cfg), opencv], repeat)
+        else:
+            with ctx():
+                stored, computed, cvt = best_times([lambda: fixed_match.fft_match(tp, mp, cfg, ms),
+                                                    lambda: fixed_match.fft_match(tp, mp, cfg), opencv], repeat)
+        rows.append(row(f"{label}, stored map spectrum{threads}", stored, "s", "cv2.matchTemplate TM_CCOEFF_NORMED",
+                        cvt, target="<= 1x OpenCV", note="default FFTMatchConfig, bit-accurate"))
+        rows.append(row(f"{label}, map spectrum computed{threads}", computed, "s",
+                        "cv2.matchTemplate TM_CCOEFF_NORMED", cvt, target="<= 2x OpenCV",
+                        note="default FFTMatchConfig, bit-accurate"))
     return rows
 
 

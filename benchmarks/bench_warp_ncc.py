@@ -20,12 +20,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from contextlib import contextmanager
-
 try:
-    from benchmarks.common import best_time, markdown_table, row
+    from benchmarks.common import best_time, markdown_table, one_thread as _one_thread, row
 except ImportError:  # run as a script from benchmarks/
-    from common import best_time, markdown_table, row
+    from common import best_time, markdown_table, one_thread as _one_thread, row
 
 
 def _best_pair(ours, peer, repeat: int) -> tuple[float, float]:
@@ -35,22 +33,6 @@ def _best_pair(ours, peer, repeat: int) -> tuple[float, float]:
         a = min(a, best_time(ours, 1))
         b = min(b, best_time(peer, 1))
     return a, b
-
-
-@contextmanager
-def _one_thread():
-    """numba and OpenCV on one thread each, restored afterwards."""
-    import cv2
-    import numba
-
-    nb, cv = numba.get_num_threads(), cv2.getNumThreads()
-    numba.set_num_threads(1)
-    cv2.setNumThreads(1)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(nb)
-        cv2.setNumThreads(cv)
 
 
 def _ncc_rows(quick: bool, repeat: int) -> list[dict]:

@@ -7,6 +7,7 @@ their ratio. ``ratio`` is ours / peer for times (below 1: we are faster).
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 
 
 def best_time(fn, repeat: int = 5, number: int = 1) -> float:
@@ -18,6 +19,32 @@ def best_time(fn, repeat: int = 5, number: int = 1) -> float:
             fn()
         best = min(best, (time.perf_counter() - t0) / number)
     return best
+
+
+def best_times(fns, repeat: int) -> list[float]:
+    """Best wall time of each of ``fns`` over ``repeat`` rounds that call them in turn: ours and its
+    peer interleaved, so that the load of the shared machine hits both alike."""
+    best = [float("inf")] * len(fns)
+    for _ in range(repeat):
+        for i, fn in enumerate(fns):
+            best[i] = min(best[i], best_time(fn, repeat=1))
+    return best
+
+
+@contextmanager
+def one_thread():
+    """numba and OpenCV on one thread each (the per-core cost), restored afterwards."""
+    import cv2
+    import numba
+
+    nb, cv = numba.get_num_threads(), cv2.getNumThreads()
+    numba.set_num_threads(1)
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(nb)
+        cv2.setNumThreads(cv)
 
 
 def row(name, value, unit, peer=None, peer_value=None, target=None, note=""):

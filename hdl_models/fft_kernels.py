@@ -384,6 +384,23 @@ def _leading_stages(tr, ti, n, m, zs):
     return p
 
 
+@njit(cache=True, inline="always")
+def _round_run(tr, ti, L, k, rnd):
+    """tr[:L], ti[:L] rounded right by k bits in place; returns the magnitude bound of the result
+    (max(max, ~min), as the fast stages track it)."""
+    k = max(np.int64(0), min(np.int64(62), k))  # (k <= 3 here: lets LLVM drop shift_round's range branches)
+    mx = np.int64(0)
+    mn = np.int64(-1)
+    for j in range(L):
+        a = shift_round(tr[j], k, rnd)
+        b = shift_round(ti[j], k, rnd)
+        tr[j] = a
+        ti[j] = b
+        mx = max(mx, max(a, b))
+        mn = min(mn, min(a, b))
+    return max(mx, ~mn)
+
+
 @njit(cache=True)
 def _replicated_stages(tr, ti, p, n, mode, shift_sch, w, rnd, shifts, mag):
     """The first p z-order stages of a frame whose samples beyond the first L = n / 2**p are zero
@@ -400,16 +417,12 @@ def _replicated_stages(tr, ti, p, n, mode, shift_sch, w, rnd, shifts, mag):
         k, ws = _stage_shift(mode, s, shift_sch, w, mag)
         shifts[s] = k
         total += k
-        mx = np.int64(0)
-        mn = np.int64(-1)
-        for j in range(L):
-            a = shift_round(tr[j], k, rnd)
-            b = shift_round(ti[j], k, rnd)
-            tr[j] = a
-            ti[j] = b
-            mx = max(mx, max(a, b))
-            mn = min(mn, min(a, b))
-        mag = max(mx, ~mn)
+        if rnd == HALF_EVEN:  # (the mode a constant: the loop vectorizes)
+            mag = _round_run(tr, ti, L, k, HALF_EVEN)
+        elif rnd == TRUNCATE:
+            mag = _round_run(tr, ti, L, k, TRUNCATE)
+        else:
+            mag = _round_run(tr, ti, L, k, rnd)
         if bitlen(mag) > ws - 1:
             return total, mag, False
     for j in range(L, n):

@@ -41,7 +41,10 @@ carry m up to 4.
    q <= 2**(2R) (a sequential divider, one quotient bit a clock).
 2. Square root: y = isqrt(q) by the restoring digit recurrence, one result bit per step, R + 1
    steps (:func:`isqrt`). So y = floor(2**R / sqrt(m_raw 2**-M)) exactly (floor(sqrt(floor(z)))
-   = floor(sqrt(z))): any implementation giving this floor matches, bit for bit.
+   = floor(sqrt(z))): any implementation giving this floor matches, bit for bit. (The array
+   kernel :func:`rsqrt_digits_block` computes it, for M + 2R <= 60 and 3 <= R <= 29, as a
+   float64 seed checked by an exact integer test - a vector loop, the same bits; the digit
+   recurrence elsewhere.)
 
    Accuracy: the floor loses less than one LSB of y > 2**(R-1), and the truncated mantissa reads
    less than 2**-M too low, so |y 2**-(R+k) sqrt(X) - 1| < max(2**-(R-1), 2**-(M+1))
