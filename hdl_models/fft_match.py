@@ -152,10 +152,12 @@ def _map_spectrum(I: np.ndarray, cfg: FFTMatchConfig) -> MapSpectrum:
     S = np.empty((K, K), np.int64)
     Q = np.empty((K, K), np.int64)
     parallel.run(box_sums_block, K, Ic, t, S, Q, work=M * M, per_thread=SAMPLES_PER_THREAD)
-    A = n * Q - S * S
+    A = np.empty((K, K), np.int64)
+    flat = np.empty(K, np.int64)
+    parallel.run(MK.energy_block, K, S, Q, n, A, flat, work=K * K, per_thread=SAMPLES_PER_THREAD)
     y, e = _rsqrt_energies(A, cfg, M * M)
     status = {"overflow": {"map_fft": int(spec.overflow)}, "exponent": {"map": int(spec.exponent)},
-              "flat_windows": int(np.count_nonzero(A == 0))}
+              "flat_windows": int(flat.sum())}
     return MapSpectrum(spec.re, spec.im, spec.fmt, int(spec.exponent), mean, S, A, y, e, cfg, map_digest(I), status)
 
 
@@ -272,9 +274,9 @@ def _rsqrt_energies(A: np.ndarray, cfg: FFTMatchConfig, samples: int) -> tuple[n
         k = np.empty_like(A)
         parallel.run(rsqrt_digits_block, A.size, A.reshape(-1), 0, mfrac, cfg.rsqrt_bits, y.reshape(-1), k.reshape(-1),
                      work=samples, per_thread=SAMPLES_PER_THREAD)
-    k *= 2
-    k -= mfrac
-    k[A == 0] = 0
+    k = np.ascontiguousarray(k, dtype=np.int64)  # (updated in place through a flat view)
+    parallel.run(MK.exponent_block, A.size, A.reshape(-1), k.reshape(-1), mfrac, work=samples,
+                 per_thread=SAMPLES_PER_THREAD)
     return y, k
 
 

@@ -16,6 +16,30 @@ from fixedpoint.kernels import HALF_EVEN, SATURATE, TRUNCATE, fit, requant, shif
 from .fft_kernels import ones_magnitude
 
 
+@njit(cache=True, nogil=True)
+def energy_block(lo, hi, S, Q, n, A, flat):
+    """Window rows lo..hi-1 of the map's window energies A = n Q - S**2 (exact: A <= n**2 255**2);
+    flat[row] receives the row's count of flat windows (A = 0)."""
+    for y in range(lo, hi):
+        c = np.int64(0)
+        s1 = S[y]
+        q1 = Q[y]
+        a1 = A[y]
+        for x in range(s1.size):
+            a = n * q1[x] - s1[x] * s1[x]
+            a1[x] = a
+            c += np.int64(a == 0)
+        flat[y] = c
+
+
+@njit(cache=True, nogil=True)
+def exponent_block(lo, hi, A, k, mfrac):
+    """k[i] <- 2 k[i] - mfrac, the matcher's exponent e of the rsqrt unit's k, and 0 where A = 0
+    (a flat window), for the flat arrays' items lo..hi-1."""
+    for i in range(lo, hi):
+        k[i] = 0 if A[i] == 0 else 2 * k[i] - mfrac
+
+
 @njit(cache=True, inline="always")
 def _cross(tr, ti, ir, ii, k):
     """P[k] = conj(T[k]) I[k], exact."""
