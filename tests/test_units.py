@@ -107,12 +107,12 @@ def test_digit_recurrence_rsqrt_is_the_exact_floor(mfrac, rbits):
 
 @pytest.mark.parametrize("mfrac,rbits", [(20, 20), (8, 26), (0, 29), (14, 16), (2, 3), (28, 16), (30, 15)])
 def test_seeded_digit_recurrence_is_the_exact_floor_on_every_mantissa(mfrac, rbits):
-    """The float-seeded vector form of the unit (used where ``_seeded_ok``; (30, 15) takes the
+    """The float-seeded vector form of the unit (used where ``seeded_ok``; (30, 15) takes the
     narrow-free branch, (8, 26) the widest seed) is the exact floor on a dense set of mantissas
     with every exact power of two among them, and on values of every width; the digit recurrence
     still serves the widths outside it."""
-    assert RS._seeded_ok(mfrac, rbits)
-    assert not RS._seeded_ok(30, 16) and not RS._seeded_ok(0, 30) and not RS._seeded_ok(14, 2)
+    assert RS.seeded_ok(mfrac, rbits)
+    assert not RS.seeded_ok(30, 16) and not RS.seeded_ok(0, 30) and not RS.seeded_ok(14, 2)
     step = max(1, (3 << mfrac) // 200000)
     m = np.unique(np.concatenate([np.arange(1 << mfrac, 1 << (mfrac + 2), step),
                                   (1 << mfrac) + np.arange(-0, 3), (1 << (mfrac + 2)) - np.arange(1, 4),

@@ -71,7 +71,7 @@ from .params import MAX_DIGITS_FRAC, MAX_FRAC, RsqrtAlgorithm
 from .seed_newton import NewtonUnitConfig, array_form, mantissa_samples, rom, run_unit
 
 __all__ = ["RsqrtAlgorithm", "RsqrtConfig", "MAX_FRAC", "MAX_DIGITS_FRAC", "normalize", "rsqrt_raw", "rsqrt_lut",
-           "rsqrt_lut_text", "lut_for", "isqrt", "rsqrt_digits_raw", "rsqrt_digits_block", "rsqrt_digits", "rsqrt_unit_raw", "rsqrt",
+           "rsqrt_lut_text", "lut_for", "isqrt", "rsqrt_digits_raw", "rsqrt_digits_block", "seeded_ok", "rsqrt_digits", "rsqrt_unit_raw", "rsqrt",
            "max_relative_error", "digits_error_bound"]
 
 @dataclass(frozen=True)
@@ -219,7 +219,7 @@ _TILE = 64
 
 
 @njit(cache=True, inline="always")
-def _seeded_ok(mfrac, rbits):
+def seeded_ok(mfrac, rbits):
     """Whether :func:`_seeded_block` is exact for these widths: the seed within 2**-21 of the
     exact value (R <= 29), and every product of the exact test, (y + 1)**2 m with y <= 2**R + 1
     and m < 2**(M + 2), below 2**63."""
@@ -277,9 +277,9 @@ def _seeded_block(lo, hi, x, x_frac, mfrac, p2, lim, c, narrow, y_out, k_out):
 def rsqrt_digits_block(lo, hi, x, x_frac, mfrac, rbits, y_out, k_out):
     """:func:`rsqrt_digits_raw` of x[lo:hi] into ``y_out, k_out`` (x <= 0: y = k = 0), a tile
     at a time (the same results value by value; ``tests/test_units.py`` checks them against
-    Python's ``math.isqrt``). Where :func:`_seeded_ok`, through :func:`_seeded_block` (a
+    Python's ``math.isqrt``). Where :func:`seeded_ok`, through :func:`_seeded_block` (a
     vectorizing loop, the same floor)."""
-    if _seeded_ok(mfrac, rbits):
+    if seeded_ok(mfrac, rbits):
         p2 = mfrac + 2 * rbits
         lim = np.int64(1) << p2
         c = np.sqrt(np.float64(lim))
