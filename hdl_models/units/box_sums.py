@@ -2,15 +2,17 @@
 
 Two architectures, both exact integers (so any order of the additions gives the same bits):
 
-- **Integral images** (:func:`integral_images`, :func:`box_sum`, :func:`box_sums`): ii[r, c] =
-  sum of img[:r, :c], then a window sum is four reads and three adds. The NCC correlator's
-  window sums (Sp, Spp: the hardware's running column sums give the same numbers) and the FFT
-  matcher's map side (S, Q of every T x T placement). Word lengths: an integral image of an
+- **Integral images** (:func:`integral_images`, :func:`box_sum`): ii[r, c] = sum of img[:r, :c],
+  then a window sum is four reads and three adds (the NCC correlator's window sums, Sp, Spp: the
+  hardware's running column sums give the same numbers). Word lengths: an integral image of an
   M x M image of |values| <= V needs bitlen(M**2 V**2) bits for the squares; int64 is exact for
   M <= 4096 at V = 255 (M**2 * 255**2 < 2**63), which the stages' size limits keep.
-- **Running sums** (:func:`running_box_rows`): the hardware's form, column sums over the window
-  height updated by one row in and one out, then a sliding sum along the row; one row of window
-  sums at a time, without an integral image (the NCC correlator's Sp, Spp). The same integers.
+- **Running column sums** (:func:`running_box_rows`): the hardware's form, column sums over the
+  window height updated by one row in and one out, then a sliding sum along the row; one row of
+  window sums at a time, without an integral image. The NCC correlator's Sp, Spp, and the FFT
+  matcher's map side (S, Q of every T x T placement: :func:`box_sums`, :func:`box_sums_block`, in
+  bands of window rows that run in parallel). The same integers as the integral images (the
+  partial sums are smaller).
 - **Separable line sums with reflect-101 borders** (:func:`reflect101_sums`): the sum of the
   2h + 1 samples around each along one axis, the edges mirrored (OpenCV's ``BORDER_REFLECT_101``);
   run along rows, then columns, it gives the (2h+1) x (2h+1) box sums of the Harris engine
@@ -27,7 +29,7 @@ from numba import njit
 
 from ..shared_kernels import reflect101
 
-__all__ = ["integral_images", "box_sum", "box_sums", "running_box_rows", "reflect101_sums"]
+__all__ = ["integral_images", "box_sum", "box_sums", "box_sums_block", "running_box_rows", "reflect101_sums"]
 
 
 @njit(cache=True, inline="always")
@@ -56,34 +58,38 @@ def box_sums(img, t, s_out, q_out):
     """Sums of ``img`` and of its squares over every t x t window (valid placements).
 
     ``img`` [M, M] int64 (|values| <= 255 in the FFT matcher); ``s_out, q_out`` [M-t+1, M-t+1]
-    int64. Exact: an integral image of M*M*255**2 < 2**63 for M <= 4096.
+    int64. Exact: every partial sum is below M*M*255**2 < 2**63 for M <= 4096. (The window
+    rows computed by :func:`box_sums_block`, in one call.)
     """
-    M = img.shape[0]
-    ii = np.zeros((M + 1, M + 1), np.int64)
-    jj = np.zeros((M + 1, M + 1), np.int64)
-    integral_images(img, ii, jj)
-    K = M - t + 1
-    for y in range(K):
-        for x in range(K):
-            s_out[y, x] = box_sum(ii, y, x, t, t)
-            q_out[y, x] = box_sum(jj, y, x, t, t)
+    box_sums_block(0, s_out.shape[0], img, t, s_out, q_out)
 
 
-@njit(cache=True)
-def running_box_rows(img, i, h, w, col, col2, s, q):
+@njit(cache=True, nogil=True)
+def box_sums_block(lo, hi, img, t, s_out, q_out):
+    """Rows lo..hi-1 of :func:`box_sums` (a band of window rows, for :func:`hdl_models.parallel.run`):
+    :func:`running_box_rows` from window row ``lo`` on."""
+    W = img.shape[1]
+    cs = np.zeros(W, np.int64)
+    cq = np.zeros(W, np.int64)
+    for y in range(lo, hi):
+        running_box_rows(img, y, t, t, cs, cq, s_out[y], q_out[y], lo)
+
+
+@njit(cache=True, nogil=True)
+def running_box_rows(img, i, h, w, col, col2, s, q, start=0):
     """Row ``i`` of the h x w box sums of ``img`` [R, C] (uint8 or integers) and of its squares:
     s[j], q[j] = the sums over img[i:i + h, j:j + w] for j in [0, C - w] (exact int64).
 
     ``col, col2`` [C] int64 hold the column sums over rows [i, i + h) between calls: computed
-    for i = 0, updated by one row in and one out for i > 0 (call with i = 0, 1, 2, ...). Each
-    row is then a sliding sum: one add and one subtract per position. Exact for any values whose
-    h x w sums of squares stay below 2**63.
+    for i = ``start``, updated by one row in and one out after it (call with i = start,
+    start + 1, ...). Each row is then a sliding sum: one add and one subtract per position.
+    Exact for any values whose h x w sums of squares stay below 2**63.
     """
     C = img.shape[1]
-    if i == 0:
+    if i == start:
         col[:] = 0
         col2[:] = 0
-        for a in range(h):
+        for a in range(i, i + h):
             for c in range(C):
                 v = np.int64(img[a, c])
                 col[c] += v
