@@ -19,9 +19,11 @@ the ``estimator`` logger; the matrix is repaired and the filter goes on:
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 __all__ = ["HealthEvent", "HealthMonitor", "check_and_repair"]
 
@@ -71,6 +73,48 @@ def _asymmetry(P: np.ndarray) -> float:
     return float(A.max()) if A.size else 0.0
 
 
+@njit(cache=True)
+def _scan_kernel(P, psd_tol, S, M):
+    """One pass over a covariance for :func:`check_and_repair`'s healthy case, in place of six
+    numpy passes (~0.4 ms of its ~1 ms at n = 333, after every update): returns
+    ``(finite, asymmetry, diagonal > 0)`` and fills ``S = ½ (P + Pᵀ)`` and
+    ``M = S + psd_tol diag(S)`` (the matrix Cholesky tests), each entry by the same operations as
+    the numpy form (:func:`_asymmetry`; ``tests/test_estimator_health.py`` holds them equal). With
+    a non-finite entry it stops early: the caller takes the numpy path."""
+    n = P.shape[0]
+    d = np.empty(n)
+    pos = True
+    for i in range(n):
+        v = P[i, i]
+        if not math.isfinite(v):
+            return False, 0.0, False
+        a = math.sqrt(abs(v))
+        d[i] = a if a > 0 else 1.0
+    asym = 0.0
+    nan = False
+    for i in range(n):
+        for j in range(i, n):
+            a, b = P[i, j], P[j, i]
+            if not (math.isfinite(a) and math.isfinite(b)):
+                return False, 0.0, False
+            q = abs(a - b) / (d[i] * d[j])      # |P_ij − P_ji| = |P_ji − P_ij| and d_i d_j = d_j d_i exactly
+            if q != q:
+                nan = True                      # numpy's max of a NaN is NaN
+            elif q > asym:
+                asym = q
+            s = 0.5 * (a + b)
+            S[i, j] = s
+            S[j, i] = s
+            M[i, j] = s
+            M[j, i] = s
+    for i in range(n):
+        g = S[i, i]
+        if not g > 0:
+            pos = False
+        M[i, i] = g + psd_tol * g
+    return True, (math.nan if nan else asym), pos
+
+
 def check_and_repair(P: np.ndarray, sym_tol: float, eig_floor: float,
                      fallback_diag: np.ndarray | None = None, psd_tol: float = 1e-9):
     """Check a covariance and return a repaired copy with the findings.
@@ -91,6 +135,28 @@ def check_and_repair(P: np.ndarray, sym_tol: float, eig_floor: float,
     P_ok : (n, n) symmetric positive definite covariance (P itself, symmetrized, when healthy).
     findings : list of ``(kind, value, detail)``; empty when healthy.
     """
+    findings = []
+    P = np.asarray(P, dtype=np.float64)
+    n = P.shape[0]
+    if n:
+        # the healthy case, one pass (:func:`_scan_kernel`): the same findings and matrix as below
+        S, M = np.empty((n, n)), np.empty((n, n))
+        finite, asym, pos = _scan_kernel(np.ascontiguousarray(P), float(psd_tol), S, M)
+        if finite:
+            if asym > sym_tol:
+                findings.append(("asymmetric", asym, ""))
+            if pos:
+                try:
+                    if np.all(np.isfinite(np.linalg.cholesky(M))):
+                        return S, findings
+                except np.linalg.LinAlgError:
+                    pass
+    return _check_and_repair_numpy(P, sym_tol, eig_floor, fallback_diag, psd_tol)
+
+
+def _check_and_repair_numpy(P, sym_tol, eig_floor, fallback_diag=None, psd_tol=1e-9):
+    """:func:`check_and_repair` in numpy passes: the path of a covariance that is not healthy
+    (and the reference its one-pass healthy case is tested against)."""
     findings = []
     P = np.array(P, dtype=np.float64)
     n = P.shape[0]

@@ -56,13 +56,17 @@ def distort(xy, dist) -> np.ndarray:
     ``dist = (k1, k2, p1, p2, k3)`` (see the module docstring); dimensionless.
     """
     xy = np.asarray(xy, dtype=np.float64)
+    return np.stack(_distort_xy(xy[..., 0], xy[..., 1], dist), axis=-1)
+
+
+def _distort_xy(x, y, dist):
+    """:func:`distort` of coordinates given apart: ``(x_d, y_d)``."""
     k1, k2, p1, p2, k3 = (float(v) for v in dist)
-    x, y = xy[..., 0], xy[..., 1]
     r2 = x * x + y * y
     a = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
     xd = a * x + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
     yd = a * y + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
-    return np.stack([xd, yd], axis=-1)
+    return xd, yd
 
 
 def distort_jacobian(x, y, dist):
@@ -337,16 +341,45 @@ def calibration_jacobian(cal: Camera, uv, which=None) -> np.ndarray:
     x = (uv[:, 0] - cal.cx) / cal.fx
     y = (uv[:, 1] - cal.cy) / cal.fy
     r2 = x * x + y * y
-    xd, yd = (distort(np.stack([x, y], axis=-1), cal.dist).T if cal.distorted else (x, y))
-    one, zero = np.ones_like(x), np.zeros_like(x)
-    # d(x_d, y_d)/d(k1, k2, p1, p2, k3)
-    dxd = [x * r2, x * r2 * r2, 2.0 * x * y, r2 + 2.0 * x * x, x * r2 ** 3]
-    dyd = [y * r2, y * r2 * r2, r2 + 2.0 * y * y, 2.0 * x * y, y * r2 ** 3]
-    draw = np.stack([np.stack([cal.fx * xd, zero], -1), np.stack([zero, cal.fy * yd], -1),
-                     np.stack([one, zero], -1), np.stack([zero, one], -1),
-                     *(np.stack([cal.fx * a, cal.fy * b], -1) for a, b in zip(dxd, dyd))], axis=-1)  # (n, 2, 9)
-    if which is not None:
-        draw = draw[:, :, np.asarray(which, dtype=np.int64)]
+    cols = np.arange(len(CALIBRATION_PARAMETERS)) if which is None else np.asarray(which, dtype=np.int64).reshape(-1)
+    # ∂raw/∂c_t of each parameter asked for, written into its column (the Jacobian is computed for
+    # every ML and OF update: built from 20 small stacked arrays it cost ~0.2 CPU-s a landing);
+    # each entry is the same expression as in the docstring's list, so the same bits
+    xd, yd = _distort_xy(x, y, cal.dist) if cal.distorted and (0 in cols or 1 in cols) else (x, y)
+    # in the memory layout of the stacked form's (with ``which``, its fancy-indexed copy: parameter
+    # axis outermost): the products downstream take their BLAS path, and so their bits, from it
+    draw = (np.zeros((len(x), 2, len(cols))) if which is None
+            else np.zeros((len(cols), len(x), 2)).transpose(1, 2, 0))
+    for c, i in enumerate(cols.tolist()):
+        if i == 0:
+            draw[:, 0, c] = cal.fx * xd
+        elif i == 1:
+            draw[:, 1, c] = cal.fy * yd
+        elif i in (2, 3):
+            draw[:, i - 2, c] = 1.0
+        else:   # d(x_d, y_d)/d(k1, k2, p1, p2, k3)
+            dxd, dyd = _ddistort_dk(x, y, r2, i - 4)
+            draw[:, 0, c] = cal.fx * dxd
+            draw[:, 1, c] = cal.fy * dyd
+    return _raw_to_measured(cal, x, y, draw)
+
+
+def _ddistort_dk(x, y, r2, k: int):
+    """``(∂x_d/∂c, ∂y_d/∂c)`` of distortion coefficient ``k`` (0..4: k1, k2, p1, p2, k3)."""
+    if k == 0:
+        return x * r2, y * r2
+    if k == 1:
+        return x * r2 * r2, y * r2 * r2
+    if k == 2:
+        return 2.0 * x * y, r2 + 2.0 * y * y
+    if k == 3:
+        return r2 + 2.0 * x * x, 2.0 * x * y
+    return x * r2 ** 3, y * r2 ** 3
+
+
+def _raw_to_measured(cal: Camera, x, y, draw) -> np.ndarray:
+    """``−K D⁻¹ K⁻¹ draw`` at the rays ``(x, y)`` (n,): :func:`calibration_jacobian` from the raw
+    pixels' derivatives ``draw`` (n, 2, d)."""
     # K⁻¹, then D⁻¹ (the calibrated lens' undistortion), then K
     a = draw / np.array([cal.fx, cal.fy])[None, :, None]
     if cal.distorted:

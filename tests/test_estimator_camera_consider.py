@@ -210,3 +210,36 @@ def test_estimate_and_consider_differ_only_in_the_gain_rows_of_the_block():
     np.testing.assert_array_equal(ekf_c.calibration("camera"), np.zeros(4))
     _, _, ekf_e = _descent(1, "estimate", seconds=2.0)
     assert np.trace(ekf_e.state.P[sl, sl]) < np.trace(np.diag(SIG ** 2))
+
+
+def _calibration_jacobian_stacked(cal, uv, which=None):
+    """The Jacobian as it was first written (all nine columns stacked, then selected): the
+    reference :func:`calibration_jacobian` is held to bit for bit."""
+    from sim.camera import _raw_to_measured, distort
+
+    uv = np.atleast_2d(np.asarray(uv, dtype=np.float64))
+    x = (uv[:, 0] - cal.cx) / cal.fx
+    y = (uv[:, 1] - cal.cy) / cal.fy
+    r2 = x * x + y * y
+    xd, yd = (distort(np.stack([x, y], axis=-1), cal.dist).T if cal.distorted else (x, y))
+    one, zero = np.ones_like(x), np.zeros_like(x)
+    dxd = [x * r2, x * r2 * r2, 2.0 * x * y, r2 + 2.0 * x * x, x * r2 ** 3]
+    dyd = [y * r2, y * r2 * r2, r2 + 2.0 * y * y, 2.0 * x * y, y * r2 ** 3]
+    draw = np.stack([np.stack([cal.fx * xd, zero], -1), np.stack([zero, cal.fy * yd], -1),
+                     np.stack([one, zero], -1), np.stack([zero, one], -1),
+                     *(np.stack([cal.fx * a, cal.fy * b], -1) for a, b in zip(dxd, dyd))], axis=-1)
+    if which is not None:
+        draw = draw[:, :, np.asarray(which, dtype=np.int64)]
+    return _raw_to_measured(cal, x, y, draw)
+
+
+@pytest.mark.parametrize("dist", [(-0.061, 0.004, 3e-4, -2e-4, 1e-3), (0.0,) * 5])
+@pytest.mark.parametrize("which", [None, [0, 1, 2, 3, 4, 5, 6, 7], [2, 3], [8, 0, 5]])
+def test_calibration_jacobian_is_bit_for_bit_the_stacked_form(dist, which):
+    cal = _camera(dist)
+    uv = measured_pixels(cal, cal, _points(seed=2))
+    got, ref = calibration_jacobian(cal, uv, which), _calibration_jacobian_stacked(cal, uv, which)
+    np.testing.assert_array_equal(got, ref)
+    assert got.strides == ref.strides       # the layout too: a product's BLAS path (and bits) follow it
+    one = calibration_jacobian(cal, uv[:1], which)
+    assert one.shape == (1, 2, 9 if which is None else len(which))

@@ -158,3 +158,39 @@ def test_nees_helpers():
     assert set(ne) == {"position", "velocity", "attitude"} and all(np.isfinite(list(ne.values())))
     # sign alignment: −q is the same attitude, the same NEES
     assert imu_nees(ekf, -q, v, p)["attitude"] == pytest.approx(ne["attitude"])
+
+
+def _covariances():
+    """Covariances healthy and not: PD, a clone (exactly singular), asymmetric, indefinite, a zero
+    variance, non-finite entries, tiny and huge scales, empty."""
+    rng = np.random.default_rng(7)
+    A = rng.standard_normal((40, 60))
+    P = A @ A.T * np.outer(np.logspace(-8, 6, 40), np.logspace(-8, 6, 40)) ** 0.5
+    J = rng.standard_normal((6, 40))
+    clone = np.block([[P, P @ J.T], [J @ P, J @ P @ J.T]])
+    asym = P.copy()
+    asym[3, 17] *= 1 + 1e-6
+    indef = P.copy()
+    indef[5, 9] = indef[9, 5] = 2 * math.sqrt(P[5, 5] * P[9, 9])
+    zero = P.copy()
+    zero[4, 4] = 0.0
+    nan = asym.copy()
+    nan[2, 8] = np.nan
+    inf = P.copy()
+    inf[11, 11] = np.inf
+    return [P, clone, asym, indef, zero, nan, inf, 1e-300 * P, 1e300 * P, np.zeros((0, 0)), np.eye(1)]
+
+
+@pytest.mark.parametrize("k", range(11))
+def test_the_one_pass_check_gives_the_numpy_checks_matrix_and_findings_bit_for_bit(k):
+    from estimator.health import _check_and_repair_numpy
+
+    P = _covariances()[k]
+    before = P.copy()
+    got, f = check_and_repair(P, 1e-9, 1e-12, np.ones(15), 1e-9)
+    ref, f_ref = _check_and_repair_numpy(P, 1e-9, 1e-12, np.ones(15), 1e-9)
+    np.testing.assert_array_equal(got, ref)
+    assert [x[0] for x in f] == [x[0] for x in f_ref] and [x[2] for x in f] == [x[2] for x in f_ref]
+    np.testing.assert_array_equal([x[1] for x in f], [x[1] for x in f_ref])
+    np.testing.assert_array_equal(P, before)                  # the input is not modified
+    assert got is not P
