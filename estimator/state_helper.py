@@ -295,9 +295,11 @@ def shrink_consider(state: State, name: str, keep: np.ndarray) -> None:
     keep = np.asarray(keep, dtype=bool).reshape(-1)
     if keep.shape != (sl.stop - sl.start,):
         raise ValueError(f"shrink_consider {name!r}: keep must have {sl.stop - sl.start} entries")
-    drop = np.arange(sl.start, sl.stop)[~keep]
-    if drop.size:
-        state.P = _take_symmetric(state.P, np.setdiff1d(np.arange(state.n), drop))
+    if not keep.all():
+        # the kept indices (sorted) by a mask: np.setdiff1d's sort and unique cost as much as the copy
+        kept = np.ones(state.n, dtype=bool)
+        kept[sl] = keep
+        state.P = _take_symmetric(state.P, np.flatnonzero(kept))
     state.consider[name] = int(keep.sum())
 
 

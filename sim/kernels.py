@@ -380,6 +380,31 @@ def _bilinear(g, r, c):
     return top + (bot - top) * tr
 
 
+@numba.njit(cache=True)
+def bilinear_points(g, rows, cols, out):
+    """:func:`sim.terrain.bilinear` point by point, in place of its nine numpy passes (~0.2 CPU-s
+    of an oracle landing: DEM lookups of every candidate landmark and the slopes): each point by
+    the numpy form's operations in its order, so the same bits (``tests/test_sim_terrain.py``).
+    A row or column whose floor is not an int64 (NaN, inf, beyond 2^63) takes index 0, as numpy's
+    cast (INT64_MIN on x86) clipped does."""
+    H = g.shape[0]
+    W = g.shape[1]
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        c = cols[i]
+        fr = math.floor(r) if math.isfinite(r) else 0.0
+        fc = math.floor(c) if math.isfinite(c) else 0.0
+        r0 = int(fr) if -9.2e18 < fr < 9.2e18 else 0
+        c0 = int(fc) if -9.2e18 < fc < 9.2e18 else 0
+        r0 = min(max(r0, 0), H - 2)
+        c0 = min(max(c0, 0), W - 2)
+        tr = r - r0
+        tc = c - c0
+        top = g[r0, c0] * (1.0 - tc) + g[r0, c0 + 1] * tc
+        bot = g[r0 + 1, c0] * (1.0 - tc) + g[r0 + 1, c0 + 1] * tc
+        out[i] = top * (1.0 - tr) + bot * tr
+
+
 @numba.njit(cache=True, inline="always")
 def _bilinear_u8(g, r, c):
     # _bilinear of a uint8 grid, in float (uint8 differences would wrap around)

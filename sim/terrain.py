@@ -47,6 +47,18 @@ def bilinear(grid: np.ndarray, rows, cols) -> np.ndarray:
     """Bilinear interpolation of ``grid`` at fractional (rows, cols) inside the grid (n,) -> (n,)."""
     rows = np.asarray(rows, dtype=np.float64)
     cols = np.asarray(cols, dtype=np.float64)
+    if (grid.dtype == np.float64 and grid.ndim == 2 and min(grid.shape) >= 2 and rows.ndim == 1
+            and rows.shape == cols.shape):
+        from .kernels import bilinear_points  # compiled: the same operations per point, ~10x faster
+
+        out = np.empty(rows.shape[0])
+        bilinear_points(np.ascontiguousarray(grid), np.ascontiguousarray(rows), np.ascontiguousarray(cols), out)
+        return out
+    return _bilinear_numpy(grid, rows, cols)
+
+
+def _bilinear_numpy(grid, rows, cols) -> np.ndarray:
+    """:func:`bilinear` in numpy (any shapes; the reference of its compiled case)."""
     H, W = grid.shape
     r0 = np.clip(np.floor(rows).astype(np.int64), 0, H - 2)
     c0 = np.clip(np.floor(cols).astype(np.int64), 0, W - 2)

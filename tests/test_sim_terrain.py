@@ -121,3 +121,21 @@ def test_off_map_requests_are_errors(world):
         m.map_at_resolution(1.0, far, 100)
     with pytest.raises(SimError):
         m.map_at_resolution(-1.0, m.pixel_to_G([500.0], [500.0])[0], 100)
+
+
+def test_bilinear_compiled_is_the_numpy_form_bit_for_bit():
+    from sim.terrain import _bilinear_numpy, bilinear
+
+    rng = np.random.default_rng(3)
+    g = rng.standard_normal((37, 53)) * 100.0
+    rows = np.r_[rng.uniform(-2, 39, 2000), np.arange(37.0), 35.9999999, 36.0, -0.0, -1e-300, np.nan, np.inf,
+                 -np.inf, 1e300, -1e300, 3.0, 5.5]
+    cols = np.r_[rng.uniform(-2, 55, 2000), np.arange(37.0) * 1.4, 51.9999999, 52.0, 0.0, 0.5, 1.0, 2.0, 3.0, 4.0,
+                 5.0, np.nan, -np.inf]
+    with np.errstate(invalid="ignore"):
+        ref = _bilinear_numpy(g, rows, cols)
+    got = bilinear(g, rows, cols)
+    np.testing.assert_array_equal(got, ref)
+    np.testing.assert_array_equal(bilinear(g[::2, 1::3], rows[:50] / 2, cols[:50] / 3),
+                                  _bilinear_numpy(g[::2, 1::3], rows[:50] / 2, cols[:50] / 3))
+    assert bilinear(g, rows[:0], cols[:0]).shape == (0,)
