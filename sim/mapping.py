@@ -116,13 +116,32 @@ class GaussianField:
 
     wave_ne: np.ndarray
     phase: np.ndarray
+    # values at the points asked for so far, by exact (n, e) (a pure function of the point):
+    # one image's landmarks are mostly the map points of the images before (92 % of the 22946
+    # points of an oracle landing of ``paper``), at 640 cosines each
+    _memo: dict = dataclasses.field(default_factory=dict, init=False, repr=False, compare=False)
+
+    #: the memo is cleared when it holds this many points (a bound on its memory, ~20 MB)
+    MEMO_POINTS = 200_000
 
     def __call__(self, n: np.ndarray, e: np.ndarray) -> np.ndarray:
         n = np.ascontiguousarray(n, dtype=np.float64).ravel()
         e = np.ascontiguousarray(e, dtype=np.float64).ravel()
-        # few points (one image's landmarks): one thread, the same values (threads cost more)
-        kernel = fourier_field if n.size > 2000 else fourier_field_serial
-        return kernel(n, e, self.wave_ne, self.phase)
+        if n.size > 2000:
+            return fourier_field(n, e, self.wave_ne, self.phase)
+        # few points (one image's landmarks): one thread, the same values (threads cost more),
+        # each point computed once
+        memo = self._memo
+        keys = list(zip(n.tolist(), e.tolist()))
+        miss = [i for i, k in enumerate(keys) if k not in memo]
+        if miss:
+            if len(memo) + len(miss) > self.MEMO_POINTS:
+                memo.clear()
+                miss = list(range(len(keys)))
+            i = np.asarray(miss, dtype=np.int64)
+            for j, v in zip(miss, fourier_field_serial(n[i], e[i], self.wave_ne, self.phase).tolist()):
+                memo[keys[j]] = v
+        return np.array([memo[k] for k in keys], dtype=np.float64)
 
 
 def gaussian_field(rng: np.random.Generator, correlation_m: float, n_waves: int = FIELD_WAVES) -> GaussianField:

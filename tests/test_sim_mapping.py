@@ -259,3 +259,20 @@ def test_error_fields_have_the_assumed_correlation_at_short_lags_too(world):
     dv = mp._field("rect", n + 50.0, e) - v
     assert np.mean(dv ** 2) / (2 * s ** 2 * (1 - float(field_correlation(50.0, mp.cfg.rect_correlation_m)))) \
         == pytest.approx(1.0, rel=0.35)
+
+def test_the_fields_memo_gives_the_kernels_values_bit_for_bit(world):
+    # one image's landmarks are mostly those of the images before: the serial path keeps each
+    # point's value; repeated, overlapping, fresh, signed-zero and NaN points and a full memo
+    from sim.kernels import fourier_field_serial
+
+    f = _product(world, rect_dem_rmse_m=2.0)._rect_field
+    rng = np.random.default_rng(5)
+    n, e = rng.uniform(-3000, 3000, 600), rng.uniform(-3000, 3000, 600)
+    n[:3], e[:3] = [0.0, -0.0, np.nan], [-0.0, 0.0, 1.0]
+    for sl in (slice(0, 200), slice(100, 300), slice(0, 300), slice(250, 600), slice(5, 6), slice(0, 0)):
+        np.testing.assert_array_equal(f(n[sl], e[sl]), fourier_field_serial(n[sl], e[sl], f.wave_ne, f.phase))
+    small = dataclasses.replace(f)
+    object.__setattr__(small, "MEMO_POINTS", 50)   # (frozen)
+    np.testing.assert_array_equal(small(n[:40], e[:40]), f(n[:40], e[:40]))
+    np.testing.assert_array_equal(small(n[20:90], e[20:90]), f(n[20:90], e[20:90]))
+    assert len(small._memo) <= 70
