@@ -25,6 +25,11 @@ def run(quick: bool = False) -> list[dict]:
     world.terrain, world.fine_map  # noqa: B018 - build the maps now, not inside the timed run
     t_world = time.perf_counter() - t0
     run_descent(scenario, "oracle", seed=0, world=world)  # warm the numba caches
+    # the timed descent on a world of its own, as a command's (its maps from the disk cache):
+    # nothing the warm-up computed carries over (the truth fields keep the values of the
+    # points they were asked for, sim.mapping.GaussianField)
+    world = sim.load_world(scenario, seed=0)
+    world.terrain, world.fine_map  # noqa: B018
     t0 = time.perf_counter()
     out = run_descent(scenario, "oracle", seed=0, world=world)
     t_run = time.perf_counter() - t0
