@@ -121,8 +121,9 @@ class GaussianField:
     # points of an oracle landing of ``paper``), at 640 cosines each
     _memo: dict = dataclasses.field(default_factory=dict, init=False, repr=False, compare=False)
 
-    #: the memo is cleared when it holds this many points (a bound on its memory, ~20 MB)
-    MEMO_POINTS = 200_000
+    #: the memo is cleared when it holds this many points (a bound on its memory, ~9 MB; a
+    #: landing of ``paper`` asks for ~1800 distinct points)
+    MEMO_POINTS = 50_000
 
     def __call__(self, n: np.ndarray, e: np.ndarray) -> np.ndarray:
         n = np.ascontiguousarray(n, dtype=np.float64).ravel()
