@@ -4,10 +4,8 @@
 figures after the landing, on one core. :class:`FigureWorkers` starts two processes when the
 landing starts: they import matplotlib (and warm its fonts) while the landing flies, then each
 draws its share of the figures with :func:`studies.plots.write_descent_figures`, the same code as
-in-process, so the PNG files are the same bytes. They import at niceness +10, so that on two
-cores the landing is not slowed by two imports beside it (measured, load ~2.3: the command 0.6 s
-faster whole, 3 runs each; the same PNG bytes), and draw at the parent's. A worker that fails is
-reported in one line and its figures are drawn in-process: the files are there either way.
+in-process, so the PNG files are the same bytes. A worker that fails is reported in one line and
+its figures are drawn in-process: the files are there either way.
 """
 
 from __future__ import annotations
@@ -28,9 +26,6 @@ _SHARES = ({"fig5_velocity_error.png", "fig8_position_error_final300m.png", "fig
 def _serve() -> None:
     """The worker: import matplotlib now, then draw what the parent sends (one pickled job on
     stdin: ``(out, tr, phases, image_alt, ml_counts, only)``) and print the names written."""
-    # import at a low priority: the landing, not matplotlib, should have the core meanwhile
-    # (two workers and the landing on two cores); drawing, once the job is here, at the parent's
-    before = _lower_priority()
     from studies import plots
 
     plt = plots.pyplot()
@@ -39,30 +34,9 @@ def _serve() -> None:
     fig.canvas.draw()
     plt.close(fig)
     job = pickle.load(sys.stdin.buffer)
-    _restore_priority(before)
     out, tr, phases, image_alt, ml_counts, only = job
     paths = plots.write_descent_figures(out, tr, phases, image_alt, ml_counts, only=only)
     sys.stdout.write("\n".join(p.name for p in paths) + "\n")
-
-
-def _lower_priority():
-    """Niceness +10 for the import; returns the niceness before (None where it cannot be set)."""
-    try:
-        before = os.getpriority(os.PRIO_PROCESS, 0)
-        os.setpriority(os.PRIO_PROCESS, 0, before + 10)
-        return before
-    except (OSError, AttributeError):
-        return None
-
-
-def _restore_priority(before) -> None:
-    """Back to the parent's niceness to draw, where allowed (lowering it needs a privilege:
-    without one it stays low, and the figures are drawn at that priority)."""
-    if before is not None:
-        try:
-            os.setpriority(os.PRIO_PROCESS, 0, before)
-        except OSError:
-            pass
 
 
 class FigureWorkers:
