@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
-__all__ = ["HealthEvent", "HealthMonitor", "check_and_repair"]
+__all__ = ["HealthEvent", "HealthMonitor", "check_and_repair", "check_and_repair_numpy"]
 
 log = logging.getLogger("estimator")
 
@@ -151,10 +151,10 @@ def check_and_repair(P: np.ndarray, sym_tol: float, eig_floor: float,
                         return S, findings
                 except np.linalg.LinAlgError:
                     pass
-    return _check_and_repair_numpy(P, sym_tol, eig_floor, fallback_diag, psd_tol)
+    return check_and_repair_numpy(P, sym_tol, eig_floor, fallback_diag, psd_tol)
 
 
-def _check_and_repair_numpy(P, sym_tol, eig_floor, fallback_diag=None, psd_tol=1e-9):
+def check_and_repair_numpy(P, sym_tol, eig_floor, fallback_diag=None, psd_tol=1e-9):
     """:func:`check_and_repair` in numpy passes: the path of a covariance that is not healthy
     (and the reference its one-pass healthy case is tested against)."""
     findings = []

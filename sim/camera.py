@@ -40,7 +40,7 @@ from . import quaternion as Q
 from .errors import SimError
 
 __all__ = ["Camera", "rot_x", "rot_y", "rot_z", "distort", "undistort", "distortion_problem", "rectify_maps",
-           "measured_pixels", "calibration_errors", "calibration_jacobian", "ZERO_DISTORTION",
+           "measured_pixels", "raw_to_measured", "calibration_errors", "calibration_jacobian", "ZERO_DISTORTION",
            "CALIBRATION_PARAMETERS"]
 
 #: The calibration error parameters, in the order :meth:`Camera.calibrated` draws them:
@@ -361,7 +361,7 @@ def calibration_jacobian(cal: Camera, uv, which=None) -> np.ndarray:
             dxd, dyd = _ddistort_dk(x, y, r2, i - 4)
             draw[:, 0, c] = cal.fx * dxd
             draw[:, 1, c] = cal.fy * dyd
-    return _raw_to_measured(cal, x, y, draw)
+    return raw_to_measured(cal, x, y, draw)
 
 
 def _ddistort_dk(x, y, r2, k: int):
@@ -377,7 +377,7 @@ def _ddistort_dk(x, y, r2, k: int):
     return x * r2 ** 3, y * r2 ** 3
 
 
-def _raw_to_measured(cal: Camera, x, y, draw) -> np.ndarray:
+def raw_to_measured(cal: Camera, x, y, draw) -> np.ndarray:
     """``−K D⁻¹ K⁻¹ draw`` at the rays ``(x, y)`` (n,): :func:`calibration_jacobian` from the raw
     pixels' derivatives ``draw`` (n, 2, d)."""
     # K⁻¹, then D⁻¹ (the calibrated lens' undistortion), then K

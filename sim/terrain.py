@@ -24,7 +24,7 @@ from .frames import LocalFrame
 from .shading import shade_grid, sun_vector
 from .surface import Surface
 
-__all__ = ["Map", "MapShading", "make_map", "bilinear"]
+__all__ = ["Map", "MapShading", "make_map", "bilinear", "bilinear_numpy"]
 
 _MAX_PIXELS = 64_000_000  # refuse maps above ~0.5 GB of float64 DEM
 
@@ -54,10 +54,10 @@ def bilinear(grid: np.ndarray, rows, cols) -> np.ndarray:
         out = np.empty(rows.shape[0])
         bilinear_points(np.ascontiguousarray(grid), np.ascontiguousarray(rows), np.ascontiguousarray(cols), out)
         return out
-    return _bilinear_numpy(grid, rows, cols)
+    return bilinear_numpy(grid, rows, cols)
 
 
-def _bilinear_numpy(grid, rows, cols) -> np.ndarray:
+def bilinear_numpy(grid, rows, cols) -> np.ndarray:
     """:func:`bilinear` in numpy (any shapes; the reference of its compiled case)."""
     H, W = grid.shape
     r0 = np.clip(np.floor(rows).astype(np.int64), 0, H - 2)

@@ -215,7 +215,7 @@ def test_estimate_and_consider_differ_only_in_the_gain_rows_of_the_block():
 def _calibration_jacobian_stacked(cal, uv, which=None):
     """The Jacobian as it was first written (all nine columns stacked, then selected): the
     reference :func:`calibration_jacobian` is held to bit for bit."""
-    from sim.camera import _raw_to_measured, distort
+    from sim.camera import raw_to_measured, distort
 
     uv = np.atleast_2d(np.asarray(uv, dtype=np.float64))
     x = (uv[:, 0] - cal.cx) / cal.fx
@@ -230,7 +230,7 @@ def _calibration_jacobian_stacked(cal, uv, which=None):
                      *(np.stack([cal.fx * a, cal.fy * b], -1) for a, b in zip(dxd, dyd))], axis=-1)
     if which is not None:
         draw = draw[:, :, np.asarray(which, dtype=np.int64)]
-    return _raw_to_measured(cal, x, y, draw)
+    return raw_to_measured(cal, x, y, draw)
 
 
 @pytest.mark.parametrize("dist", [(-0.061, 0.004, 3e-4, -2e-4, 1e-3), (0.0,) * 5])

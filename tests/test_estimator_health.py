@@ -183,12 +183,12 @@ def _covariances():
 
 @pytest.mark.parametrize("k", range(11))
 def test_the_one_pass_check_gives_the_numpy_checks_matrix_and_findings_bit_for_bit(k):
-    from estimator.health import _check_and_repair_numpy
+    from estimator.health import check_and_repair_numpy
 
     P = _covariances()[k]
     before = P.copy()
     got, f = check_and_repair(P, 1e-9, 1e-12, np.ones(15), 1e-9)
-    ref, f_ref = _check_and_repair_numpy(P, 1e-9, 1e-12, np.ones(15), 1e-9)
+    ref, f_ref = check_and_repair_numpy(P, 1e-9, 1e-12, np.ones(15), 1e-9)
     np.testing.assert_array_equal(got, ref)
     assert [x[0] for x in f] == [x[0] for x in f_ref] and [x[2] for x in f] == [x[2] for x in f_ref]
     np.testing.assert_array_equal([x[1] for x in f], [x[1] for x in f_ref])

@@ -124,7 +124,7 @@ def test_off_map_requests_are_errors(world):
 
 
 def test_bilinear_compiled_is_the_numpy_form_bit_for_bit():
-    from sim.terrain import _bilinear_numpy, bilinear
+    from sim.terrain import bilinear_numpy, bilinear
 
     rng = np.random.default_rng(3)
     g = rng.standard_normal((37, 53)) * 100.0
@@ -133,9 +133,9 @@ def test_bilinear_compiled_is_the_numpy_form_bit_for_bit():
     cols = np.r_[rng.uniform(-2, 55, 2000), np.arange(37.0) * 1.4, 51.9999999, 52.0, 0.0, 0.5, 1.0, 2.0, 3.0, 4.0,
                  5.0, np.nan, -np.inf]
     with np.errstate(invalid="ignore"):
-        ref = _bilinear_numpy(g, rows, cols)
+        ref = bilinear_numpy(g, rows, cols)
     got = bilinear(g, rows, cols)
     np.testing.assert_array_equal(got, ref)
     np.testing.assert_array_equal(bilinear(g[::2, 1::3], rows[:50] / 2, cols[:50] / 3),
-                                  _bilinear_numpy(g[::2, 1::3], rows[:50] / 2, cols[:50] / 3))
+                                  bilinear_numpy(g[::2, 1::3], rows[:50] / 2, cols[:50] / 3))
     assert bilinear(g, rows[:0], cols[:0]).shape == (0,)
