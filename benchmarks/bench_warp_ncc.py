@@ -2,11 +2,12 @@
 
 - NCC: 100 templates of 21x21 px in 100x100 px windows (the JPL correlator's workload), the
   fixed model against ``cv2.matchTemplate(TM_CCOEFF_NORMED)`` (float32, SIMD C++) and against
-  the float64 reference ``frontend.ncc_ref``. Target: within 1.5x of OpenCV.
+  the float64 reference ``frontend.ncc_ref``. Target: at most OpenCV's time (the OpenCV-peer
+  table, ``bench_peers.py``, has the same rows).
 - Warp: one 1024x1024 output (the JPL remapper's size) of a 1024x1024 source through a
   perspective homography, the fixed model (PROJECTIVE, and AFFINE) against
   ``cv2.warpPerspective(INTER_LINEAR | WARP_INVERSE_MAP)``; and 100 templates of 21x21 from one
-  descent image. Target: within 3x of OpenCV. The model is called as the front end calls it:
+  descent image. Target: within 2x of OpenCV. The model is called as the front end calls it:
   the image only, like OpenCV (``keep_coords=False``); a second row adds the ``coords`` port
   (8 MB of coordinates per 1024x1024 warp, for test vectors), which OpenCV has no peer of.
 
@@ -50,10 +51,10 @@ def _ncc_rows(quick: bool, repeat: int) -> list[dict]:
     err = float(np.abs(fixed.score_value - cv).max())
     label = f"ncc fixed, {n} templates 21x21 in 100x100"
     return [
-        row(label, ours, "s", "cv2.matchTemplate CCOEFF_NORMED (float32)", peer, target="<= 1.5x OpenCV",
+        row(label, ours, "s", "cv2.matchTemplate CCOEFF_NORMED (float32)", peer, target="<= 1x OpenCV",
             note=f"{n * 80 * 80 / ours / 1e6:.1f} M scores/s; max |fixed - OpenCV| {err:.1e} (incl. near-flat windows)"),
         row(label + ", 1 thread each", ours1, "s", "cv2.matchTemplate CCOEFF_NORMED (float32)", peer1,
-            target="<= 1.5x OpenCV", note="per-core cost"),
+            target="<= 1x OpenCV", note="per-core cost"),
         row(label, ours, "s", "frontend.ncc_ref (float64)", ref, note="same sums, float64 normalization"),
     ]
 
@@ -88,10 +89,10 @@ def _warp_rows(quick: bool, repeat: int) -> list[dict]:
         ours1, peer1 = best_of_turns([lambda: warp(src, H, (size, size), proj, keep_coords=False), opencv], repeat)
     rows = [
         row(f"warp fixed PROJECTIVE {size}x{size}", ours, "s", "cv2.warpPerspective INTER_LINEAR", peer,
-            target="<= 3x OpenCV", note=f"{size * size / ours / 1e6:.0f} M px/s; {100 * within:.3f} % of interior "
+            target="<= 2x OpenCV", note=f"{size * size / ours / 1e6:.0f} M px/s; {100 * within:.3f} % of interior "
                                         f"pixels within 1 grey level of float64"),
         row(f"warp fixed PROJECTIVE {size}x{size}, 1 thread each", ours1, "s", "cv2.warpPerspective INTER_LINEAR",
-            peer1, target="<= 3x OpenCV", note="per-core cost"),
+            peer1, target="<= 2x OpenCV", note="per-core cost"),
         row(f"warp fixed PROJECTIVE {size}x{size} + coords port", ours_c, "s", "cv2.warpPerspective INTER_LINEAR",
             peer_c, note="also writes the source coordinates of every pixel (int32 x, y)"),
         row(f"warp fixed AFFINE {size}x{size}", ours_aff, "s", "cv2.warpPerspective INTER_LINEAR", peer,
