@@ -41,6 +41,8 @@ from numba.extending import intrinsic
 from fixedpoint.jitcache import keyed
 from fixedpoint.kernels import HALF_EVEN, SATURATE, TRUNCATE, fit, shift_round
 
+from .units.lod import msb_index
+
 SCALED, UNSCALED, BFP = 0, 1, 2
 BFP_GUARD = 2
 
@@ -51,15 +53,12 @@ def ones_magnitude(v):
     return v ^ (v >> np.int64(63))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def bitlen(x):
-    """Bits of a non-negative integer (0 for 0)."""
-    n = 0
+    """Bits of a non-negative integer (0 for 0): the leading-one detector's index plus one
+    (:func:`hdl_models.units.lod.msb_index`, the one LOD of the workbench)."""
     x = np.int64(x)
-    while x > 0:
-        x >>= np.int64(1)
-        n += 1
-    return n
+    return np.int64(x > 0) * (msb_index(x) + 1)
 
 
 @njit(cache=True, inline="always")

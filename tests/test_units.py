@@ -40,6 +40,15 @@ def test_leading_one_detector_is_bit_length_minus_one():
     assert msb_index(0) == 0 and msb_index(-5) == 0  # no leading one: 0, as documented
 
 
+def test_the_fft_block_detectors_bit_length_is_the_lod_plus_one():
+    from hdl_models.fft_kernels import bitlen
+
+    rng = np.random.default_rng(2)
+    for v in _edge_values(rng, 63):
+        assert bitlen(v) == v.bit_length(), v
+    assert bitlen(0) == 0
+
+
 # -- rsqrt: Python-integer references ------------------------------------------------------------
 def _normalize(x: int, x_frac: int, mfrac: int) -> tuple[int, int]:
     """X = x 2**-x_frac = m 2**-mfrac 4**k, 2**mfrac <= m < 2**(mfrac+2), m truncated."""
