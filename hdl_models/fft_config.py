@@ -335,10 +335,15 @@ class FFTMatchConfig:
         [2**(R-1), 2**R]; K + R <= 32 (default 20).
     rsqrt_algorithm : RsqrtAlgorithm
         The rsqrt unit (:mod:`hdl_models.units.rsqrt`): DIGIT_RECURRENCE (default: the exact floor
-        above, mantissa 2K bits) or NEWTON (the seed ROM + Newton unit at its defaults, a 10-bit
-        ROM and one step, with ``frac`` = R: the same y and e to within its measured error,
-        2**-18.9 at R = 20; R <= 28, the unit's widest frac, since K >= 4). Recorded in manifests
+        above, mantissa 2K bits) or NEWTON (the seed ROM + Newton unit of the three fields below,
+        with ``frac`` = R: the same y and e to within its measured error, 2**-18.9 at R = 20 with
+        the defaults; R <= 28, the unit's widest frac, since K >= 4). Recorded in manifests
         only when NEWTON.
+    rsqrt_lut_bits, rsqrt_newton_steps, rsqrt_newton_rounding : int, int, Rounding
+        The NEWTON unit's seed-ROM address bits (default 10: 1024 words), Newton steps (default
+        1) and rounding (default HALF_UP), with the unit's bounds (``RsqrtConfig``); set only
+        with ``rsqrt_algorithm = NEWTON`` (a DIGIT_RECURRENCE design has no ROM) and recorded
+        in manifests only when set.
     score : Format
         Format of the score surface and the peak (default s16.14; +1.0 must fit for an exact match).
     rounding : Rounding
@@ -357,6 +362,9 @@ class FFTMatchConfig:
     rsqrt_mantissa_bits: int = 22
     rsqrt_bits: int = 20
     rsqrt_algorithm: RsqrtAlgorithm = field(default=RsqrtAlgorithm.DIGIT_RECURRENCE, metadata=RECORD_IF_SET)
+    rsqrt_lut_bits: int = field(default=10, metadata=RECORD_IF_SET)
+    rsqrt_newton_steps: int = field(default=1, metadata=RECORD_IF_SET)
+    rsqrt_newton_rounding: Rounding = field(default=Rounding.HALF_UP, metadata=RECORD_IF_SET)
     score: Format = Format(16, 14)
     rounding: Rounding = Rounding.HALF_EVEN
     exclusion_radius: int = 8
@@ -365,6 +373,7 @@ class FFTMatchConfig:
     def __post_init__(self):
         _coerce_enum(self, "rounding", Rounding)
         _coerce_enum(self, "rsqrt_algorithm", RsqrtAlgorithm)
+        _coerce_enum(self, "rsqrt_newton_rounding", Rounding)
         _coerce_format(self, "score")
         if not isinstance(self.fft, FFTConfig):
             raise ConfigError(f"fft_match.fft must be an FFT configuration table, got {self.fft!r}")
@@ -393,10 +402,41 @@ class FFTMatchConfig:
                               f"the normalization), got {self.score.frac}")
         if not 0 <= self.exclusion_radius <= M:
             raise ConfigError(f"fft_match.exclusion_radius must be in 0..{M}, got {self.exclusion_radius}")
+        self._check_newton_fields()
         w2 = self.fft.output_format(2).word
         if 2 * w2 + 1 > 63:
             raise ConfigError(f"fft_match: the cross power of two {w2}-bit spectra needs {2 * w2 + 1} bits; at most 63 "
                               f"are exact - narrow fft_match.fft.transpose_width or use scaled/BFP")
+
+    _NEWTON_FIELDS = {"rsqrt_lut_bits": "lut_bits", "rsqrt_newton_steps": "newton_steps",
+                      "rsqrt_newton_rounding": "rounding"}
+
+    def _check_newton_fields(self) -> None:
+        """The NEWTON unit's fields: within the unit's bounds when NEWTON, at their defaults
+        otherwise (a field that changes nothing is a mistake to report, not to ignore)."""
+        if self.rsqrt_algorithm is not RsqrtAlgorithm.NEWTON:
+            for name in self._NEWTON_FIELDS:
+                v = getattr(self, name)
+                if v != self.__dataclass_fields__[name].default:
+                    shown = v.name if isinstance(v, enum.Enum) else repr(v)
+                    raise ConfigError(f"fft_match.{name} = {shown} applies to rsqrt_algorithm = NEWTON only "
+                                      f"(this design's is {self.rsqrt_algorithm.name})")
+            return
+        try:
+            self.newton_unit()
+        except ConfigError as exc:  # the unit names its own fields (rsqrt.lut_bits): name ours
+            msg = str(exc)
+            for ours, unit in self._NEWTON_FIELDS.items():
+                msg = msg.replace(f"rsqrt.{unit} ", f"fft_match.{ours} ")
+            raise ConfigError(msg.replace("rsqrt.frac ", "fft_match.rsqrt_bits ")) from None
+
+    def newton_unit(self):
+        """The ``RsqrtConfig`` of the NEWTON unit (``frac`` = ``rsqrt_bits``); numba is imported
+        only here, by a NEWTON design."""
+        from .units.rsqrt import RsqrtConfig
+
+        return RsqrtConfig(lut_bits=self.rsqrt_lut_bits, newton_steps=self.rsqrt_newton_steps,
+                           frac=self.rsqrt_bits, rounding=self.rsqrt_newton_rounding)
 
     @property
     def map_size(self) -> int:

@@ -83,7 +83,7 @@ from .contracts.fft_match import (FFTError, FFTMatchConfig, FFTMatchResult, MapS
 from .fft_config import FFTConfig
 from .units.box_sums import box_sums_block
 from .units.params import RsqrtAlgorithm
-from .units.rsqrt import RsqrtConfig, rsqrt, rsqrt_digits_block
+from .units.rsqrt import rsqrt, rsqrt_digits_block
 
 __all__ = ["FFTMatchConfig", "FFTMatchResult", "MapSpectrum", "FFTError", "map_spectrum", "fft_match",
            "corr_format", "numerator_format", "box_var_format", "check_images", "check_template",
@@ -268,7 +268,7 @@ def _rsqrt_energies(A: np.ndarray, cfg: FFTMatchConfig, samples: int) -> tuple[n
     exponent e = 2k - (2K - 2) of the unit's k (y = e = 0 where A = 0, a flat window)."""
     mfrac = cfg.rsqrt_mantissa_bits - 2
     if cfg.rsqrt_algorithm is RsqrtAlgorithm.NEWTON:
-        y, k = rsqrt(A, 0, RsqrtConfig(frac=cfg.rsqrt_bits))
+        y, k = rsqrt(A, 0, cfg.newton_unit())
     else:
         y = np.empty_like(A)
         k = np.empty_like(A)

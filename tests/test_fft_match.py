@@ -153,6 +153,14 @@ def test_config_errors_name_the_field():
         FFTMatchConfig(vector_template_size=100)
     with pytest.raises(ConfigError, match="fft_match.rsqrt_algorithm: 'cordic' is not one of NEWTON, DIGIT_RECURRENCE"):
         from_dict(FFTMatchConfig, {"rsqrt_algorithm": "cordic"}, "fft_match")
+    # the NEWTON unit's own fields: the unit's bounds under our names, and only with NEWTON
+    with pytest.raises(ConfigError, match="fft_match.rsqrt_lut_bits must be an integer in 2..16"):
+        FFTMatchConfig(rsqrt_algorithm="newton", rsqrt_lut_bits=17)
+    with pytest.raises(ConfigError, match="fft_match.rsqrt_newton_steps must be an integer in 0..4, got 5"):
+        from_dict(FFTMatchConfig, {"rsqrt_algorithm": "NEWTON", "rsqrt_newton_steps": 5}, "fft_match")
+    with pytest.raises(ConfigError, match="fft_match.rsqrt_newton_rounding = HALF_EVEN applies to rsqrt_algorithm "
+                                          "= NEWTON only"):
+        from_dict(FFTMatchConfig, {"rsqrt_newton_rounding": "HALF_EVEN"}, "fft_match")
 
 
 def test_the_newton_rsqrt_runs_the_matcher_within_the_units_error():
@@ -168,7 +176,8 @@ def test_the_newton_rsqrt_runs_the_matcher_within_the_units_error():
     newton = FFTMatchConfig(template_size=24, fft=FFTConfig(size=128), rsqrt_algorithm="newton")
     assert newton.rsqrt_algorithm is RsqrtAlgorithm.NEWTON
     R, mfrac = base.rsqrt_bits, base.rsqrt_mantissa_bits - 2
-    err = max_relative_error(RsqrtConfig(frac=R)) + digits_error_bound(mfrac, R)
+    assert newton.newton_unit() == RsqrtConfig(frac=R)  # the unit's defaults, frac = R
+    err = max_relative_error(newton.newton_unit()) + digits_error_bound(mfrac, R)
     rng = np.random.default_rng(12)
     img = cv2.GaussianBlur(rng.integers(0, 256, (160, 160)).astype(np.uint8), (5, 5), 1.2)
     mp = img[:128, :128].copy()
@@ -188,6 +197,14 @@ def test_the_newton_rsqrt_runs_the_matcher_within_the_units_error():
         assert a.offset == b.offset == (y0, x0)
         worst = max(worst, int(np.abs(a.score - b.score).max()))
     assert 0 < worst <= bound
+    # the unit's fields are the unit's: a 6-bit ROM without a Newton step is another y, within
+    # that unit's own (larger) error, and the same exponents
+    small = FFTMatchConfig(template_size=24, fft=FFTConfig(size=128), rsqrt_algorithm="newton", rsqrt_lut_bits=6,
+                           rsqrt_newton_steps=0)
+    msc = map_spectrum(mp, small)
+    err_s = max_relative_error(small.newton_unit()) + digits_error_bound(mfrac, R)
+    assert np.array_equal(msc.rsqrt_e, msa.rsqrt_e) and not np.array_equal(msc.rsqrt_y, msb.rsqrt_y)
+    assert err_s > err and np.abs(msc.rsqrt_y - msa.rsqrt_y).max() <= math.ceil(err_s * 2 ** R)
 
 
 def test_rsqrt_unit_is_the_exact_floor():
