@@ -25,7 +25,7 @@ n = T*T, M = 2**m, w = ``fft.input.word``, rho(x, k) = x / 2**k rounded by ``rou
 2. FFT input: I_c requantized from s9.0 to s{w}.{w-9} (a left shift by w - 9; for w < 9 a rounded
    right shift), placed as the real part, imaginary part 0; the 2-D FFT core (``fft``) gives the
    map spectrum F_I (raw, ``fft.output_format(2)``, exponent e_I).
-3. Box sums over every T x T window of I_c: S = sum I_c, Q = sum I_c**2 (integral images, exact)
+3. Box sums over every T x T window of I_c: S = sum I_c, Q = sum I_c**2 (running column sums, exact)
    and the exact window energy A_I = n Q - S**2 >= 0 (= n**2 times the window variance).
 4. Reciprocal square root of A_I > 0 (see 6.); A_I = 0 marks a flat window.
 

@@ -131,18 +131,26 @@ class GaussianField:
         if n.size > 2000:
             return fourier_field(n, e, self.wave_ne, self.phase)
         # few points (one image's landmarks): one thread, the same values (threads cost more),
-        # each point computed once
+        # each point computed once; the result never re-reads the memo after filling it, so a
+        # world shared by two threads can clear it at any time
         memo = self._memo
         keys = list(zip(n.tolist(), e.tolist()))
-        miss = [i for i, k in enumerate(keys) if k not in memo]
+        out = np.empty(n.size)
+        miss = []
+        for i, k in enumerate(keys):
+            v = memo.get(k)
+            if v is None:
+                miss.append(i)
+            else:
+                out[i] = v
         if miss:
+            idx = np.asarray(miss, dtype=np.int64)
+            vals = fourier_field_serial(n[idx], e[idx], self.wave_ne, self.phase)
+            out[idx] = vals
             if len(memo) + len(miss) > self.MEMO_POINTS:
                 memo.clear()
-                miss = list(range(len(keys)))
-            i = np.asarray(miss, dtype=np.int64)
-            for j, v in zip(miss, fourier_field_serial(n[i], e[i], self.wave_ne, self.phase).tolist()):
-                memo[keys[j]] = v
-        return np.array([memo[k] for k in keys], dtype=np.float64)
+            memo.update(zip((keys[j] for j in miss), vals.tolist()))
+        return out
 
 
 def gaussian_field(rng: np.random.Generator, correlation_m: float, n_waves: int = FIELD_WAVES) -> GaussianField:

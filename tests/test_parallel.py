@@ -28,8 +28,8 @@ MAX_THREADS = numba.config.NUMBA_NUM_THREADS
 def threads(request):
     """Run the test with numba's thread setting at ``request.param`` (restored afterwards)."""
     old = numba.get_num_threads()
-    if request.param > MAX_THREADS:
-        pytest.skip(f"needs NUMBA_NUM_THREADS >= {request.param}")
+    if request.param > MAX_THREADS:  # (tests/conftest.py gives 2 where the machine has one core)
+        pytest.fail(f"this case runs on {request.param} threads: NUMBA_NUM_THREADS = {MAX_THREADS} is below it")
     numba.set_num_threads(request.param)
     yield request.param
     numba.set_num_threads(old)

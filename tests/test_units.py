@@ -242,7 +242,7 @@ def test_the_two_seed_rom_units_share_their_checks_but_not_their_bounds():
 
 
 # -- box sums ------------------------------------------------------------------------------------
-def test_integral_image_box_sums_are_the_window_sums():
+def test_box_sums_are_the_window_sums():
     rng = np.random.default_rng(6)
     img = rng.integers(-255, 256, (23, 23)).astype(np.int64)
     rows = img.tolist()

@@ -10,8 +10,8 @@
                        cache, the array form, the error-bound samples
 :mod:`.params`         the units' choices and bounds that configurations name (no numba):
                        ``RsqrtAlgorithm``, ``MAX_FRAC``, ``MAX_DIGITS_FRAC``
-:mod:`.box_sums`       box sums: integral images (FFT matcher), running column sums (NCC) and
-                       separable reflect-101 line sums (Harris)
+:mod:`.box_sums`       box sums: running column sums (FFT matcher, NCC) and separable
+                       reflect-101 line sums (Harris)
 =====================  ========================================================================
 
 Each module's docstring gives the unit's datapath, word lengths and accuracy;

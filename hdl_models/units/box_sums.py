@@ -2,17 +2,13 @@
 
 Two architectures, both exact integers (so any order of the additions gives the same bits):
 
-- **Integral images** (:func:`integral_images`, :func:`box_sum`): ii[r, c] = sum of img[:r, :c],
-  then a window sum is four reads and three adds (the NCC correlator's window sums, Sp, Spp: the
-  hardware's running column sums give the same numbers). Word lengths: an integral image of an
-  M x M image of |values| <= V needs bitlen(M**2 V**2) bits for the squares; int64 is exact for
-  M <= 4096 at V = 255 (M**2 * 255**2 < 2**63), which the stages' size limits keep.
 - **Running column sums** (:func:`running_box_rows`): the hardware's form, column sums over the
   window height updated by one row in and one out, then a sliding sum along the row; one row of
   window sums at a time, without an integral image. The NCC correlator's Sp, Spp, and the FFT
   matcher's map side (S, Q of every T x T placement: :func:`box_sums`, :func:`box_sums_block`, in
-  bands of window rows that run in parallel). The same integers as the integral images (the
-  partial sums are smaller).
+  bands of window rows that run in parallel). Word lengths: the partial sums of an M x M image
+  of |values| <= V stay below M**2 V**2; int64 is exact for M <= 4096 at V = 255
+  (M**2 * 255**2 < 2**63), which the stages' size limits keep.
 - **Separable line sums with reflect-101 borders** (:func:`reflect101_sums`): the sum of the
   2h + 1 samples around each along one axis, the edges mirrored (OpenCV's ``BORDER_REFLECT_101``);
   run along rows, then columns, it gives the (2h+1) x (2h+1) box sums of the Harris engine
@@ -29,28 +25,7 @@ from numba import njit
 
 from ..shared_kernels import reflect101
 
-__all__ = ["integral_images", "box_sum", "box_sums", "box_sums_block", "running_box_rows", "reflect101_sums"]
-
-
-@njit(cache=True, inline="always")
-def integral_images(img, ii, jj):
-    """Integral images of ``img`` [R, C] and of its squares into ``ii, jj`` [R + 1, C + 1] int64,
-    zero in their first row and column: ii[r, c] = sum of img[:r, :c] (exact integers)."""
-    for r in range(img.shape[0]):
-        rs = np.int64(0)
-        rq = np.int64(0)
-        for c in range(img.shape[1]):
-            v = np.int64(img[r, c])
-            rs += v
-            rq += v * v
-            ii[r + 1, c + 1] = ii[r, c + 1] + rs
-            jj[r + 1, c + 1] = jj[r, c + 1] + rq
-
-
-@njit(cache=True, inline="always")
-def box_sum(ii, r, c, h, w):
-    """Sum over the h x w box at (r, c) from an integral image ``ii``."""
-    return ii[r + h, c + w] - ii[r, c + w] - ii[r + h, c] + ii[r, c]
+__all__ = ["box_sums", "box_sums_block", "running_box_rows", "reflect101_sums"]
 
 
 @njit(cache=True)
