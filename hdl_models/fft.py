@@ -205,7 +205,17 @@ def _ctables(n: int, t: int, rounding: Rounding, inverse: bool):
     return cwr, cwi
 
 
-def _storage(scaling: FFTScaling, w: int, m: int):
+def kernel_tables(cfg: FFTConfig, inverse: bool) -> tuple:
+    """The constant arguments every frame kernel takes after the stage count m, in order:
+    (zs, rev, cwr, cwi, twr, twi, F, mode) - the z-order stage count, the bit reversal, the compact
+    and full twiddle tables of the direction, the twiddle frac F and the scaling mode."""
+    n = cfg.size
+    twr, twi, rev = twiddle_tables(n, cfg.twiddle_width, cfg.twiddle_rounding, inverse)
+    cwr, cwi = _ctables(n, cfg.twiddle_width, cfg.twiddle_rounding, inverse)
+    return _zs(cfg.stages), rev, cwr, cwi, twr, twi, cfg.twiddle_width - 1, _MODE[cfg.scaling]
+
+
+def storage_proto(scaling: FFTScaling, w: int, m: int):
     """The ``proto`` of the stage kernels of a pass: a (1,) int32 array when every register of the
     pass (its w-bit input and every stage's output) has at most 32 bits - the kernels then use
     32 x 32 -> 64 bit multiplies - else int64 (see fft_kernels.frame_fast)."""
@@ -227,7 +237,7 @@ def _raise_if_out_of_range(counts: np.ndarray, re, im, cfg: FFTConfig) -> None:
 SAMPLES_PER_THREAD = 1 << 16
 
 
-def _align_args(sa: np.ndarray, rnd: int):
+def align_args(sa: np.ndarray, rnd: int):
     """(sa, ca, ma) of fft2d_kernels._rnd_var for the right shifts ``sa`` >= 0 under rounding ``rnd``."""
     sa = np.ascontiguousarray(sa, dtype=np.int64)
     if rnd == int(Rounding.HALF_EVEN):
@@ -243,16 +253,13 @@ def _align_args(sa: np.ndarray, rnd: int):
 def _run_pass(re2d, im2d, cfg: FFTConfig, w: int, sched, inverse: bool):
     """1-D transforms of every row of [frames, N] int64 arrays, in place. Returns (counts, totals, shifts)."""
     m = cfg.stages
-    twr, twi, rev = twiddle_tables(cfg.size, cfg.twiddle_width, cfg.twiddle_rounding, bool(inverse))
-    cwr, cwi = _ctables(cfg.size, cfg.twiddle_width, cfg.twiddle_rounding, bool(inverse))
     nf = re2d.shape[0]
     counts = np.zeros(nf, np.int64)
     totals = np.zeros(nf, np.int64)
     shifts = np.zeros((nf, m), np.int64)
-    parallel.run(K.frames_block, nf, re2d, im2d, _storage(cfg.scaling, w, m), m, _zs(m), rev, cwr, cwi, twr, twi,
-                 cfg.twiddle_width - 1,
-                 _MODE[cfg.scaling], np.asarray(sched, dtype=np.int64), w, int(cfg.rounding),
-                 int(cfg.overflow), counts, totals, shifts, per_thread=SAMPLES_PER_THREAD, work=re2d.size)
+    parallel.run(K.frames_block, nf, re2d, im2d, storage_proto(cfg.scaling, w, m), m, *kernel_tables(cfg, bool(inverse)),
+                 np.asarray(sched, dtype=np.int64), w, int(cfg.rounding), int(cfg.overflow), counts, totals, shifts,
+                 per_thread=SAMPLES_PER_THREAD, work=re2d.size)
     return counts, totals, shifts
 
 
@@ -352,9 +359,7 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
     p1 = cfg.pass1_format()
     tfmt = cfg.transpose_format()
     d = cfg.transpose_width - p1.word
-    twr, twi, rev = twiddle_tables(n, cfg.twiddle_width, cfg.twiddle_rounding, inverse)
-    cwr, cwi = _ctables(n, cfg.twiddle_width, cfg.twiddle_rounding, inverse)
-    zs, F, mode = _zs(m), cfg.twiddle_width - 1, _MODE[cfg.scaling]
+    zs, rev, cwr, cwi, twr, twi, F, mode = kernel_tables(cfg, inverse)
     x3r = xr.reshape(nf, xr.shape[-2], n)
     x3i = xi.reshape(nf, xr.shape[-2], n)
     empty = np.zeros((0, 0, 0), np.int64)
@@ -362,7 +367,7 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
     # 1.-2. row pass, written straight into the transpose memory M (panels of B columns, see
     # fft2d_kernels); its words are int32 when the transpose memory is at most 32 bits wide
     tdt = np.int32 if cfg.transpose_width <= 32 else np.int64
-    cproto = _storage(cfg.scaling, cfg.transpose_width, m)  # the column pass's storage type
+    cproto = storage_proto(cfg.scaling, cfg.transpose_width, m)  # the column pass's storage type
     B = min(n, 64 // max(np.dtype(tdt).itemsize, cproto.itemsize))
     mr, mi = scratch.take((nf, n // B, n, B), tdt), scratch.take((nf, n // B, n, B), tdt)
     yr, yi = (np.empty((nf, n, n), np.int64), np.empty((nf, n, n), np.int64)) if trace else (empty, empty)
@@ -371,7 +376,7 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
     t1 = np.zeros(nf * n, np.int64)
     s1 = np.zeros((nf * n, m), np.int64)
     parallel.run(K2.row_block, nf * (n // min(K2.G, n)), x3r, x3i, mr, mi, yr, yi, trace,
-                 _storage(cfg.scaling, cfg.input.word, m), m, zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.row_schedule(), np.int64), cfg.input.word, rnd,
+                 storage_proto(cfg.scaling, cfg.input.word, m), m, zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.row_schedule(), np.int64), cfg.input.word, rnd,
                  ovf, d, cfg.transpose_width, c1, ct, t1, s1, per_thread=SAMPLES_PER_THREAD, work=nf * n * n)
     _raise_if_out_of_range(c1, xr, xi, cfg)
     er = (t1 if bfp else np.zeros_like(t1)).reshape(nf, n)
@@ -383,7 +388,7 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
     c2 = np.zeros(nf * n, np.int64)
     t2 = np.zeros(nf * n, np.int64)
     s2 = np.zeros((nf * n, m), np.int64)
-    parallel.run(K2.col_block, nf * (n // B), mr, mi, zr, zi, ur, ui, trace, *_align_args(e1[:, None] - er, rnd),
+    parallel.run(K2.col_block, nf * (n // B), mr, mi, zr, zi, ur, ui, trace, *align_args(e1[:, None] - er, rnd),
                  cproto, m, zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.column_schedule(), np.int64),
                  cfg.transpose_width, rnd, ovf, c2, t2, s2, per_thread=SAMPLES_PER_THREAD, work=nf * n * n)
     scratch.give_back(mr, mi)
@@ -394,7 +399,7 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
         raise AssertionError("int32 outputs of a wider format")  # pragma: no cover
     outr = np.empty((nf, n, n), out_dtype)
     outi = np.empty((0, 0, 0) if real_only else (nf, n, n), out_dtype)
-    parallel.run(K2.align_block, nf * n, zr, zi, outr, outi, *_align_args(e2[:, None] - ec, rnd),
+    parallel.run(K2.align_block, nf * n, zr, zi, outr, outi, *align_args(e2[:, None] - ec, rnd),
                  per_thread=SAMPLES_PER_THREAD, work=nf * n * n)
     scratch.give_back(zr, zi)
     tr = {}

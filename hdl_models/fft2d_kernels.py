@@ -7,7 +7,7 @@ bit for bit as the hardware's transpose memory and block-exponent alignment do:
 
 * the transpose memory and the column results live in panels of B columns (see
   :func:`row_block`), so that no pass walks memory at a 2**k stride;
-* the block-floating-point alignments (:func:`_load_aligned`, :func:`_rnd_var`) are
+* the block-floating-point alignments (:func:`_load_aligned`, :func:`rnd_var`) are
   ``shift_round`` of :mod:`fixedpoint.kernels` exactly.
 """
 
@@ -30,7 +30,7 @@ def _load_aligned(dst, src, e1f, er_f, rnd):
 
 
 @njit(cache=True, inline="always")
-def _rnd_var(x, sa, ca, ma):
+def rnd_var(x, sa, ca, ma):
     """x / 2**sa rounded, branch-free, for a per-value shift 0 <= sa < 63 with precomputed
     ca = 2**(sa-1) - 1 and ma = 1 (HALF_EVEN, sa > 0), or ca = ma = 0 (TRUNCATE, or sa = 0):
     shift_round(x, sa, rounding) exactly."""
@@ -125,7 +125,7 @@ def row_block(lo, hi, xr, xi, pr, pi, yr, yi, keep, proto, m, zs, rev, cwr, cwi,
 def col_block(lo, hi, pr, pi, zr, zi, ur, ui, keep, sa, ca, ma, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode,
               shift_sch, w, rnd, ovf, counts, totals, shifts):
     """Column pass of 2-D frames: reads column c of the panels ``pr, pi`` aligned (row r rounded
-    right by sa[f, r] = e1[f] - er[f, r], with ``ca, ma`` of :func:`_rnd_var`), transforms it
+    right by sa[f, r] = e1[f] - er[f, r], with ``ca, ma`` of :func:`rnd_var`), transforms it
     (``proto`` as in :func:`hdl_models.fft_kernels.frame_fast`) and writes it into the panels ``zr, zi`` [nf, n/B, n, B]
     (Z[c, r] at [f, c // B, r, c mod B]; not yet aligned across columns). With ``keep``, ``ur, ui``
     receive the aligned column inputs U[f, c, r]. Handles panels q = lo..hi-1 (frame q // (n/B))."""
@@ -150,8 +150,8 @@ def col_block(lo, hi, pr, pi, zr, zi, ur, ui, keep, sa, ca, ma, proto, m, zs, re
             c = cb * B + cc
             k = f * n + c
             for r in range(n):
-                sr[r] = _rnd_var(np.int64(p2r[r, cc]), saf[r], caf[r], maf[r])
-                si[r] = _rnd_var(np.int64(p2i[r, cc]), saf[r], caf[r], maf[r])
+                sr[r] = rnd_var(np.int64(p2r[r, cc]), saf[r], caf[r], maf[r])
+                si[r] = rnd_var(np.int64(p2i[r, cc]), saf[r], caf[r], maf[r])
             if keep:
                 ur[f][c] = sr
                 ui[f][c] = si
@@ -173,7 +173,7 @@ def col_block(lo, hi, pr, pi, zr, zi, ur, ui, keep, sa, ca, ma, proto, m, zs, re
 def align_block(lo, hi, zr, zi, outr, outi, sa, ca, ma):
     """Rows q = lo..hi-1 of the [nf * n] row space: out[f, r, c] = Z[c, r] (from the panels
     ``zr, zi``) rounded right by sa[f, c] = e2[f] - ec[f, c] (the BFP output alignment; ``ca, ma``
-    of :func:`_rnd_var`; all-zero shifts copy). An empty ``outi`` receives nothing (real part only)."""
+    of :func:`rnd_var`; all-zero shifts copy). An empty ``outi`` receives nothing (real part only)."""
     n = outr.shape[1]
     nb = zr.shape[1]
     B = zr.shape[3]
@@ -189,7 +189,7 @@ def align_block(lo, hi, zr, zi, outr, outi, sa, ca, ma):
             sr = zr[f, cb, r]
             for cc in range(B):
                 c = cb * B + cc
-                o1r[c] = _rnd_var(np.int64(sr[cc]), saf[c], caf[c], maf[c])
+                o1r[c] = rnd_var(np.int64(sr[cc]), saf[c], caf[c], maf[c])
         if real_only:
             continue
         o1i = outi[f][r]
@@ -197,4 +197,4 @@ def align_block(lo, hi, zr, zi, outr, outi, sa, ca, ma):
             si = zi[f, cb, r]
             for cc in range(B):
                 c = cb * B + cc
-                o1i[c] = _rnd_var(np.int64(si[cc]), saf[c], caf[c], maf[c])
+                o1i[c] = rnd_var(np.int64(si[cc]), saf[c], caf[c], maf[c])

@@ -13,7 +13,7 @@ Implementation notes that do not change a bit:
   evaluation inside a stage are irrelevant to the result (each output is one exact sum, rounded
   once).
 * Fast path (:func:`frame_fast`, used by every transform): when every register of the pass fits
-  32 bits (decided statically from the configuration, see ``fft._storage``) the multiplier
+  32 bits (decided statically from the configuration, see ``fft.storage_proto``) the multiplier
   operands are marked as 32-bit values, so that the products are single 32 x 32 -> 64 bit
   multiplies (the data stays in int64 words: no conversions in the loop); the rounding
   mode is a compile-time constant with a branch-free HALF_EVEN (2**(sh-1) added once per

@@ -1,0 +1,217 @@
+"""numba kernels of the real-signal 2-D FFT (datapath specified in :mod:`hdl_models.fft_real`).
+
+Every 1-D frame is :func:`hdl_models.fft_kernels.frame_fast`; what is here is the packing of two
+real rows into one complex frame and the split of its spectrum (forward), the packing of two
+Hermitian rows into one complex frame (inverse), and the memories between the passes. The
+transpose memories are panels of B columns as in :mod:`hdl_models.fft2d_kernels` (a panel is one
+contiguous block a pass reads a column of; no access walks memory at a 2**k stride). Rounding
+points are ``shift_round`` / ``fit`` of :mod:`fixedpoint.kernels` exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from fixedpoint.kernels import fit, shift_round
+
+from .fft2d_kernels import rnd_var
+from .fft_kernels import frame_fast
+
+
+@njit(cache=True, inline="always")
+def _frames(n):
+    """Two int64 frames of n words (a frame's output, re and im) and the 1-D kernel's scratch."""
+    return np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
+
+
+@njit(cache=True, inline="always")
+def _into(s, k, wt, rnd, ovf):
+    """s into the wt-bit memory word: rho(s, k) fitted (k > 0, counted) or s << -k (exact)."""
+    if k <= 0:
+        return np.int64(s) << -k, False
+    return fit(shift_round(s, k, rnd), wt, True, ovf)
+
+
+@njit(cache=True, nogil=True)
+def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w, rnd,
+                     ovf, k_t, wt, counts, tcounts, totals, shifts):
+    """Forward row pass, frames j = lo..hi-1: z = x[2j] + i x[2j+1] (rows at or beyond
+    ``x.shape[0]`` are zero: ``zero`` is one such row), transformed; its spectrum Z split into the
+    two rows' half spectra, S_a = Z[k] + conj Z[-k] and S_b = -i (Z[k] - conj Z[-k]) for
+    k = 0..N/2 (exact: twice X_2j[k], X_2j+1[k]), each written into the wt-bit transpose memory
+    by :func:`_into` with ``k_t`` = 1 - d. ``pr, pi`` [N/2/B + 1, N, B]: element (r, k) at
+    [k // B, r, k mod B]. ``counts, tcounts, totals`` [N/2] and ``shifts`` [N/2, m] per frame
+    (counts -1: the input left its register)."""
+    n = x.shape[1]
+    nx = x.shape[0]
+    h = n // 2
+    B = pr.shape[2]
+    zr, zi, tr, ti = _frames(n)
+    for j in range(lo, hi):
+        a = 2 * j
+        tc = np.int64(0)
+        if a >= nx:  # both rows zero: a zero frame (zeros, no shift) without the transform
+            for k in range(h + 1):
+                cb = k // B
+                cc = k - cb * B
+                pr[cb, a, cc] = 0
+                pi[cb, a, cc] = 0
+                pr[cb, a + 1, cc] = 0
+                pi[cb, a + 1, cc] = 0
+            for s in range(m):
+                shifts[j, s] = 0
+            counts[j] = 0
+            totals[j] = 0
+            tcounts[j] = 0
+            continue
+        si = x[a + 1] if a + 1 < nx else zero
+        cnt, tot = frame_fast(x[a], si, zr, zi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w,
+                              rnd, ovf, shifts[j])
+        counts[j] = cnt
+        totals[j] = tot
+        if cnt < 0:
+            tcounts[j] = 0
+            continue
+        for k in range(h + 1):
+            q = (n - k) & (n - 1)  # -k mod N
+            cb = k // B
+            cc = k - cb * B
+            v1, o1 = _into(zr[k] + zr[q], k_t, wt, rnd, ovf)
+            v2, o2 = _into(zi[k] - zi[q], k_t, wt, rnd, ovf)
+            v3, o3 = _into(zi[k] + zi[q], k_t, wt, rnd, ovf)
+            v4, o4 = _into(zr[q] - zr[k], k_t, wt, rnd, ovf)
+            pr[cb, a, cc] = v1
+            pi[cb, a, cc] = v2
+            pr[cb, a + 1, cc] = v3
+            pi[cb, a + 1, cc] = v4
+            tc += np.int64(o1) + np.int64(o2) + np.int64(o3) + np.int64(o4)
+        tcounts[j] = tc
+
+
+@njit(cache=True, nogil=True)
+def half_cols_block(lo, hi, pr, pi, outr, outi, sa, ca, ma, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode,
+                    shift_sch, w, rnd, ovf, counts, totals, shifts):
+    """Forward column pass, columns k = lo..hi-1 of the half plane: U[r] = P[r, k] rounded right
+    by sa[r] (the read alignment; ``ca, ma`` of ``fft2d_kernels.rnd_var``), transformed into
+    ``outr[k], outi[k]`` (int64 [N/2 + 1, N], not yet aligned across columns)."""
+    n = pr.shape[1]
+    B = pr.shape[2]
+    sr, si, tr, ti = _frames(n)
+    for k in range(lo, hi):
+        cb = k // B
+        cc = k - cb * B
+        p2r = pr[cb]
+        p2i = pi[cb]
+        for r in range(n):
+            sr[r] = rnd_var(np.int64(p2r[r, cc]), sa[r], ca[r], ma[r])
+            si[r] = rnd_var(np.int64(p2i[r, cc]), sa[r], ca[r], ma[r])
+        cnt, tot = frame_fast(sr, si, outr[k], outi[k], tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode,
+                              shift_sch, w, rnd, ovf, shifts[k])
+        counts[k] = cnt
+        totals[k] = tot
+
+
+@njit(cache=True, nogil=True)
+def align_rows_block(lo, hi, sr, si, dr, di, sa, ca, ma):
+    """Rows i = lo..hi-1: d[i] = s[i] rounded right by sa[i] (``ca, ma`` of
+    ``fft2d_kernels.rnd_var``; the BFP output alignment). An empty ``di`` receives nothing."""
+    n = sr.shape[1]
+    for i in range(lo, hi):
+        s = sa[i]
+        c = ca[i]
+        mk = ma[i]
+        a = sr[i]
+        b = dr[i]
+        for k in range(n):
+            b[k] = rnd_var(np.int64(a[k]), s, c, mk)
+        if di.size:
+            a = si[i]
+            b = di[i]
+            for k in range(n):
+                b[k] = rnd_var(np.int64(a[k]), s, c, mk)
+
+
+@njit(cache=True, nogil=True)
+def spectrum_rows_block(lo, hi, xr, xi, qr, qi, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w, rnd,
+                        ovf, d, wt, counts, tcounts, totals, shifts):
+    """Inverse pass A, frames k = lo..hi-1 of the half spectrum ``xr, xi`` [N/2 + 1, N] (bin k's
+    column, over r), inverse-transformed to G[k, y] and written into the wt-bit transpose memory
+    (``<< d`` if d >= 0, else rounded by -d bits and fitted, counted): ``qr, qi``
+    [N/B, N/2 + 1, B], element (y, k) at [y // B, k, y mod B]."""
+    n = xr.shape[1]
+    B = qr.shape[2]
+    gr, gi, tr, ti = _frames(n)
+    for k in range(lo, hi):
+        cnt, tot = frame_fast(xr[k], xi[k], gr, gi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch,
+                              w, rnd, ovf, shifts[k])
+        counts[k] = cnt
+        totals[k] = tot
+        tc = np.int64(0)
+        if cnt >= 0:
+            for y in range(n):
+                yb = y // B
+                v1, o1 = _into(gr[y], -d, wt, rnd, ovf)
+                v2, o2 = _into(gi[y], -d, wt, rnd, ovf)
+                qr[yb, k, y - yb * B] = v1
+                qi[yb, k, y - yb * B] = v2
+                tc += np.int64(o1) + np.int64(o2)
+        tcounts[k] = tc
+
+
+@njit(cache=True, nogil=True)
+def pack_rows_block(lo, hi, qr, qi, outr, sk, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w, rnd, ovf,
+                    counts, pcounts, totals, shifts):
+    """Inverse pass B, output frames j = lo..hi-1 (rows a = 2j, b = 2j + 1): V[q] = (G_a + i G_b)
+    at bin q, from the half rows by Hermitian symmetry (the imaginary parts of bins 0 and N/2
+    dropped, as a real signal has none), each component one exact sum rounded right by
+    sk[k] = 1 + E_A - e_k and fitted into w bits (counted in ``pcounts``); inverse-transformed,
+    its real part row a and its imaginary part row b of ``outr`` (int64, raw; a row at or
+    beyond ``outr.shape[0]`` is not written)."""
+    hp = qr.shape[1]
+    n = 2 * (hp - 1)
+    B = qr.shape[2]
+    nout = outr.shape[0]
+    vr = np.empty(n, np.int64)
+    vi = np.empty(n, np.int64)
+    zr = np.empty(n, np.int64)
+    zi = np.empty(n, np.int64)
+    tr = np.empty(n, np.int64)
+    ti = np.empty(n, np.int64)
+    for j in range(lo, hi):
+        a = 2 * j
+        pb = a // B
+        ya = a - pb * B
+        p2r = qr[pb]
+        p2i = qi[pb]
+        pc = np.int64(0)
+        for k in range(hp):
+            s = sk[k]
+            ar = np.int64(p2r[k, ya])
+            br = np.int64(p2r[k, ya + 1])
+            if k == 0 or k == hp - 1:
+                ai = np.int64(0)
+                bi = np.int64(0)
+            else:
+                ai = np.int64(p2i[k, ya])
+                bi = np.int64(p2i[k, ya + 1])
+            v1, o1 = fit(shift_round(ar - bi, s, rnd), w, True, ovf)
+            v2, o2 = fit(shift_round(ai + br, s, rnd), w, True, ovf)
+            vr[k] = v1
+            vi[k] = v2
+            pc += np.int64(o1) + np.int64(o2)
+            if 0 < k < hp - 1:
+                v3, o3 = fit(shift_round(ar + bi, s, rnd), w, True, ovf)
+                v4, o4 = fit(shift_round(br - ai, s, rnd), w, True, ovf)
+                vr[n - k] = v3
+                vi[n - k] = v4
+                pc += np.int64(o3) + np.int64(o4)
+        pcounts[j] = pc
+        cnt, tot = frame_fast(vr, vi, zr, zi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w, rnd,
+                              ovf, shifts[j])
+        counts[j] = cnt
+        totals[j] = tot
+        if a < nout:
+            outr[a] = zr
+        if a + 1 < nout:
+            outr[a + 1] = zi
