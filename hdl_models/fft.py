@@ -238,7 +238,7 @@ SAMPLES_PER_THREAD = 1 << 16
 
 
 def align_args(sa: np.ndarray, rnd: int):
-    """(sa, ca, ma) of fft2d_kernels._rnd_var for the right shifts ``sa`` >= 0 under rounding ``rnd``."""
+    """(sa, ca, ma) of fft2d_kernels.rnd_var for the right shifts ``sa`` >= 0 under rounding ``rnd``."""
     sa = np.ascontiguousarray(sa, dtype=np.int64)
     if rnd == int(Rounding.HALF_EVEN):
         pos = sa > 0

@@ -47,6 +47,7 @@ from fixedpoint import Format, Overflow, Rounding
 from fixedpoint.errors import ConfigError, WorkbenchError
 from fixedpoint.settings import RECORD_IF_SET
 
+from .contracts.common import check_bool
 from .units.params import RsqrtAlgorithm
 
 #: Point sizes of the core (the LogiCORE FFT offers 8 .. 65536; 4096 bounds the model's memory).
@@ -355,6 +356,14 @@ class FFTMatchConfig:
     vector_template_size : int
         Template side T at which ``visinav vectors emit fft_match`` runs (default 16, with the map
         side ``fft.vector_size``); the manifest records the configuration as used.
+    real_fft : bool
+        The real-signal FFT datapath (:mod:`hdl_models.fft_real`): the map and the template
+        through two real rows per complex frame and the N/2 + 1 bins a real image's spectrum does
+        not repeat, the cross power on that half plane, and its inverse packing two rows per
+        frame, run for the M - T + 1 rows the score reads: 1539 instead of 3200 frames of the
+        core per match at M = 1024, T = 128 (stored map spectrum). Its own bits (the split's and
+        the pack's roundings, block exponents over other frames); default False, the full-plane
+        complex design. Recorded in manifests only when set.
     """
 
     template_size: int = 128
@@ -369,6 +378,7 @@ class FFTMatchConfig:
     rounding: Rounding = Rounding.HALF_EVEN
     exclusion_radius: int = 8
     vector_template_size: int = 16
+    real_fft: bool = field(default=False, metadata=RECORD_IF_SET)
 
     def __post_init__(self):
         _coerce_enum(self, "rounding", Rounding)
@@ -403,6 +413,7 @@ class FFTMatchConfig:
         if not 0 <= self.exclusion_radius <= M:
             raise ConfigError(f"fft_match.exclusion_radius must be in 0..{M}, got {self.exclusion_radius}")
         self._check_newton_fields()
+        check_bool("fft_match", "real_fft", self.real_fft)
         w2 = self.fft.output_format(2).word
         if 2 * w2 + 1 > 63:
             raise ConfigError(f"fft_match: the cross power of two {w2}-bit spectra needs {2 * w2 + 1} bits; at most 63 "

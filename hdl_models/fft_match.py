@@ -81,6 +81,7 @@ from .fft import SAMPLES_PER_THREAD, FFTResult, fft2, fft2_core
 from .contracts.fft_match import (FFTError, FFTMatchConfig, FFTMatchResult, MapSpectrum, check_cfg, check_images,
                                   check_map, check_template, map_digest, match_inputs)
 from .fft_config import FFTConfig
+from .fft_real import irfft2, rfft2
 from .units.box_sums import box_sums_block
 from .units.params import RsqrtAlgorithm
 from .units.rsqrt import rsqrt, rsqrt_digits_block
@@ -147,7 +148,7 @@ def _map_spectrum(I: np.ndarray, cfg: FFTMatchConfig) -> MapSpectrum:
     mean = (int(I.sum()) + M * M // 2) >> (2 * cfg.fft.stages)
     Ic = I - mean
     x = _to_fft_input(Ic, cfg.fft, cfg.rounding)
-    spec = fft2(x, np.zeros_like(x), cfg.fft)
+    spec = rfft2(x, cfg.fft) if cfg.real_fft else fft2(x, np.zeros_like(x), cfg.fft)
     K = M - t + 1
     S = np.empty((K, K), np.int64)
     Q = np.empty((K, K), np.int64)
@@ -204,33 +205,41 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     # (and the FFT is handed the template's t rows of the frame: the zero rows below it are
     # transformed as zero rows, without being stored)
     narrow = not trace and fc.output_format(2).word <= 32
+    odt = np.int32 if narrow else np.int64
     rows = None if trace else t
-    frame = np.zeros((M if trace else t, M), np.int64)
+    frame = np.zeros((M if trace and not cfg.real_fft else t, M), np.int64)
     with threads_for(t * t, SAMPLES_PER_THREAD):  # (waking threads for a template costs more than it saves)
         frame[:t, :t] = _to_fft_input(Tm - mu_t, fc, cfg.rounding)
-    ft = fft2_core(frame, np.zeros_like(frame), fc, out_dtype=np.int32 if narrow else np.int64, raw=True, rows=rows)
+    if cfg.real_fft:  # (the template's t rows: the frames below it are zero frames)
+        ft = rfft2(frame, fc, out_dtype=odt)
+    else:
+        ft = fft2_core(frame, np.zeros_like(frame), fc, out_dtype=odt, raw=True, rows=rows)
     y_t, e_t = (int(v) for v in _rsqrt_scalar(a_t, cfg))
 
-    # 7. cross power, block normalized into the FFT's input word
+    # 7. cross power, block normalized into the FFT's input word (on the half plane with real_fft)
+    nr = ft.re.shape[0]  # rows of the plane: M, or the M/2 + 1 bins of the half plane
     spec = (ft.re.reshape(-1), ft.im.reshape(-1), ms.re.reshape(-1), ms.im.reshape(-1))
-    orm = np.empty(M, np.int64)  # one entry per row
-    parallel.run(MK.cross_or_block, M, *spec, M, orm, work=M * M, per_thread=SAMPLES_PER_THREAD)
+    orm = np.empty(nr, np.int64)  # one entry per row
+    parallel.run(MK.cross_or_block, nr, *spec, M, orm, work=nr * M, per_thread=SAMPLES_PER_THREAD)
     s_p = MK.cross_shift(int(np.bitwise_or.reduce(orm)), w)
     pdt = np.int32 if not trace and w <= 32 else np.int64
-    pr = np.empty(M * M, pdt)
-    pi = np.empty(M * M, pdt)
-    cnt = np.empty(M, np.int64)
-    parallel.run(MK.normalize_block, M, *spec, s_p, w, int(cfg.rounding), M, pr, pi, cnt, work=M * M,
+    pr = np.empty(nr * M, pdt)
+    pi = np.empty(nr * M, pdt)
+    cnt = np.empty(nr, np.int64)
+    parallel.run(MK.normalize_block, nr, *spec, s_p, w, int(cfg.rounding), M, pr, pi, cnt, work=nr * M,
                  per_thread=SAMPLES_PER_THREAD)
     ov_p = int(cnt.sum())
     # 8. inverse FFT
-    pr = pr.reshape(M, M)
-    pi = pi.reshape(M, M)
-    corr = fft2_core(pr, pi, fc, inverse=True, real_only=not trace, raw=True)
+    pr = pr.reshape(nr, M)
+    pi = pi.reshape(nr, M)
+    K = M - t + 1
+    if cfg.real_fft:  # only the rows the score reads
+        corr = irfft2(pr, pi, fc, rows=K)
+    else:
+        corr = fft2_core(pr, pi, fc, inverse=True, real_only=not trace, raw=True)
     # 9. exponent of the correlation in integer units
     a = 9 - w
     E = _g(corr, fc) + s_p + _g(ft, fc) + (fc.input.frac - ms.fmt.frac + ms.exponent) + 2 * a - 2 * fc.stages
-    K = M - t + 1
     cfmt = corr_format(cfg)
     c_int = np.empty((K if trace else 1, K), np.int64)  # (one scratch row each unless traced)
     b = np.empty((K if trace else 1, K), np.int64)

@@ -223,7 +223,7 @@ def _irfft2(xr: np.ndarray, xi: np.ndarray, cfg: FFTConfig, rows: int, out_dtype
     raw = scratch.take((rows, n), np.int64)
     c2, cp, t2 = np.zeros(nj, np.int64), np.zeros(nj, np.int64), np.zeros(nj, np.int64)
     s2 = np.zeros((nj, m), np.int64)
-    parallel.run(KR.pack_rows_block, nj, qr, qi, raw, np.ascontiguousarray(1 + e_a - ea, dtype=np.int64),
+    parallel.run(KR.pack_rows_block, nj, qr, qi, raw, *align_args(1 + e_a - ea, rnd),
                  storage_proto(cfg.scaling, cfg.transpose_width, m), m, *tab, np.asarray(cfg.column_schedule(), np.int64),
                  cfg.transpose_width, rnd, ovf, c2, cp, t2, s2, work=rows * n, per_thread=SAMPLES_PER_THREAD)
     scratch.give_back(qr, qi)

@@ -5,7 +5,8 @@ real rows into one complex frame and the split of its spectrum (forward), the pa
 Hermitian rows into one complex frame (inverse), and the memories between the passes. The
 transpose memories are panels of B columns as in :mod:`hdl_models.fft2d_kernels` (a panel is one
 contiguous block a pass reads a column of; no access walks memory at a 2**k stride). Rounding
-points are ``shift_round`` / ``fit`` of :mod:`fixedpoint.kernels` exactly.
+points are ``shift_round`` (as ``fft2d_kernels.rnd_var``, the core's two rounding modes) and
+``fit`` of :mod:`fixedpoint.kernels` exactly.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from fixedpoint.kernels import fit, shift_round
+from fixedpoint.kernels import HALF_EVEN, fit
 
 from .fft2d_kernels import rnd_var
 from .fft_kernels import frame_fast
@@ -26,11 +27,12 @@ def _frames(n):
 
 
 @njit(cache=True, inline="always")
-def _into(s, k, wt, rnd, ovf):
-    """s into the wt-bit memory word: rho(s, k) fitted (k > 0, counted) or s << -k (exact)."""
+def _split(s, k, c, mk):
+    """A split sum into the memory's scale: rho(s, k) for k > 0 (``c, mk`` of rnd_var), else the
+    exact s << -k; fitted by the caller."""
     if k <= 0:
-        return np.int64(s) << -k, False
-    return fit(shift_round(s, k, rnd), wt, True, ovf)
+        return s << -k
+    return rnd_var(s, k, c, mk)
 
 
 @njit(cache=True, nogil=True)
@@ -40,7 +42,7 @@ def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, 
     ``x.shape[0]`` are zero: ``zero`` is one such row), transformed; its spectrum Z split into the
     two rows' half spectra, S_a = Z[k] + conj Z[-k] and S_b = -i (Z[k] - conj Z[-k]) for
     k = 0..N/2 (exact: twice X_2j[k], X_2j+1[k]), each written into the wt-bit transpose memory
-    by :func:`_into` with ``k_t`` = 1 - d. ``pr, pi`` [N/2/B + 1, N, B]: element (r, k) at
+    rounded right by ``k_t`` = 1 - d bits (an exact left shift when k_t <= 0) and fitted. ``pr, pi`` [N/2/B + 1, N, B]: element (r, k) at
     [k // B, r, k mod B]. ``counts, tcounts, totals`` [N/2] and ``shifts`` [N/2, m] per frame
     (counts -1: the input left its register)."""
     n = x.shape[1]
@@ -48,6 +50,10 @@ def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, 
     h = n // 2
     B = pr.shape[2]
     zr, zi, tr, ti = _frames(n)
+    sar, sai, sbr, sbi = _frames(h + 1)
+    # the split's rounding: rnd_var's constants for the one shift k_t (HALF_EVEN, k_t > 0: ties to even)
+    ct = (np.int64(1) << (k_t - 1)) - 1 if k_t > 0 and rnd == HALF_EVEN else np.int64(0)
+    mt = np.int64(1) if k_t > 0 and rnd == HALF_EVEN else np.int64(0)
     for j in range(lo, hi):
         a = 2 * j
         tc = np.int64(0)
@@ -73,19 +79,22 @@ def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, 
         if cnt < 0:
             tcounts[j] = 0
             continue
+        # the split into the rows' buffers (bin 0 pairs with itself: k' = 0), then their range
         for k in range(h + 1):
             q = (n - k) & (n - 1)  # -k mod N
+            sar[k] = _split(zr[k] + zr[q], k_t, ct, mt)
+            sai[k] = _split(zi[k] - zi[q], k_t, ct, mt)
+            sbr[k] = _split(zi[k] + zi[q], k_t, ct, mt)
+            sbi[k] = _split(zr[q] - zr[k], k_t, ct, mt)
+        if k_t > 0:  # (a left shift keeps every value in range)
+            tc = _fit_frame(sar, sai, wt, ovf) + _fit_frame(sbr, sbi, wt, ovf)
+        for k in range(h + 1):
             cb = k // B
             cc = k - cb * B
-            v1, o1 = _into(zr[k] + zr[q], k_t, wt, rnd, ovf)
-            v2, o2 = _into(zi[k] - zi[q], k_t, wt, rnd, ovf)
-            v3, o3 = _into(zi[k] + zi[q], k_t, wt, rnd, ovf)
-            v4, o4 = _into(zr[q] - zr[k], k_t, wt, rnd, ovf)
-            pr[cb, a, cc] = v1
-            pi[cb, a, cc] = v2
-            pr[cb, a + 1, cc] = v3
-            pi[cb, a + 1, cc] = v4
-            tc += np.int64(o1) + np.int64(o2) + np.int64(o3) + np.int64(o4)
+            pr[cb, a, cc] = sar[k]
+            pi[cb, a, cc] = sai[k]
+            pr[cb, a + 1, cc] = sbr[k]
+            pi[cb, a + 1, cc] = sbi[k]
         tcounts[j] = tc
 
 
@@ -142,71 +151,91 @@ def spectrum_rows_block(lo, hi, xr, xi, qr, qi, proto, m, zs, rev, cwr, cwi, twr
     n = xr.shape[1]
     B = qr.shape[2]
     gr, gi, tr, ti = _frames(n)
+    cd = (np.int64(1) << (-d - 1)) - 1 if d < 0 and rnd == HALF_EVEN else np.int64(0)
+    md = np.int64(1) if d < 0 and rnd == HALF_EVEN else np.int64(0)
     for k in range(lo, hi):
         cnt, tot = frame_fast(xr[k], xi[k], gr, gi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch,
                               w, rnd, ovf, shifts[k])
         counts[k] = cnt
         totals[k] = tot
         tc = np.int64(0)
-        if cnt >= 0:
+        if cnt < 0:
+            tcounts[k] = 0
+            continue
+        if d < 0:  # rounded into the memory word, fitted and counted
             for y in range(n):
-                yb = y // B
-                v1, o1 = _into(gr[y], -d, wt, rnd, ovf)
-                v2, o2 = _into(gi[y], -d, wt, rnd, ovf)
-                qr[yb, k, y - yb * B] = v1
-                qi[yb, k, y - yb * B] = v2
-                tc += np.int64(o1) + np.int64(o2)
+                gr[y] = rnd_var(gr[y], -d, cd, md)
+                gi[y] = rnd_var(gi[y], -d, cd, md)
+            tc = _fit_frame(gr, gi, wt, ovf)
+        for yb in range(n // B):
+            q2r = qr[yb, k]
+            q2i = qi[yb, k]
+            for yy in range(B):
+                q2r[yy] = gr[yb * B + yy] << max(d, 0)
+                q2i[yy] = gi[yb * B + yy] << max(d, 0)
         tcounts[k] = tc
 
 
+@njit(cache=True, inline="always")
+def _fit_frame(vr, vi, w, ovf):
+    """Every value of the frame fitted into w bits; returns the count of values that were not (one
+    range test of the whole frame first: values out of range are rare)."""
+    lo = -(np.int64(1) << (w - 1))
+    hi = (np.int64(1) << (w - 1)) - 1
+    mx = np.int64(0)
+    mn = np.int64(0)
+    for q in range(vr.size):
+        mx = max(mx, max(vr[q], vi[q]))
+        mn = min(mn, min(vr[q], vi[q]))
+    if lo <= mn and mx <= hi:
+        return np.int64(0)
+    c = np.int64(0)
+    for q in range(vr.size):
+        a, o1 = fit(vr[q], w, True, ovf)
+        b, o2 = fit(vi[q], w, True, ovf)
+        vr[q] = a
+        vi[q] = b
+        c += np.int64(o1) + np.int64(o2)
+    return c
+
+
 @njit(cache=True, nogil=True)
-def pack_rows_block(lo, hi, qr, qi, outr, sk, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w, rnd, ovf,
-                    counts, pcounts, totals, shifts):
+def pack_rows_block(lo, hi, qr, qi, outr, sk, ck, mk, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w,
+                    rnd, ovf, counts, pcounts, totals, shifts):
     """Inverse pass B, output frames j = lo..hi-1 (rows a = 2j, b = 2j + 1): V[q] = (G_a + i G_b)
     at bin q, from the half rows by Hermitian symmetry (the imaginary parts of bins 0 and N/2
     dropped, as a real signal has none), each component one exact sum rounded right by
-    sk[k] = 1 + E_A - e_k and fitted into w bits (counted in ``pcounts``); inverse-transformed,
-    its real part row a and its imaginary part row b of ``outr`` (int64, raw; a row at or
-    beyond ``outr.shape[0]`` is not written)."""
+    sk[k] = 1 + E_A - e_k (``ck, mk`` of ``fft2d_kernels.rnd_var``) and fitted into w bits (counted
+    in ``pcounts``); inverse-transformed, its real part row a and its imaginary part row b of
+    ``outr`` (int64, raw; a row at or beyond ``outr.shape[0]`` is not written)."""
     hp = qr.shape[1]
     n = 2 * (hp - 1)
     B = qr.shape[2]
     nout = outr.shape[0]
-    vr = np.empty(n, np.int64)
-    vi = np.empty(n, np.int64)
-    zr = np.empty(n, np.int64)
-    zi = np.empty(n, np.int64)
-    tr = np.empty(n, np.int64)
-    ti = np.empty(n, np.int64)
+    vr, vi, zr, zi = _frames(n)
+    tr, ti, _, _ = _frames(n)
     for j in range(lo, hi):
         a = 2 * j
         pb = a // B
         ya = a - pb * B
         p2r = qr[pb]
         p2i = qi[pb]
-        pc = np.int64(0)
-        for k in range(hp):
+        for k in (0, hp - 1):  # the real bins
+            vr[k] = rnd_var(np.int64(p2r[k, ya]), sk[k], ck[k], mk[k])
+            vi[k] = rnd_var(np.int64(p2r[k, ya + 1]), sk[k], ck[k], mk[k])
+        for k in range(1, hp - 1):
             s = sk[k]
+            c = ck[k]
+            mm = mk[k]
             ar = np.int64(p2r[k, ya])
             br = np.int64(p2r[k, ya + 1])
-            if k == 0 or k == hp - 1:
-                ai = np.int64(0)
-                bi = np.int64(0)
-            else:
-                ai = np.int64(p2i[k, ya])
-                bi = np.int64(p2i[k, ya + 1])
-            v1, o1 = fit(shift_round(ar - bi, s, rnd), w, True, ovf)
-            v2, o2 = fit(shift_round(ai + br, s, rnd), w, True, ovf)
-            vr[k] = v1
-            vi[k] = v2
-            pc += np.int64(o1) + np.int64(o2)
-            if 0 < k < hp - 1:
-                v3, o3 = fit(shift_round(ar + bi, s, rnd), w, True, ovf)
-                v4, o4 = fit(shift_round(br - ai, s, rnd), w, True, ovf)
-                vr[n - k] = v3
-                vi[n - k] = v4
-                pc += np.int64(o3) + np.int64(o4)
-        pcounts[j] = pc
+            ai = np.int64(p2i[k, ya])
+            bi = np.int64(p2i[k, ya + 1])
+            vr[k] = rnd_var(ar - bi, s, c, mm)
+            vi[k] = rnd_var(ai + br, s, c, mm)
+            vr[n - k] = rnd_var(ar + bi, s, c, mm)
+            vi[n - k] = rnd_var(br - ai, s, c, mm)
+        pcounts[j] = _fit_frame(vr, vi, w, ovf)
         cnt, tot = frame_fast(vr, vi, zr, zi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w, rnd,
                               ovf, shifts[j])
         counts[j] = cnt
