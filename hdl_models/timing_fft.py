@@ -59,6 +59,11 @@ FFT map matcher, one match (:func:`fft_match_timing`)
 -----------------------------------------------------
 With M = ``fft_match.fft.size``, T = ``template_size``, K = M - T + 1:
 
+With ``real_fft`` (:mod:`hdl_models.fft_real`) the passes run on packed row pairs (T/2 of the
+template, M/2 of the map; the split buffers one frame: + M clocks), the M/2 + 1 bins of the half
+plane, and the pairs of the K rows the score reads (the pack buffers one frame: + M), and the
+spectra hold M (M/2 + 1) words.
+
 1. template forward 2-D FFT: a row pass over its T non-zero rows (``fft_skip_zero_rows``) or
    all M, then M columns; the cross power's OR-reduction (the block normalizer s_P) is computed
    on the column pass's output with F_I read beside it, and F_T stored;
@@ -379,22 +384,34 @@ def fft_match_timing(cfg: FFTMatchConfig, plat: PlatformConfig, *, external: boo
     dev = plat.spec
     core = core_timing(fc, plat, arch, block="fft_match")
     per = M // P
-    trows = math.ceil(T / P) if plat.fft_skip_zero_rows else per
     wt, w2 = w["transpose"], w["spectrum"]
     d, br = plat.dsp_pipeline, plat.bram_read_latency
     cmul_lat = d + 2  # product, post-add, normalizer shift
     score_lat = br + 2 * d + 5  # read; n C and b' p' products; subtract, requant, round, rule, compare
     lanes = Kp * Kp
+    # frames per core of each pass: the full-plane design's M rows and M columns, or (real_fft)
+    # packed row pairs, the M/2 + 1 bins, and the pairs of the K rows the score reads
+    real = cfg.real_fft
+    t_rows = math.ceil(T / 2) if real else T
+    trows = math.ceil(t_rows / P) if plat.fft_skip_zero_rows else (math.ceil(per / 2) if real else per)
+    bins = math.ceil((M // 2 + 1) / P) if real else per
+    out_rows = math.ceil(math.ceil(Kp / 2) / P) if real else per
+    split = M if real else 0  # the split / the pack reads bins k and M - k: one frame buffered
+    kind = " (row pairs)" if real else ""
     passes = [
-        Pass("template FFT, row pass", core.frames(trows),
-             f"({trows} - 1) x {core.frame_cycles} + {core.transform_cycles}"
-             + (f" (T = {T} non-zero rows)" if plat.fft_skip_zero_rows else ""), 2 * wt),
-        Pass("template FFT, column pass + cross-power max", core.frames(per) + cmul_lat,
-             f"({per} - 1) x {core.frame_cycles} + {core.transform_cycles} + {cmul_lat}", 2 * wt + 4 * w2),
-        Pass("inverse FFT, row pass (cross power in)", core.frames(per) + cmul_lat,
-             f"({per} - 1) x {core.frame_cycles} + {core.transform_cycles} + {cmul_lat}", 4 * w2 + 2 * wt),
-        Pass("inverse FFT, column pass", core.frames(per),
-             f"({per} - 1) x {core.frame_cycles} + {core.transform_cycles}", 2 * wt + w2),
+        Pass("template FFT, row pass" + kind, core.frames(trows) + split,
+             f"({trows} - 1) x {core.frame_cycles} + {core.transform_cycles}" + (f" + {split}" if real else "")
+             + (f" ({t_rows} non-zero {'row pairs' if real else 'rows'})" if plat.fft_skip_zero_rows else ""),
+             2 * wt),
+        Pass("template FFT, column pass + cross-power max" + (" (M/2 + 1 bins)" if real else ""),
+             core.frames(bins) + cmul_lat,
+             f"({bins} - 1) x {core.frame_cycles} + {core.transform_cycles} + {cmul_lat}", 2 * wt + 4 * w2),
+        Pass("inverse FFT, row pass (cross power in)", core.frames(bins) + cmul_lat,
+             f"({bins} - 1) x {core.frame_cycles} + {core.transform_cycles} + {cmul_lat}", 4 * w2 + 2 * wt),
+        Pass("inverse FFT, column pass" + (" (pairs of the K rows read, packed)" if real else ""),
+             core.frames(out_rows) + split,
+             f"({out_rows} - 1) x {core.frame_cycles} + {core.transform_cycles}" + (f" + {split}" if real else ""),
+             2 * wt + w2),
         Pass("score + peak", math.ceil(lanes / P) + score_lat, f"ceil(K^2 / P) + {score_lat}, K = M - T + 1 = {Kp}",
              w2 + w["box_sum"] + w["rsqrt_y"] + w["rsqrt_e"] + w["score"]),
         Pass("second peak (exclusion radius)", math.ceil(lanes / P) + br, f"ceil(K^2 / P) + {br}", w["score"]),
@@ -411,10 +428,11 @@ def fft_match_timing(cfg: FFTMatchConfig, plat: PlatformConfig, *, external: boo
     res.products(b, "score: y_T y_I", P, w["rsqrt_y"] + 1, w["rsqrt_y"] + 1, dev.dsp_a, dev.dsp_b)
     res.products(b, "score: b' p'", P, w["bprime"], w["rsqrt_y"] + 1, dev.dsp_a, dev.dsp_b)
     mem = dict(lutram_max_depth=lut, external=external)
+    plane = M * (M // 2 + 1) if real else M * M  # words of a spectrum: the half plane with real_fft
     res.memory(b, f"transpose memory, reused for the correlation ({P} bank{'s' if P > 1 else ''})", M * M // P,
                2 * wt, copies=P, **mem)
-    res.memory(b, "template spectrum F_T", M * M // P, 2 * w2, copies=P, **mem)
-    res.memory(b, "stored map spectrum F_I", M * M // P, 2 * w2, copies=P, **mem)
+    res.memory(b, "template spectrum F_T", plane // P, 2 * w2, copies=P, **mem)
+    res.memory(b, "stored map spectrum F_I", plane // P, 2 * w2, copies=P, **mem)
     res.memory(b, "stored map box sums S", lanes, w["box_sum"], **mem)
     res.memory(b, "stored map rsqrt (y, e)", lanes, w["rsqrt_y"] + w["rsqrt_e"], **mem)
     res.memory(b, "score surface (second-peak pass)", lanes, w["score"], **mem)
@@ -441,10 +459,15 @@ def map_spectrum_timing(cfg: FFTMatchConfig, plat: PlatformConfig, *, external: 
     per = M // P
     Pbits = cfg.rsqrt_mantissa_bits // 2 + cfg.rsqrt_bits - 1
     rs_lat = 3 * Pbits + plat.dsp_pipeline  # divider (2P bits) and square root (P bits), one bit per stage
+    real = cfg.real_fft  # row pairs and the split (one frame buffered), then the M/2 + 1 bins
+    rows, split = (math.ceil(per / 2), M) if real else (per, 0)
+    bins = math.ceil((M // 2 + 1) / P) if real else per
     passes = [
-        Pass("map FFT, row pass (+ integral images)", core.frames(per),
-             f"({per} - 1) x {core.frame_cycles} + {core.transform_cycles}", 8 + 2 * fc.transpose_width),
-        Pass("map FFT, column pass", core.frames(per), f"({per} - 1) x {core.frame_cycles} + {core.transform_cycles}",
+        Pass("map FFT, row pass (+ integral images)" + (" (row pairs)" if real else ""), core.frames(rows) + split,
+             f"({rows} - 1) x {core.frame_cycles} + {core.transform_cycles}" + (f" + {split}" if real else ""),
+             8 + 2 * fc.transpose_width),
+        Pass("map FFT, column pass" + (" (M/2 + 1 bins)" if real else ""), core.frames(bins),
+             f"({bins} - 1) x {core.frame_cycles} + {core.transform_cycles}",
              2 * fc.transpose_width + 2 * w["spectrum"]),
         Pass("box energy + rsqrt", math.ceil(Kp * Kp / P) + rs_lat, f"ceil(K^2 / P) + {rs_lat}",
              w["box_sum"] + w["box_sq"] + w["box_sum"] + w["rsqrt_y"] + w["rsqrt_e"]),

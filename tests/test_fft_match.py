@@ -262,11 +262,13 @@ def test_match_study_over_fft_configurations():
     ({"scaling": "unscaled", "input": Format(12, 11), "transpose_width": 16}, "TRUNCATE"),
     ({"input": Format(12, 11), "transpose_width": 14, "twiddle_width": 12}, "HALF_UP"),
 ])
-def test_matcher_fast_path_equals_the_traced_datapath(fft_kw, rounding):
+@pytest.mark.parametrize("real_fft", [False, True])
+def test_matcher_fast_path_equals_the_traced_datapath(fft_kw, rounding, real_fft):
     """The matcher's fast path (the template's rows only into the FFT, narrow words, no kept
     intermediates, peaks from per-row maxima) gives every bit the traced datapath gives: surface,
-    offset, peak, second and status; on a map with a flat patch and on a periodic map (ties)."""
-    cfg = FFTMatchConfig(template_size=24, fft=FFTConfig(size=128, **fft_kw), rounding=rounding)
+    offset, peak, second and status; on a map with a flat patch and on a periodic map (ties);
+    in the full-plane design and in the real-signal one."""
+    cfg = FFTMatchConfig(template_size=24, fft=FFTConfig(size=128, **fft_kw), rounding=rounding, real_fft=real_fft)
     cases = [c[:2] for c in match_cases(cfg, 2, seed=5)]
     tp, mp = cases[0]
     flat = mp.copy()
@@ -302,3 +304,39 @@ def test_peaks_from_row_maxima_equal_the_contract_rule():
         assert got[:3] == want[:3] and got[4] == want[4], (k, shape, radius)
         if want[4]:
             assert got[3] == want[3]
+
+
+def test_real_fft_design_matches_like_the_full_plane_one(small_cfg):
+    """fft_match.real_fft (two real rows per FFT frame, the half spectrum, the inverse on the rows
+    the score reads): on the 240 textured cases of the full design's test, >= 99 % OpenCV's peak,
+    no overflow, the peak value as close to OpenCV's; its surface differs from the full design's
+    by FFT rounding only (a few LSBs of the score), and a spectrum of one design is refused by
+    the other."""
+    import dataclasses
+
+    real = dataclasses.replace(small_cfg, real_fft=True)
+    out = match_study(real, cases=240, seed=11)
+    assert out["agree_cv2_rate"] >= 0.99 and out["overflows"] == 0
+    assert out["peak_value_error_max"] < 0.02
+    tp, mp, truth, _ = match_cases(small_cfg, 1, seed=3)[0]
+    ref = cv2.matchTemplate(mp.astype(np.float32), tp.astype(np.float32), cv2.TM_CCOEFF_NORMED)
+    a, b = fft_match(tp, mp, small_cfg), fft_match(tp, mp, real)
+    assert a.offset == b.offset == tuple(truth)
+    assert np.abs(b.score_float - ref).max() < 0.02 and np.sqrt(np.mean((b.score_float - ref) ** 2)) < 2e-3
+    assert 0 < np.abs(a.score - b.score).max() < 2 ** (small_cfg.score.frac - 6)
+    spec = map_spectrum(mp, real)
+    assert spec.re.shape == (small_cfg.map_size // 2 + 1, small_cfg.map_size)
+    assert fft_match(tp, None, real, spec).offset == b.offset
+    with pytest.raises(FFTError, match="different fft_match configuration"):
+        fft_match(tp, None, small_cfg, spec)
+
+
+def test_real_fft_is_recorded_only_when_set():
+    from fixedpoint.errors import ConfigError
+    from fixedpoint.settings import from_dict, to_dict
+
+    assert "real_fft" not in to_dict(FFTMatchConfig())
+    assert to_dict(FFTMatchConfig(real_fft=True))["real_fft"] is True
+    assert from_dict(FFTMatchConfig, {"real_fft": True}, "fft_match").real_fft is True
+    with pytest.raises(ConfigError, match="fft_match.real_fft must be true or false, got 'yes'"):
+        FFTMatchConfig(real_fft="yes")

@@ -85,6 +85,21 @@ def test_fft_match_set_roundtrip(tmp_path):
     assert main(["vectors", "check", str(out)]) == 0
 
 
+def test_real_fft_set_holds_the_half_plane_and_checks(tmp_path):
+    """A design with fft_match.real_fft: the spectra and the cross power are the half plane
+    [N, M/2 + 1, M], the correlation the K rows read, and the set re-checks bit for bit."""
+    (tmp_path / "d.toml").write_text("[fft_match]\nreal_fft = true\n")
+    out = tmp_path / "r"
+    assert main(["vectors", "emit", "fft_match", "--cases", "3", "--seed", "3", "--config", str(tmp_path / "d.toml"),
+                 "--out", str(out)]) == 0
+    vs = read_vector_set(out)
+    assert vs.manifest["config"]["real_fft"] is True
+    for port in ("map_re", "template_im", "cross_re"):
+        assert vs.data[port].shape == (3, 33, 64)
+    assert vs.data["corr_fft_re"].shape == (3, 49, 64) and vs.data["score"].shape == (3, 49, 49)
+    assert check_vector_set(out).ok
+
+
 def test_design_file_and_user_inputs(tmp_path):
     cfg = tmp_path / "d.toml"
     cfg.write_text('[fft]\nscaling = "scaled"\nschedule = [1, 1, 0, 1, 1]\nsize = 32\nvector_size = 32\n'

@@ -94,6 +94,29 @@ def test_fft_match_passes_follow_the_closed_forms():
     assert full.passes[0].cycles == (N - 1) * N + c.transform_cycles
 
 
+def test_real_fft_match_runs_half_the_frames():
+    """fft_match.real_fft: T/2 row pairs (+ the split's frame buffer), N/2 + 1 bins forward and
+    inverse, the pairs of the K rows read (+ the pack's frame buffer); the spectra memories hold
+    the half plane; the score passes do not change."""
+    fm = FFTMatchConfig(real_fft=True)
+    t = fft_match_timing(fm, PLAT, external=True)
+    full = fft_match_timing(FFTMatchConfig(), PLAT, external=True)
+    N, T = 1024, 128
+    c = core_timing(fm.fft, PLAT)
+    K = N - T + 1
+    lat = PLAT.dsp_pipeline + 2
+    cyc = [p.cycles for p in t.passes]
+    assert cyc[0] == (T // 2 - 1) * N + c.transform_cycles + N
+    assert cyc[1] == cyc[2] == (N // 2 + 1 - 1) * N + c.transform_cycles + lat
+    assert cyc[3] == (math.ceil(K / 2) - 1) * N + c.transform_cycles + N
+    assert cyc[4:] == [p.cycles for p in full.passes[4:]]
+    assert 0.6 < t.cycles / full.cycles < 0.7
+
+    def spectrum_bits(e):  # (external memory: the bits of the stored spectra)
+        return sum(i.ext_bits for i in e.resources.items if "spectrum" in i.what)
+    assert spectrum_bits(t) * 1024 == spectrum_bits(full) * 513 > 0
+
+
 # -- the frame budget ------------------------------------------------------------------------
 def test_default_design_frame_budget_is_the_sum_of_its_parts():
     d = FrontendConfig()

@@ -25,6 +25,10 @@ peak, second       out  [N]          ``fft_match.score``: the peak, and the best
 overflow           out  [N]          u32.0, overflows of all blocks in the case
 =================  ===  ===========  ==================================================================
 
+With ``fft_match.real_fft`` the spectra and the cross power are the half plane, bin-major
+([N, M/2 + 1, M], element [k, r] bin (r, k); :mod:`hdl_models.fft_real`), and ``corr_fft_re`` holds
+the K rows the score reads ([N, K, M]).
+
 Random cases: M x M crops of real images that ship with scikit-image (moon, camera, brick,
 gravel), with the template cut from the map, given a gain, an offset and noise; every fourth case
 pastes a flat patch into the map (its windows score 0) and every fifth takes the template from
