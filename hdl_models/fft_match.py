@@ -116,6 +116,8 @@ def box_var_format(cfg: FFTMatchConfig) -> Format:
 def _to_fft_input(x9: np.ndarray, fft_cfg: FFTConfig, rounding) -> np.ndarray:
     """s9.0 samples MSB-aligned into the FFT's input word: s9.0 -> s{w}.{w-9} (the same values)."""
     w = fft_cfg.input.word
+    if w >= 9:  # the exact left shift requantize gives (|x| <= 255 fits s9.0 and so s{w}.{w-9})
+        return np.left_shift(x9, w - 9, dtype=np.int64)
     return requantize(x9, _S9, Format(w, w - 9), rounding, Overflow.SATURATE)
 
 

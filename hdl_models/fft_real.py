@@ -135,7 +135,7 @@ def _rfft2(x: np.ndarray, cfg: FFTConfig, out_dtype) -> FFTResult:
     nj = n // 2
     c1, ct, t1 = np.zeros(nj, np.int64), np.zeros(nj, np.int64), np.zeros(nj, np.int64)
     s1 = np.zeros((nj, m), np.int64)
-    parallel.run(KR.split_rows_block, nj, x, np.zeros(n, x.dtype), mr, mi, storage_proto(cfg.scaling, cfg.input.word, m),
+    parallel.run(KR.split_rows_block, nj // min(KR.GF, nj), x, np.zeros(n, x.dtype), mr, mi, storage_proto(cfg.scaling, cfg.input.word, m),
                  m, *tab, np.asarray(cfg.row_schedule(), np.int64), cfg.input.word, rnd, ovf, 1 - d,
                  cfg.transpose_width, c1, ct, t1, s1, work=work, per_thread=SAMPLES_PER_THREAD)
     if c1.size and int(c1.min()) < 0:

@@ -35,67 +35,79 @@ def _split(s, k, c, mk):
     return rnd_var(s, k, c, mk)
 
 
+#: Frames the forward row pass splits before it writes them to the panels: their 2 GF rows of a
+#: panel are consecutive lines (runs of whole lines, not single lines 64 KB apart).
+GF = 8
+
+
 @njit(cache=True, nogil=True)
 def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w, rnd,
                      ovf, k_t, wt, counts, tcounts, totals, shifts):
-    """Forward row pass, frames j = lo..hi-1: z = x[2j] + i x[2j+1] (rows at or beyond
-    ``x.shape[0]`` are zero: ``zero`` is one such row), transformed; its spectrum Z split into the
-    two rows' half spectra, S_a = Z[k] + conj Z[-k] and S_b = -i (Z[k] - conj Z[-k]) for
-    k = 0..N/2 (exact: twice X_2j[k], X_2j+1[k]), each written into the wt-bit transpose memory
-    rounded right by ``k_t`` = 1 - d bits (an exact left shift when k_t <= 0) and fitted. ``pr, pi`` [N/2/B + 1, N, B]: element (r, k) at
-    [k // B, r, k mod B]. ``counts, tcounts, totals`` [N/2] and ``shifts`` [N/2, m] per frame
-    (counts -1: the input left its register)."""
+    """Forward row pass, the groups q = lo..hi-1 of g = min(GF, N/2) frames (frames qg..qg+g-1);
+    frame j: z = x[2j] + i x[2j+1] (rows at or beyond ``x.shape[0]`` are zero: ``zero`` is one
+    such row), transformed; its spectrum Z split into the two rows' half spectra,
+    S_a = Z[k] + conj Z[-k] and S_b = -i (Z[k] - conj Z[-k]) for k = 0..N/2 (exact: twice X_2j[k],
+    X_2j+1[k]), each written into the wt-bit transpose memory rounded right by ``k_t`` = 1 - d
+    bits (an exact left shift when k_t <= 0) and fitted. ``pr, pi`` [N/2/B + 1, N, B]: element
+    (r, k) at [k // B, r, k mod B]. ``counts, tcounts, totals`` [N/2] and ``shifts`` [N/2, m] per
+    frame (counts -1: the input left its register)."""
     n = x.shape[1]
     nx = x.shape[0]
     h = n // 2
+    nb = pr.shape[0]
     B = pr.shape[2]
+    gs = min(GF, h)
     zr, zi, tr, ti = _frames(n)
-    sar, sai, sbr, sbi = _frames(h + 1)
+    br = np.zeros((2 * gs, nb * B), np.int64)  # the group's split rows, padded to whole panels
+    bi = np.zeros((2 * gs, nb * B), np.int64)
     # the split's rounding: rnd_var's constants for the one shift k_t (HALF_EVEN, k_t > 0: ties to even)
     ct = (np.int64(1) << (k_t - 1)) - 1 if k_t > 0 and rnd == HALF_EVEN else np.int64(0)
     mt = np.int64(1) if k_t > 0 and rnd == HALF_EVEN else np.int64(0)
-    for j in range(lo, hi):
-        a = 2 * j
-        tc = np.int64(0)
-        if a >= nx:  # both rows zero: a zero frame (zeros, no shift) without the transform
-            for k in range(h + 1):
-                cb = k // B
-                cc = k - cb * B
-                pr[cb, a, cc] = 0
-                pi[cb, a, cc] = 0
-                pr[cb, a + 1, cc] = 0
-                pi[cb, a + 1, cc] = 0
-            for s in range(m):
-                shifts[j, s] = 0
+    for q in range(lo, hi):
+        for g in range(gs):
+            j = q * gs + g
+            a = 2 * j
+            sar = br[2 * g]
+            sai = bi[2 * g]
+            sbr = br[2 * g + 1]
+            sbi = bi[2 * g + 1]
             counts[j] = 0
             totals[j] = 0
             tcounts[j] = 0
-            continue
-        si = x[a + 1] if a + 1 < nx else zero
-        cnt, tot = frame_fast(x[a], si, zr, zi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch, w,
-                              rnd, ovf, shifts[j])
-        counts[j] = cnt
-        totals[j] = tot
-        if cnt < 0:
-            tcounts[j] = 0
-            continue
-        # the split into the rows' buffers (bin 0 pairs with itself: k' = 0), then their range
-        for k in range(h + 1):
-            q = (n - k) & (n - 1)  # -k mod N
-            sar[k] = _split(zr[k] + zr[q], k_t, ct, mt)
-            sai[k] = _split(zi[k] - zi[q], k_t, ct, mt)
-            sbr[k] = _split(zi[k] + zi[q], k_t, ct, mt)
-            sbi[k] = _split(zr[q] - zr[k], k_t, ct, mt)
-        if k_t > 0:  # (a left shift keeps every value in range)
-            tc = _fit_frame(sar, sai, wt, ovf) + _fit_frame(sbr, sbi, wt, ovf)
-        for k in range(h + 1):
-            cb = k // B
-            cc = k - cb * B
-            pr[cb, a, cc] = sar[k]
-            pi[cb, a, cc] = sai[k]
-            pr[cb, a + 1, cc] = sbr[k]
-            pi[cb, a + 1, cc] = sbi[k]
-        tcounts[j] = tc
+            if a >= nx:  # both rows zero: a zero frame (zeros, no shift) without the transform
+                for k in range(h + 1):
+                    sar[k] = 0
+                    sai[k] = 0
+                    sbr[k] = 0
+                    sbi[k] = 0
+                for s in range(m):
+                    shifts[j, s] = 0
+                continue
+            si = x[a + 1] if a + 1 < nx else zero
+            cnt, tot = frame_fast(x[a], si, zr, zi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch,
+                                  w, rnd, ovf, shifts[j])
+            counts[j] = cnt
+            totals[j] = tot
+            if cnt < 0:
+                continue
+            # the split (bin 0 pairs with itself: k' = 0), then the range of the two rows
+            for k in range(h + 1):
+                kk = (n - k) & (n - 1)  # -k mod N
+                sar[k] = _split(zr[k] + zr[kk], k_t, ct, mt)
+                sai[k] = _split(zi[k] - zi[kk], k_t, ct, mt)
+                sbr[k] = _split(zi[k] + zi[kk], k_t, ct, mt)
+                sbi[k] = _split(zr[kk] - zr[k], k_t, ct, mt)
+            if k_t > 0:  # (a left shift keeps every value in range)
+                tcounts[j] = _fit_frame(sar[:h + 1], sai[:h + 1], wt, ovf) + _fit_frame(sbr[:h + 1], sbi[:h + 1], wt,
+                                                                                        ovf)
+        r0 = 2 * q * gs
+        for cb in range(nb):
+            for g in range(2 * gs):
+                dr = pr[cb, r0 + g]
+                di = pi[cb, r0 + g]
+                for cc in range(B):
+                    dr[cc] = br[g, cb * B + cc]
+                    di[cc] = bi[g, cb * B + cc]
 
 
 @njit(cache=True, nogil=True)
