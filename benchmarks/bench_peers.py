@@ -14,6 +14,9 @@ to 1024 x 1024 (bicubic; ``frontend.fft_stats.match_cases``), the map of every r
   image only), against ``cv2.warpPerspective(INTER_LINEAR | WARP_INVERSE_MAP)``. Target <= 2x.
 - the LVS-class frame, the three back to back (fft_match with the stored spectrum), timed as one,
   against the OpenCV frame (the three OpenCV calls). Target <= 1.0x.
+- the same fft_match rows and frame in the real-signal FFT design (``fft_match.real_fft``: two
+  real rows per FFT frame, the half spectrum, the inverse on the rows the score reads; its own
+  bits, not the default design's), against the same peers and targets.
 
 Every figure is the best of several rounds in which ours and its peer are called in turn (the two
 cores are shared; load drifts hit both alike). ``--quick``: a 256 x 256 map, 64 x 64 template,
@@ -74,6 +77,8 @@ def _cases(quick: bool):
     t, w = _ncc_inputs(mp, n, 21, 100)
     ncfg, wcfg = NCCConfig(), WarpConfig()
     spec = fm.map_spectrum(mp, cfg)
+    rcfg = dataclasses.replace(cfg, real_fft=True)
+    rspec = fm.map_spectrum(mp, rcfg)
     inv = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
 
     def cv_match():
@@ -95,6 +100,10 @@ def _cases(quick: bool):
         "warp": (ours_warp, cv_warp),
         "frame": (lambda: (fm.fft_match(tp, mp, cfg, spec), ncc(t, w, ncfg), ours_warp()),
                   lambda: (cv_match(), cv_ncc(), cv_warp())),
+        "stored_real": (lambda: fm.fft_match(tp, mp, rcfg, rspec), cv_match),
+        "computed_real": (lambda: fm.fft_match(tp, mp, rcfg), cv_match),
+        "frame_real": (lambda: (fm.fft_match(tp, mp, rcfg, rspec), ncc(t, w, ncfg), ours_warp()),
+                       lambda: (cv_match(), cv_ncc(), cv_warp())),
     }
     labels = {
         "stored": (f"fft_match {T}x{T} in {M}x{M}, map spectrum stored", "cv2.matchTemplate TM_CCOEFF_NORMED",
@@ -104,6 +113,12 @@ def _cases(quick: bool):
         "ncc": (f"ncc {n} x 21x21 in 100x100", f"cv2.matchTemplate TM_CCOEFF_NORMED x {n}", 1.0),
         "warp": (f"warp {M}x{M} PROJECTIVE", "cv2.warpPerspective INTER_LINEAR", 2.0),
         "frame": ("LVS-class frame (fft_match stored + ncc + warp)", "OpenCV frame (the three OpenCV calls)", 1.0),
+        "stored_real": (f"fft_match real_fft {T}x{T} in {M}x{M}, map spectrum stored",
+                        "cv2.matchTemplate TM_CCOEFF_NORMED", 1.0),
+        "computed_real": (f"fft_match real_fft {T}x{T} in {M}x{M}, map spectrum computed",
+                          "cv2.matchTemplate TM_CCOEFF_NORMED", 2.0),
+        "frame_real": ("LVS-class frame, real_fft (fft_match stored + ncc + warp)",
+                       "OpenCV frame (the three OpenCV calls)", 1.0),
     }
     for ours, peer in cases.values():  # compile, warm up, fill the scratch memories
         ours()
