@@ -9,6 +9,8 @@ gives one line and exit code 1 (set ``VISINAV_DEBUG=1`` to see the traceback).
 from __future__ import annotations
 
 import argparse
+import atexit
+import gc
 import importlib
 import os
 import pkgutil
@@ -73,8 +75,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_EXIT_FREEZE = []
+
+
+def _own_process() -> None:
+    """The process runs this one command and ends: keep the garbage collector off what lives
+    until then. What exists now (the modules, numba's and numpy's objects) is frozen, so no
+    collection walks it again; and at exit everything is frozen before the interpreter's last
+    full collection, which walked numba's typing registries for ~0.25 s of a 10 s landing after
+    the results were written (every file is written and closed before: nothing that matters
+    waits for that collection)."""
+    gc.freeze()
+    if not _EXIT_FREEZE:
+        _EXIT_FREEZE.append(True)
+        atexit.register(gc.freeze)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the console script; returns the process exit code."""
+    """Entry point of the console script; returns the process exit code.
+
+    ``argv`` None: the process's own command line (the console script), whose end is the
+    process's (:func:`_own_process`); a list: a call from a program that goes on (the tests)."""
+    own = argv is None
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         parser = build_parser()
@@ -82,6 +104,8 @@ def main(argv: list[str] | None = None) -> int:
         if not getattr(args, "_run", None):
             parser.print_help()
             return 2 if not argv else 0
+        if own:
+            _own_process()
         return int(args._run(args) or 0)
     except WorkbenchError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)

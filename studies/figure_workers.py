@@ -10,6 +10,7 @@ its figures are drawn in-process: the files are there either way.
 
 from __future__ import annotations
 
+import gc
 import os
 import pickle
 import subprocess
@@ -33,10 +34,18 @@ def _serve() -> None:
     fig.text(0.5, 0.5, "±3σ (m/s)")   # load the fonts and glyphs before the job arrives
     fig.canvas.draw()
     plt.close(fig)
+    # matplotlib's objects live until the process ends: out of the collector's way (a full
+    # collection walks them all; measured below), for the drawing and for the exit
+    gc.freeze()
     job = pickle.load(sys.stdin.buffer)
     out, tr, phases, image_alt, ml_counts, only = job
     paths = plots.write_descent_figures(out, tr, phases, image_alt, ml_counts, only=only)
     sys.stdout.write("\n".join(p.name for p in paths) + "\n")
+    sys.stdout.flush()
+    # the parent waits for this process to end (communicate()), and the interpreter's last
+    # collection over everything the figures left took ~0.1 s of it: the files are written
+    # (atomically, closed), so nothing is left for it to collect that matters
+    gc.freeze()
 
 
 class FigureWorkers:
