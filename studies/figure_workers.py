@@ -58,6 +58,7 @@ class FigureWorkers:
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
         env["MPLBACKEND"] = "Agg"
         self._procs = []
+        self._job = None
         try:
             for _ in _SHARES:
                 self._procs.append(subprocess.Popen(
@@ -67,22 +68,36 @@ class FigureWorkers:
             self.close()  # no processes: write() draws in-process
 
     def write(self, out, tr: dict, phases, image_alt, ml_counts) -> list[Path]:
-        """The figures of :func:`studies.plots.write_descent_figures`, in its order."""
+        """The figures of :func:`studies.plots.write_descent_figures`, in its order: :meth:`send`
+        then :meth:`collect`."""
+        self.send(out, tr, phases, image_alt, ml_counts)
+        return self.collect()
+
+    def send(self, out, tr: dict, phases, image_alt, ml_counts) -> None:
+        """Hand the workers their figures and return at once: the caller writes its other files
+        while they draw (:meth:`collect` waits for them)."""
         from studies.plots import figure_names
 
         out = Path(out)
         names = figure_names(tr, ml_counts)
-        left = set(names)
         jobs = []
         for proc, share in zip(self._procs, _SHARES):
-            only = sorted(share & left)
+            only = sorted(share & set(names))
             try:
-                # (communicate() below closes stdin; the worker reads one pickle, not to EOF)
+                # (communicate() in collect() closes stdin; the worker reads one pickle, not to EOF)
                 proc.stdin.write(pickle.dumps((str(out), tr, phases, image_alt, ml_counts, only)))
                 proc.stdin.flush()
             except OSError:
                 pass   # it died early: communicate() tells why, its share is drawn here
             jobs.append((proc, only))
+        self._job = (out, tr, phases, image_alt, ml_counts, names, jobs)
+
+    def collect(self) -> list[Path]:
+        """Wait for the figures of :meth:`send`; a worker's that failed are drawn here. Their paths,
+        in :func:`studies.plots.write_descent_figures`' order."""
+        out, tr, phases, image_alt, ml_counts, names, jobs = self._job
+        self._job = None
+        left = set(names)
         for proc, only in jobs:
             stdout, stderr = proc.communicate()
             done = set(stdout.decode(errors="replace").split()) if proc.returncode == 0 else set()

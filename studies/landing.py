@@ -130,15 +130,18 @@ def write_descent(out, scenario="paper", frontend="oracle", seed=0, config=None,
         run = run_descent(scenario, frontend, seed, cfg, image_frontend=image_frontend, progress=progress,
                           scenario_overrides=scenario_overrides)
         res = run["results"]
-        write_csv_atomic(out / "trajectory.csv", TRAJECTORY_COLUMNS, run["trajectory"])
         imgs = run["images"]
-        if imgs:
-            write_csv_atomic(out / "images.csv", IMAGE_COLUMNS, np.array([[i[c] for c in IMAGE_COLUMNS] for i in imgs]))
         if figures:
             tr = {c: run["trajectory"][:, i] for i, c in enumerate(TRAJECTORY_COLUMNS)}
             ml = [(i["alt"], i["ml_used"]) for i in imgs if i["ml_measured"] or i["ml_used"]]
+            if workers is not None:   # they draw while the tables below are written
+                workers.send(out, tr, res["phases"], [a for a, _ in ml], [n for _, n in ml])
+        write_csv_atomic(out / "trajectory.csv", TRAJECTORY_COLUMNS, run["trajectory"])
+        if imgs:
+            write_csv_atomic(out / "images.csv", IMAGE_COLUMNS, np.array([[i[c] for c in IMAGE_COLUMNS] for i in imgs]))
+        if figures:
             if workers is not None:
-                paths = workers.write(out, tr, res["phases"], [a for a, _ in ml], [n for _, n in ml])
+                paths = workers.collect()
             else:
                 from .plots import write_descent_figures  # matplotlib only when figures are written
 
