@@ -274,26 +274,21 @@ class NodeField:
     def _node_ne(self, nodes) -> np.ndarray:
         return np.asarray(nodes, float).reshape(-1, 2) * self.step
 
-    def _update_nodes(self, needed: set, center, radius) -> None:
+    def _update_nodes(self, needed: set, center, radius, shared: dict | None = None) -> None:
+        """Retire the nodes the footprint has left and add those ``needed``; ``shared``: see :meth:`rows`."""
         ekf = self.ekf
-        # retire nodes the footprint has left (beyond its radius + node_margin_L; marginalize: exact)
-        if self.nodes:
-            ne = self._node_ne(self.nodes)
-            keep = np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]) <= radius + self.margin_L * self.L
-            keep |= np.array([n in needed for n in self.nodes])
-            if not keep.all():
-                ekf.shrink_consider(self.name, keep)
-                self.nodes = [n for n, k in zip(self.nodes, keep) if k]
-        new = sorted(needed.difference(self.nodes))
+        geo = self._geometry(needed, center, radius, shared)
+        if geo["keep"] is not None:
+            ekf.shrink_consider(self.name, geo["keep"])
+            self.nodes = list(geo["kept"])
+        new = geo["new"]
         if not new:
             return
         s2 = self.sigma ** 2
-        ne_new = self._node_ne(new)
-        C_nn = s2 * self._cov(ne_new, ne_new)
+        C_nn = s2 * geo["c_nn"]
         if self.nodes:
-            ne_old = self._node_ne(self.nodes)
-            C_no = s2 * self._cov(ne_new, ne_old)
-            C_oo = s2 * self._cov(ne_old, ne_old) + 1e-6 * s2 * np.eye(len(ne_old))
+            C_no = s2 * geo["c_no"]
+            C_oo = s2 * geo["c_oo"] + 1e-6 * s2 * np.eye(len(self.nodes))
             B = np.linalg.solve(C_oo, C_no.T).T
             P_cond = C_nn - B @ C_no.T
         else:
@@ -301,6 +296,38 @@ class NodeField:
             P_cond = C_nn
         ekf.extend_consider(self.name, B, P_cond + 1e-6 * s2 * np.eye(len(new)))
         self.nodes.extend(new)
+
+    def _geometry(self, needed: set, center, radius, shared: dict | None) -> dict:
+        """What :meth:`_update_nodes` computes from the nodes alone (not from σ): the nodes kept
+        (``keep`` None: all), the new ones and the unit-σ correlations among them. A field whose
+        nodes, grid and correlation model are those the ``shared`` dict was filled for takes the
+        values from it (the same inputs, the same values: the fields of one correlation model carry
+        the same nodes, updated with the same support one after the other)."""
+        model = (self.L, self._corr, self.step, self.margin_L)
+        if shared is not None and shared.get("model") == model and shared.get("before") == self.nodes:
+            return shared
+        keep, kept = None, self.nodes
+        # retire nodes the footprint has left (beyond its radius + node_margin_L; marginalize: exact)
+        if self.nodes:
+            ne = self._node_ne(self.nodes)
+            k = np.hypot(ne[:, 0] - center[0], ne[:, 1] - center[1]) <= radius + self.margin_L * self.L
+            k |= np.array([n in needed for n in self.nodes])
+            if not k.all():
+                keep, kept = k, [n for n, kk in zip(self.nodes, k) if kk]
+        new = sorted(needed.difference(kept))
+        geo = {"model": model, "before": list(self.nodes), "keep": keep, "kept": kept if keep is not None else None,
+               "new": new}
+        if new:
+            ne_new = self._node_ne(new)
+            geo["c_nn"] = self._cov(ne_new, ne_new)
+            if kept:
+                ne_old = self._node_ne(kept)
+                geo["c_no"] = self._cov(ne_new, ne_old)
+                geo["c_oo"] = self._cov(ne_old, ne_old)
+        if shared is not None:
+            shared.clear()
+            shared.update(geo)
+        return geo
 
     def support(self, ne):
         """The kriging support of landmarks at ground ``ne`` (K, 2): their 4 × 4 node cells
@@ -318,17 +345,25 @@ class NodeField:
         needed = set(map(tuple, cells.reshape(-1, 2)[first].tolist()))
         return cells, wts, resid, needed, center, radius
 
-    def rows(self, ne, direction, support=None):
+    def rows(self, ne, direction, support=None, shared: dict | None = None):
         """Landmarks at ground ``ne`` (K, 2) whose point moves by ``direction`` (K, 3) per unit of
         the field: (kriging-residual covariance (K, 3, 3), Jacobian (K, 3, d) over the nodes).
-        ``support``: :meth:`support` of ``ne``, when a field of the same ``L`` computed it."""
+        ``support``: :meth:`support` of ``ne``, when a field of the same ``L`` computed it;
+        ``shared``: a dict the fields of that support pass one after the other, in which the
+        first leaves what depends on the nodes only (their update's geometry, the support nodes'
+        columns) for the others, whose nodes are the same (:meth:`MapErrorModel.batch`)."""
         cells, wts, resid, needed, center, radius = support if support is not None else self.support(ne)
         resid = resid * self.sigma ** 2
-        self._update_nodes(needed, center, radius)
-        # each support node's column in the block: node keys sorted once, looked up vectorized
-        nodes = np.asarray(self.nodes, dtype=np.int64).reshape(-1, 2)
-        order = np.argsort(_node_key(nodes))
-        col = order[np.searchsorted(_node_key(nodes)[order], _node_key(cells))]  # (K, 16)
+        self._update_nodes(needed, center, radius, shared)
+        if shared is not None and shared.get("col_nodes") == self.nodes:
+            col = shared["col"]
+        else:
+            # each support node's column in the block: node keys sorted once, looked up vectorized
+            nodes = np.asarray(self.nodes, dtype=np.int64).reshape(-1, 2)
+            order = np.argsort(_node_key(nodes))
+            col = order[np.searchsorted(_node_key(nodes)[order], _node_key(cells))]  # (K, 16)
+            if shared is not None:
+                shared["col_nodes"], shared["col"] = list(self.nodes), col
         Jf = np.zeros((len(ne), 3, len(self.nodes)))
         # the 16 nodes of one landmark are distinct columns: one scatter, no accumulation
         Jf[np.arange(len(ne))[:, None], :, col] = wts[:, :, None] * direction[:, None, :]
@@ -418,11 +453,13 @@ class MapErrorModel:
         grad = mp.slope_ne(p_LinG) if self.rect else None
         blocks, jacs = ["map"], [J]
         supports = {}                                   # one kriging support per correlation model
+        shared = {}                                     # ... and what its fields' nodes share
         for field, kind in self.fields:
             key = (field.L, field._corr)                # what NodeField.support depends on
             if key not in supports:
                 supports[key] = field.support(ne)
-            c, Jf = field.rows(ne, self._directions(kind, ne, grad), supports[key])
+                shared[key] = {}
+            c, Jf = field.rows(ne, self._directions(kind, ne, grad), supports[key], shared[key])
             cov = cov + c
             blocks.append(field.name)
             jacs.append(Jf)

@@ -182,3 +182,40 @@ def test_fields_of_one_correlation_model_share_their_kriging_support():
     c2, J2 = other.rows(ne, d)
     assert np.array_equal(c1, c2) and np.array_equal(J1, J2)
     assert shared.nodes == other.nodes
+
+
+def test_fields_of_one_correlation_model_share_their_node_geometry():
+    """MapErrorModel.batch also passes one ``shared`` dict to the fields of a correlation model:
+    the first leaves its node update's geometry (kept nodes, new nodes, unit-σ correlations) and
+    the support nodes' columns there, the others take them. Two filters fed the same footprints,
+    one with the dict and one without, must carry the same covariance and Jacobians bit for bit,
+    also while nodes leave and join (a footprint sliding east), and a field whose nodes differ
+    from the dict's must not take it."""
+    import numpy as np
+
+    from sim.mapping import field_correlation
+    from studies.descend import NodeField
+    from tests.test_estimator_synth import SynthWorld, make_filter
+
+    def fields(ekf):
+        return [NodeField(ekf, n, s, 500.0, field_correlation) for n, s in (("a", 7.0), ("b", 2.0), ("c", 0.5))]
+
+    e1, e2 = make_filter(SynthWorld()), make_filter(SynthWorld())
+    f1, f2 = fields(e1), fields(e2)
+    rng = np.random.default_rng(7)
+    for x in np.arange(0.0, 3000.0, 300.0):
+        ne = np.column_stack([rng.uniform(-300, 300, 12), x + rng.uniform(-300, 300, 12)])
+        d = rng.standard_normal((12, 3))
+        sup = f1[0].support(ne)
+        shared = {}
+        for a, b in zip(f1, f2):
+            c1, J1 = a.rows(ne, d, sup, shared)
+            c2, J2 = b.rows(ne, d, sup)
+            assert np.array_equal(c1, c2) and np.array_equal(J1, J2)
+        assert np.array_equal(e1.P, e2.P)
+    # a field with other nodes than the dict was filled for computes its own
+    lone = NodeField(make_filter(SynthWorld()), "z", 1.0, 500.0, field_correlation)
+    ref = NodeField(make_filter(SynthWorld()), "z", 1.0, 500.0, field_correlation)
+    c1, J1 = lone.rows(ne, d, sup, shared)
+    c2, J2 = ref.rows(ne, d, sup)
+    assert np.array_equal(c1, c2) and np.array_equal(J1, J2) and lone.nodes == ref.nodes
