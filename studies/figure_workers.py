@@ -10,6 +10,7 @@ its figures are drawn in-process: the files are there either way.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import os
 import pickle
@@ -26,14 +27,18 @@ _SHARES = ({"fig5_velocity_error.png", "fig8_position_error_final300m.png", "fig
 
 def _serve() -> None:
     """The worker: import matplotlib now, then draw what the parent sends (one pickled job on
-    stdin: ``(out, tr, phases, image_alt, ml_counts, only)``) and print the names written."""
-    from studies import plots
+    stdin: ``(out, tr, phases, image_alt, ml_counts, only)``) and print the names written.
 
-    plt = plots.pyplot()
-    fig = plt.figure(figsize=(1, 1))
-    fig.text(0.5, 0.5, "±3σ (m/s)")   # load the fonts and glyphs before the job arrives
-    fig.canvas.draw()
-    plt.close(fig)
+    The workers import one after the other (:func:`_turn`): together they would take a core
+    from the landing, which is starting too, on a machine of two."""
+    with _turn():
+        from studies import plots
+
+        plt = plots.pyplot()
+        fig = plt.figure(figsize=(1, 1))
+        fig.text(0.5, 0.5, "±3σ (m/s)")   # load the fonts and glyphs before the job arrives
+        fig.canvas.draw()
+        plt.close(fig)
     # matplotlib's objects live until the process ends: out of the collector's way (a full
     # collection walks them all; measured below), for the drawing and for the exit
     gc.freeze()
@@ -46,6 +51,26 @@ def _serve() -> None:
     # collection over everything the figures left took ~0.1 s of it: the files are written
     # (atomically, closed), so nothing is left for it to collect that matters
     gc.freeze()
+
+
+@contextlib.contextmanager
+def _turn():
+    """Hold an advisory lock on this module's file (``flock``: the kernel drops it if the
+    process dies): the workers' imports take turns. ~0.7 CPU-s each, they are ready seconds
+    before a landing ends either way. Without ``fcntl`` (not POSIX) or the file: no turns."""
+    try:
+        import fcntl
+
+        fh = open(__file__, "rb")
+    except (ImportError, OSError):
+        yield
+        return
+    with fh:
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        except OSError:
+            pass
+        yield   # closing the file releases the lock
 
 
 class FigureWorkers:
