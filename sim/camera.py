@@ -32,6 +32,7 @@ Camera pose (the paper's eqs. 12-13): ``R_GtoC = R_BtoC C(q_GtoB)``,
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -119,6 +120,15 @@ def distortion_problem(fx: float, fy: float, cx: float, cy: float, width: int, h
         return "is not finite"
     if not any(d):
         return None
+    return _distortion_problem(float(fx), float(fy), float(cx), float(cy), int(width), int(height), d)
+
+
+@functools.lru_cache(maxsize=64)
+def _distortion_problem(fx: float, fy: float, cx: float, cy: float, width: int, height: int, d: tuple) -> str | None:
+    # :func:`distortion_problem` of a finite, non-zero lens, once per camera: a world's config is
+    # checked twice on load (its dataclass is built twice) and the calibrated camera once more.
+    # (Most of the ~0.4 s the first call took in a landing is numba's start-up at its first
+    # compiled call, undistort's, which the next compiled call would pay otherwise.)
     k1, k2, _, _, k3 = d
     corners = np.array([[(0.0 - cx) / fx, (0.0 - cy) / fy], [(width - 1.0 - cx) / fx, (0.0 - cy) / fy],
                         [(0.0 - cx) / fx, (height - 1.0 - cy) / fy],
