@@ -2,6 +2,9 @@
 
 * fixed 2-D FFT, 1024 x 1024, 16-bit data and twiddles (block floating point, HALF_EVEN) and the
   default design (18-bit), against ``numpy.fft.fft2`` of the same data (complex128);
+* the real-signal 2-D FFT of ``fft_match.real_fft`` (:mod:`hdl_models.fft_real`): ``rfft2`` of a real
+  1024 x 1024 frame against ``numpy.fft.rfft2``, and ``irfft2`` of its half plane against
+  ``numpy.fft.irfft2`` (float64);
 * fixed ``fft_match`` of a 128 x 128 template in a 1024 x 1024 map (default design), against the
   same match done with numpy float FFTs (``frontend.fft_match_ref``) and against
   ``cv2.matchTemplate(TM_CCOEFF_NORMED)``; also the per-template cost with a stored map spectrum (the
@@ -25,6 +28,7 @@ except ImportError:  # run as a script from benchmarks/
 from fixedpoint import Format
 from hdl_models.fft import FFTConfig, fft2
 from hdl_models.fft_config import FFTMatchConfig
+from hdl_models.fft_real import irfft2, rfft2
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -47,6 +51,22 @@ def run(quick: bool = False) -> list[dict]:
         ours, peer = best_of_turns([lambda: fft2(re, im, cfg), lambda: np.fft.fft2(x)], repeat)
         rows.append(row(f"fft2 {n}x{n} {label}", ours, "s", "numpy.fft.fft2 (complex128)", peer,
                         target="<= 1x numpy", note="bit-accurate, overflow/exponent reported"))
+    # the real-signal datapath (fft_match.real_fft) on a real frame, and back from its half plane
+    cfg = FFTConfig(size=n)
+    x, _ = gaussian_input(cfg, (n, n), rng)
+    half = rfft2(x, cfg)  # compile / warm up
+    xf = x * 2.0 ** -cfg.input.frac
+    ours, peer = best_of_turns([lambda: rfft2(x, cfg), lambda: np.fft.rfft2(xf)], repeat)
+    rows.append(row(f"rfft2 {n}x{n} default design (real input, half spectrum)", ours, "s",
+                    "numpy.fft.rfft2 (float64)", peer, target="<= 1x numpy",
+                    note="fft_real: two real rows per frame, N/2 + 1 bins"))
+    hr, hi = (np.clip(a, cfg.input.min_raw, cfg.input.max_raw) for a in (half.re, half.im))
+    irfft2(hr, hi, cfg)
+    hf = (hr + 1j * hi).T * 2.0 ** -cfg.input.frac
+    ours, peer = best_of_turns([lambda: irfft2(hr, hi, cfg), lambda: np.fft.irfft2(hf, s=(n, n))], repeat)
+    rows.append(row(f"irfft2 {n}x{n} default design (half spectrum to real rows)", ours, "s",
+                    "numpy.fft.irfft2 (float64)", peer, target="<= 1x numpy",
+                    note="fft_real: two Hermitian rows per frame"))
 
     cfg = FFTMatchConfig(template_size=t, fft=FFTConfig(size=n))
     tp, mp, truth, _ = match_cases(cfg, 1, seed=1, images=("moon",))[0]
