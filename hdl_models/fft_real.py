@@ -90,16 +90,26 @@ def _exponents(totals: np.ndarray, cfg: FFTConfig) -> np.ndarray:
     return totals if cfg.scaling == FFTScaling.BLOCK_FLOATING_POINT else np.zeros_like(totals)
 
 
-def _check_real(x, cfg: FFTConfig, name: str) -> np.ndarray:
-    x = np.asarray(x)
-    n = cfg.size
-    if x.dtype.kind not in "iu":
-        raise FFTError(f"rfft2 input {name} must hold raw integers in {cfg.input}, got dtype {x.dtype}")
-    if x.ndim != 2 or x.shape[1] != n or not 0 < x.shape[0] <= n:
-        raise FFTError(f"rfft2 input {name} shape {x.shape}: must be [R, N], 0 < R <= N = fft.size = {n}")
-    if x.dtype not in (np.int32, np.int64):
-        x = x.astype(np.int64)
-    return np.ascontiguousarray(x)
+def _check_raw(a, cfg: FFTConfig, where: str, shape_ok, shape: str) -> np.ndarray:
+    """``a`` as a C-contiguous int32/int64 array, or FFTError naming ``where`` unless it holds
+    integers and ``shape_ok(a.shape)`` (``shape``: what it must be, in the message)."""
+    a = np.asarray(a)
+    if a.dtype.kind not in "iu":
+        raise FFTError(f"{where} must hold raw integers in {cfg.input}, got dtype {a.dtype}")
+    if not shape_ok(a.shape):
+        raise FFTError(f"{where} shape {a.shape}: must be {shape}")
+    if a.dtype not in (np.int32, np.int64):  # (one kernel specialization per word type)
+        a = a.astype(np.int64)
+    return np.ascontiguousarray(a)
+
+
+def _check_out_dtype(out_dtype, cfg: FFTConfig):
+    """int64, or int32 when ``cfg.output_format(2)`` fits it; FFTError otherwise."""
+    dt = np.dtype(out_dtype)
+    if dt == np.int64 or (dt == np.int32 and cfg.output_format(2).word <= 32):
+        return dt
+    raise FFTError(f"out_dtype {dt} cannot hold the outputs ({cfg.output_format(2)}): use int64"
+                   + (" or int32" if cfg.output_format(2).word <= 32 else ""))
 
 
 def rfft2(x, cfg: FFTConfig, *, out_dtype=np.int64) -> FFTResult:
@@ -114,6 +124,11 @@ def rfft2(x, cfg: FFTConfig, *, out_dtype=np.int64) -> FFTResult:
     out_dtype : int32 or int64
         Storage of the outputs (int32 only when ``cfg.output_format(2)`` fits it; the same bits).
 
+    Raises
+    ------
+    FFTError: a non-integer input, a wrong shape, a value outside ``cfg.input``, an out_dtype
+    that cannot hold the outputs.
+
     Returns
     -------
     FFTResult: ``re, im`` [N/2 + 1, N] with re[k, r] + j im[k, r] ~= X[r, k] 2**(exponent - frac)
@@ -121,8 +136,11 @@ def rfft2(x, cfg: FFTConfig, *, out_dtype=np.int64) -> FFTResult:
     [N/2] (per packed row pair), ``col_exponent`` [N/2 + 1]; ``status["overflow"]`` per block.
     """
     cfg = check_cfg(cfg)
-    x = _check_real(x, cfg, "x")
-    with threads_for(cfg.size ** 2 // 2, SAMPLES_PER_THREAD):
+    n = cfg.size
+    x = _check_raw(x, cfg, "rfft2 input x", lambda s: len(s) == 2 and s[1] == n and 0 < s[0] <= n,
+                   f"[R, N], 0 < R <= N = fft.size = {n}")
+    out_dtype = _check_out_dtype(out_dtype, cfg)
+    with threads_for(n ** 2 // 2, SAMPLES_PER_THREAD):
         return _rfft2(x, cfg, out_dtype)
 
 
@@ -135,9 +153,10 @@ def _rfft2(x: np.ndarray, cfg: FFTConfig, out_dtype) -> FFTResult:
     nj = n // 2
     c1, ct, t1 = np.zeros(nj, np.int64), np.zeros(nj, np.int64), np.zeros(nj, np.int64)
     s1 = np.zeros((nj, m), np.int64)
-    parallel.run(KR.split_rows_block, nj // min(KR.GF, nj), x, np.zeros(n, x.dtype), mr, mi, storage_proto(cfg.scaling, cfg.input.word, m),
-                 m, *tab, np.asarray(cfg.row_schedule(), np.int64), cfg.input.word, rnd, ovf, 1 - d,
-                 cfg.transpose_width, c1, ct, t1, s1, work=work, per_thread=SAMPLES_PER_THREAD)
+    parallel.run(KR.split_rows_block, nj // min(KR.GF, nj), x, np.zeros(n, x.dtype), mr, mi,
+                 storage_proto(cfg.scaling, cfg.input.word, m), m, *tab, np.asarray(cfg.row_schedule(), np.int64),
+                 cfg.input.word, rnd, ovf, 1 - d, cfg.transpose_width, c1, ct, t1, s1, work=work,
+                 per_thread=SAMPLES_PER_THREAD)
     if c1.size and int(c1.min()) < 0:
         scratch.give_back(mr, mi)
         range_error(x, cfg, "x")
@@ -149,15 +168,14 @@ def _rfft2(x: np.ndarray, cfg: FFTConfig, out_dtype) -> FFTResult:
     c2, t2 = np.zeros(hp, np.int64), np.zeros(hp, np.int64)
     s2 = np.zeros((hp, m), np.int64)
     parallel.run(KR.half_cols_block, hp, mr, mi, yr, yi, *align_args(np.repeat(e1 - er, 2), rnd),
-                 storage_proto(cfg.scaling, cfg.transpose_width, m), m, *tab, np.asarray(cfg.column_schedule(), np.int64),
-                 cfg.transpose_width, rnd, ovf, c2, t2, s2, work=work, per_thread=SAMPLES_PER_THREAD)
+                 storage_proto(cfg.scaling, cfg.transpose_width, m), m, *tab,
+                 np.asarray(cfg.column_schedule(), np.int64), cfg.transpose_width, rnd, ovf, c2, t2, s2, work=work,
+                 per_thread=SAMPLES_PER_THREAD)
     scratch.give_back(mr, mi)
     ec = _exponents(t2, cfg)
     e2 = int(ec.max())
 
     # 5. every bin's column aligned to the frame's exponent
-    if np.dtype(out_dtype) != np.int64 and cfg.output_format(2).word > 32:
-        raise AssertionError("int32 outputs of a wider format")  # pragma: no cover
     outr, outi = np.empty((hp, n), out_dtype), np.empty((hp, n), out_dtype)
     parallel.run(KR.align_rows_block, hp, yr, yi, outr, outi, *align_args(e2 - ec, rnd), work=work,
                  per_thread=SAMPLES_PER_THREAD)
@@ -177,6 +195,8 @@ def irfft2(re, im, cfg: FFTConfig, rows: int | None = None, *, out_dtype=np.int6
     cfg : FFTConfig
     rows : int, optional
         Output rows 0..rows-1 only (default N): the frames of the other rows do not run.
+    out_dtype : int32 or int64
+        As :func:`rfft2`'s.
 
     Returns
     -------
@@ -189,13 +209,10 @@ def irfft2(re, im, cfg: FFTConfig, rows: int | None = None, *, out_dtype=np.int6
     rows = n if rows is None else rows
     if isinstance(rows, bool) or not isinstance(rows, (int, np.integer)) or not 0 < rows <= n:
         raise FFTError(f"irfft2 rows must be an integer in 1..{n}, got {rows!r}")
-    arrs = []
-    for name, a in (("re", re), ("im", im)):
-        a = np.asarray(a)
-        if a.dtype.kind not in "iu" or a.shape != (half_width(n), n):
-            raise FFTError(f"irfft2 input {name} must be raw integers [N/2 + 1, N] = [{half_width(n)}, {n}], "
-                           f"got {a.dtype} {a.shape}")
-        arrs.append(a)
+    hp = half_width(n)
+    arrs = [_check_raw(a, cfg, f"irfft2 input {name}", lambda s: s == (hp, n), f"[N/2 + 1, N] = [{hp}, {n}]")
+            for name, a in (("re", re), ("im", im))]
+    out_dtype = _check_out_dtype(out_dtype, cfg)
     with threads_for(n * n // 2, SAMPLES_PER_THREAD):
         return _irfft2(arrs[0], arrs[1], cfg, int(rows), out_dtype)
 
@@ -224,8 +241,9 @@ def _irfft2(xr: np.ndarray, xi: np.ndarray, cfg: FFTConfig, rows: int, out_dtype
     c2, cp, t2 = np.zeros(nj, np.int64), np.zeros(nj, np.int64), np.zeros(nj, np.int64)
     s2 = np.zeros((nj, m), np.int64)
     parallel.run(KR.pack_rows_block, nj, qr, qi, raw, *align_args(1 + e_a - ea, rnd),
-                 storage_proto(cfg.scaling, cfg.transpose_width, m), m, *tab, np.asarray(cfg.column_schedule(), np.int64),
-                 cfg.transpose_width, rnd, ovf, c2, cp, t2, s2, work=rows * n, per_thread=SAMPLES_PER_THREAD)
+                 storage_proto(cfg.scaling, cfg.transpose_width, m), m, *tab,
+                 np.asarray(cfg.column_schedule(), np.int64), cfg.transpose_width, rnd, ovf, c2, cp, t2, s2,
+                 work=rows * n, per_thread=SAMPLES_PER_THREAD)
     scratch.give_back(qr, qi)
     eb = _exponents(t2, cfg) + 1
     e_b = int(eb.max())

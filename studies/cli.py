@@ -75,9 +75,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_EXIT_FREEZE = []
-
-
 def _own_process() -> None:
     """The process runs this one command and ends: keep the garbage collector off what lives
     until then. What exists now (the modules, numba's and numpy's objects) is frozen, so no
@@ -86,9 +83,8 @@ def _own_process() -> None:
     the results were written (every file is written and closed before: nothing that matters
     waits for that collection)."""
     gc.freeze()
-    if not _EXIT_FREEZE:
-        _EXIT_FREEZE.append(True)
-        atexit.register(gc.freeze)
+    atexit.unregister(gc.freeze)  # (registered once, however often main() runs in a process)
+    atexit.register(gc.freeze)
 
 
 def main(argv: list[str] | None = None) -> int:

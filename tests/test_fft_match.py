@@ -310,7 +310,7 @@ def test_real_fft_design_matches_like_the_full_plane_one(small_cfg):
     """fft_match.real_fft (two real rows per FFT frame, the half spectrum, the inverse on the rows
     the score reads): on the 240 textured cases of the full design's test, >= 99 % OpenCV's peak,
     no overflow, the peak value as close to OpenCV's; its surface differs from the full design's
-    by FFT rounding only (a few LSBs of the score), and a spectrum of one design is refused by
+    by FFT rounding only (below 2**-6 of the score's unit: 256 LSB of s16.14), and a spectrum of one design is refused by
     the other."""
     import dataclasses
 

@@ -228,6 +228,27 @@ def test_bad_inputs_are_named():
         irfft2(np.full((9, 16), 1 << 20, np.int64), np.zeros((9, 16), np.int64), cfg)
 
 
+def test_storage_of_inputs_and_outputs_does_not_change_a_bit():
+    """int32 outputs where the format fits them, narrow and strided inputs: the same bits as int64
+    C-order; an out_dtype that cannot hold the outputs is refused, naming the format."""
+    cfg = make_cfg(16, scaling="BLOCK_FLOATING_POINT")
+    rng = np.random.default_rng(4)
+    x = rng.integers(-2000, 2000, (16, 16))
+    ref = rfft2(x, cfg)
+    for other in (rfft2(x.astype(np.int32), cfg, out_dtype=np.int32), rfft2(np.asfortranarray(x), cfg),
+                  rfft2(x.astype(np.int16), cfg)):
+        assert np.array_equal(other.re, ref.re) and np.array_equal(other.im, ref.im)
+    assert rfft2(x, cfg, out_dtype=np.int32).re.dtype == np.int32
+    back = irfft2(ref.re, ref.im, cfg)
+    assert np.array_equal(irfft2(ref.re.T.copy().T, ref.im.astype(np.int32), cfg, out_dtype=np.int32).re, back.re)
+    wide = make_cfg(16, scaling="UNSCALED", transpose_width=28)  # 33-bit outputs
+    assert wide.output_format(2).word > 32
+    with pytest.raises(FFTError, match="out_dtype int32 cannot hold the outputs"):
+        rfft2(x, wide, out_dtype=np.int32)
+    with pytest.raises(FFTError, match="out_dtype float64 cannot hold"):
+        irfft2(ref.re, ref.im, cfg, out_dtype=np.float64)
+
+
 def test_rounding_modes_differ():
     """The rounding field reaches the split and the pack (TRUNCATE and HALF_EVEN differ)."""
     rng = np.random.default_rng(3)
