@@ -22,7 +22,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
-from benchmarks.common import markdown_table  # noqa: E402
+from benchmarks.common import STEADY_ALLOCATOR, markdown_table  # noqa: E402
 
 BEGIN, END = "<!-- bench:begin -->", "<!-- bench:end -->"
 
@@ -63,7 +63,8 @@ def main(argv=None):
     out = HERE / "results"
     out.mkdir(exist_ok=True)
     meta = {"machine": platform.machine(), "cpus": os.cpu_count(), "python": platform.python_version(),
-            "quick": args.quick, "date": time.strftime("%Y-%m-%d"), "loadavg_start": load_start}
+            "quick": args.quick, "date": time.strftime("%Y-%m-%d"), "loadavg_start": load_start,
+            "steady_allocator": STEADY_ALLOCATOR}
     fd, tmp = tempfile.mkstemp(dir=out, suffix=".json")
     with os.fdopen(fd, "w") as fh:
         json.dump({"meta": meta, "rows": all_rows}, fh, indent=2, default=str)
@@ -86,7 +87,8 @@ def _update_readme(all_rows, names, meta):
                 else "")
         stamp = (f"_{meta['date']}, {meta['cpus']} cores, Python {meta['python']}"
                  f"{', quick sizes' if meta.get('quick') else ''}"
-                 f"{f'; 1-min load average {load:.2f} at the start' if load is not None else ''}{busy}_\n\n")
+                 f"{f'; 1-min load average {load:.2f} at the start' if load is not None else ''}{busy}"
+                 f"{'; glibc malloc thresholds fixed (benchmarks/common.py)' if meta.get('steady_allocator') else ''}_\n\n")
         readme.write_text(head + BEGIN + "\n" + stamp + table + "\n" + END + tail)
         print("README.md table updated")
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from hdl_models.contracts.fft_match import (FFTMatchConfig, FFTMatchResult, MapSpectrum, check_cfg, check_map,
-                                            map_digest, match_inputs, peaks)
+                                            window_copy, match_inputs, peaks)
 
 __all__ = ["map_spectrum", "fft_match"]
 
@@ -45,7 +45,7 @@ def _map_spectrum(I: np.ndarray, cfg: FFTMatchConfig) -> MapSpectrum:
     Q = _box(I * I, t)
     A = n * Q - S * S
     status = {"overflow": {}, "exponent": {}, "flat_windows": int(np.count_nonzero(A == 0))}
-    return MapSpectrum(F.real, F.imag, None, 0, mean, S, A, None, None, cfg, map_digest(I), status)
+    return MapSpectrum(F.real, F.imag, None, 0, mean, S, A, None, None, cfg, window_copy(I), status)
 
 
 def fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum: MapSpectrum | None = None, *,

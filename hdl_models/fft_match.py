@@ -79,7 +79,7 @@ from . import fft_match_kernels as MK
 from . import parallel
 from .fft import SAMPLES_PER_THREAD, FFTResult, fft2, fft2_core
 from .contracts.fft_match import (FFTError, FFTMatchConfig, FFTMatchResult, MapSpectrum, check_cfg, check_images,
-                                  check_map, check_template, map_digest, match_inputs)
+                                  check_map, check_template, window_copy, match_inputs)
 from .fft_config import FFTConfig
 from .fft_real import irfft2, rfft2
 from .units.box_sums import box_sums_block
@@ -161,7 +161,7 @@ def _map_spectrum(I: np.ndarray, cfg: FFTMatchConfig) -> MapSpectrum:
     y, e = _rsqrt_energies(A, cfg, M * M)
     status = {"overflow": {"map_fft": int(spec.overflow)}, "exponent": {"map": int(spec.exponent)},
               "flat_windows": int(flat.sum())}
-    return MapSpectrum(spec.re, spec.im, spec.fmt, int(spec.exponent), mean, S, A, y, e, cfg, map_digest(I), status)
+    return MapSpectrum(spec.re, spec.im, spec.fmt, int(spec.exponent), mean, S, A, y, e, cfg, window_copy(I), status)
 
 
 # -- the match -----------------------------------------------------------------------------------

@@ -74,6 +74,17 @@ def test_map_spectrum_is_reusable_and_checked(small_cfg):
     assert np.array_equal(a.score, b.score) and np.array_equal(a.score, c.score)
     with pytest.raises(FFTError, match="different map window"):
         fft_match(tp, mp2, small_cfg, ms)
+    # the map beside a stored spectrum is compared, not converted: any integer dtype of the same
+    # values is that map; one pixel off, or the caller's array changed afterwards, is another
+    d = fft_match(tp, mp.astype(np.int64), small_cfg, ms)
+    assert np.array_equal(d.score, a.score)
+    one_off = mp.copy()
+    one_off[7, 9] ^= 1
+    with pytest.raises(FFTError, match="different map window"):
+        fft_match(tp, one_off, small_cfg, ms)
+    assert not ms.map_u8.flags.writeable and not np.shares_memory(ms.map_u8, mp)
+    with pytest.raises(FFTError, match="values must lie in 0..255"):
+        fft_match(tp, mp.astype(np.int16) + 256, small_cfg, ms)
     other = FFTMatchConfig(template_size=64, fft=FFTConfig(size=256, rounding="TRUNCATE"))
     with pytest.raises(FFTError, match="different fft_match configuration"):
         fft_match(tp, mp, other, ms)

@@ -8,7 +8,6 @@ window), and pick the peak by the same rule (:func:`peaks`).
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,7 +19,7 @@ from .common import check_section, real_value
 from .images import check_grey_levels
 
 __all__ = ["FFTMatchConfig", "FFTError", "MapSpectrum", "FFTMatchResult", "check_cfg", "check_map",
-           "check_template", "check_images", "map_digest", "check_spectrum", "match_inputs", "peaks"]
+           "check_template", "check_images", "window_copy", "check_spectrum", "match_inputs", "peaks"]
 
 
 # -- results -------------------------------------------------------------------------------------
@@ -45,8 +44,10 @@ class MapSpectrum:
         Reciprocal square root of A_I (fixed only): 1/sqrt(A_I) ~= y 2**-(P + e/2); y = 0 flat.
     config : FFTMatchConfig
         The configuration it was computed under (a match refuses a spectrum of another one).
-    digest : str
-        sha256 of the map bytes, to refuse a spectrum of another map.
+    map_u8 : ndarray [M, M] uint8, read-only
+        The map window it was computed from (:func:`window_copy`): a match given both the map
+        and the spectrum refuses a spectrum of another map by comparing the two (1 byte a pixel,
+        a fraction of a millisecond - a hash of the map cost more than the rest of the check).
     status : dict
         Overflow counts and exponent of the map FFT.
     """
@@ -61,7 +62,7 @@ class MapSpectrum:
     rsqrt_y: np.ndarray | None
     rsqrt_e: np.ndarray | None
     config: FFTMatchConfig
-    digest: str
+    map_u8: np.ndarray
     status: dict = field(default_factory=dict)
 
 
@@ -128,9 +129,10 @@ def check_cfg(cfg) -> FFTMatchConfig:
     return check_section(cfg, FFTMatchConfig, FFTError, "an FFTMatchConfig", default=False)
 
 
-def check_map(map_u8, cfg: FFTMatchConfig) -> np.ndarray:
-    """The map window as int64 [M, M]; FFTError naming the problem otherwise."""
-    I = check_grey_levels(map_u8, "map", FFTError)
+def check_map(map_u8, cfg: FFTMatchConfig, as_int64: bool = True) -> np.ndarray:
+    """The map window as int64 [M, M] (``as_int64=False``: checked, as given); FFTError naming the
+    problem otherwise."""
+    I = check_grey_levels(map_u8, "map", FFTError, as_int64)
     M = cfg.map_size
     if I.shape != (M, M):
         raise FFTError(f"map window is {I.shape[0]} x {I.shape[1]}, the configuration's is {M} x {M} "
@@ -156,16 +158,19 @@ def check_template(template_u8, cfg: FFTMatchConfig, map_shape=None) -> np.ndarr
     return T
 
 
-def check_images(template_u8, map_u8, cfg: FFTMatchConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Both images checked (template against the map's actual shape first)."""
+def check_images(template_u8, map_u8, cfg: FFTMatchConfig, as_int64: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Both images checked (template against the map's actual shape first); the map as in
+    :func:`check_map`."""
     m = np.asarray(map_u8) if map_u8 is not None else None
     T = check_template(template_u8, cfg, m.shape if m is not None and m.ndim == 2 else None)
-    return T, check_map(map_u8, cfg)
+    return T, check_map(map_u8, cfg, as_int64)
 
 
-def map_digest(I: np.ndarray) -> str:
-    """sha256 of a map window's bytes (a stored spectrum names the map it was computed from)."""
-    return hashlib.sha256(I.astype(np.uint8).tobytes()).hexdigest()
+def window_copy(I: np.ndarray) -> np.ndarray:
+    """A read-only uint8 copy of a checked map window (what a stored spectrum keeps of its map)."""
+    c = np.array(I, dtype=np.uint8, order="C")
+    c.flags.writeable = False
+    return c
 
 
 def check_spectrum(spec, cfg: FFTMatchConfig, I: np.ndarray | None, fixed: bool) -> None:
@@ -178,7 +183,7 @@ def check_spectrum(spec, cfg: FFTMatchConfig, I: np.ndarray | None, fixed: bool)
     if (spec.fmt is not None) != fixed:
         raise FFTError("map_spectrum comes from the " + ("float reference" if spec.fmt is None else
                        "bit-accurate model") + "; compute it with the same implementation as the match")
-    if I is not None and map_digest(I) != spec.digest:
+    if I is not None and not np.array_equal(I, spec.map_u8):
         raise FFTError("map_spectrum was computed from a different map window than map_u8")
 
 
@@ -188,8 +193,8 @@ def match_inputs(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, compute
     given one must be)."""
     if map_u8 is None and map_spectrum is None:
         raise FFTError("fft_match needs map_u8, or a map_spectrum computed from it")
-    if map_u8 is not None:
-        Tm, I = check_images(template_u8, map_u8, cfg)
+    if map_u8 is not None:  # (beside a stored spectrum the map is only compared: not converted)
+        Tm, I = check_images(template_u8, map_u8, cfg, as_int64=map_spectrum is None)
     else:
         Tm, I = check_template(template_u8, cfg), None
     if map_spectrum is None:

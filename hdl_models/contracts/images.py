@@ -69,13 +69,14 @@ def stack_u8(images, what: str, error: type[Exception]) -> tuple[np.ndarray, boo
     return check_u8(a, what, error, ndims=(3,)), single
 
 
-def check_grey_levels(a, what: str, error: type[Exception]) -> np.ndarray:
-    """A 2-D array of integers 0..255 (any integer dtype but bool) as C-contiguous int64."""
+def check_grey_levels(a, what: str, error: type[Exception], as_int64: bool = True) -> np.ndarray:
+    """A 2-D array of integers 0..255 (any integer dtype but bool) as C-contiguous int64, or
+    (``as_int64=False``) checked and returned as given - for a caller that only compares it."""
     a = np.asarray(a)
     if a.dtype.kind not in "iu" or a.dtype == np.bool_:
         raise error(f"{what} must be an 8-bit image of integers 0..255, got dtype {a.dtype}")
     if a.ndim != 2:
         raise error(f"{what} must be a 2-D image, got shape {a.shape}")
-    if a.size and (int(a.min()) < 0 or int(a.max()) > 255):
+    if a.size and a.dtype != np.uint8 and (int(a.min()) < 0 or int(a.max()) > 255):  # (uint8: in range)
         raise error(f"{what} values must lie in 0..255, got {int(a.min())}..{int(a.max())}")
-    return np.ascontiguousarray(a, dtype=np.int64)
+    return np.ascontiguousarray(a, dtype=np.int64) if as_int64 else a
