@@ -167,7 +167,9 @@ def _rfft2(x: np.ndarray, cfg: FFTConfig, out_dtype) -> FFTResult:
     yr, yi = scratch.take((hp, n), np.int64), scratch.take((hp, n), np.int64)
     c2, t2 = np.zeros(hp, np.int64), np.zeros(hp, np.int64)
     s2 = np.zeros((hp, m), np.int64)
-    parallel.run(KR.half_cols_block, hp, mr, mi, yr, yi, *align_args(np.repeat(e1 - er, 2), rnd),
+    # the rows of the frames past x's rows are zeros, which the row pass did not write (in whole
+    # groups); an odd last row's partner is not: its split holds the frame's rounding residue
+    parallel.run(KR.half_cols_block, hp, mr, mi, x.shape[0] + (x.shape[0] & 1), yr, yi, *align_args(np.repeat(e1 - er, 2), rnd),
                  storage_proto(cfg.scaling, cfg.transpose_width, m), m, *tab,
                  np.asarray(cfg.column_schedule(), np.int64), cfg.transpose_width, rnd, ovf, c2, t2, s2, work=work,
                  per_thread=SAMPLES_PER_THREAD)

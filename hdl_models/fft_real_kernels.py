@@ -35,6 +35,16 @@ def _split(s, k, c, mk):
     return rnd_var(s, k, c, mk)
 
 
+@njit(cache=True, inline="always")
+def _zero_stats(j, counts, totals, tcounts, shifts):
+    """Frame j's statistics as a zero frame's: no overflow, no shift."""
+    counts[j] = 0
+    totals[j] = 0
+    tcounts[j] = 0
+    for s in range(shifts.shape[1]):
+        shifts[j, s] = 0
+
+
 #: Frames the forward row pass splits before it writes them to the panels: their 2 GF rows of a
 #: panel are consecutive lines (runs of whole lines, not single lines 64 KB apart).
 GF = 8
@@ -50,7 +60,9 @@ def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, 
     X_2j+1[k]), each written into the wt-bit transpose memory rounded right by ``k_t`` = 1 - d
     bits (an exact left shift when k_t <= 0) and fitted. ``pr, pi`` [N/2/B + 1, N, B]: element
     (r, k) at [k // B, r, k mod B]. ``counts, tcounts, totals`` [N/2] and ``shifts`` [N/2, m] per
-    frame (counts -1: the input left its register)."""
+    frame (counts -1: the input left its register). A group whose rows all lie at or beyond
+    ``x.shape[0]`` is not written to the panels: :func:`half_cols_block` reads those rows as the
+    zeros they are (``valid_rows``)."""
     n = x.shape[1]
     nx = x.shape[0]
     h = n // 2
@@ -64,6 +76,10 @@ def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, 
     ct = (np.int64(1) << (k_t - 1)) - 1 if k_t > 0 and rnd == HALF_EVEN else np.int64(0)
     mt = np.int64(1) if k_t > 0 and rnd == HALF_EVEN else np.int64(0)
     for q in range(lo, hi):
+        if 2 * q * gs >= nx:  # every frame of the group zero: its statistics only
+            for j in range(q * gs, (q + 1) * gs):
+                _zero_stats(j, counts, totals, tcounts, shifts)
+            continue
         for g in range(gs):
             j = q * gs + g
             a = 2 * j
@@ -71,17 +87,13 @@ def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, 
             sai = bi[2 * g]
             sbr = br[2 * g + 1]
             sbi = bi[2 * g + 1]
-            counts[j] = 0
-            totals[j] = 0
-            tcounts[j] = 0
+            _zero_stats(j, counts, totals, tcounts, shifts)
             if a >= nx:  # both rows zero: a zero frame (zeros, no shift) without the transform
                 for k in range(h + 1):
                     sar[k] = 0
                     sai[k] = 0
                     sbr[k] = 0
                     sbi[k] = 0
-                for s in range(m):
-                    shifts[j, s] = 0
                 continue
             si = x[a + 1] if a + 1 < nx else zero
             cnt, tot = frame_fast(x[a], si, zr, zi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch,
@@ -111,11 +123,13 @@ def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, 
 
 
 @njit(cache=True, nogil=True)
-def half_cols_block(lo, hi, pr, pi, outr, outi, sa, ca, ma, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode,
+def half_cols_block(lo, hi, pr, pi, nrows, outr, outi, sa, ca, ma, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode,
                     shift_sch, w, rnd, ovf, counts, totals, shifts):
     """Forward column pass, columns k = lo..hi-1 of the half plane: U[r] = P[r, k] rounded right
     by sa[r] (the read alignment; ``ca, ma`` of ``fft2d_kernels.rnd_var``), transformed into
-    ``outr[k], outi[k]`` (int64 [N/2 + 1, N], not yet aligned across columns)."""
+    ``outr[k], outi[k]`` (int64 [N/2 + 1, N], not yet aligned across columns). Rows at or beyond
+    ``nrows`` (the rows of the input's frames) are zero: read as zeros, not from the panels
+    (:func:`split_rows_block` does not write whole groups of them)."""
     n = pr.shape[1]
     B = pr.shape[2]
     sr, si, tr, ti = _frames(n)
@@ -124,9 +138,12 @@ def half_cols_block(lo, hi, pr, pi, outr, outi, sa, ca, ma, proto, m, zs, rev, c
         cc = k - cb * B
         p2r = pr[cb]
         p2i = pi[cb]
-        for r in range(n):
+        for r in range(nrows):
             sr[r] = rnd_var(np.int64(p2r[r, cc]), sa[r], ca[r], ma[r])
             si[r] = rnd_var(np.int64(p2i[r, cc]), sa[r], ca[r], ma[r])
+        for r in range(nrows, n):
+            sr[r] = 0
+            si[r] = 0
         cnt, tot = frame_fast(sr, si, outr[k], outi[k], tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode,
                               shift_sch, w, rnd, ovf, shifts[k])
         counts[k] = cnt

@@ -155,6 +155,9 @@ CONFIGS_1D = [
     dict(scaling="BLOCK_FLOATING_POINT"),
     dict(scaling="BLOCK_FLOATING_POINT", rounding="TRUNCATE", input="s8.7", twiddle_width=12),
     dict(scaling="BLOCK_FLOATING_POINT", input="s24.20", twiddle_width=18, twiddle_rounding="TRUNCATE"),
+    # registers beyond 32 bits (28 + 5 stages + 1): the kernels' 64-bit multiplier, not the 32-bit one
+    dict(scaling="UNSCALED", input="s28.26", twiddle_width=24),
+    dict(scaling="UNSCALED", input="s28.26", twiddle_width=24, rounding="TRUNCATE"),
 ]
 
 

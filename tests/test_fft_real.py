@@ -141,14 +141,31 @@ def test_rfft2_bit_exact(size, kw):
     cfg = make_cfg(size, **kw)
     rng = np.random.default_rng(size + 31)
     for kind, rows in (("full", size), ("gauss", size), ("small", size), ("template", 3), ("gauss", size - 1)):
-        x = _real_frame(rng, cfg, kind, rows)
-        res = rfft2(x, cfg)
-        out, exponent, counts, er, ec = oracle_rfft2(_padded(x, size).tolist(), cfg)
-        got = [list(zip(res.re[k].tolist(), res.im[k].tolist())) for k in range(half_width(size))]
-        assert got == out, f"{kind}, {rows} rows"
-        assert int(res.exponent) == exponent and res.status["overflow"] == counts
-        assert res.row_exponent.tolist() == er and res.col_exponent.tolist() == ec
-        assert res.fmt == cfg.output_format(2)
+        _assert_rfft2_is_the_oracles(_real_frame(rng, cfg, kind, rows), cfg, f"{kind}, {rows} rows")
+
+
+def _assert_rfft2_is_the_oracles(x, cfg, what):
+    size = cfg.size
+    res = rfft2(x, cfg)
+    out, exponent, counts, er, ec = oracle_rfft2(_padded(x, size).tolist(), cfg)
+    got = [list(zip(res.re[k].tolist(), res.im[k].tolist())) for k in range(half_width(size))]
+    assert got == out, what
+    assert int(res.exponent) == exponent and res.status["overflow"] == counts
+    assert res.row_exponent.tolist() == er and res.col_exponent.tolist() == ec
+    assert res.fmt == cfg.output_format(2)
+
+
+@pytest.mark.parametrize("kw", [CONFIGS_2D[0], CONFIGS_2D[5], CONFIGS_2D[6]],
+                         ids=lambda d: ",".join(f"{k}={v}" for k, v in d.items()))
+def test_rfft2_of_a_few_rows_skips_the_empty_groups_bit_exact(kw):
+    """At 64 points the row pass writes groups of 16 rows: a template of 3 or 20 rows leaves whole
+    groups unwritten, which the column pass reads as zeros - after a full frame has left its data
+    in the same scratch memories (a stale word read would show)."""
+    size = 64
+    cfg = make_cfg(size, **kw)
+    rng = np.random.default_rng(64)
+    for kind, rows in (("full", size), ("template", 3), ("full", size), ("gauss", 20), ("small", 17)):
+        _assert_rfft2_is_the_oracles(_real_frame(rng, cfg, kind, rows), cfg, f"{kind}, {rows} rows")
 
 
 @pytest.mark.parametrize("size", [8, 16])
