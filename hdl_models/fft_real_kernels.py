@@ -113,13 +113,11 @@ def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, 
                 tcounts[j] = _fit_frame(sar[:h + 1], sai[:h + 1], wt, ovf) + _fit_frame(sbr[:h + 1], sbi[:h + 1], wt,
                                                                                         ovf)
         r0 = 2 * q * gs
-        for cb in range(nb):
+        for cb in range(nb):  # (indexed, not through a view per line: a view costs more than its 16 words)
             for g in range(2 * gs):
-                dr = pr[cb, r0 + g]
-                di = pi[cb, r0 + g]
                 for cc in range(B):
-                    dr[cc] = br[g, cb * B + cc]
-                    di[cc] = bi[g, cb * B + cc]
+                    pr[cb, r0 + g, cc] = br[g, cb * B + cc]
+                    pi[cb, r0 + g, cc] = bi[g, cb * B + cc]
 
 
 @njit(cache=True, nogil=True)
@@ -196,12 +194,11 @@ def spectrum_rows_block(lo, hi, xr, xi, qr, qi, proto, m, zs, rev, cwr, cwi, twr
                 gr[y] = rnd_var(gr[y], -d, cd, md)
                 gi[y] = rnd_var(gi[y], -d, cd, md)
             tc = _fit_frame(gr, gi, wt, ovf)
-        for yb in range(n // B):
-            q2r = qr[yb, k]
-            q2i = qi[yb, k]
+        dl = max(d, 0)
+        for yb in range(n // B):  # (indexed, not through a view per line)
             for yy in range(B):
-                q2r[yy] = gr[yb * B + yy] << max(d, 0)
-                q2i[yy] = gi[yb * B + yy] << max(d, 0)
+                qr[yb, k, yy] = gr[yb * B + yy] << dl
+                qi[yb, k, yy] = gi[yb * B + yy] << dl
         tcounts[k] = tc
 
 
