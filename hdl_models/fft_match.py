@@ -141,15 +141,24 @@ def map_spectrum(map_u8, cfg: FFTMatchConfig) -> MapSpectrum:
     """
     cfg = check_cfg(cfg)
     with threads_for(cfg.map_size ** 2, SAMPLES_PER_THREAD):
-        return _map_spectrum(check_map(map_u8, cfg), cfg)
+        return _map_spectrum(check_map(map_u8, cfg, as_int64=False), cfg)
 
 
 def _map_spectrum(I: np.ndarray, cfg: FFTMatchConfig) -> MapSpectrum:
+    """The map side of a checked map window ``I`` (any integer dtype, values 0..255)."""
     M, t = cfg.map_size, cfg.template_size
     n = t * t
-    mean = (int(I.sum()) + M * M // 2) >> (2 * cfg.fft.stages)
-    Ic = I - mean
-    x = _to_fft_input(Ic, cfg.fft, cfg.rounding)
+    I = np.ascontiguousarray(I)
+    mean = (int(I.sum(dtype=np.int64)) + M * M // 2) >> (2 * cfg.fft.stages)
+    w = cfg.fft.input.word
+    if w >= 9:  # centred, into the FFT's word (the exact left shift of _to_fft_input) and copied, in one pass
+        # (x in int32 words: |x| < 2**(w-1), w <= 32; the transforms read either width)
+        Ic, x, win = np.empty((M, M), np.int64), np.empty((M, M), np.int32), np.empty((M, M), np.uint8)
+        parallel.run(MK.center_block, M, I, mean, w - 9, Ic, x, win, work=M * M, per_thread=SAMPLES_PER_THREAD)
+        win.flags.writeable = False
+    else:
+        Ic = I.astype(np.int64) - mean
+        x, win = _to_fft_input(Ic, cfg.fft, cfg.rounding), window_copy(I)
     spec = rfft2(x, cfg.fft) if cfg.real_fft else fft2(x, np.zeros_like(x), cfg.fft)
     K = M - t + 1
     S = np.empty((K, K), np.int64)
@@ -161,7 +170,7 @@ def _map_spectrum(I: np.ndarray, cfg: FFTMatchConfig) -> MapSpectrum:
     y, e = _rsqrt_energies(A, cfg, M * M)
     status = {"overflow": {"map_fft": int(spec.overflow)}, "exponent": {"map": int(spec.exponent)},
               "flat_windows": int(flat.sum())}
-    return MapSpectrum(spec.re, spec.im, spec.fmt, int(spec.exponent), mean, S, A, y, e, cfg, window_copy(I), status)
+    return MapSpectrum(spec.re, spec.im, spec.fmt, int(spec.exponent), mean, S, A, y, e, cfg, win, status)
 
 
 # -- the match -----------------------------------------------------------------------------------

@@ -17,6 +17,23 @@ from .fft_kernels import ones_magnitude
 
 
 @njit(cache=True, nogil=True)
+def center_block(lo, hi, I, mean, sh, Ic, x, win):
+    """Map rows lo..hi-1 in one pass: Ic = I - mean (int64, the box sums' input), x = Ic << sh
+    (the FFT's input word, exact; x's dtype holds it) and win = I as uint8 (the copy a stored
+    spectrum keeps)."""
+    for r in range(lo, hi):
+        a = I[r]
+        c = Ic[r]
+        d = x[r]
+        u = win[r]
+        for k in range(a.size):
+            v = np.int64(a[k])
+            c[k] = v - mean
+            d[k] = (v - mean) << sh  # (stored into x's dtype: in range, exact)
+            u[k] = np.uint8(v)
+
+
+@njit(cache=True, nogil=True)
 def energy_block(lo, hi, S, Q, n, A, flat):
     """Window rows lo..hi-1 of the map's window energies A = n Q - S**2 (exact: A <= n**2 255**2);
     flat[row] receives the row's count of flat windows (A = 0)."""
