@@ -129,7 +129,7 @@ def _cases(quick: bool):
 def run(quick: bool = False) -> list[dict]:
     import numba
 
-    repeat = 3 if quick else 7
+    repeat = 3 if quick else 11  # (best of 11 turns: the 2-thread figures swing by ~10 % between runs)
     cases, labels = _cases(quick)
     times = {f"{numba.get_num_threads()} threads": {k: best_of_turns(list(fns), repeat) for k, fns in cases.items()}}
     with one_thread():

@@ -77,7 +77,7 @@ from fixedpoint.threads import threads_for
 
 from . import fft_match_kernels as MK
 from . import parallel
-from .fft import SAMPLES_PER_THREAD, FFTResult, fft2, fft2_core
+from .fft import SAMPLES_PER_THREAD, FFTResult, fft2_core
 from .contracts.fft_match import (FFTError, FFTMatchConfig, FFTMatchResult, MapSpectrum, check_cfg, check_images,
                                   check_map, check_template, window_copy, match_inputs)
 from .fft_config import FFTConfig
@@ -87,7 +87,7 @@ from .units.params import RsqrtAlgorithm
 from .units.rsqrt import rsqrt, rsqrt_digits_block
 
 __all__ = ["FFTMatchConfig", "FFTMatchResult", "MapSpectrum", "FFTError", "map_spectrum", "fft_match",
-           "corr_format", "numerator_format", "box_var_format", "check_images", "check_template",
+           "corr_format", "numerator_format", "narrow_scores", "box_var_format", "check_images", "check_template",
            "check_map"]
 
 _S9 = Format(9, 0)
@@ -111,6 +111,17 @@ def box_var_format(cfg: FFTMatchConfig) -> Format:
     """Window energy A_I = n Q - S**2 <= n**2 * 255**2 (unsigned)."""
     n = cfg.template_size ** 2
     return Format.wide((n * n * 255 * 255).bit_length(), 0, signed=False)
+
+
+def narrow_scores(cfg: FFTMatchConfig) -> bool:
+    """Whether every operand of the score datapath's products (n C, r S, y_T y_I, b' p') lies in
+    [-2**31, 2**31), statically: C in ``corr_format`` (saturated), |r| <= n and |S| <= 255 n (a
+    residual and a box sum of T x T values within 255 of their mean), y <= 2**R (the digit
+    recurrence's floor(2**R / sqrt(m)), m >= 1; the Newton unit is not bounded here), b' saturated
+    into 2K + 4 bits, p' <= 2**R + 1. The kernel then multiplies 32 x 32 bits (the same products)."""
+    n = cfg.template_size ** 2
+    return (corr_format(cfg).word <= 32 and 255 * n < 2 ** 31 and cfg.rsqrt_mantissa_bits + 4 <= 32
+            and cfg.rsqrt_algorithm is RsqrtAlgorithm.DIGIT_RECURRENCE and cfg.rsqrt_bits <= 29)
 
 
 def _to_fft_input(x9: np.ndarray, fft_cfg: FFTConfig, rounding) -> np.ndarray:
@@ -159,9 +170,15 @@ def _map_spectrum(I: np.ndarray, cfg: FFTMatchConfig) -> MapSpectrum:
     else:
         Ic = I.astype(np.int64) - mean
         x, win = _to_fft_input(Ic, cfg.fft, cfg.rounding), window_copy(I)
-    spec = rfft2(x, cfg.fft) if cfg.real_fft else fft2(x, np.zeros_like(x), cfg.fft)
+    # (the stored spectrum in int32 words when its format fits them, as the template's: the cross
+    # power's products are then 32 x 32-bit ones, half the memory read per match; the same bits)
+    sdt = np.int32 if cfg.fft.output_format(2).word <= 32 else np.int64
+    spec = (rfft2(x, cfg.fft, out_dtype=sdt) if cfg.real_fft
+            else fft2_core(x, np.zeros_like(x), cfg.fft, out_dtype=sdt, raw=True))
     K = M - t + 1
-    S = np.empty((K, K), np.int64)
+    # (S, y and e, read by every match's score pass, in int32 words where their registers fit
+    # them - timing_fft's widths: S <= 255 n, y <= 2**R, e small; the same values)
+    S = np.empty((K, K), np.int32 if (255 * n).bit_length() + 1 <= 32 else np.int64)
     Q = np.empty((K, K), np.int64)
     parallel.run(box_sums_block, K, Ic, t, S, Q, work=M * M, per_thread=SAMPLES_PER_THREAD)
     A = np.empty((K, K), np.int64)
@@ -245,9 +262,9 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     pi = pi.reshape(nr, M)
     K = M - t + 1
     if cfg.real_fft:  # only the rows the score reads
-        corr = irfft2(pr, pi, fc, rows=K)
+        corr = irfft2(pr, pi, fc, rows=K, out_dtype=odt)
     else:
-        corr = fft2_core(pr, pi, fc, inverse=True, real_only=not trace, raw=True)
+        corr = fft2_core(pr, pi, fc, inverse=True, real_only=not trace, raw=True, out_dtype=odt)
     # 9. exponent of the correlation in integer units
     a = 9 - w
     E = _g(corr, fc) + s_p + _g(ft, fc) + (fc.input.frac - ms.fmt.frac + ms.exponent) + 2 * a - 2 * fc.stages
@@ -260,6 +277,7 @@ def _fft_match(template_u8, map_u8, cfg: FFTMatchConfig, map_spectrum, trace: bo
     row_arg = np.empty(K, np.int64)
     parallel.run(MK.scores_block, K, corr.re, -E, cfmt.word, n, r, ms.box_sum, ms.rsqrt_y, ms.rsqrt_e, y_t, e_t,
                  cfg.rsqrt_mantissa_bits, cfg.rsqrt_bits, cfg.score.frac, cfg.score.word, int(cfg.rounding),
+                 not trace and narrow_scores(cfg),  # (traced: the 64-bit products, which the tests compare)
                  c_int, b, sc, counts, row_max, row_arg, work=M * M, per_thread=SAMPLES_PER_THREAD)
     ov_c, ov_s = (int(v) for v in counts.sum(axis=0))
     row, col, peak, second, found = MK.peaks_rows(sc, row_max, row_arg, cfg.exclusion_radius)
@@ -289,12 +307,13 @@ def _rsqrt_energies(A: np.ndarray, cfg: FFTMatchConfig, samples: int) -> tuple[n
     mfrac = cfg.rsqrt_mantissa_bits - 2
     if cfg.rsqrt_algorithm is RsqrtAlgorithm.NEWTON:
         y, k = rsqrt(A, 0, cfg.newton_unit())
-    else:
-        y = np.empty_like(A)
-        k = np.empty_like(A)
+        k = np.ascontiguousarray(k, dtype=np.int64)  # (updated in place through a flat view)
+    else:  # (y <= 2**R and k in int32 words when R fits them)
+        dt = np.int32 if cfg.rsqrt_bits + 1 <= 32 else np.int64
+        y = np.empty(A.shape, dt)
+        k = np.empty(A.shape, dt)
         parallel.run(rsqrt_digits_block, A.size, A.reshape(-1), 0, mfrac, cfg.rsqrt_bits, y.reshape(-1), k.reshape(-1),
                      work=samples, per_thread=SAMPLES_PER_THREAD)
-    k = np.ascontiguousarray(k, dtype=np.int64)  # (updated in place through a flat view)
     parallel.run(MK.exponent_block, A.size, A.reshape(-1), k.reshape(-1), mfrac, work=samples,
                  per_thread=SAMPLES_PER_THREAD)
     return y, k

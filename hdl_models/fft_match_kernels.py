@@ -14,6 +14,7 @@ from numba import njit
 from fixedpoint.kernels import HALF_EVEN, SATURATE, TRUNCATE, fit, requant, shift_round
 
 from .fft_kernels import ones_magnitude
+from .shared_kernels import muls
 
 
 @njit(cache=True, nogil=True)
@@ -161,11 +162,15 @@ def _score_consts(s_box, corr_out, k2, rbits, f_s):
 
 @njit(cache=True, inline="always")
 def _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s, score_word,
-                 rnd, corr_out, b_out, score_out, counts, row_max, row_arg):
+                 rnd, narrow, corr_out, b_out, score_out, counts, row_max, row_arg):
     """scores_block for HALF_EVEN / TRUNCATE (``rnd`` a constant): the same values through the
     branch-free :func:`_rq`, so that the row loop vectorizes. The shifts stay far inside
-    (-63, 63): |shift_c| is below the correlation word, the normalizer shifts below 64 / 2."""
+    (-63, 63): |shift_c| is below the correlation word, the normalizer shifts below 64 / 2.
+    ``narrow`` (a constant): every operand of the four products fits 32 bits
+    (``fft_match.narrow_scores``), which are then 32 x 32-bit ones; the caller keeps no C and B
+    with it (untraced)."""
     K, one, lim, sh_t, keep = _score_consts(s_box, corr_out, k2, rbits, f_s)
+    keep = keep and not narrow  # (narrow comes with nothing kept: a constant False, the loop branch-free)
     for yy in range(lo, hi):
         c1 = c_out[yy]
         s1 = s_box[yy]
@@ -178,14 +183,16 @@ def _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, 
         cnt_s = np.int64(0)
         for xx in range(K):
             cv, o1 = _rq(c1[xx], shift_c, corr_word, rnd)
-            co[xx] = cv
+            if keep:  # (not kept: not written - a scratch row shared by the threads bounced its
+                co[xx] = cv  # cache lines between them, and the pass ran no faster on 2 than on 1)
             cnt_c += np.int64(o1)
-            b = n * cv - r * s1[xx]
-            bo[xx] = b
+            b = muls(n, cv, narrow) - muls(r, s1[xx], narrow)
+            if keep:
+                bo[xx] = b
             yi = y1[xx]
             bn, o2 = _rq(b, (e_t + e1[xx]) >> 1, k2 + 4, rnd)
-            p = _rs(y_t * yi, rbits, rnd)
-            v = _rs(bn * p, sh_t, rnd)
+            p = _rs(muls(y_t, yi, narrow), rbits, rnd)
+            v = _rs(muls(bn, p, narrow), sh_t, rnd)
             av = -v if v < 0 else v
             if av > one:
                 v = (one if v > 0 else -one) if av < lim else np.int64(0)
@@ -213,7 +220,7 @@ def _row_peak(so, yy, row_max, row_arg):
 
 @njit(cache=True, nogil=True)
 def scores_block(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s, score_word,
-                 rnd, corr_out, b_out, score_out, counts, row_max, row_arg):
+                 rnd, narrow, corr_out, b_out, score_out, counts, row_max, row_arg):
     """The score surface from the raw inverse-FFT output, rows lo..hi-1.
 
     Per valid position (y, x):
@@ -226,15 +233,20 @@ def scores_block(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, 
     counts[y, 0] / counts[y, 1] receive the row's overflows (correlation / score register);
     row_max[y], row_arg[y] the row's largest score and its first column (for :func:`peaks_rows`).
     ``c_out`` may be wider than the K valid columns. ``corr_out, b_out`` [K, K] receive C and B;
-    with one row each they are scratch (the values are not kept).
+    with one row each nothing is written to them (the values are not kept).
     """
-    if rnd == HALF_EVEN and abs(shift_c) < 62 and sh_ok(k2, rbits, f_s):
+    fast = abs(shift_c) < 62 and sh_ok(k2, rbits, f_s)
+    if fast and rnd == HALF_EVEN and narrow:  # (each form a constant mode and width: the loop vectorizes)
         _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s,
-                     score_word, HALF_EVEN, corr_out, b_out, score_out, counts, row_max, row_arg)
+                     score_word, HALF_EVEN, True, corr_out, b_out, score_out, counts, row_max, row_arg)
         return
-    if rnd == TRUNCATE and abs(shift_c) < 62 and sh_ok(k2, rbits, f_s):
+    if fast and rnd == HALF_EVEN:
         _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s,
-                     score_word, TRUNCATE, corr_out, b_out, score_out, counts, row_max, row_arg)
+                     score_word, HALF_EVEN, False, corr_out, b_out, score_out, counts, row_max, row_arg)
+        return
+    if fast and rnd == TRUNCATE:
+        _scores_fast(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, e_t, k2, rbits, f_s,
+                     score_word, TRUNCATE, narrow, corr_out, b_out, score_out, counts, row_max, row_arg)
         return
     K, one, lim, sh_t, keep = _score_consts(s_box, corr_out, k2, rbits, f_s)
     for yy in range(lo, hi):
@@ -243,10 +255,12 @@ def scores_block(lo, hi, c_out, shift_c, corr_word, n, r, s_box, y_i, e_i, y_t, 
         ko = yy if keep else 0
         for xx in range(K):
             cv, o1 = requant(c_out[yy, xx], shift_c, corr_word, True, rnd, SATURATE)
-            corr_out[ko, xx] = cv
+            if keep:
+                corr_out[ko, xx] = cv
             cnt_c += np.int64(o1)
             b = n * cv - r * s_box[yy, xx]
-            b_out[ko, xx] = b
+            if keep:
+                b_out[ko, xx] = b
             yi = y_i[yy, xx]
             if yi == 0:
                 score_out[yy, xx] = 0

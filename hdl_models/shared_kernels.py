@@ -6,7 +6,7 @@
   than inlining them in numba's IR (which is slow to compile); LLVM inlines the wrappers and
   folds the constant formats and modes of a configuration's kernels.
 - Branch-free forms for vector loops, where a kernel knows its operands' ranges: :func:`mulu`
-  (a 32 x 32-bit product), :func:`rsh_c`, :func:`rsh_v` and :func:`rsh_sum` (rounded right shifts,
+  and :func:`muls` (unsigned and signed 32 x 32-bit products), :func:`rsh_c`, :func:`rsh_v` and :func:`rsh_sum` (rounded right shifts,
   the integers of ``shift_round`` for |x| < 2**62).
 - :func:`reflect101`: the border rule of the window engines (OpenCV's ``BORDER_REFLECT_101``),
   the Harris engine's and the template pre-filter's.
@@ -62,6 +62,15 @@ def mulu(a, b, narrow):
     """a * b; with ``narrow`` (both known to lie in [0, 2**32)) as a 32 x 32 -> 64-bit product."""
     if narrow:
         return np.int64(np.uint64(np.uint32(a)) * np.uint64(np.uint32(b)))
+    return np.int64(a) * np.int64(b)
+
+
+@njit(cache=True, inline="always")
+def muls(a, b, narrow):
+    """a * b; with ``narrow`` (both known to lie in [-2**31, 2**31)) as a signed 32 x 32 -> 64-bit
+    product (AVX2 has no 64 x 64-bit one: emulated, it takes three multiplies and five more)."""
+    if narrow:
+        return np.int64(np.int32(a)) * np.int64(np.int32(b))
     return np.int64(a) * np.int64(b)
 
 

@@ -20,7 +20,7 @@ from fixedpoint.jitcache import keyed, pin
 
 from . import parallel, scratch
 from .contracts.warp import WarpConfig
-from .shared_kernels import msb, mulu as _mulu, rsh_c as _rsh_c, rsh_sum, rsh_v as _rsh_v, shift_round_call
+from .shared_kernels import msb, mulu as _mulu, muls as _muls, rsh_c as _rsh_c, rsh_sum, rsh_v as _rsh_v, shift_round_call
 from .units.recip import recip_lut
 from .warp_spec import row_start, spec_rows, weights
 
@@ -84,14 +84,6 @@ def _put_xy(crow, x, a, b, keep):
     if keep:
         crow[2 * x] = a
         crow[2 * x + 1] = b
-
-
-@njit(cache=True, inline="always")
-def _muls(a, b, narrow):
-    """a * b; with ``narrow`` (both known to lie in [-2**31, 2**31)) as a signed 32 x 32 product."""
-    if narrow:
-        return np.int64(np.int32(a)) * np.int64(np.int32(b))
-    return np.int64(a) * np.int64(b)
 
 
 def _narrow_products(lbits: int, steps: int, Fr: int, nw: int) -> bool:

@@ -29,18 +29,20 @@ class MapSpectrum:
 
     Attributes
     ----------
-    re, im : ndarray [M, M]
-        Spectrum of the mean-removed map (raw int64 in ``fmt``; float64 for the float reference).
+    re, im : ndarray [M, M] ([M/2 + 1, M], bin-major, with ``fft_match.real_fft``)
+        Spectrum of the mean-removed map (raw in ``fmt``: int32 words when ``fmt`` fits them,
+        else int64; float64 for the float reference).
     fmt : Format or None
     exponent : int
         Block exponent of the spectrum (0 for float).
     mean : int
         mu_I, the removed mean.
-    box_sum : ndarray [K, K] int64
+    box_sum : ndarray [K, K] int32 (int64 where 255 n needs more bits)
         S = sum of I - mu_I over the T x T window at each valid placement.
     box_var : ndarray [K, K]
         A_I = n Q - S**2 (int64, exact), n**2 times the window variance.
-    rsqrt_y, rsqrt_e : ndarray [K, K] int64 or None
+    rsqrt_y, rsqrt_e : ndarray [K, K] int32 or int64 (the digit recurrence's in int32 words
+        when R + 1 <= 32), or None
         Reciprocal square root of A_I (fixed only): 1/sqrt(A_I) ~= y 2**-(P + e/2); y = 0 flat.
     config : FFTMatchConfig
         The configuration it was computed under (a match refuses a spectrum of another one).
