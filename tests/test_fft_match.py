@@ -296,6 +296,28 @@ def test_matcher_fast_path_equals_the_traced_datapath(fft_kw, rounding, real_fft
         assert fast.status == full.status
 
 
+def test_score_products_are_32_bit_only_where_the_operands_fit():
+    """narrow_scores holds for the default design and not where an operand can pass 32 bits (a
+    correlation register wider than 32 bits, the Newton rsqrt); the traced operands of a real
+    match lie within the bounds it assumes (the bits themselves: the fast-equals-traced test,
+    whose traced path multiplies in 64 bits)."""
+    from hdl_models.fft_match import corr_format, narrow_scores
+
+    assert narrow_scores(FFTMatchConfig()) and corr_format(FFTMatchConfig()).word == 31
+    assert not narrow_scores(FFTMatchConfig(template_size=512))  # C: 35 bits
+    assert not narrow_scores(FFTMatchConfig(rsqrt_algorithm="newton"))
+    cfg = FFTMatchConfig(template_size=24, fft=FFTConfig(size=128))
+    assert narrow_scores(cfg)
+    tp, mp, _, _ = match_cases(cfg, 1, seed=9)[0]
+    res = fft_match(tp, mp, cfg, trace=True)
+    n, R = cfg.template_size ** 2, cfg.rsqrt_bits
+    assert np.abs(res.trace["corr"]).max() < 2 ** (corr_format(cfg).word - 1)
+    assert np.abs(res.trace["box_sum"]).max() <= 255 * n
+    ms = map_spectrum(mp, cfg)
+    assert 0 <= ms.rsqrt_y.min() and ms.rsqrt_y.max() <= 2 ** R
+    assert ms.box_sum.dtype == ms.rsqrt_y.dtype == np.int32  # (the words the score pass reads)
+
+
 def test_peaks_from_row_maxima_equal_the_contract_rule():
     """peaks_rows (the model's kernel) against the contract's peak rule (plain numpy): first maximum
     in C order, second outside the exclusion radius, on surfaces with many ties and with no pixel
