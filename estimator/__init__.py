@@ -63,6 +63,10 @@ Errors (all ``WorkbenchError``): ``EstimatorError``, ``ImuOrderError``, ``ImuGap
 ``ImuValueError``, ``UnknownCloneError``.
 """
 
+from fixedpoint.jitcache import track_kernel_sources as _track_kernel_sources
+
+_track_kernel_sources()  # (before this package's kernels are defined: see fixedpoint.jitcache)
+
 from .consistency import attitude_error, imu_errors, imu_nees, nees, nees_band
 from .ekf import Ekf, MlBatch, OfTrack, UpdateReport
 from .errors import EstimatorError, ImuGapError, ImuOrderError, ImuValueError, UnknownCloneError

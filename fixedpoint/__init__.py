@@ -10,7 +10,11 @@ workbench's base exception, :class:`WorkbenchError`, which every package's error
 the command line can answer any of them with one line.
 """
 
-from .errors import WorkbenchError, FormatError, FixedPointError, ProductTooWideError
+from .jitcache import track_kernel_sources
+
+track_kernel_sources()  # (before any kernel of the workbench is defined: see jitcache)
+
+from .errors import WorkbenchError, FormatError, FixedPointError, ProductTooWideError  # noqa: E402
 from .format import Format, Rounding, Overflow
 from .ops import (
     OverflowCounter,

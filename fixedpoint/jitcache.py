@@ -23,11 +23,21 @@ configuration's symbols, and its cache files, are its own.
 Only names change: what is compiled, and so every bit a kernel computes, is the same.
 Relies on numba's ``Dispatcher._set_uuid`` (numba 0.5x-0.6x); without it this does nothing and
 kernels are compiled per process, as before.
+
+One more hole, :func:`track_kernel_sources`: numba stamps a cache entry with its own source file
+only, yet LLVM inlines the kernels a kernel calls from other files into its machine code. Edit
+``hdl_models/fft_kernels.py`` and the FFT's 2-D passes (``fft2d_kernels``, ``fft_real_kernels``)
+kept loading the old butterflies from their cache entries - tests passed on code that no longer
+existed (seen while changing the stage loops). The workbench's kernels are therefore stamped with
+a digest of every kernel source of the workbench as well: changing any of them recompiles them
+all, once.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
+from pathlib import Path
 
 from numba.core.registry import CPUDispatcher
 
@@ -82,3 +92,55 @@ def pin(kernel, tag: str) -> None:
                 walk(x, f"{x.py_func.__module__}.{x.py_func.__qualname__}")
 
     walk(kernel, tag)
+
+
+#: The workbench's packages that hold numba kernels, under the directory that holds this package.
+KERNEL_PACKAGES = ("fixedpoint", "hdl_models", "frontend", "sim", "estimator")
+_ROOT = Path(__file__).resolve().parent.parent
+
+
+@functools.lru_cache(maxsize=None)
+def kernel_sources_digest(root: Path = _ROOT) -> bytes:
+    """sha256 over the kernel sources under ``root``: each ``.py`` file of
+    :data:`KERNEL_PACKAGES` that mentions numba, by relative path and content (once per process)."""
+    h = hashlib.sha256()
+    for pkg in KERNEL_PACKAGES:
+        for p in sorted((root / pkg).rglob("*.py")):
+            data = p.read_bytes()
+            if b"numba" in data or b"njit" in data:
+                h.update(p.relative_to(root).as_posix().encode() + b"\0" + hashlib.sha256(data).digest())
+    return h.digest()
+
+
+def _in_workbench(py_file) -> bool:
+    try:
+        path = Path(py_file).resolve()
+    except (OSError, TypeError, ValueError):
+        return False
+    return any(path.is_relative_to(_ROOT / pkg) for pkg in KERNEL_PACKAGES)
+
+
+def track_kernel_sources() -> None:
+    """Stamp the numba cache entries of the workbench's kernels with :func:`kernel_sources_digest`
+    beside numba's own stamp (a hash of the function's file), so that an entry is used only while
+    every kernel source is the one it was compiled from. Idempotent; call it before a package's
+    kernels are defined (every kernel package's ``__init__`` does). Functions outside the
+    workbench keep numba's stamp. Relies on numba's ``_SourceFileBackedLocatorMixin`` (numba
+    0.5x-0.6x); without it this does nothing."""
+    try:
+        from numba.core import caching
+        mixin = caching._SourceFileBackedLocatorMixin
+    except (ImportError, AttributeError):  # pragma: no cover - another numba
+        return
+    own = mixin.get_source_stamp
+    if getattr(own, "tracks_kernel_sources", False):
+        return
+
+    def get_source_stamp(self):
+        stamp = own(self)
+        if _in_workbench(getattr(self, "_py_file", None)):
+            return (stamp, kernel_sources_digest())
+        return stamp
+
+    get_source_stamp.tracks_kernel_sources = True
+    mixin.get_source_stamp = get_source_stamp

@@ -6,3 +6,7 @@ feature tracker) can run either behind one interface. A reference shares with it
 stage contract (``hdl_models.contracts``: configuration, result type, input checks, peak rule);
 its numbers come from its own float code (docs/architecture.md).
 """
+
+from fixedpoint.jitcache import track_kernel_sources as _track_kernel_sources
+
+_track_kernel_sources()  # (before this package's kernels are defined: see fixedpoint.jitcache)

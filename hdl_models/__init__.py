@@ -8,3 +8,7 @@ input checks, peak rule) is its stage contract in :mod:`hdl_models.contracts`. `
 small reference Verilog that replays emitted vectors in a real simulator. See docs/architecture.md.
 Builds on ``fixedpoint`` only.
 """
+
+from fixedpoint.jitcache import track_kernel_sources as _track_kernel_sources
+
+_track_kernel_sources()  # (before this package's kernels are defined: see fixedpoint.jitcache)

@@ -81,6 +81,10 @@ Modules: config, planet, frames, quaternion, jet, noise, surface, shading, terra
 imu, camera, render, sensor (kernels: every numba kernel), schedule, world, export.
 """
 
+from fixedpoint.jitcache import track_kernel_sources as _track_kernel_sources
+
+_track_kernel_sources()  # (before this package's kernels are defined: see fixedpoint.jitcache)
+
 from . import quaternion
 from .camera import Camera
 from .config import (

@@ -57,3 +57,36 @@ def test_two_designs_in_one_process_equal_each_alone():
     assert alone["a"] != alone["b"]  # the two designs differ, so a mix-up would show
     assert _hashes("a", "b") == alone
     assert _hashes("b", "a") == alone
+
+
+def test_kernel_cache_entries_are_stamped_with_every_kernel_source(tmp_path):
+    """numba stamps a cache entry with its own file only, yet a kernel's machine code inlines the
+    kernels it calls from other files: the workbench's entries also carry a digest of every kernel
+    source (fixedpoint.jitcache.track_kernel_sources), which any kernel file's edit changes and an
+    edit of a file without kernels does not; functions outside the workbench keep numba's stamp."""
+    from numba import njit
+
+    from fixedpoint.jitcache import KERNEL_PACKAGES, kernel_sources_digest
+    from hdl_models import fft_real_kernels
+
+    # a real kernel's entry: numba's stamp and the digest of the sources it was compiled from
+    stamp = fft_real_kernels.split_rows_block._cache._cache_file._source_stamp
+    assert isinstance(stamp, tuple) and stamp[1] == kernel_sources_digest()
+
+    @njit(cache=True)
+    def outside(x):  # (a function of the tests, not of the workbench)
+        return x + 1
+
+    assert not isinstance(outside._cache._cache_file._source_stamp, tuple)
+
+    for pkg in KERNEL_PACKAGES:
+        (tmp_path / pkg).mkdir()
+    kern = tmp_path / "hdl_models" / "k.py"
+    plain = tmp_path / "sim" / "notes.py"
+    kern.write_text("from numba import njit\n")
+    plain.write_text("X = 1\n")
+    before = kernel_sources_digest(tmp_path)
+    plain.write_text("X = 2\n")
+    assert kernel_sources_digest.__wrapped__(tmp_path) == before  # (no kernel in it)
+    kern.write_text("from numba import njit\n# an edit\n")
+    assert kernel_sources_digest.__wrapped__(tmp_path) != before
