@@ -93,33 +93,22 @@ def _cases(quick: bool):
     def ours_warp():
         return warp(mp, H_WARP, (M, M), wcfg, keep_coords=False)
 
-    cases = {
-        "stored": (lambda: fm.fft_match(tp, mp, cfg, spec), cv_match),
-        "computed": (lambda: fm.fft_match(tp, mp, cfg), cv_match),
-        "ncc": (lambda: ncc(t, w, ncfg), cv_ncc),
-        "warp": (ours_warp, cv_warp),
-        "frame": (lambda: (fm.fft_match(tp, mp, cfg, spec), ncc(t, w, ncfg), ours_warp()),
-                  lambda: (cv_match(), cv_ncc(), cv_warp())),
-        "stored_real": (lambda: fm.fft_match(tp, mp, rcfg, rspec), cv_match),
-        "computed_real": (lambda: fm.fft_match(tp, mp, rcfg), cv_match),
-        "frame_real": (lambda: (fm.fft_match(tp, mp, rcfg, rspec), ncc(t, w, ncfg), ours_warp()),
-                       lambda: (cv_match(), cv_ncc(), cv_warp())),
-    }
-    labels = {
-        "stored": (f"fft_match {T}x{T} in {M}x{M}, map spectrum stored", "cv2.matchTemplate TM_CCOEFF_NORMED",
-                   1.0),
-        "computed": (f"fft_match {T}x{T} in {M}x{M}, map spectrum computed", "cv2.matchTemplate TM_CCOEFF_NORMED",
-                     2.0),
-        "ncc": (f"ncc {n} x 21x21 in 100x100", f"cv2.matchTemplate TM_CCOEFF_NORMED x {n}", 1.0),
-        "warp": (f"warp {M}x{M} PROJECTIVE", "cv2.warpPerspective INTER_LINEAR", 2.0),
-        "frame": ("LVS-class frame (fft_match stored + ncc + warp)", "OpenCV frame (the three OpenCV calls)", 1.0),
-        "stored_real": (f"fft_match real_fft {T}x{T} in {M}x{M}, map spectrum stored",
-                        "cv2.matchTemplate TM_CCOEFF_NORMED", 1.0),
-        "computed_real": (f"fft_match real_fft {T}x{T} in {M}x{M}, map spectrum computed",
-                          "cv2.matchTemplate TM_CCOEFF_NORMED", 2.0),
-        "frame_real": ("LVS-class frame, real_fft (fft_match stored + ncc + warp)",
-                       "OpenCV frame (the three OpenCV calls)", 1.0),
-    }
+    cases = {"ncc": (lambda: ncc(t, w, ncfg), cv_ncc), "warp": (ours_warp, cv_warp)}
+    labels = {"ncc": (f"ncc {n} x 21x21 in 100x100", f"cv2.matchTemplate TM_CCOEFF_NORMED x {n}", 1.0),
+              "warp": (f"warp {M}x{M} PROJECTIVE", "cv2.warpPerspective INTER_LINEAR", 2.0)}
+    match_peer, frame_peer = "cv2.matchTemplate TM_CCOEFF_NORMED", "OpenCV frame (the three OpenCV calls)"
+    # the fft_match rows and the frame in each design: the default, and the real-signal one
+    for key, name, c, sp in (("", "", cfg, spec), ("_real", " real_fft", rcfg, rspec)):
+        cases["stored" + key] = (lambda c=c, sp=sp: fm.fft_match(tp, mp, c, sp), cv_match)
+        cases["computed" + key] = (lambda c=c: fm.fft_match(tp, mp, c), cv_match)
+        cases["frame" + key] = (lambda c=c, sp=sp: (fm.fft_match(tp, mp, c, sp), ncc(t, w, ncfg), ours_warp()),
+                                lambda: (cv_match(), cv_ncc(), cv_warp()))
+        labels["stored" + key] = (f"fft_match{name} {T}x{T} in {M}x{M}, map spectrum stored", match_peer, 1.0)
+        labels["computed" + key] = (f"fft_match{name} {T}x{T} in {M}x{M}, map spectrum computed", match_peer, 2.0)
+        labels["frame" + key] = (f"LVS-class frame{',' + name if name else ''} (fft_match stored + ncc + warp)",
+                                 frame_peer, 1.0)
+    order = ("stored", "computed", "ncc", "warp", "frame", "stored_real", "computed_real", "frame_real")
+    cases, labels = {k: cases[k] for k in order}, {k: labels[k] for k in order}  # (the table's row order)
     for ours, peer in cases.values():  # compile, warm up, fill the scratch memories
         ours()
         peer()

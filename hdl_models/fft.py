@@ -215,6 +215,27 @@ def kernel_tables(cfg: FFTConfig, inverse: bool) -> tuple:
     return _zs(cfg.stages), rev, cwr, cwi, twr, twi, cfg.twiddle_width - 1, _MODE[cfg.scaling]
 
 
+def frame_exponents(totals: np.ndarray, cfg: FFTConfig) -> np.ndarray:
+    """The block exponents of frames from their summed stage shifts: the sums in
+    BLOCK_FLOATING_POINT, zeros in the other modes (whose shifts the format already counts)."""
+    return totals if cfg.scaling == FFTScaling.BLOCK_FLOATING_POINT else np.zeros_like(totals)
+
+
+def transpose_dtype(cfg: FFTConfig):
+    """Word type of a transpose memory: int32 when ``transpose_width`` fits it, else int64."""
+    return np.int32 if cfg.transpose_width <= 32 else np.int64
+
+
+def check_out_dtype(out_dtype, cfg: FFTConfig):
+    """``out_dtype`` of a 2-D transform: int64, or int32 when ``cfg.output_format(2)`` fits it
+    (the same bits); FFTError otherwise."""
+    dt = np.dtype(out_dtype)
+    if dt == np.int64 or (dt == np.int32 and cfg.output_format(2).word <= 32):
+        return dt
+    raise FFTError(f"out_dtype {dt} cannot hold the outputs ({cfg.output_format(2)}): use int64"
+                   + (" or int32" if cfg.output_format(2).word <= 32 else ""))
+
+
 def storage_proto(scaling: FFTScaling, w: int, m: int):
     """The ``proto`` of the stage kernels of a pass: a (1,) int32 array when every register of the
     pass (its w-bit input and every stage's output) has at most 32 bits - the kernels then use
@@ -318,8 +339,7 @@ def _fft(re, im, cfg: FFTConfig, inverse: bool = False) -> FFTResult:
     yi = np.array(xi.reshape(-1, n), dtype=np.int64, order="C", copy=True)
     counts, totals, shifts = _run_pass(yr, yi, cfg, cfg.input.word, cfg.row_schedule(), inverse)
     _raise_if_out_of_range(counts, xr, xi, cfg)
-    bfp = cfg.scaling == FFTScaling.BLOCK_FLOATING_POINT
-    exponent = (totals if bfp else np.zeros_like(totals)).reshape(shape[:-1])
+    exponent = frame_exponents(totals, cfg).reshape(shape[:-1])
     counts = counts.reshape(shape[:-1])
     status = {"scaling": cfg.scaling.name, "size": n, "inverse": inverse,
               "overflow": {"row_pass": int(counts.sum())},
@@ -353,8 +373,8 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
     batch = shape[:-2]
     m = cfg.stages
     nf = int(np.prod(batch, dtype=np.int64))
-    bfp = cfg.scaling == FFTScaling.BLOCK_FLOATING_POINT
     rnd, ovf = int(cfg.rounding), int(cfg.overflow)
+    out_dtype = check_out_dtype(out_dtype, cfg)
 
     p1 = cfg.pass1_format()
     tfmt = cfg.transpose_format()
@@ -366,7 +386,7 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
 
     # 1.-2. row pass, written straight into the transpose memory M (panels of B columns, see
     # fft2d_kernels); its words are int32 when the transpose memory is at most 32 bits wide
-    tdt = np.int32 if cfg.transpose_width <= 32 else np.int64
+    tdt = transpose_dtype(cfg)
     cproto = storage_proto(cfg.scaling, cfg.transpose_width, m)  # the column pass's storage type
     B = min(n, 64 // max(np.dtype(tdt).itemsize, cproto.itemsize))
     mr, mi = scratch.take((nf, n // B, n, B), tdt), scratch.take((nf, n // B, n, B), tdt)
@@ -376,10 +396,11 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
     t1 = np.zeros(nf * n, np.int64)
     s1 = np.zeros((nf * n, m), np.int64)
     parallel.run(K2.row_block, nf * (n // min(K2.G, n)), x3r, x3i, mr, mi, yr, yi, trace,
-                 storage_proto(cfg.scaling, cfg.input.word, m), m, zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.row_schedule(), np.int64), cfg.input.word, rnd,
-                 ovf, d, cfg.transpose_width, c1, ct, t1, s1, per_thread=SAMPLES_PER_THREAD, work=nf * n * n)
+                 storage_proto(cfg.scaling, cfg.input.word, m), m, zs, rev, cwr, cwi, twr, twi, F, mode,
+                 np.asarray(cfg.row_schedule(), np.int64), cfg.input.word, rnd, ovf, d, cfg.transpose_width, c1, ct,
+                 t1, s1, per_thread=SAMPLES_PER_THREAD, work=nf * n * n)
     _raise_if_out_of_range(c1, xr, xi, cfg)
-    er = (t1 if bfp else np.zeros_like(t1)).reshape(nf, n)
+    er = frame_exponents(t1, cfg).reshape(nf, n)
     e1 = er.max(axis=1) if n else np.zeros(nf, np.int64)
 
     # 3.-4. aligned read of M, column pass into panels Z of the column pass's storage type
@@ -392,11 +413,9 @@ def fft2_core(re, im, cfg: FFTConfig, inverse: bool = False, *, trace: bool = Fa
                  cproto, m, zs, rev, cwr, cwi, twr, twi, F, mode, np.asarray(cfg.column_schedule(), np.int64),
                  cfg.transpose_width, rnd, ovf, c2, t2, s2, per_thread=SAMPLES_PER_THREAD, work=nf * n * n)
     scratch.give_back(mr, mi)
-    ec = (t2 if bfp else np.zeros_like(t2)).reshape(nf, n)
+    ec = frame_exponents(t2, cfg).reshape(nf, n)
     e2 = ec.max(axis=1) if n else np.zeros(nf, np.int64)
     # 5. natural layout, every column aligned to the frame's exponent (only BFP has any shift)
-    if np.dtype(out_dtype) != np.int64 and cfg.output_format(2).word > 32:
-        raise AssertionError("int32 outputs of a wider format")  # pragma: no cover
     outr = np.empty((nf, n, n), out_dtype)
     outi = np.empty((0, 0, 0) if real_only else (nf, n, n), out_dtype)
     parallel.run(K2.align_block, nf * n, zr, zi, outr, outi, *align_args(e2[:, None] - ec, rnd),

@@ -62,8 +62,9 @@ from fixedpoint.threads import threads_for
 
 from . import fft_real_kernels as KR
 from . import parallel, scratch
-from .contracts.fft import FFTConfig, FFTError, FFTResult, FFTScaling, check_cfg, check_values, range_error
-from .fft import SAMPLES_PER_THREAD, align_args, kernel_tables, storage_proto
+from .contracts.fft import FFTConfig, FFTError, FFTResult, check_cfg, check_values, range_error
+from .fft import (SAMPLES_PER_THREAD, align_args, check_out_dtype, frame_exponents, kernel_tables, storage_proto,
+                  transpose_dtype)
 
 __all__ = ["rfft2", "irfft2", "half_width"]
 
@@ -81,13 +82,8 @@ def _panel(n: int, dtype) -> int:
 def _design(cfg: FFTConfig, inverse: bool):
     """(N, m, N/2 + 1, rounding, overflow, the kernels' tables, d = w_T - w_1, the transpose
     memory's word type) of a transform."""
-    tdt = np.int32 if cfg.transpose_width <= 32 else np.int64
     return (cfg.size, cfg.stages, half_width(cfg.size), int(cfg.rounding), int(cfg.overflow),
-            kernel_tables(cfg, inverse), cfg.transpose_width - cfg.pass1_format().word, tdt)
-
-
-def _exponents(totals: np.ndarray, cfg: FFTConfig) -> np.ndarray:
-    return totals if cfg.scaling == FFTScaling.BLOCK_FLOATING_POINT else np.zeros_like(totals)
+            kernel_tables(cfg, inverse), cfg.transpose_width - cfg.pass1_format().word, transpose_dtype(cfg))
 
 
 def _check_raw(a, cfg: FFTConfig, where: str, shape_ok, shape: str) -> np.ndarray:
@@ -101,15 +97,6 @@ def _check_raw(a, cfg: FFTConfig, where: str, shape_ok, shape: str) -> np.ndarra
     if a.dtype not in (np.int32, np.int64):  # (one kernel specialization per word type)
         a = a.astype(np.int64)
     return np.ascontiguousarray(a)
-
-
-def _check_out_dtype(out_dtype, cfg: FFTConfig):
-    """int64, or int32 when ``cfg.output_format(2)`` fits it; FFTError otherwise."""
-    dt = np.dtype(out_dtype)
-    if dt == np.int64 or (dt == np.int32 and cfg.output_format(2).word <= 32):
-        return dt
-    raise FFTError(f"out_dtype {dt} cannot hold the outputs ({cfg.output_format(2)}): use int64"
-                   + (" or int32" if cfg.output_format(2).word <= 32 else ""))
 
 
 def rfft2(x, cfg: FFTConfig, *, out_dtype=np.int64) -> FFTResult:
@@ -139,7 +126,7 @@ def rfft2(x, cfg: FFTConfig, *, out_dtype=np.int64) -> FFTResult:
     n = cfg.size
     x = _check_raw(x, cfg, "rfft2 input x", lambda s: len(s) == 2 and s[1] == n and 0 < s[0] <= n,
                    f"[R, N], 0 < R <= N = fft.size = {n}")
-    out_dtype = _check_out_dtype(out_dtype, cfg)
+    out_dtype = check_out_dtype(out_dtype, cfg)
     with threads_for(n ** 2 // 2, SAMPLES_PER_THREAD):
         return _rfft2(x, cfg, out_dtype)
 
@@ -160,7 +147,7 @@ def _rfft2(x: np.ndarray, cfg: FFTConfig, out_dtype) -> FFTResult:
     if c1.size and int(c1.min()) < 0:
         scratch.give_back(mr, mi)
         range_error(x, cfg, "x")
-    er = _exponents(t1, cfg)
+    er = frame_exponents(t1, cfg)
     e1 = int(er.max())
 
     # 3.-4. aligned read, column pass on the N/2 + 1 bins
@@ -169,12 +156,13 @@ def _rfft2(x: np.ndarray, cfg: FFTConfig, out_dtype) -> FFTResult:
     s2 = np.zeros((hp, m), np.int64)
     # the rows of the frames past x's rows are zeros, which the row pass did not write (in whole
     # groups); an odd last row's partner is not: its split holds the frame's rounding residue
-    parallel.run(KR.half_cols_block, hp, mr, mi, x.shape[0] + (x.shape[0] & 1), yr, yi, *align_args(np.repeat(e1 - er, 2), rnd),
+    nrows = x.shape[0] + (x.shape[0] & 1)
+    parallel.run(KR.half_cols_block, hp, mr, mi, nrows, yr, yi, *align_args(np.repeat(e1 - er, 2), rnd),
                  storage_proto(cfg.scaling, cfg.transpose_width, m), m, *tab,
                  np.asarray(cfg.column_schedule(), np.int64), cfg.transpose_width, rnd, ovf, c2, t2, s2, work=work,
                  per_thread=SAMPLES_PER_THREAD)
     scratch.give_back(mr, mi)
-    ec = _exponents(t2, cfg)
+    ec = frame_exponents(t2, cfg)
     e2 = int(ec.max())
 
     # 5. every bin's column aligned to the frame's exponent
@@ -214,7 +202,7 @@ def irfft2(re, im, cfg: FFTConfig, rows: int | None = None, *, out_dtype=np.int6
     hp = half_width(n)
     arrs = [_check_raw(a, cfg, f"irfft2 input {name}", lambda s: s == (hp, n), f"[N/2 + 1, N] = [{hp}, {n}]")
             for name, a in (("re", re), ("im", im))]
-    out_dtype = _check_out_dtype(out_dtype, cfg)
+    out_dtype = check_out_dtype(out_dtype, cfg)
     with threads_for(n * n // 2, SAMPLES_PER_THREAD):
         return _irfft2(arrs[0], arrs[1], cfg, int(rows), out_dtype)
 
@@ -234,7 +222,7 @@ def _irfft2(xr: np.ndarray, xi: np.ndarray, cfg: FFTConfig, rows: int, out_dtype
         scratch.give_back(qr, qi)
         check_values(xr, xi, cfg)
         raise AssertionError("a frame was flagged out of range but every value fits")  # pragma: no cover
-    ea = _exponents(t1, cfg)
+    ea = frame_exponents(t1, cfg)
     e_a = int(ea.max())
 
     # B.-C. pack two Hermitian rows per frame, pass B on the frames of the rows asked for
@@ -247,7 +235,7 @@ def _irfft2(xr: np.ndarray, xi: np.ndarray, cfg: FFTConfig, rows: int, out_dtype
                  np.asarray(cfg.column_schedule(), np.int64), cfg.transpose_width, rnd, ovf, c2, cp, t2, s2,
                  work=rows * n, per_thread=SAMPLES_PER_THREAD)
     scratch.give_back(qr, qi)
-    eb = _exponents(t2, cfg) + 1
+    eb = frame_exponents(t2, cfg) + 1
     e_b = int(eb.max())
     out = np.empty((rows, n), out_dtype)
     parallel.run(KR.align_rows_block, rows, raw, raw[:0], out, np.zeros((0, 0), out_dtype),

@@ -60,9 +60,9 @@ def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, 
     X_2j+1[k]), each written into the wt-bit transpose memory rounded right by ``k_t`` = 1 - d
     bits (an exact left shift when k_t <= 0) and fitted. ``pr, pi`` [N/2/B + 1, N, B]: element
     (r, k) at [k // B, r, k mod B]. ``counts, tcounts, totals`` [N/2] and ``shifts`` [N/2, m] per
-    frame (counts -1: the input left its register). A group whose rows all lie at or beyond
-    ``x.shape[0]`` is not written to the panels: :func:`half_cols_block` reads those rows as the
-    zeros they are (``valid_rows``)."""
+    frame (counts -1: the input left its register). A frame whose rows both lie at or beyond
+    ``x.shape[0]`` is a zero frame: its statistics only, and a group of them is not written to the
+    panels - :func:`half_cols_block` reads the rows of no such frame (its ``nrows``)."""
     n = x.shape[1]
     nx = x.shape[0]
     h = n // 2
@@ -71,15 +71,11 @@ def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, 
     gs = min(GF, h)
     zr, zi, tr, ti = _frames(n)
     br = np.zeros((2 * gs, nb * B), np.int64)  # the group's split rows, padded to whole panels
-    bi = np.zeros((2 * gs, nb * B), np.int64)
+    bi = np.zeros((2 * gs, nb * B), np.int64)  # (a zero frame's rows hold whatever: never read)
     # the split's rounding: rnd_var's constants for the one shift k_t (HALF_EVEN, k_t > 0: ties to even)
     ct = (np.int64(1) << (k_t - 1)) - 1 if k_t > 0 and rnd == HALF_EVEN else np.int64(0)
     mt = np.int64(1) if k_t > 0 and rnd == HALF_EVEN else np.int64(0)
     for q in range(lo, hi):
-        if 2 * q * gs >= nx:  # every frame of the group zero: its statistics only
-            for j in range(q * gs, (q + 1) * gs):
-                _zero_stats(j, counts, totals, tcounts, shifts)
-            continue
         for g in range(gs):
             j = q * gs + g
             a = 2 * j
@@ -88,12 +84,7 @@ def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, 
             sbr = br[2 * g + 1]
             sbi = bi[2 * g + 1]
             _zero_stats(j, counts, totals, tcounts, shifts)
-            if a >= nx:  # both rows zero: a zero frame (zeros, no shift) without the transform
-                for k in range(h + 1):
-                    sar[k] = 0
-                    sai[k] = 0
-                    sbr[k] = 0
-                    sbi[k] = 0
+            if a >= nx:  # both rows zero: a zero frame (zeros, no shift), neither transformed nor read
                 continue
             si = x[a + 1] if a + 1 < nx else zero
             cnt, tot = frame_fast(x[a], si, zr, zi, tr, ti, proto, m, zs, rev, cwr, cwi, twr, twi, F, mode, shift_sch,
@@ -113,6 +104,8 @@ def split_rows_block(lo, hi, x, zero, pr, pi, proto, m, zs, rev, cwr, cwi, twr, 
                 tcounts[j] = _fit_frame(sar[:h + 1], sai[:h + 1], wt, ovf) + _fit_frame(sbr[:h + 1], sbi[:h + 1], wt,
                                                                                         ovf)
         r0 = 2 * q * gs
+        if r0 >= nx:  # a group of zero frames: nothing to write
+            continue
         for cb in range(nb):  # (indexed, not through a view per line: a view costs more than its 16 words)
             for g in range(2 * gs):
                 for cc in range(B):
@@ -239,7 +232,7 @@ def pack_rows_block(lo, hi, qr, qi, outr, sk, ck, mk, proto, m, zs, rev, cwr, cw
     B = qr.shape[2]
     nout = outr.shape[0]
     vr, vi, zr, zi = _frames(n)
-    tr, ti, _, _ = _frames(n)
+    tr, ti = np.empty(n, np.int64), np.empty(n, np.int64)
     for j in range(lo, hi):
         a = 2 * j
         pb = a // B

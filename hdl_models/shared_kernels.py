@@ -6,8 +6,8 @@
   than inlining them in numba's IR (which is slow to compile); LLVM inlines the wrappers and
   folds the constant formats and modes of a configuration's kernels.
 - Branch-free forms for vector loops, where a kernel knows its operands' ranges: :func:`mulu`
-  and :func:`muls` (unsigned and signed 32 x 32-bit products), :func:`rsh_c`, :func:`rsh_v` and :func:`rsh_sum` (rounded right shifts,
-  the integers of ``shift_round`` for |x| < 2**62).
+  and :func:`muls` (unsigned and signed 32 x 32-bit products), :func:`rsh_c`, :func:`rsh_v` and
+  :func:`rsh_sum` (rounded right shifts, the integers of ``shift_round`` for |x| < 2**62).
 - :func:`reflect101`: the border rule of the window engines (OpenCV's ``BORDER_REFLECT_101``),
   the Harris engine's and the template pre-filter's.
 """

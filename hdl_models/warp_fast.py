@@ -20,7 +20,8 @@ from fixedpoint.jitcache import keyed, pin
 
 from . import parallel, scratch
 from .contracts.warp import WarpConfig
-from .shared_kernels import msb, mulu as _mulu, muls as _muls, rsh_c as _rsh_c, rsh_sum, rsh_v as _rsh_v, shift_round_call
+from .shared_kernels import (msb, mulu as _mulu, muls as _muls, rsh_c as _rsh_c, rsh_sum, rsh_v as _rsh_v,
+                             shift_round_call)
 from .units.recip import recip_lut
 from .warp_spec import row_start, spec_rows, weights
 
