@@ -8,14 +8,19 @@
 - Branch-free forms for vector loops, where a kernel knows its operands' ranges: :func:`mulu`
   and :func:`muls` (unsigned and signed 32 x 32-bit products), :func:`rsh_c`, :func:`rsh_v` and
   :func:`rsh_sum` (rounded right shifts, the integers of ``shift_round`` for |x| < 2**62).
+- :func:`load_u16`: two adjacent bytes of a uint8 array in one load (the warp's tap pairs).
 - :func:`reflect101`: the border rule of the window engines (OpenCV's ``BORDER_REFLECT_101``),
   the Harris engine's and the template pre-filter's.
 """
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from fixedpoint.kernels import SATURATE, requant, shift_round
 
@@ -107,3 +112,29 @@ def rsh_sum(x, s, rounding):
     if rounding == 3:
         return x + (half - 1) + np.int64(x >= 0)
     return x
+
+
+if sys.byteorder != "little":  # load_u16's byte order
+    raise ImportError("hdl_models.shared_kernels.load_u16 assumes a little-endian CPU")
+
+
+@intrinsic
+def load_u16(typingctx, flat, i):
+    """``flat[i] | flat[i + 1] << 8`` (uint32) for a 1-D uint8 array, as one unaligned 16-bit load.
+
+    The warp's interpolator reads each pixel's taps as two such pairs (x0, x0 + 1 of rows y0 and
+    y0 + 1): two loads instead of four byte loads and their shifts, the tap pass ~1.5x faster.
+    No bounds check (like numba's indexing): the caller keeps ``i + 1`` inside the array. numpy
+    has no unaligned view at odd offsets, hence an intrinsic (little-endian: checked at import).
+    """
+    if not (isinstance(flat, types.Array) and flat.dtype == types.uint8 and flat.ndim == 1
+            and isinstance(i, types.Integer)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        idx = context.cast(builder, args[1], signature.args[1], types.intp)
+        ptr = builder.bitcast(builder.gep(ary.data, [idx]), ir.IntType(16).as_pointer())
+        return builder.zext(builder.load(ptr, align=1), ir.IntType(32))
+
+    return types.uint32(flat, i), codegen

@@ -20,7 +20,7 @@ from fixedpoint.jitcache import keyed, pin
 
 from . import parallel, scratch
 from .contracts.warp import WarpConfig
-from .shared_kernels import (msb, mulu as _mulu, muls as _muls, rsh_c as _rsh_c, rsh_sum, rsh_v as _rsh_v,
+from .shared_kernels import (load_u16, msb, mulu as _mulu, muls as _muls, rsh_c as _rsh_c, rsh_sum, rsh_v as _rsh_v,
                              shift_round_call)
 from .units.recip import recip_lut
 from .warp_spec import row_start, spec_rows, weights
@@ -263,7 +263,7 @@ def kernels(key: tuple):
                         xe = last
                     xe = min(xe, last)
                     val = lut[np.uint64(j - first)]
-                    for i in range(x, xe + 1):
+                    for i in range(np.uint64(x), np.uint64(xe + 1)):  # (unsigned: no negative-index fix-ups)
                         r0[i] = val
                     x = xe + 1
             two = np.int64(2) << Fr
@@ -325,14 +325,11 @@ def kernels(key: tuple):
         """
         tx = X.size
         upx = np.uint64(px)
-        one = np.uint64(1)
         s8 = np.uint32(8)
         s16 = np.uint32(16)
         for x in range(tx):  # tap loads (scalar): two 16-bit pairs per pixel, one 32-bit store
             i = np.uint64(I[x])
-            lo = np.uint32(flat[i]) | (np.uint32(flat[i + one]) << s8)
-            hi = np.uint32(flat[i + upx]) | (np.uint32(flat[i + upx + one]) << s8)
-            T[x] = lo | (hi << s16)
+            T[x] = load_u16(flat, i) | (load_u16(flat, i + upx) << s16)
         mask = (np.int64(1) << F) - 1
         onef = np.int64(1) << F
         xmax = np.int64(sx - 1) << F
@@ -419,15 +416,14 @@ def kernels(key: tuple):
             nd, nb = interp_row(pimg, X, Y, dst_row, taps)
         return nd, nb
 
-    @njit(cache=True, nogil=True)
+    @njit(cache=True)
     @keyed(key)
-    def warp_kernel(lo, hi, psrc, src_of, h, lut, dst, coords, counts):
-        """Warp output rows [lo, hi) of the batch (row g: warp g // ty, row g % ty)."""
+    def warp_rows(lo, hi, psrc, src_of, h, lut, dst, coords, counts, I, small):
+        """:func:`warp_kernel`'s rows with tap addresses ``I`` (int32 when ``small``, else int64)."""
         n, ty, tx = dst.shape
         sy, sx, px = _frame_dims(psrc)
-        buf, taps, X32, Y32, I, T = _row_buffers(5, tx)
+        buf, taps, X32, Y32, _, T = _row_buffers(5, tx)
         keep = coords.shape[0] == n  # else the coordinates only pass through a row buffer
-        small = psrc.shape[1] * px < 1 << 31  # tap addresses in 32-bit lanes
         cbuf = np.empty(2 * tx, coords.dtype)
         for g in range(lo, hi):
             k, y = divmod(g, ty)
@@ -446,6 +442,16 @@ def kernels(key: tuple):
             counts[g, 2] = nc
             counts[g, 3] = nd
             counts[g, 4] = nbad
+
+    @njit(cache=True, nogil=True)
+    @keyed(key)
+    def warp_kernel(lo, hi, psrc, src_of, h, lut, dst, coords, counts):
+        """Warp output rows [lo, hi) of the batch (row g: warp g // ty, row g % ty)."""
+        tx = dst.shape[2]
+        if psrc.shape[1] * psrc.shape[2] < 1 << 31:  # tap addresses in 32-bit lanes (8 to a register)
+            warp_rows(lo, hi, psrc, src_of, h, lut, dst, coords, counts, np.empty(tx, np.int32), True)
+        else:
+            warp_rows(lo, hi, psrc, src_of, h, lut, dst, coords, counts, np.empty(tx, np.int64), False)
 
     @njit(cache=True, nogil=True)
     @keyed(key)

@@ -300,3 +300,24 @@ def test_bad_inputs():
 def test_config_errors(kw, msg):
     with pytest.raises(ConfigError, match=msg):
         WarpConfig(**kw)
+
+
+def test_the_tap_pair_load_is_two_bytes_little_end_first():
+    """The interpolator's unaligned 16-bit tap-pair load (shared_kernels.load_u16) at every offset,
+    odd ones included, against the two byte loads it replaces."""
+    from numba import njit
+
+    from hdl_models.shared_kernels import load_u16
+
+    @njit
+    def pairs(a, signed_index):
+        out = np.empty(a.size - 1, np.uint32)
+        for i in range(a.size - 1):
+            out[i] = load_u16(a, np.int64(i)) if signed_index else load_u16(a, np.uint64(i))
+        return out
+
+    a = np.random.default_rng(5).integers(0, 256, 4099, dtype=np.uint8)
+    expect = a[:-1].astype(np.uint32) | (a[1:].astype(np.uint32) << 8)
+    for signed_index in (True, False):
+        got = pairs(a, signed_index)
+        assert got.dtype == np.uint32 and np.array_equal(got, expect)
