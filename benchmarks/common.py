@@ -6,31 +6,13 @@ their ratio. ``ratio`` is ours / peer for times (below 1: we are faster).
 
 from __future__ import annotations
 
-import ctypes
 import time
 from contextlib import contextmanager
 
-#: glibc mallopt parameters (malloc.h): M_TRIM_THRESHOLD, M_MMAP_THRESHOLD.
-_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+from studies.allocator import steady_allocator
 
-
-def steady_allocator() -> bool:
-    """Fix glibc's malloc thresholds for the whole benchmark process: blocks up to 32 MiB from the
-    heap, the heap never trimmed. Returns False where there is no glibc (the call is then a no-op).
-
-    By default glibc moves its mmap threshold as blocks are freed (``mallopt(3)``), so whether a
-    buffer of a few MB is mapped fresh on every call - and every page of it faulted in again - or
-    reused from the heap depends on what the process did before. ``cv2.matchTemplate`` of the peer
-    table took 17.5 or 29 ms in the same process (its integral images and DFT buffers), by that
-    history alone. Fixed, every figure here is one of warm memory: ours and the peers' alike, the
-    peer at its faster mode. (32 MiB is the largest threshold glibc accepts.)"""
-    try:
-        libc = ctypes.CDLL("libc.so.6")
-        return bool(libc.mallopt(_M_MMAP_THRESHOLD, 32 << 20)) and bool(libc.mallopt(_M_TRIM_THRESHOLD, 1 << 30))
-    except (OSError, AttributeError):
-        return False
-
-
+# the whole benchmark process in warm memory, ours and the peers' alike (studies.allocator: by the
+# allocator's history alone cv2.matchTemplate took 17.5 or 29 ms in one process)
 STEADY_ALLOCATOR = steady_allocator()  # (at import: before the benchmarks allocate anything)
 
 

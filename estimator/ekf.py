@@ -470,6 +470,7 @@ class Ekf:
         L = n_ml + n_of
         rep.rows = L
         P = st.P
+        g_rows = gain_rows(st)  # the gain's non-zero rows (None: all)
 
         def solve(ml_blocks):
             """(Iterated) solution for the given ML blocks and all OF blocks: (Hc, K, delta)."""
@@ -533,7 +534,7 @@ class Ekf:
                     Hc, rc = qr_compress(H, r_eff)
                 else:
                     Hc, rc = H, r_eff
-                K, _ = kalman_gain(P, idx, Hc)
+                K, _ = kalman_gain(P, idx, Hc, rows=g_rows)  # (the rows read below: estimated, touched)
                 # what an estimator of the consider blocks would take them to be: never applied,
                 # but the post-fit check below must not blame the landmarks for it
                 d_consider = {name: K[st.block_slice(name)] @ rc for name in consider}
@@ -580,7 +581,7 @@ class Ekf:
         Hc, K, delta, _ = result
         rep.rows_compressed = Hc.shape[0]
         # 4. Joseph form
-        Pn = joseph_update(P, idx, Hc, K, rows=gain_rows(st))
+        Pn = joseph_update(P, idx, Hc, K, rows=g_rows)
         if not (np.isfinite(delta).all() and np.isfinite(Pn).all()):
             self.counts["updates_rejected_non_finite"] += 1
             self.health.record(HealthEvent(st.t, "non_finite", "update", float((~np.isfinite(Pn)).sum()),

@@ -131,7 +131,8 @@ def marginalize(state: State, clone_id: int) -> Clone:
     return state.clones.pop(clone_id)
 
 
-def kalman_gain(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, R: np.ndarray | None = None):
+def kalman_gain(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, R: np.ndarray | None = None,
+                rows: np.ndarray | None = None):
     """Kalman gain for a compact Jacobian.
 
     Parameters
@@ -140,22 +141,33 @@ def kalman_gain(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, R: np.ndarray | 
     idx : (k,) error-state indices of ``Hc``'s columns.
     Hc : (m, k) compact Jacobian (the full ``H`` is zero outside ``idx``).
     R : (m, m) noise covariance, identity when None (whitened residuals).
+    rows : (r,) sorted error-state indices, or None (all): the rows of ``K`` the caller reads;
+        the others are returned as zeros. A Schmidt update reads only the estimated rows and
+        those of the consider blocks it touches (a subset of ``idx``), so its gain costs
+        O((r + k) k m) instead of O(n k m).
 
     Returns
     -------
-    K : (n, m) gain ``P Hᵀ S⁻¹``.
+    K : (n, m) gain ``P Hᵀ S⁻¹`` (zero outside ``rows``).
     S : (m, m) innovation covariance ``H P Hᵀ + R``.
     """
-    PHt = P[:, idx] @ Hc.T
-    S = Hc @ PHt[idx, :]
+    Pc = P[:, idx] if rows is None else P[np.union1d(rows, idx)][:, idx]
+    PHt = Pc @ Hc.T
+    # S from the rows idx of P Hᵀ (H P Hᵀ = Hc (P Hᵀ)[idx]); they lie in Pc either way
+    at = idx if rows is None else np.searchsorted(np.union1d(rows, idx), idx)
+    S = Hc @ PHt[at, :]
     S += np.eye(Hc.shape[0]) if R is None else R
     S = 0.5 * (S + S.T)
     try:
         cf = scipy.linalg.cho_factor(S, lower=True, check_finite=False)
-        K = scipy.linalg.cho_solve(cf, PHt.T, check_finite=False).T
+        Kc = scipy.linalg.cho_solve(cf, PHt.T, check_finite=False).T
     except np.linalg.LinAlgError:
         # S not numerically PD (only with a broken P): fall back to a least-squares solve
-        K = np.linalg.lstsq(S, PHt.T, rcond=None)[0].T
+        Kc = np.linalg.lstsq(S, PHt.T, rcond=None)[0].T
+    if rows is None:
+        return Kc, S
+    K = np.zeros((P.shape[0], Hc.shape[0]))
+    K[np.union1d(rows, idx)] = Kc
     return K, S
 
 
@@ -168,8 +180,10 @@ def joseph_update(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, K: np.ndarray,
     ``A = P − K (H P)``; ``B = A − (A Hᵀ) Kᵀ``; ``P⁺ = B + K R Kᵀ``.
 
     ``rows`` (g,): the only rows where ``K`` may be non-zero (a Schmidt gain, :func:`gain_rows`);
-    the same products restricted to them, in O(n m (g + k)) instead of O(n² m): the other rows of
-    ``A`` are ``P``'s, and ``Kᵀ`` only reaches the columns ``rows``. ``None``: every row.
+    the same factors restricted to them, through ``KH = K_g H`` (g, k): ``A`` differs from ``P``
+    only in the rows ``rows`` (``P − KH P[idx]`` there), and ``A Hᵀ Kᵀ = A[:, idx] KHᵀ`` only
+    reaches the columns ``rows``. O(n g k) instead of O(n² m): with the map's consider blocks
+    n ≈ 200–430, g ≈ 30, k ≈ m ≈ 150, six times fewer products. ``None``: every row.
     """
     if rows is None:
         HP = Hc @ P[idx, :]                 # (m, n)
@@ -182,10 +196,10 @@ def joseph_update(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, K: np.ndarray,
             B += K @ R @ K.T
         return B
     Kg = K[rows]
+    KH = Kg @ Hc                            # (g, k): the rows of K H that are not zero
     B = P.copy()
-    B[rows, :] -= Kg @ (Hc @ P[idx, :])     # A: (I − KH) P, only the gain's rows change
-    AHt = B[:, idx] @ Hc.T                  # (n, m)
-    B[:, rows] -= AHt @ Kg.T                # (I − KH) P (I − KH)ᵀ: Kᵀ reaches the columns rows only
+    B[rows, :] -= KH @ P[idx, :]            # A = (I − KH) P: only the gain's rows change
+    B[:, rows] -= B[:, idx] @ KH.T          # A − (A Hᵀ) Kᵀ: only the gain's columns change
     B[np.ix_(rows, rows)] += Kg @ Kg.T if R is None else Kg @ R @ Kg.T
     return B
 
@@ -365,10 +379,11 @@ def ekf_update(state: State, Hc: np.ndarray, r: np.ndarray, blocks: Sequence[Has
     (n,) the applied correction ``δx = K r``.
     """
     idx = state.indices(blocks)
-    K, _ = kalman_gain(state.P, idx, Hc, R)
+    rows = gain_rows(state)
+    K, _ = kalman_gain(state.P, idx, Hc, R, rows=rows)
     schmidt_gain(state, K)
     dx = K @ r
-    Pn = joseph_update(state.P, idx, Hc, K, R, rows=gain_rows(state))
+    Pn = joseph_update(state.P, idx, Hc, K, R, rows=rows)
     state.P = 0.5 * (Pn + Pn.T)
     inject_correction(state, dx)
     return dx

@@ -24,6 +24,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, os.environ.get("VISINAV_BLAS_THREADS", "1"))
 
 from fixedpoint.errors import WorkbenchError  # noqa: E402 - after the BLAS setting
+from studies.allocator import steady_allocator  # noqa: E402
 
 PROG = "visinav"
 
@@ -85,6 +86,9 @@ def _own_process() -> None:
     gc.freeze()
     atexit.unregister(gc.freeze)  # (registered once, however often main() runs in a process)
     atexit.register(gc.freeze)
+    # ... and its memory steady: buffers reused from the heap, not mapped and faulted in afresh
+    # on every call (studies.allocator)
+    steady_allocator()
 
 
 def main(argv: list[str] | None = None) -> int:

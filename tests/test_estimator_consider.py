@@ -197,3 +197,25 @@ def test_covariance_resizing_is_the_index_formula_bit_for_bit():
     ref[np.ix_(old, old)] = P0
     ref[at:at + 3, at:at + 3] = Pb
     assert np.array_equal(st.P, ref)
+
+
+def test_the_gain_on_its_read_rows_equals_the_full_gain_there():
+    # kalman_gain(rows=...) computes only the rows a Schmidt update reads (the estimated ones and
+    # the touched columns idx); there it must equal the full gain (to rounding), zero elsewhere
+    from estimator.state_helper import kalman_gain
+
+    rng = np.random.default_rng(4)
+    n, m = 50, 9
+    X = rng.standard_normal((n, 2 * n))
+    P = X @ X.T / n
+    idx = np.sort(rng.choice(np.arange(20, n), 14, replace=False))
+    Hc = rng.standard_normal((m, idx.size))
+    rows = np.r_[0:15, 40:43]
+    R = np.diag(rng.uniform(0.5, 2.0, m))
+    for RR in (None, R):
+        full, S_full = kalman_gain(P, idx, Hc, RR)
+        part, S_part = kalman_gain(P, idx, Hc, RR, rows=rows)
+        read = np.union1d(rows, idx)
+        assert np.allclose(part[read], full[read], rtol=1e-12, atol=1e-12 * np.abs(full).max())
+        assert np.array_equal(part[np.setdiff1d(np.arange(n), read)], np.zeros((n - read.size, m)))
+        assert np.allclose(S_part, S_full, rtol=1e-13, atol=0)
