@@ -88,7 +88,7 @@ def _update_readme(all_rows, names, meta):
         stamp = (f"_{meta['date']}, {meta['cpus']} cores, Python {meta['python']}"
                  f"{', quick sizes' if meta.get('quick') else ''}"
                  f"{f'; 1-min load average {load:.2f} at the start' if load is not None else ''}{busy}"
-                 f"{'; glibc malloc thresholds fixed (benchmarks/common.py)' if meta.get('steady_allocator') else ''}_\n\n")
+                 f"{'; glibc malloc thresholds fixed (studies/allocator.py)' if meta.get('steady_allocator') else ''}_\n\n")
         readme.write_text(head + BEGIN + "\n" + stamp + table + "\n" + END + tail)
         print("README.md table updated")
 

@@ -179,11 +179,14 @@ def joseph_update(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, K: np.ndarray,
     equal ``P − K S Kᵀ``), so the result stays a sum of a congruence and a PSD term for any K:
     ``A = P − K (H P)``; ``B = A − (A Hᵀ) Kᵀ``; ``P⁺ = B + K R Kᵀ``.
 
-    ``rows`` (g,): the only rows where ``K`` may be non-zero (a Schmidt gain, :func:`gain_rows`);
-    the same factors restricted to them, through ``KH = K_g H`` (g, k): ``A`` differs from ``P``
-    only in the rows ``rows`` (``P − KH P[idx]`` there), and ``A Hᵀ Kᵀ = A[:, idx] KHᵀ`` only
-    reaches the columns ``rows``. O(n g k) instead of O(n² m): with the map's consider blocks
-    n ≈ 200–430, g ≈ 30, k ≈ m ≈ 150, six times fewer products. ``None``: every row.
+    ``rows`` (g,): the only rows where ``K`` may be non-zero (a Schmidt gain, :func:`gain_rows`).
+    Then, with ``KH = K_g H`` (g, k) and ``o`` the other rows: ``A`` differs from ``P`` only in
+    its rows g, ``A_g = P_g − KH P[idx]``; ``A Hᵀ Kᵀ = A[:, idx] KHᵀ`` only reaches the columns
+    g, and in the rows o it is ``P[o, idx] KHᵀ``, so ``B[o, g] = A_g[:, o]ᵀ`` — ``P⁺``'s rows g
+    outside the block (g, g) and their transposes, and ``P⁺[g, g] = A_g[:, g] − A_g[:, idx] KHᵀ
+    + K_g R K_gᵀ`` (symmetrized), the consider × consider block untouched: O(n g k) instead of
+    O(n² m) (with the map's consider blocks n ≈ 200–430, g ≈ 30, k ≈ m ≈ 150: about twelve times
+    fewer products), and ``P⁺`` exactly symmetric where ``P`` is. ``None``: every row.
     """
     if rows is None:
         HP = Hc @ P[idx, :]                 # (m, n)
@@ -197,10 +200,13 @@ def joseph_update(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, K: np.ndarray,
         return B
     Kg = K[rows]
     KH = Kg @ Hc                            # (g, k): the rows of K H that are not zero
+    A_g = P[rows, :] - KH @ P[idx, :]       # (g, n): the rows of (I − KH) P that change
     B = P.copy()
-    B[rows, :] -= KH @ P[idx, :]            # A = (I − KH) P: only the gain's rows change
-    B[:, rows] -= B[:, idx] @ KH.T          # A − (A Hᵀ) Kᵀ: only the gain's columns change
-    B[np.ix_(rows, rows)] += Kg @ Kg.T if R is None else Kg @ R @ Kg.T
+    B[rows, :] = A_g
+    B[:, rows] = A_g.T                      # (I − KH) P (I − KH)ᵀ outside (g, g): A_g's transpose
+    Bgg = A_g[:, rows] - A_g[:, idx] @ KH.T
+    Bgg += Kg @ Kg.T if R is None else Kg @ R @ Kg.T
+    B[np.ix_(rows, rows)] = 0.5 * (Bgg + Bgg.T)
     return B
 
 
