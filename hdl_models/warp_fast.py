@@ -163,7 +163,11 @@ def run_framed(kernel, srcb: np.ndarray, cfg: WarpConfig, args: tuple, dst: np.n
 @functools.lru_cache(maxsize=64)
 def kernels(key: tuple):
     """The warp and interpolation kernels of one configuration (a
-    :func:`hdl_models.warp_spec.kernel_key`): (warp_kernel, interp_kernel).
+    :func:`hdl_models.warp_spec.kernel_key`): (warp_kernel, interp_kernel, warp_rows).
+
+    ``warp_rows(lo, hi, psrc, src_of, h, lut, dst, coords, counts, I, small)`` is warp_kernel's
+    body with tap addresses ``I`` of the given width (int64 and ``small`` False: the path of a
+    framed source of 2**31 pixels or more, exposed so that it can be tested on a small one).
 
     As the spec rows (:func:`hdl_models.warp_spec.spec_rows`), each configuration gets its own
     machine code, its formats and modes compile-time constants, cached on disk by numba.
@@ -470,4 +474,4 @@ def kernels(key: tuple):
     # the same cache entry in every process (fixedpoint.jitcache)
     pin(warp_kernel, f"hdl_models.warp_fast.kernels{key!r}/warp_kernel")
     pin(interp_kernel, f"hdl_models.warp_fast.kernels{key!r}/interp_kernel")
-    return warp_kernel, interp_kernel
+    return warp_kernel, interp_kernel, warp_rows

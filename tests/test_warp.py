@@ -321,3 +321,27 @@ def test_the_tap_pair_load_is_two_bytes_little_end_first():
     for signed_index in (True, False):
         got = pairs(a, signed_index)
         assert got.dtype == np.uint32 and np.array_equal(got, expect)
+
+
+def test_the_wide_address_path_warps_the_same_bits():
+    """The 64-bit tap-address rows (a framed source of 2**31 pixels or more) on a small source:
+    the same image and counters as the 32-bit rows every smaller source takes."""
+    from hdl_models.contracts.warp import broadcast_warps
+    from hdl_models.units.recip import lut_for
+    from hdl_models.warp_fast import kernels, run_framed
+    from hdl_models.warp_spec import kernel_key
+
+    rng = np.random.default_rng(9)
+    src = cv2.GaussianBlur(rng.integers(0, 256, (300, 280), dtype=np.uint8), (5, 5), 1.5)
+    H = np.array([[0.93, 0.11, -20.0], [-0.09, 0.96, 9.0], [2e-4, 1e-4, 1.0]])  # (part outside: border taps)
+    for cfg in (WarpConfig(), OPENCV):
+        ref = warp(src, H, (256, 256), cfg)
+        srcb, hb, src_of, _ = broadcast_warps(src, quantize_homography(H, (256, 256), cfg), "H_raw")
+        rows = kernels(kernel_key(cfg))[2]
+        dst = np.empty((1, 256, 256), np.uint8)
+        coords = np.empty((1, 256, 256, 2), cfg.coord_dtype)
+        counts = np.zeros((256, 5), np.int64)
+        run_framed(lambda lo, hi, psrc, *a: rows(lo, hi, psrc, *a, np.empty(256, np.int64), False), srcb, cfg,
+                   (src_of, np.ascontiguousarray(hb), lut_for(cfg.recip), dst, coords, counts), dst, 1 << 40)
+        assert np.array_equal(dst[0], ref.dst) and np.array_equal(coords[0], ref.coords)
+        assert int(counts[:, 0].sum()) == ref.status["border_pixels"] > 0
