@@ -39,6 +39,7 @@ import functools
 import hashlib
 from pathlib import Path
 
+from numba.core.extending import _Intrinsic
 from numba.core.registry import CPUDispatcher
 
 
@@ -59,7 +60,8 @@ def _has_uuid(d) -> bool:
 
 
 def pin(kernel, tag: str) -> None:
-    """Give ``kernel`` the identifier ``tag`` and each kernel it calls a deterministic one.
+    """Give ``kernel`` the identifier ``tag`` and each kernel (and intrinsic) it calls a
+    deterministic one.
 
     Parameters
     ----------
@@ -90,6 +92,10 @@ def pin(kernel, tag: str) -> None:
             x = f.__globals__.get(g)
             if isinstance(x, CPUDispatcher):
                 walk(x, f"{x.py_func.__module__}.{x.py_func.__qualname__}")
+            elif isinstance(x, _Intrinsic) and getattr(x, "_Intrinsic__uuid", None) is None:
+                # an intrinsic pickles with a random identity too: a closure that reaches one
+                # (the warp's tap-pair load) would get a new cache key in every process
+                x._set_uuid(f"{f.__module__}.{g}")
 
     walk(kernel, tag)
 

@@ -358,7 +358,7 @@ def _kernel(key: tuple):
             m[j] = mm
             y[j] = (mm >> (F + 2 - L)) - first  # ROM address
         for j in range(n):
-            y[j] = LUT[y[j]]
+            y[j] = LUT[np.uint64(y[j])]  # (an address >= 0: unsigned, no negative-index fix-up)
         three = np.int64(3) << F
         if NARROW:  # the same integers, in vector instructions (_narrow_newton)
             for j in range(n):

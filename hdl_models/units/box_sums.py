@@ -82,9 +82,12 @@ def running_box_rows(img, i, h, w, col, col2, s, q, start=0):
         b += col2[c]
     s[0] = a
     q[0] = b
-    for j in range(1, C - w + 1):
-        a += col[j + w - 1] - col[j - 1]
-        b += col2[j + w - 1] - col2[j - 1]
+    # unsigned positions: numba's fix-ups for negative indices were 4.8 % of the NCC kernel (perf)
+    uw = np.uint64(w)
+    one = np.uint64(1)
+    for j in range(one, np.uint64(C - w + 1 if C >= w else 1)):
+        a += col[j + uw - one] - col[j - one]
+        b += col2[j + uw - one] - col2[j - one]
         s[j] = a
         q[j] = b
 
