@@ -141,21 +141,20 @@ def kalman_gain(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, R: np.ndarray | 
     idx : (k,) error-state indices of ``Hc``'s columns.
     Hc : (m, k) compact Jacobian (the full ``H`` is zero outside ``idx``).
     R : (m, m) noise covariance, identity when None (whitened residuals).
-    rows : (r,) sorted error-state indices, or None (all): the rows of ``K`` the caller reads;
-        the others are returned as zeros. A Schmidt update reads only the estimated rows and
+    rows : (r,) error-state indices, or None (all): the rows of ``K`` the caller reads; ``K``
+        is computed on them and on ``idx``, and returned as zeros elsewhere. A Schmidt update reads only the estimated rows and
         those of the consider blocks it touches (a subset of ``idx``), so its gain costs
         O((r + k) k m) instead of O(n k m).
 
     Returns
     -------
-    K : (n, m) gain ``P Hᵀ S⁻¹`` (zero outside ``rows``).
+    K : (n, m) gain ``P Hᵀ S⁻¹`` (zero outside ``rows`` and ``idx``).
     S : (m, m) innovation covariance ``H P Hᵀ + R``.
     """
-    Pc = P[:, idx] if rows is None else P[np.union1d(rows, idx)][:, idx]
-    PHt = Pc @ Hc.T
-    # S from the rows idx of P Hᵀ (H P Hᵀ = Hc (P Hᵀ)[idx]); they lie in Pc either way
-    at = idx if rows is None else np.searchsorted(np.union1d(rows, idx), idx)
-    S = Hc @ PHt[at, :]
+    read = None if rows is None else np.union1d(rows, idx)   # sorted: the rows computed
+    PHt = (P[:, idx] if read is None else P[np.ix_(read, idx)]) @ Hc.T
+    # S from the rows idx of P Hᵀ (H P Hᵀ = Hc (P Hᵀ)[idx]); they lie in PHt either way
+    S = Hc @ PHt[idx if read is None else np.searchsorted(read, idx), :]
     S += np.eye(Hc.shape[0]) if R is None else R
     S = 0.5 * (S + S.T)
     try:
@@ -164,10 +163,10 @@ def kalman_gain(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, R: np.ndarray | 
     except np.linalg.LinAlgError:
         # S not numerically PD (only with a broken P): fall back to a least-squares solve
         Kc = np.linalg.lstsq(S, PHt.T, rcond=None)[0].T
-    if rows is None:
+    if read is None:
         return Kc, S
     K = np.zeros((P.shape[0], Hc.shape[0]))
-    K[np.union1d(rows, idx)] = Kc
+    K[read] = Kc
     return K, S
 
 

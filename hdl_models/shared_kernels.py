@@ -123,7 +123,7 @@ def load_u16(typingctx, flat, i):
     """``flat[i] | flat[i + 1] << 8`` (uint32) for a 1-D uint8 array, as one unaligned 16-bit load.
 
     The warp's interpolator reads each pixel's taps as two such pairs (x0, x0 + 1 of rows y0 and
-    y0 + 1): two loads instead of four byte loads and their shifts, the tap pass ~1.5x faster.
+    y0 + 1): two loads instead of four byte loads and their shifts.
     No bounds check (like numba's indexing): the caller keeps ``i + 1`` inside the array. numpy
     has no unaligned view at odd offsets, hence an intrinsic (little-endian: checked at import).
     """

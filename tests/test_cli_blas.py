@@ -26,3 +26,11 @@ def _threads(**env):
 ])
 def test_cli_sets_blas_threads_unless_the_user_did(env, expect):
     assert _threads(**env) == expect
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's mallopt")
+def test_the_steady_allocator_setting_is_accepted_by_glibc():
+    # mallopt returns 0 for a parameter or value it rejects: a wrong code would make this False
+    from studies.allocator import steady_allocator
+
+    assert steady_allocator() is True

@@ -138,6 +138,7 @@ def test_joseph_update_on_the_gain_rows_equals_the_full_form():
         full = joseph_update(P, idx, Hc, K, RR)
         part = joseph_update(P, idx, Hc, K, RR, rows=rows)
         assert np.allclose(part, full, rtol=1e-12, atol=1e-12 * np.abs(full).max())
+        assert np.array_equal(part, part.T)  # exactly symmetric, P being so
         other = np.setdiff1d(np.arange(n), rows)
         assert np.array_equal(part[np.ix_(other, other)], P[np.ix_(other, other)])
 
