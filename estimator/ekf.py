@@ -38,8 +38,8 @@ from .measurements import qr_compress
 from .params import CameraModel, FilterParams, Planet
 from .propagator import Propagator
 from .state import CLONE_DIM, IMU_DIM, State
-from .state_helper import (add_consider, commit_update, decay_consider, extend_consider, gain_rows,
-                           joseph_update, kalman_gain, repair_covariance, schmidt_gain, shrink_consider)
+from .state_helper import (add_consider, commit_update, decay_consider, gain_rows, joseph_update, kalman_gain,
+                           repair_covariance, resize_consider, schmidt_gain)
 from .update_ml import MlBatch, UpdaterML
 from .update_of import OfTrack, UpdaterOF
 from .updater_helper import PixelConsider, UpdateReport, bump, chi2_threshold
@@ -300,24 +300,28 @@ class Ekf:
         return self.state.estimated.get(name, np.zeros(sl.stop - sl.start)).copy()
 
 
-    def extend_consider(self, name: str, B, P_cond) -> None:
-        """Append entries ``new = B old + w`` to consider block ``name``
-        (:func:`estimator.state_helper.extend_consider`): new nodes of a map error field."""
-        if name not in self.state.consider:
-            raise EstimatorError(f"extend_consider: {name!r} is not a consider block")
+    def resize_consider(self, changes) -> None:
+        """Shrink and extend consider blocks in one re-layout of ``P``: ``changes`` is
+        ``[(name, keep or None, B or None, P_cond or None), ...]``
+        (:func:`estimator.state_helper.resize_consider`): a map error field's nodes leaving and
+        joining as the footprint moves, several fields at a time."""
+        for name, *_ in changes:
+            if name not in self.state.consider:
+                raise EstimatorError(f"resize_consider: {name!r} is not a consider block")
         try:
-            extend_consider(self.state, name, B, P_cond)
+            resize_consider(self.state, changes)
         except ValueError as exc:
             raise EstimatorError(str(exc)) from None
 
+    def extend_consider(self, name: str, B, P_cond) -> None:
+        """Append entries ``new = B old + w`` to consider block ``name``: :meth:`resize_consider`
+        of that block alone."""
+        self.resize_consider([(name, None, B, P_cond)])
+
     def shrink_consider(self, name: str, keep) -> None:
-        """Marginalize the entries of consider block ``name`` where ``keep`` is False."""
-        if name not in self.state.consider:
-            raise EstimatorError(f"shrink_consider: {name!r} is not a consider block")
-        try:
-            shrink_consider(self.state, name, keep)
-        except ValueError as exc:
-            raise EstimatorError(str(exc)) from None
+        """Marginalize the entries of consider block ``name`` where ``keep`` is False:
+        :meth:`resize_consider` of that block alone."""
+        self.resize_consider([(name, keep, None, None)])
 
     def decay_consider(self, name: str, correlation: float, P_stationary) -> None:
         """Let consider block ``name`` become partly new: a first-order Gauss–Markov step

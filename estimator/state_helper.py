@@ -11,8 +11,8 @@ number of rows, not O(n³).
 - :func:`add_consider`, :func:`schmidt_gain` — consider (Schmidt–Kalman) parameters
 - :func:`inject_correction`     — ``x ← δx ⊞ x``, quaternions by ``q ← δq ⊗ q``
 - :func:`marginalize`           — drop a clone's rows and columns
-- :func:`extend_consider`, :func:`shrink_consider`, :func:`decay_consider` — consider blocks that
-  grow, shrink or partly renew
+- :func:`resize_consider` (:func:`extend_consider`, :func:`shrink_consider` for one block),
+  :func:`decay_consider` — consider blocks that grow, shrink or partly renew
 - :func:`commit_update`         — an update's covariance and correction, applied
 - :func:`repair_covariance`     — the health check's repair (:mod:`estimator.health`)
 """
@@ -40,6 +40,7 @@ __all__ = [
     "inject_correction",
     "marginalize",
     "add_consider",
+    "resize_consider",
     "extend_consider",
     "shrink_consider",
     "schmidt_gain",
@@ -49,23 +50,30 @@ __all__ = [
 ]
 
 
-def _runs(idx: np.ndarray) -> list[tuple[int, int, int]]:
-    """The sorted indices ``idx`` as contiguous runs: (source start, source stop, destination start)."""
+def _runs(idx: np.ndarray, dst: np.ndarray | None = None) -> list[tuple[int, int, int]]:
+    """The sorted indices ``idx`` as contiguous runs: (source start, source stop, destination
+    start), the destinations ``dst`` (sorted, one per index; default ``0, 1, ...``) contiguous too."""
     if idx.size == 0:
         return []
-    cut = np.flatnonzero(np.diff(idx) != 1) + 1
+    dst = np.arange(idx.size) if dst is None else dst
+    cut = np.flatnonzero((np.diff(idx) != 1) | (np.diff(dst) != 1)) + 1
     starts = np.r_[0, cut]
     stops = np.r_[cut, idx.size]
-    return [(int(idx[a]), int(idx[b - 1]) + 1, int(a)) for a, b in zip(starts, stops)]
+    return [(int(idx[a]), int(idx[b - 1]) + 1, int(dst[a])) for a, b in zip(starts, stops)]
 
 
 def _take_symmetric(P: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """``P[np.ix_(keep, keep)]`` for sorted ``keep``, copied as blocks of its contiguous runs.
+    """``P[np.ix_(keep, keep)]`` for sorted ``keep``.
 
-    Why: a covariance loses a clone or a few map nodes hundreds of times a landing, and the
-    kept indices are a handful of runs; block copies cost a tenth of the fancy-indexed gather.
+    Why not that formula: a covariance loses a clone or a few map nodes hundreds of times a
+    landing. When the kept indices are a handful of runs, block copies cost a tenth of the
+    fancy-indexed gather; when they are many (a map field's scattered nodes), the r² block copies
+    cost more than a row gather and a column gather (``P[keep][:, keep]``, a third of ``np.ix_``'s).
     """
-    runs = _runs(np.asarray(keep, dtype=np.int64))
+    keep = np.asarray(keep, dtype=np.int64)
+    runs = _runs(keep)
+    if len(runs) > 8:
+        return P[keep][:, keep]
     out = np.empty((len(keep), len(keep)))
     for r0, r1, d0 in runs:
         for c0, c1, e0 in runs:
@@ -272,54 +280,92 @@ def add_consider(state: State, name: str, P_block: np.ndarray, estimate: bool = 
         state.estimated[name] = np.zeros(d)
 
 
-def extend_consider(state: State, name: str, B: np.ndarray, P_cond: np.ndarray) -> None:
-    """Append ``a`` parameters to consider block ``name`` (d entries), linearly related to it:
-    ``new = B old + w``, ``B`` (a, d), ``w ~ N(0, P_cond)`` (a, a) independent of everything.
+def resize_consider(state: State, changes: Sequence) -> None:
+    """Shrink and extend consider blocks in one re-layout of ``P``.
 
-    So every covariance with the new entries follows from the block's: ``P[:, new] = P[:, old] Bᵀ``,
-    ``P[new, new] = B P[old, old] Bᵀ + P_cond``. For a map error field on nodes: the values at
-    new nodes given the nodes already carried (``B = C_no C_oo⁻¹``, ``P_cond`` the conditional
-    prior), so what the filter learnt through the old nodes carries over to their neighbours.
+    ``changes``: ``(name, keep, B, P_cond)`` per block, each name once; ``keep`` (d,) bool drops
+    the block's entries where False (marginalized: their rows and columns deleted, exact for a
+    Gaussian), or None; then ``B`` (a, d_kept) and ``P_cond`` (a, a) append ``a`` entries
+    ``new = B kept + w``, ``w ~ N(0, P_cond)`` independent of everything, or None. So every
+    covariance with the new entries follows from the block's: ``P[:, new] = P[:, kept] Bᵀ``,
+    ``P[new, new] = B P[kept, kept] Bᵀ + P_cond``. For a map error field on nodes: the values at
+    new nodes given the nodes carried (``B = C_no C_oo⁻¹``, ``P_cond`` the conditional prior), so
+    what the filter learnt through the old nodes carries over to their neighbours.
+
+    The result is that of the blocks' shrinks and extensions one after the other, in the listed
+    order (a later block's new entries see an earlier block's through ``P``), with one copy of
+    ``P`` instead of two per block: a landing's four node fields resize hundreds of times.
     """
-    if name in state.estimated:
-        raise ValueError(f"extend_consider {name!r}: an estimated block has a fixed size")
-    sl = state.block_slice(name)
-    d = sl.stop - sl.start
-    Pc = np.asarray(P_cond, dtype=np.float64)
-    a = Pc.shape[0] if Pc.ndim == 2 else -1
-    B = np.asarray(B, dtype=np.float64)
-    if B.size == 0 and a >= 0:
-        B = np.zeros((a, d))
-    if a < 0 or B.shape != (a, d) or Pc.shape != (a, a) or not (np.all(np.isfinite(B)) and np.all(np.isfinite(Pc))):
-        raise ValueError(f"extend_consider {name!r}: B must be finite ({a}, {d}) and P_cond ({a}, {a})")
-    at = sl.stop
-    cross = state.P[:, sl] @ B.T                     # (n, a)
-    Pn = _open_gap(state.P, at, a)
-    Pn[:at, at:at + a] = cross[:at]
-    Pn[at + a:, at:at + a] = cross[at:]
-    Pn[at:at + a, :at] = cross[:at].T
-    Pn[at:at + a, at + a:] = cross[at:].T
-    nn = B @ cross[sl] + 0.5 * (Pc + Pc.T)
-    Pn[at:at + a, at:at + a] = 0.5 * (nn + nn.T)
+    # 1. check every change before anything moves
+    plan, seen = [], set()
+    for name, keep, B, P_cond in changes:
+        if name in seen:
+            raise ValueError(f"resize_consider: block {name!r} listed twice")
+        seen.add(name)
+        if name in state.estimated:
+            raise ValueError(f"resize_consider {name!r}: an estimated block has a fixed size")
+        sl = state.block_slice(name)
+        d = sl.stop - sl.start
+        if keep is None:
+            keep = np.ones(d, dtype=bool)
+        keep = np.asarray(keep, dtype=bool).reshape(-1)
+        if keep.shape != (d,):
+            raise ValueError(f"resize_consider {name!r}: keep must have {d} entries")
+        dk = int(keep.sum())
+        a = 0
+        if P_cond is not None:
+            P_cond = np.asarray(P_cond, dtype=np.float64)
+            a = P_cond.shape[0] if P_cond.ndim == 2 else -1
+            B = np.asarray(np.zeros((a, dk)) if a >= 0 and (B is None or np.size(B) == 0) else B, dtype=np.float64)
+            if a < 0 or B.shape != (a, dk) or P_cond.shape != (a, a) \
+                    or not (np.all(np.isfinite(B)) and np.all(np.isfinite(P_cond))):
+                raise ValueError(f"resize_consider {name!r}: B must be finite ({a}, {dk}) and P_cond ({a}, {a})")
+        plan.append((name, sl, keep, dk, a, B, P_cond))
+    if all(dk == sl.stop - sl.start and a == 0 for _, sl, _, dk, a, _, _ in plan):
+        return
+    # 2. the new layout: each block's kept entries, then its new ones
+    n = state.n
+    kept = np.ones(n, dtype=bool)
+    for name, sl, keep, dk, a, _, _ in plan:
+        kept[sl] = keep
+        state.consider[name] = dk + a
+    src = np.flatnonzero(kept)
+    fresh = np.zeros(state.n, dtype=bool)          # the new entries' rows in the new layout
+    for name, _, _, dk, a, _, _ in plan:
+        s = state.block_slice(name)
+        fresh[s.start + dk:s.stop] = True
+    Pk = _take_symmetric(state.P, src)             # the kept entries, in order ...
+    runs = _runs(np.flatnonzero(~fresh))           # ... and where they go: a few runs between new entries
+    Pn = np.empty((state.n, state.n))
+    for r0, r1, d0 in runs:
+        for c0, c1, e0 in runs:
+            Pn[r0:r1, c0:c1] = Pk[d0:d0 + r1 - r0, e0:e0 + c1 - c0]
+    # 3. the new entries, block by block: the rows of those still to come are zero meanwhile
+    Pn[fresh, :] = 0.0
+    Pn[:, fresh] = 0.0
+    for name, _, _, dk, a, B, P_cond in plan:
+        if not a:
+            continue
+        s = state.block_slice(name)
+        kb, nb = slice(s.start, s.start + dk), slice(s.start + dk, s.stop)
+        cross = Pn[:, kb] @ B.T                     # (n, a)
+        Pn[:, nb] = cross
+        Pn[nb, :] = cross.T
+        nn = B @ cross[kb] + 0.5 * (P_cond + P_cond.T)
+        Pn[nb, nb] = 0.5 * (nn + nn.T)
     state.P = Pn
-    state.consider[name] = d + a
+
+
+def extend_consider(state: State, name: str, B: np.ndarray, P_cond: np.ndarray) -> None:
+    """Append ``a`` parameters ``new = B old + w`` to consider block ``name``
+    (:func:`resize_consider` of that block alone)."""
+    resize_consider(state, [(name, None, B, P_cond)])
 
 
 def shrink_consider(state: State, name: str, keep: np.ndarray) -> None:
-    """Drop the entries of consider block ``name`` where ``keep`` (d,) is False: marginalize them
-    (delete their rows and columns; exact for a Gaussian)."""
-    if name in state.estimated:
-        raise ValueError(f"shrink_consider {name!r}: an estimated block has a fixed size")
-    sl = state.block_slice(name)
-    keep = np.asarray(keep, dtype=bool).reshape(-1)
-    if keep.shape != (sl.stop - sl.start,):
-        raise ValueError(f"shrink_consider {name!r}: keep must have {sl.stop - sl.start} entries")
-    if not keep.all():
-        # the kept indices (sorted) by a mask: np.setdiff1d's sort and unique cost as much as the copy
-        kept = np.ones(state.n, dtype=bool)
-        kept[sl] = keep
-        state.P = _take_symmetric(state.P, np.flatnonzero(kept))
-    state.consider[name] = int(keep.sum())
+    """Drop the entries of consider block ``name`` where ``keep`` (d,) is False
+    (:func:`resize_consider` of that block alone)."""
+    resize_consider(state, [(name, keep, None, None)])
 
 
 def decay_consider(state: State, name: str, c: float, P_stationary: np.ndarray) -> None:

@@ -274,28 +274,36 @@ class NodeField:
     def _node_ne(self, nodes) -> np.ndarray:
         return np.asarray(nodes, float).reshape(-1, 2) * self.step
 
-    def _update_nodes(self, needed: set, center, radius, shared: dict | None = None) -> None:
-        """Retire the nodes the footprint has left and add those ``needed``; ``shared``: see :meth:`rows`."""
-        ekf = self.ekf
+    def _update_nodes(self, needed: set, center, radius, shared: dict | None = None,
+                      changes: list | None = None) -> None:
+        """Retire the nodes the footprint has left and add those ``needed``; ``shared``: see
+        :meth:`rows`. The covariance's change goes to ``changes`` (for one
+        :meth:`estimator.Ekf.resize_consider` of several fields) or, when None, to the filter now."""
         geo = self._geometry(needed, center, radius, shared)
-        if geo["keep"] is not None:
-            ekf.shrink_consider(self.name, geo["keep"])
+        keep, B, P_cond = geo["keep"], None, None
+        if keep is not None:
             self.nodes = list(geo["kept"])
         new = geo["new"]
-        if not new:
+        if new:
+            s2 = self.sigma ** 2
+            C_nn = s2 * geo["c_nn"]
+            if self.nodes:
+                C_no = s2 * geo["c_no"]
+                C_oo = s2 * geo["c_oo"] + 1e-6 * s2 * np.eye(len(self.nodes))
+                B = np.linalg.solve(C_oo, C_no.T).T
+                P_cond = C_nn - B @ C_no.T
+            else:
+                B = np.zeros((len(new), 0))
+                P_cond = C_nn
+            P_cond = P_cond + 1e-6 * s2 * np.eye(len(new))
+            self.nodes.extend(new)
+        if keep is None and not new:
             return
-        s2 = self.sigma ** 2
-        C_nn = s2 * geo["c_nn"]
-        if self.nodes:
-            C_no = s2 * geo["c_no"]
-            C_oo = s2 * geo["c_oo"] + 1e-6 * s2 * np.eye(len(self.nodes))
-            B = np.linalg.solve(C_oo, C_no.T).T
-            P_cond = C_nn - B @ C_no.T
+        change = (self.name, keep, B, P_cond)
+        if changes is None:
+            self.ekf.resize_consider([change])
         else:
-            B = np.zeros((len(new), 0))
-            P_cond = C_nn
-        ekf.extend_consider(self.name, B, P_cond + 1e-6 * s2 * np.eye(len(new)))
-        self.nodes.extend(new)
+            changes.append(change)
 
     def _geometry(self, needed: set, center, radius, shared: dict | None) -> dict:
         """What :meth:`_update_nodes` computes from the nodes alone (not from σ): the nodes kept
@@ -345,16 +353,17 @@ class NodeField:
         needed = set(map(tuple, cells.reshape(-1, 2)[first].tolist()))
         return cells, wts, resid, needed, center, radius
 
-    def rows(self, ne, direction, support=None, shared: dict | None = None):
+    def rows(self, ne, direction, support=None, shared: dict | None = None, changes: list | None = None):
         """Landmarks at ground ``ne`` (K, 2) whose point moves by ``direction`` (K, 3) per unit of
         the field: (kriging-residual covariance (K, 3, 3), Jacobian (K, 3, d) over the nodes).
         ``support``: :meth:`support` of ``ne``, when a field of the same ``L`` computed it;
         ``shared``: a dict the fields of that support pass one after the other, in which the
         first leaves what depends on the nodes only (their update's geometry, the support nodes'
-        columns) for the others, whose nodes are the same (:meth:`MapErrorModel.batch`)."""
+        columns) for the others, whose nodes are the same (:meth:`MapErrorModel.batch`);
+        ``changes``: see :meth:`_update_nodes`."""
         cells, wts, resid, needed, center, radius = support if support is not None else self.support(ne)
         resid = resid * self.sigma ** 2
-        self._update_nodes(needed, center, radius, shared)
+        self._update_nodes(needed, center, radius, shared, changes)
         if shared is not None and shared.get("col_nodes") == self.nodes:
             col = shared["col"]
         else:
@@ -454,15 +463,18 @@ class MapErrorModel:
         blocks, jacs = ["map"], [J]
         supports = {}                                   # one kriging support per correlation model
         shared = {}                                     # ... and what its fields' nodes share
+        changes = []                                    # the fields' node changes: one re-layout of P
         for field, kind in self.fields:
             key = (field.L, field._corr)                # what NodeField.support depends on
             if key not in supports:
                 supports[key] = field.support(ne)
                 shared[key] = {}
-            c, Jf = field.rows(ne, self._directions(kind, ne, grad), supports[key], shared[key])
+            c, Jf = field.rows(ne, self._directions(kind, ne, grad), supports[key], shared[key], changes)
             cov = cov + c
             blocks.append(field.name)
             jacs.append(Jf)
+        if changes:
+            self.ekf.resize_consider(changes)
         # the rest: shared over the footprint (decaying as it moves) and each landmark's own
         shared, own, _, center = self._split(cov, ne, self.L)
         if self._center is None:

@@ -139,11 +139,12 @@ def test_the_retirement_margin_bounds_the_carried_nodes():
         def add_map_consider(self, name, P):
             self.sizes[name] = 0
 
-        def extend_consider(self, name, B, P):
-            self.sizes[name] += P.shape[0]
-
-        def shrink_consider(self, name, keep):
-            self.sizes[name] = int(np.sum(keep))
+        def resize_consider(self, changes):
+            for name, keep, B, P in changes:
+                if keep is not None:
+                    self.sizes[name] = int(np.sum(keep))
+                if P is not None:
+                    self.sizes[name] += P.shape[0]
 
     from sim.mapping import field_correlation
 

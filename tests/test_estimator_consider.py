@@ -220,3 +220,51 @@ def test_the_gain_on_its_read_rows_equals_the_full_gain_there():
         assert np.allclose(part[read], full[read], rtol=1e-12, atol=1e-12 * np.abs(full).max())
         assert np.array_equal(part[np.setdiff1d(np.arange(n), read)], np.zeros((n - read.size, m)))
         assert np.allclose(S_part, S_full, rtol=1e-13, atol=0)
+
+
+def test_one_resize_of_several_blocks_is_their_shrinks_and_extensions_in_turn():
+    # resize_consider re-lays P out once for a landing's four node fields; it must equal each
+    # block's shrink then extension one after the other (the later block's new entries seeing the
+    # earlier block's): the moved entries exactly, the new ones to the rounding of their products
+    from estimator import state_helper as sh
+
+    rng = np.random.default_rng(11)
+    st = _state_with_blocks(rng)
+    st.consider["c"] = 0                             # an empty block that only grows
+    keep_a = np.array([True, False, True, True, False])
+    keep_b = np.array([False, True, True, False, True, True, True])
+    B_a, Pc_a = rng.standard_normal((2, 3)), np.diag([0.3, 0.4])
+    B_b, Pc_b = rng.standard_normal((3, 5)), np.diag([0.5, 0.6, 0.7])
+    B_c, Pc_c = np.zeros((2, 0)), np.diag([1.5, 2.5])
+    seq = st.copy()
+    sh.shrink_consider(seq, "a", keep_a)
+    sh.extend_consider(seq, "a", B_a, Pc_a)
+    sh.shrink_consider(seq, "b", keep_b)
+    sh.extend_consider(seq, "b", B_b, Pc_b)
+    sh.extend_consider(seq, "c", B_c, Pc_c)
+    one = st.copy()
+    sh.resize_consider(one, [("a", keep_a, B_a, Pc_a), ("b", keep_b, B_b, Pc_b), ("c", None, B_c, Pc_c)])
+    assert one.consider == seq.consider == {"a": 5, "b": 8, "c": 2}
+    assert one.P.shape == seq.P.shape
+    np.testing.assert_allclose(one.P, seq.P, rtol=1e-13, atol=1e-13 * np.abs(seq.P).max())
+    assert np.array_equal(one.P, one.P.T)
+    # the entries that only moved (no new block's row or column) are the old ones exactly
+    moved = np.ones(one.n, dtype=bool)
+    for name, dk in (("a", 3), ("b", 5), ("c", 0)):
+        sl = one.block_slice(name)
+        moved[sl.start + dk:sl.stop] = False
+    old = np.ones(st.n, dtype=bool)
+    old[st.block_slice("a")] = keep_a
+    old[st.block_slice("b")] = keep_b
+    assert np.array_equal(one.P[np.ix_(moved, moved)], st.P[np.ix_(old, old)])
+    # nothing to do leaves P as it is; bad changes are refused before anything moves
+    P0 = one.P.copy()
+    sh.resize_consider(one, [("a", None, None, None)])
+    assert np.array_equal(one.P, P0)
+    for bad, match in (([("a", None, None, None), ("a", None, None, None)], "twice"),
+                       ([("b", np.ones(3, bool), None, None)], "keep must have 8"),
+                       ([("a", None, np.zeros((2, 4)), np.eye(2))], r"B must be finite \(2, 5\)"),
+                       ([("a", None, np.full((1, 5), np.nan), np.eye(1))], "B must be finite")):
+        with pytest.raises(ValueError, match=match):
+            sh.resize_consider(one, [("c", np.ones(2, bool), None, None)] + bad)
+        assert np.array_equal(one.P, P0) and one.consider == {"a": 5, "b": 8, "c": 2}
