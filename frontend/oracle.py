@@ -178,6 +178,7 @@ class OracleFrontend:
             uv[front, 1] = cam.fy * p_C[front, 1] / p_C[front, 2] + cam.cy
         else:
             # where a front end sees them: the true lens, then the calibrated model's undistortion
+            # (of the points the lens images on the sensor only: ~7 % of the candidates)
             from sim.camera import measured_pixels
 
             uv[front] = measured_pixels(cam, self.cal, p_C[front])

@@ -41,7 +41,7 @@ from . import quaternion as Q
 from .errors import SimError
 
 __all__ = ["Camera", "rot_x", "rot_y", "rot_z", "distort", "undistort", "distortion_problem", "rectify_maps",
-           "measured_pixels", "raw_to_measured", "calibration_errors", "calibration_jacobian", "ZERO_DISTORTION",
+           "measured_pixels", "ray_limit", "raw_to_measured", "calibration_errors", "calibration_jacobian", "ZERO_DISTORTION",
            "CALIBRATION_PARAMETERS"]
 
 #: The calibration error parameters, in the order :meth:`Camera.calibrated` draws them:
@@ -104,6 +104,25 @@ def undistort(xy_d, dist, iterations: int = 20, tol: float = 1e-13, per_point: b
         k1, k2, p1, p2, k3 = (float(v) for v in dist)
         undistort_newton(x, y, x0, y0, k1, k2, p1, p2, k3, int(iterations), float(tol), bool(per_point))
     return np.stack([x, y], axis=-1).reshape(shape)
+
+
+@functools.lru_cache(maxsize=64)
+def ray_limit(dist) -> float:
+    """The ideal normalized radius where the radial profile ``r_d = r (1 + k1 r² + k2 r⁴ + k3 r⁶)``
+    of ``dist`` stops increasing (its first turning point; ``inf`` when it never turns).
+
+    Why: the polynomial is a fit of the lens over its image and no lens beyond it. Past its turning
+    point it folds back — with the default k1 = −0.061, a ray at r = 4 (76° off the axis, 2,000 px
+    outside the frame) lands at r_d = 0.1, near the image centre — so a ray beyond this radius is
+    not imaged at all (:func:`measured_pixels` gives NaN), as a real lens does not image rays
+    outside its field of view. The frame's corners lie well inside it for any lens the
+    configuration accepts (:func:`distortion_problem`): r = 0.41 against 2.34 for the default.
+    """
+    k1, k2, _, _, k3 = (float(v) for v in dist)
+    # d r_d / d r = 1 + 3 k1 s + 5 k2 s² + 7 k3 s³ with s = r²: its smallest positive root
+    roots = np.roots([7.0 * k3, 5.0 * k2, 3.0 * k1, 1.0]) if (k1 or k2 or k3) else np.zeros(0)
+    s = [float(z.real) for z in np.atleast_1d(roots) if abs(z.imag) <= 1e-12 * max(1.0, abs(z)) and z.real > 0]
+    return math.sqrt(min(s)) if s else math.inf
 
 
 def distortion_problem(fx: float, fy: float, cx: float, cy: float, width: int, height: int, dist) -> str | None:
@@ -194,6 +213,11 @@ class Camera:
     def distorted(self) -> bool:
         """True when the lens has distortion (some coefficient non-zero)."""
         return any(v != 0.0 for v in self.dist)
+
+    @property
+    def max_ray_radius(self) -> float:
+        """The largest ideal normalized radius ``r = |(X/Z, Y/Z)|`` the lens images (:func:`ray_limit`)."""
+        return ray_limit(self.dist)
 
     @classmethod
     def from_config(cls, cfg) -> "Camera":
@@ -417,7 +441,8 @@ def measured_pixels(true_cam: Camera, cal: Camera, p_inC, per_point: bool = Fals
     (n, 3) of the true camera frame: the true lens maps the ray to a pixel of the raw image, the
     calibrated model undistorts it, the calibrated intrinsics make it a pinhole pixel (n, 2).
     ``cal is true_cam`` without distortion: the plain pinhole projection. Points with Z <= 0 give
-    NaN. ``per_point=True``: each row is, bit for bit, what a call with that row alone gives (the
+    NaN, and with a lens so do rays beyond its :attr:`Camera.max_ray_radius` and rays it images
+    off the sensor (outside ``[-0.5, W - 0.5] x [-0.5, H - 0.5]`` raw pixels). ``per_point=True``: each row is, bit for bit, what a call with that row alone gives (the
     undistortion's Newton stops per point, :func:`undistort`), so one-point calls can be batched.
 
     With a distorted lens and ``cal is true_cam`` the round trip is kept although its exact
@@ -430,8 +455,19 @@ def measured_pixels(true_cam: Camera, cal: Camera, p_inC, per_point: bool = Fals
         out[ok, 0] = true_cam.fx * p[ok, 0] / p[ok, 2] + true_cam.cx
         out[ok, 1] = true_cam.fy * p[ok, 1] / p[ok, 2] + true_cam.cy
         return out
+    if true_cam.distorted:
+        # rays beyond the lens' reach are not imaged (:func:`ray_limit`)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ok &= np.hypot(p[:, 0] / p[:, 2], p[:, 1] / p[:, 2]) < true_cam.max_ray_radius
     raw = true_cam.normalized_to_pixel(p[ok, :2] / p[ok, 2:3])
+    # ... nor those the lens images off the sensor: the calibrated model has no meaning there
+    # (its undistortion may even converge back into the frame), and no image shows them
+    on = ((raw[:, 0] >= -0.5) & (raw[:, 0] <= true_cam.width - 0.5)
+          & (raw[:, 1] >= -0.5) & (raw[:, 1] <= true_cam.height - 0.5))
+    ok[ok] = on
+    raw = raw[on]
     xy = cal.pixel_to_normalized(raw[:, 0], raw[:, 1], per_point=per_point)
     out[ok, 0] = cal.fx * xy[:, 0] + cal.cx
     out[ok, 1] = cal.fy * xy[:, 1] + cal.cy
     return out
+

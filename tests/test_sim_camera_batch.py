@@ -6,6 +6,8 @@ results must not move by a bit, so these compare with ``np.array_equal`` against
 implementation, kept here verbatim as the reference.
 """
 
+import math
+
 import numpy as np
 import pytest
 
@@ -33,10 +35,16 @@ def _undistort_ref(xy_d, dist, iterations=20, tol=1e-13):
 
 
 def _measured_ref(true_cam, cal, p_inC):
-    # measured_pixels before the change, on the reference undistortion
+    # measured_pixels before the change, on the reference undistortion; a ray is imaged in front
+    # of the camera, within the lens' reach, on the sensor
     p = np.atleast_2d(np.asarray(p_inC, dtype=np.float64))
     out = np.full((len(p), 2), np.nan)
     ok = p[:, 2] > 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ok &= np.hypot(p[:, 0] / p[:, 2], p[:, 1] / p[:, 2]) < true_cam.max_ray_radius
+        raw_all = true_cam.normalized_to_pixel(p[:, :2] / p[:, 2:3])
+        ok &= ((raw_all[:, 0] >= -0.5) & (raw_all[:, 0] <= true_cam.width - 0.5)
+               & (raw_all[:, 1] >= -0.5) & (raw_all[:, 1] <= true_cam.height - 0.5))
     if not ok.any():
         return out  # (the old code raised on an empty batch; the new one returns NaN rows)
     raw = true_cam.normalized_to_pixel(p[ok, :2] / p[ok, 2:3])
@@ -78,6 +86,7 @@ def test_measured_pixels_equals_reference_paper_and_calibrated_camera():
     rng = np.random.default_rng(11)
     p = _points(rng, 2000)
     p[::97, 2] = -1.0  # behind the camera: NaN rows
+    assert 0.2 * len(p) < np.isnan(_measured_ref(cam, cal, p)[:, 0]).sum() < 0.8 * len(p)   # many off the sensor
     for c in (cam, cal):   # cal is cam: the paper scenario's case (round trip of the true lens)
         ref = _measured_ref(cam, c, p)
         assert np.array_equal(measured_pixels(cam, c, p), ref, equal_nan=True)
@@ -97,3 +106,44 @@ def test_normal_draws_batch_as_single_rows():
     a.standard_normal((0, 2))
     assert np.array_equal(rows, b.standard_normal((37, 2)))
     assert a.random() == b.random()
+
+
+def test_rays_beyond_the_lens_reach_are_not_imaged():
+    # the default lens' polynomial turns back at r = sqrt(1 / (3 * 0.061)); a ray far outside the
+    # field of view would fold back near the image centre, which no lens does: NaN instead
+    from sim.camera import ray_limit
+
+    cfg = scenario_config("paper")
+    cam = Camera.from_config(cfg.camera)
+    r_max = ray_limit(cam.dist)
+    assert r_max == cam.max_ray_radius
+    assert abs(r_max - math.sqrt(1.0 / (3.0 * 0.061))) < 1e-12
+    assert ray_limit((0.03, 0.0, 0.0, 0.0, 0.0)) == math.inf      # a profile that never turns
+    far = np.array([[4.0, 0.0, 1.0], [0.0, 0.9 * r_max, 1.0], [0.0, 1.1 * r_max, 1.0], [0.1, 0.2, 1.0]])
+    folded = cam.normalized_to_pixel(far[:1, :2])[0]                # what the polynomial alone gives
+    assert 0 <= folded[0] < cam.width and 0 <= folded[1] < cam.height
+    uv = measured_pixels(cam, cam, far)
+    assert np.isnan(uv[:3]).all()             # beyond the reach, or within it but off the sensor
+    assert np.isfinite(uv[3]).all()
+
+
+def test_measured_pixels_are_near_the_pinhole_pixel_of_every_ray_they_give():
+    # a ray is measured only where the lens images it on the sensor: then the round trip (true
+    # lens, calibrated undistortion) is a few pixels from the plain pinhole pixel. Before that rule
+    # a ray at r = 2.1-2.3, imaged far off the sensor, came back from one calibration's
+    # undistortion (k2 < 0) inside the frame, thousands of pixels from where it points
+    cfg = scenario_config("paper")
+    cam = Camera.from_config(cfg.camera)
+    rng = np.random.default_rng(100)
+    xy = rng.uniform(-3.0, 3.0, (200000, 2))
+    pin = np.c_[cam.fx * xy[:, 0] + cam.cx, cam.fy * xy[:, 1] + cam.cy]
+    for seed in range(4):
+        cal = cam.calibrated(np.random.default_rng(seed), cfg.camera.calib_focal_sigma,
+                             cfg.camera.calib_principal_point_sigma_px, cfg.camera.calib_distortion_sigma)
+        uv = measured_pixels(cam, cal, np.c_[xy, np.ones(len(xy))])
+        got = np.isfinite(uv[:, 0])
+        assert np.array_equal(got, np.isfinite(uv[:, 1])) and 1000 < got.sum() < 0.2 * len(xy)
+        assert np.max(np.abs(uv[got] - pin[got])) < 20.0
+        # and every ray whose pinhole pixel is well inside the frame is measured
+        inner = (pin[:, 0] > 30) & (pin[:, 0] < cam.width - 31) & (pin[:, 1] > 30) & (pin[:, 1] < cam.height - 31)
+        assert got[inner].all()
