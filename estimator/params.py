@@ -272,11 +272,17 @@ class Planet:
     gravity_gradient : callable or None
         ``gravity_gradient(p_inG) -> (3, 3)`` ``∂g/∂p`` (1/s²); None means zero (it is
         ~GM/r³ ≈ 1e-6 1/s² near a planet surface: small but free to include).
+    gravity_j2 : (GM, J2, a) or None
+        The promise that ``gravity`` is the point-mass + J2 field of these constants (m³/s², –,
+        m), computed as :meth:`sim.planet.Planet.gravity` does: the filter then evaluates it in
+        its compiled propagation loop (:meth:`estimator.propagator.Propagator.propagate_many`),
+        bit for bit the callable's value. None: the callable, one Python call per IMU step.
     """
 
     omega_G: tuple
     gravity: Callable[[np.ndarray], np.ndarray]
     gravity_gradient: Callable[[np.ndarray], np.ndarray] | None = None
+    gravity_j2: tuple | None = None
 
     def __post_init__(self) -> None:
         w = np.asarray(self.omega_G, dtype=float).reshape(-1)
@@ -287,12 +293,19 @@ class Planet:
             raise ConfigError("planet.gravity: must be callable p_inG -> (3,)")
         if self.gravity_gradient is not None and not callable(self.gravity_gradient):
             raise ConfigError("planet.gravity_gradient: must be callable p_inG -> (3, 3) or None")
+        if self.gravity_j2 is not None:
+            c = tuple(float(v) for v in np.asarray(self.gravity_j2, dtype=float).reshape(-1))
+            if len(c) != 3 or not all(np.isfinite(c)) or c[0] <= 0.0 or c[2] <= 0.0:
+                raise ConfigError(f"planet.gravity_j2: must be (GM > 0, J2, a > 0), got {self.gravity_j2}")
+            object.__setattr__(self, "gravity_j2", c)
 
     @classmethod
     def from_object(cls, obj: Any) -> "Planet":
-        """Take ``omega_G``, ``gravity`` and ``gravity_gradient`` from any object (the sim world)."""
+        """Take ``omega_G``, ``gravity``, ``gravity_gradient`` and ``gravity_j2`` from any object
+        (the sim world)."""
         if isinstance(obj, Planet):
             return obj
         return cls(omega_G=tuple(np.asarray(obj.omega_G, dtype=float).reshape(3)),
-                   gravity=obj.gravity, gravity_gradient=getattr(obj, "gravity_gradient", None))
+                   gravity=obj.gravity, gravity_gradient=getattr(obj, "gravity_gradient", None),
+                   gravity_j2=getattr(obj, "gravity_j2", None))
 

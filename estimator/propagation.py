@@ -442,3 +442,58 @@ def propagate_step(x, w0, a0, w1, a1, dt: float, omega_G, gravity, gravity_gradi
                  np.asarray(a1, float), float(dt), np.asarray(omega_G, float), g0, Gg,
                  np.asarray(psd, float), x1, Phi, Qd)
     return x1, Phi, Qd
+
+
+@njit(cache=True)
+def j2_gravity_kernel(p, GM, k, out):
+    """Point-mass + J2 gravity at ``p`` (3,) into ``out`` (3,), m/s²: :meth:`sim.planet.Planet.gravity`
+    term for term (its one-point form), so bit for bit the same value; ``k = 1.5 J2 GM a²``."""
+    x, y, z = p[0], p[1], p[2]
+    r2 = x * x + y * y + z * z
+    r = math.sqrt(r2)
+    c = 1.0 - 5.0 * (z * z) / r2
+    d = (r2 * r2) * r
+    zz = 2.0 * z
+    out[0] = -GM * x / (r2 * r) - k * (c * x + zz * 0.0) / d
+    out[1] = -GM * y / (r2 * r) - k * (c * y + zz * 0.0) / d
+    out[2] = -GM * z / (r2 * r) - k * (c * z + zz * 1.0) / d
+
+
+@njit(cache=True)
+def run_kernel(x, P, seg_t, seg_w, seg_a, last_t, ts, ws, as_, n, time_eps, max_gap, omega_G, GM, k, Gg,
+               psd, checks_left, x_new, Phi, Qd, g0):
+    """Up to ``n`` IMU samples ``(ts, ws, as_)`` (the samples after the segment start ``seg_*``;
+    ``last_t`` the last sample's time) in one compiled loop: per sample what
+    :meth:`estimator.propagator.Propagator._step_to` does (gravity :func:`j2_gravity_kernel`,
+    :func:`step_kernel`, :func:`cov_kernel`), bit for bit.
+
+    Returns ``(done, steps, status)``: samples consumed, steps taken (intervals above
+    ``time_eps``); status 0 = all ``n``; 1 = the last step's covariance needs the health check
+    (a bad diagonal, or the ``checks_left``-th step); 2 = sample ``done`` gave a non-finite
+    estimate (not applied; ``g0`` holds its gravity); 3 = sample ``done`` is not finite, not after
+    the previous one or beyond ``max_gap`` (not consumed: the caller's checked path reports it).
+    """
+    t0 = seg_t
+    tp = last_t
+    steps = 0
+    for i in range(n):
+        t1 = ts[i]
+        # one sum is NaN/inf if any term is
+        if not (math.isfinite(t1 + ws[i, 0] + ws[i, 1] + ws[i, 2] + as_[i, 0] + as_[i, 1] + as_[i, 2])
+                and t1 > tp and t1 - tp <= max_gap):
+            return i, steps, 3
+        tp = t1
+        dt = t1 - t0
+        if dt > time_eps:
+            j2_gravity_kernel(x[13:16], GM, k, g0)
+            w0 = seg_w if i == 0 else ws[i - 1]
+            a0 = seg_a if i == 0 else as_[i - 1]
+            if not step_kernel(x, w0, a0, ws[i], as_[i], dt, omega_G, g0, Gg, psd, x_new, Phi, Qd):
+                return i, steps, 2
+            x[:] = x_new
+            ok = cov_kernel(P, Phi, Qd)
+            steps += 1
+            if not ok or steps >= checks_left:
+                return i + 1, steps, 1
+        t0 = t1
+    return n, steps, 0

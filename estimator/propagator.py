@@ -17,7 +17,7 @@ from sim.quaternion import qmul_kernel, qnormalize_kernel, quat_to_rot_kernel, s
 
 from .blas import single_threaded_blas
 from .errors import EstimatorError, ImuGapError, ImuOrderError, ImuValueError
-from .propagation import step_kernel
+from .propagation import run_kernel, step_kernel
 from .state import CLONE_DIM, IMU_DIM, Clone
 from .state_helper import augment_clone, marginalize, propagate_covariance
 
@@ -152,15 +152,69 @@ class Propagator:
         st.t = t1
 
     def propagate_many(self, t, wm, am) -> None:
-        """IMU samples in order: ``t`` (K,), ``wm`` (K, 3), ``am`` (K, 3)."""
+        """IMU samples in order: ``t`` (K,), ``wm`` (K, 3), ``am`` (K, 3).
+
+        What :meth:`propagate` does sample by sample, bit for bit; with a planet whose gravity is
+        the point-mass + J2 field (``Planet.gravity_j2``), the runs of samples between the
+        Python-side events (a scheduled clone, a health check, a gravity-gradient refresh, a
+        sample that fails its checks, which then raises here as there) go through one compiled loop
+        (:func:`estimator.propagation.run_kernel`): the 45 µs a step took in Python are ~25.
+        """
         t = np.asarray(t, dtype=np.float64).reshape(-1)
         wm = np.asarray(wm, dtype=np.float64).reshape(-1, 3)
         am = np.asarray(am, dtype=np.float64).reshape(-1, 3)
         if not (t.shape[0] == wm.shape[0] == am.shape[0]):
             raise ImuValueError(f"propagate_many: {t.shape[0]} times, {wm.shape[0]} gyro and "
                                 f"{am.shape[0]} accelerometer samples")
-        for k in range(t.shape[0]):
-            self.propagate(t[k], wm[k], am[k])
+        K = t.shape[0]
+        k = 0
+        j2 = self.planet.gravity_j2
+        if j2 is not None:
+            wm, am = np.ascontiguousarray(wm), np.ascontiguousarray(am)
+        while k < K:
+            n = self._run_length(t, k, K) if j2 is not None else 0
+            done = self._run(t[k:k + n], wm[k:k + n], am[k:k + n], j2) if n > 0 else 0
+            if done == 0:                       # the checked path: it raises for a bad sample
+                self.propagate(t[k], wm[k], am[k])
+                done = 1
+            k += done
+
+    def _run_length(self, t, k, K) -> int:
+        """How many samples from ``k`` one compiled run may take (0: the next goes through
+        :meth:`propagate`)."""
+        if self.imu_last is None or self._Gg is None or self._gg_age >= self.params.gravity_gradient_every:
+            return 0                            # the first sample, or a gravity gradient due: Python
+        end = K
+        if self.pending:                        # a clone inside a sample's interval: propagate splits it
+            end = min(end, int(np.searchsorted(t, self.pending[0][0] - TIME_EPS, side="left")))
+        return min(end - k, self.params.gravity_gradient_every - self._gg_age)
+
+    def _run(self, t, wm, am, j2) -> int:
+        """One compiled run over the samples ``t`` (n,); the samples consumed."""
+        st = self.state
+        ts, ws, as_ = self._seg
+        GM, J2, a = j2
+        g0 = np.empty(3)
+        left = max(self.params.health_check_every - self.steps_since_check, 1)
+        done, steps, status = run_kernel(st.x, st.P, float(ts), ws, as_, float(self.imu_last[0]), t, wm, am,
+                                         t.shape[0], TIME_EPS, float(self.params.imu_max_gap_s), self._omega_G,
+                                         float(GM), 1.5 * J2 * GM * a**2, self._Gg, self._psd, left,
+                                         self._x_new, self._Phi, self._Qd, g0)
+        self.counts["propagation_steps"] += steps
+        self.steps_since_check += steps
+        self._gg_age += steps
+        if done:
+            last = done - 1
+            self._seg = (float(t[last]), wm[last].copy(), am[last].copy())
+            self.imu_last = self._seg
+            st.t = float(t[last])
+        if status == 2:
+            raise EstimatorError(
+                f"propagation to t={float(t[done])} produced a non-finite state (gravity callable returned "
+                f"{g0}); the estimate was {st.x}")
+        if status == 1:
+            self.check_health("propagate")
+        return done
 
     def propagate_to(self, t: float, imu_t, imu_wm, imu_am) -> int:
         """The samples of a recorded stream in ``(last sample, t]``

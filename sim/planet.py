@@ -110,6 +110,13 @@ class Planet:
         ez[..., 2] = 1.0
         return -self.GM * p / (r2 * r) - k * ((1.0 - 5.0 * z**2 / r2) * p + 2.0 * z * ez) / (r2**2 * r)
 
+    @property
+    def gravity_j2(self) -> tuple | None:
+        """``(GM, J2, a)`` when :meth:`gravity` is this class's (a subclass that redefines it
+        gets None): the filter's compiled propagation evaluates the same field bit for bit
+        (:class:`estimator.params.Planet`)."""
+        return (self.GM, self.J2, self.a) if type(self).gravity is Planet.gravity else None
+
     def _gravity_one(self, p: np.ndarray) -> np.ndarray:
         # one point (the filter's every IMU step): the array formula above in Python floats, term
         # for term (sum of squares left to right as numpy's 3-element sum, x**2 as x*x as numpy's

@@ -625,7 +625,9 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
         if ev.of and first["of"] is None:
             first["of"] = (ev, before)
 
-    for k in range(K):
+    ev_t = np.array([e.t for e in events], dtype=np.float64)
+    k = 0
+    while k < K:
         t_k = float(imu.t[k])
         if k > 0:
             # images inside (t_{k-1}, t_k]: clone at the image's own time
@@ -643,7 +645,19 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
                         ekf.marginalize(old)
                 cid = ekf.augment(ev.t)
                 pending.append((k + cfg.delay_steps, ev, cid))
-            ekf.propagate(t_k, imu.wm[k], imu.am[k])
+        # the samples k..k_end have nothing to do between them (no image, no delayed update, no
+        # record): one propagate_many call, the filter's compiled loop (the same steps as one by one)
+        k_end = K - 1 if k + cfg.record_every > K - 1 else k + (-k) % cfg.record_every
+        if pending:
+            k_end = min(k_end, max(pending[0][0], k))
+        if ev_i < len(events):
+            k_end = min(k_end, max(int(np.searchsorted(imu.t, ev_t[ev_i], side="left")) - 1, k))
+        if progress is not None:
+            k_end = min(k_end, k + (-k) % 500)
+        k0 = max(k, 1)
+        if k_end >= k0:
+            ekf.propagate_many(imu.t[k0:k_end + 1], imu.wm[k0:k_end + 1], imu.am[k0:k_end + 1])
+        k = k_end
         while pending and pending[0][0] <= k:
             _, ev, cid = pending.pop(0)
             process(k, ev, cid)
@@ -651,6 +665,7 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
             rec.record(ekf, k)
         if progress is not None and k % 500 == 0:
             progress(k / K)
+        k += 1
     # Table II rows
     for name, key, which in (("begin_ml1", "ml1", first), ("end_ml1", "ml1", last), ("begin_ml2", "ml2", first),
                              ("end_ml2", "ml2", last), ("begin_of", "of", first)):
