@@ -475,6 +475,7 @@ class Ekf:
         rep.rows = L
         P = st.P
         g_rows = gain_rows(st)  # the gain's non-zero rows (None: all)
+        schmidt_blocks = [st.block_slice(name) for name in consider if name not in st.estimated]
 
         def solve(ml_blocks):
             """(Iterated) solution for the given ML blocks and all OF blocks: (Hc, K, delta)."""
@@ -538,10 +539,12 @@ class Ekf:
                     Hc, rc = qr_compress(H, r_eff)
                 else:
                     Hc, rc = H, r_eff
-                K, _ = kalman_gain(P, idx, Hc, rows=g_rows)  # (the rows read below: estimated, touched)
-                # what an estimator of the consider blocks would take them to be: never applied,
-                # but the post-fit check below must not blame the landmarks for it
-                d_consider = {name: K[st.block_slice(name)] @ rc for name in consider}
+                # K on the estimated rows only (the consider blocks are never corrected: a Schmidt
+                # gain); d_read, what an estimator of the touched consider blocks would take them
+                # to be, is never applied, but the post-fit check below must not blame the
+                # landmarks for it
+                K, _, d_read = kalman_gain(P, idx, Hc, rows=g_rows, r=rc, blocks=schmidt_blocks)
+                d_consider = {name: d_read[st.block_slice(name)] for name in consider}
                 schmidt_gain(st, K)                        # consider blocks: never corrected
                 new_delta = K @ rc
                 step = np.max(np.abs(new_delta[idx] - delta[idx]) / np.where(sig > 0, sig, 1.0)) if it else np.inf

@@ -31,7 +31,7 @@ import numpy as np
 
 from .errors import UnknownCloneError
 
-__all__ = ["State", "Clone", "IMU_DIM", "CLONE_DIM"]
+__all__ = ["State", "Clone", "IMU_DIM", "CLONE_DIM", "uncorrelated"]
 
 IMU_DIM = 15
 CLONE_DIM = 6
@@ -145,3 +145,12 @@ class State:
         return State(self.t, self.x.copy(), self.P.copy(),
                      {k: Clone(c.id, c.t, c.q_GtoC.copy(), c.p_CinG.copy()) for k, c in self.clones.items()},
                      dict(self.consider), {k: v.copy() for k, v in self.estimated.items()})
+
+
+def uncorrelated(P: np.ndarray, blocks) -> bool:
+    """Whether the diagonal blocks ``blocks`` (slices) of ``P`` are mutually uncorrelated: every
+    cross block exactly zero (a filter's Schmidt consider blocks of independent map errors, which
+    no update writes, stay so). Callers that use it to factor or multiply by blocks fall back to
+    the whole matrix when it is False."""
+    blocks = [sl for sl in blocks if sl.stop > sl.start]
+    return all(not P[sa, sb].any() for a, sa in enumerate(blocks) for sb in blocks[a + 1:])

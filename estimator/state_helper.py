@@ -28,11 +28,12 @@ from sim.quaternion import qmul_kernel, qnormalize_kernel, small_angle_quat_kern
 
 from .health import check_and_repair
 from .propagation import cov_kernel
-from .state import CLONE_DIM, IMU_DIM, Clone, State
+from .state import CLONE_DIM, IMU_DIM, Clone, State, uncorrelated
 
 __all__ = [
     "propagate_covariance",
     "augment_clone",
+    "covariance_product",
     "kalman_gain",
     "joseph_update",
     "gain_rows",
@@ -139,8 +140,39 @@ def marginalize(state: State, clone_id: int) -> Clone:
     return state.clones.pop(clone_id)
 
 
+def covariance_product(P: np.ndarray, rows: np.ndarray, idx: np.ndarray, Xt: np.ndarray,
+                       blocks: Sequence[slice] = ()) -> np.ndarray:
+    """``P[np.ix_(rows, idx)] @ Xt`` (r, m) for ``rows`` (r,), ``idx`` (k,), ``Xt`` (k, m).
+
+    ``blocks``: state slices of consider blocks (Schmidt: never updated) that may be mutually
+    uncorrelated. When their cross blocks in ``P`` are all exactly zero (checked: they start so
+    and no Schmidt update writes them), a row of block j meets only the columns outside every
+    block and block j's own: the product of a map field's rows costs ``c_j (k_o + c_j) m``
+    instead of ``c_j k m`` (a landing's four node fields: about a quarter of the products).
+    Otherwise, or with fewer than two blocks, the dense product.
+    """
+    rows = np.asarray(rows)
+    if len(blocks) < 2 or not uncorrelated(P, blocks):
+        return P[np.ix_(rows, idx)] @ Xt
+    which = np.full(P.shape[0], -1)
+    for j, sl in enumerate(blocks):
+        which[sl] = j
+    col, row = which[idx], which[rows]
+    free = np.flatnonzero(col < 0)
+    out = np.empty((rows.size, Xt.shape[1]))
+    o = np.flatnonzero(row < 0)
+    if o.size:
+        out[o] = P[np.ix_(rows[o], idx)] @ Xt
+    for j in range(len(blocks)):
+        rj = np.flatnonzero(row == j)
+        if rj.size:
+            cj = np.flatnonzero(col == j)
+            out[rj] = P[np.ix_(rows[rj], idx[free])] @ Xt[free] + P[np.ix_(rows[rj], idx[cj])] @ Xt[cj]
+    return out
+
+
 def kalman_gain(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, R: np.ndarray | None = None,
-                rows: np.ndarray | None = None):
+                rows: np.ndarray | None = None, r: np.ndarray | None = None, blocks: Sequence[slice] = ()):
     """Kalman gain for a compact Jacobian.
 
     Parameters
@@ -149,33 +181,46 @@ def kalman_gain(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, R: np.ndarray | 
     idx : (k,) error-state indices of ``Hc``'s columns.
     Hc : (m, k) compact Jacobian (the full ``H`` is zero outside ``idx``).
     R : (m, m) noise covariance, identity when None (whitened residuals).
-    rows : (r,) error-state indices, or None (all): the rows of ``K`` the caller reads; ``K``
-        is computed on them and on ``idx``, and returned as zeros elsewhere. A Schmidt update reads only the estimated rows and
-        those of the consider blocks it touches (a subset of ``idx``), so its gain costs
-        O((r + k) k m) instead of O(n k m).
+    rows : (g,) error-state indices, or None (all): the rows of ``K`` the caller keeps (a Schmidt
+        update's estimated state, :func:`gain_rows`); ``K`` is zero elsewhere. ``P Hᵀ`` is then
+        computed on ``rows`` ∪ ``idx`` only (``S`` needs its rows ``idx``) and the solve
+        ``(P Hᵀ) S⁻¹`` on ``rows`` only: O((g + k) k m + g m²) instead of O(n k m + n m²).
+    r : (m,) residual, with ``rows``: also return ``P Hᵀ S⁻¹ r`` on ``rows`` ∪ ``idx`` (zero
+        elsewhere), the correction an estimator of the touched consider blocks would make (what
+        the IEKF's post-fit check must not blame the measurements for), by one vector solve.
+    blocks : with ``rows``, the touched consider blocks outside them (state slices):
+        :func:`covariance_product` computes ``P Hᵀ`` with their independence when they have it.
 
     Returns
     -------
-    K : (n, m) gain ``P Hᵀ S⁻¹`` (zero outside ``rows`` and ``idx``).
+    K : (n, m) gain ``P Hᵀ S⁻¹`` (zero outside ``rows``).
     S : (m, m) innovation covariance ``H P Hᵀ + R``.
+    dx_read : (n,), only when ``r`` is given (see ``r``).
     """
-    read = None if rows is None else np.union1d(rows, idx)   # sorted: the rows computed
-    PHt = (P[:, idx] if read is None else P[np.ix_(read, idx)]) @ Hc.T
+    read = None if rows is None else np.union1d(rows, idx)   # sorted: the rows of P Hᵀ computed
+    PHt = P[:, idx] @ Hc.T if read is None else covariance_product(P, read, idx, Hc.T, blocks)
     # S from the rows idx of P Hᵀ (H P Hᵀ = Hc (P Hᵀ)[idx]); they lie in PHt either way
     S = Hc @ PHt[idx if read is None else np.searchsorted(read, idx), :]
     S += np.eye(Hc.shape[0]) if R is None else R
     S = 0.5 * (S + S.T)
+    rhs = PHt if read is None else PHt[np.searchsorted(read, rows)]
     try:
         cf = scipy.linalg.cho_factor(S, lower=True, check_finite=False)
-        Kc = scipy.linalg.cho_solve(cf, PHt.T, check_finite=False).T
+        Kc = scipy.linalg.cho_solve(cf, rhs.T, check_finite=False).T
+        v = None if r is None else scipy.linalg.cho_solve(cf, r, check_finite=False)
     except np.linalg.LinAlgError:
         # S not numerically PD (only with a broken P): fall back to a least-squares solve
-        Kc = np.linalg.lstsq(S, PHt.T, rcond=None)[0].T
+        Kc = np.linalg.lstsq(S, rhs.T, rcond=None)[0].T
+        v = None if r is None else np.linalg.lstsq(S, r, rcond=None)[0]
     if read is None:
-        return Kc, S
+        return (Kc, S) if r is None else (Kc, S, Kc @ r)
     K = np.zeros((P.shape[0], Hc.shape[0]))
-    K[read] = Kc
-    return K, S
+    K[rows] = Kc
+    if r is None:
+        return K, S
+    dx = np.zeros(P.shape[0])
+    dx[read] = PHt @ v
+    return K, S, dx
 
 
 def joseph_update(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, K: np.ndarray,
@@ -392,8 +437,11 @@ def commit_update(state: State, P_new: np.ndarray, dx: np.ndarray) -> None:
 def repair_covariance(state: State, sym_tol: float, eig_floor: float, fallback_diag: np.ndarray,
                       psd_tol: float) -> list:
     """Check ``P`` (symmetry, positive definiteness, finiteness) and replace it by its repair
-    (:func:`estimator.health.check_and_repair`); returns the findings ``[(kind, value, detail)]``."""
-    P, findings = check_and_repair(state.P, sym_tol, eig_floor, fallback_diag, psd_tol)
+    (:func:`estimator.health.check_and_repair`, told the Schmidt consider blocks: its test of
+    positive definiteness takes them apart while they are uncorrelated); returns the findings
+    ``[(kind, value, detail)]``."""
+    blocks = [state.block_slice(name) for name in state.consider if name not in state.estimated]
+    P, findings = check_and_repair(state.P, sym_tol, eig_floor, fallback_diag, psd_tol, blocks)
     state.P = P
     return findings
 

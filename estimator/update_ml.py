@@ -22,6 +22,7 @@ from sim.quaternion import quat_to_rot_kernel
 
 from .errors import EstimatorError, UnknownCloneError
 from .measurements import project_jacobians
+from .state_helper import covariance_product
 from .updater_helper import Updater, UpdateReport, bump, chi2_threshold
 
 __all__ = ["MlBatch", "UpdaterML"]
@@ -210,10 +211,10 @@ class UpdaterML(Updater):
         # 6. χ² gate per landmark (2 dof) against the prior covariance of the blocks it touches
         if prm.gate_confidence > 0:
             ix = state.indices(blk.blocks())
-            Pc = state.P[np.ix_(ix, ix)]
-            # one (2K, k) x (k, k) product, then each landmark's 2 x 2 (a stacked matmul over K
-            # landmarks is not one BLAS call)
-            HP = (H.reshape(-1, H.shape[2]) @ Pc).reshape(H.shape)
+            # one (k, k) x (k, 2K) product (P's consider blocks kept apart when uncorrelated),
+            # then each landmark's 2 x 2 (a stacked matmul over K landmarks is not one BLAS call)
+            schmidt = [state.block_slice(n) for n in blk.consider_names() if n not in state.estimated]
+            HP = covariance_product(state.P, ix, ix, H.reshape(-1, H.shape[2]).T, schmidt).T.reshape(H.shape)
             S = np.einsum("kij,klj->kil", HP, H) + np.eye(2)
             det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
             g = (S[:, 1, 1] * r[:, 0] ** 2 - (S[:, 0, 1] + S[:, 1, 0]) * r[:, 0] * r[:, 1]

@@ -201,8 +201,9 @@ def test_covariance_resizing_is_the_index_formula_bit_for_bit():
 
 
 def test_the_gain_on_its_read_rows_equals_the_full_gain_there():
-    # kalman_gain(rows=...) computes only the rows a Schmidt update reads (the estimated ones and
-    # the touched columns idx); there it must equal the full gain (to rounding), zero elsewhere
+    # kalman_gain(rows=...) computes only the rows a Schmidt update keeps (the estimated ones),
+    # and with r the correction K r on those and the touched columns idx; there they must equal
+    # the full gain's (to rounding), zero elsewhere
     from estimator.state_helper import kalman_gain
 
     rng = np.random.default_rng(4)
@@ -213,13 +214,21 @@ def test_the_gain_on_its_read_rows_equals_the_full_gain_there():
     Hc = rng.standard_normal((m, idx.size))
     rows = np.r_[0:15, 40:43]
     R = np.diag(rng.uniform(0.5, 2.0, m))
+    r = rng.standard_normal(m)
     for RR in (None, R):
         full, S_full = kalman_gain(P, idx, Hc, RR)
         part, S_part = kalman_gain(P, idx, Hc, RR, rows=rows)
         read = np.union1d(rows, idx)
-        assert np.allclose(part[read], full[read], rtol=1e-12, atol=1e-12 * np.abs(full).max())
-        assert np.array_equal(part[np.setdiff1d(np.arange(n), read)], np.zeros((n - read.size, m)))
+        assert np.allclose(part[rows], full[rows], rtol=1e-12, atol=1e-12 * np.abs(full).max())
+        assert np.array_equal(part[np.setdiff1d(np.arange(n), rows)], np.zeros((n - rows.size, m)))
         assert np.allclose(S_part, S_full, rtol=1e-13, atol=0)
+        K2, S2, dx = kalman_gain(P, idx, Hc, RR, rows=rows, r=r)
+        assert np.array_equal(K2, part) and np.array_equal(S2, S_part)
+        ref = full @ r
+        assert np.allclose(dx[read], ref[read], rtol=1e-11, atol=1e-12 * np.abs(ref).max())
+        assert np.array_equal(dx[np.setdiff1d(np.arange(n), read)], np.zeros(n - read.size))
+        K3, _, dx3 = kalman_gain(P, idx, Hc, RR, r=r)           # every row: dx is K r
+        assert np.array_equal(K3, full) and np.array_equal(dx3, full @ r)
 
 
 def test_one_resize_of_several_blocks_is_their_shrinks_and_extensions_in_turn():
@@ -268,3 +277,29 @@ def test_one_resize_of_several_blocks_is_their_shrinks_and_extensions_in_turn():
         with pytest.raises(ValueError, match=match):
             sh.resize_consider(one, [("c", np.ones(2, bool), None, None)] + bad)
         assert np.array_equal(one.P, P0) and one.consider == {"a": 5, "b": 8, "c": 2}
+
+
+def test_covariance_product_uses_uncorrelated_consider_blocks_and_only_them():
+    from estimator.state_helper import covariance_product
+
+    rng = np.random.default_rng(21)
+    n, m = 60, 7
+    X = rng.standard_normal((n, 2 * n))
+    P = X @ X.T / n
+    a, b, c = slice(20, 32), slice(32, 41), slice(41, 50)
+    for s1, s2 in ((a, b), (a, c), (b, c)):            # three mutually uncorrelated blocks
+        P[s1, s2] = 0.0
+        P[s2, s1] = 0.0
+    idx = np.r_[3:9, 22:30, 33:41, 44:47]
+    rows = np.r_[0:15, idx]
+    Xt = rng.standard_normal((idx.size, m))
+    dense = P[np.ix_(rows, idx)] @ Xt
+    got = covariance_product(P, rows, idx, Xt, [a, b, c])
+    np.testing.assert_allclose(got, dense, rtol=1e-12, atol=1e-13 * np.abs(dense).max())
+    # a correlated pair: the dense product, exactly
+    P2 = P.copy()
+    P2[25, 35] = P2[35, 25] = 1e-3
+    assert np.array_equal(covariance_product(P2, rows, idx, Xt, [a, b, c]), P2[np.ix_(rows, idx)] @ Xt)
+    # one block or none: the dense product
+    assert np.array_equal(covariance_product(P, rows, idx, Xt, [a]), dense)
+    assert np.array_equal(covariance_product(P, rows, idx, Xt), dense)

@@ -69,13 +69,13 @@ def test_indefinite_covariance_is_floored_and_filter_keeps_running():
     c = 3.0 * math.sqrt(ekf.P[i, i] * ekf.P[j, j])
     ekf.state.P[i, j] = ekf.state.P[j, i] = c
     events = ekf.check_health()
-    assert [e.kind for e in events] == ["not_positive_definite"] and events[0].value < -1.0
+    assert [e.kind for e in events] == ["notpositive_definite"] and events[0].value < -1.0
     P = ekf.P
     d = np.sqrt(np.diag(P))
     assert np.linalg.eigvalsh(P / np.outer(d, d)).min() > 0
     np.linalg.cholesky(P)
     _keep_running(world, ekf, t)
-    assert ekf.health.counts["not_positive_definite"] == 1
+    assert ekf.health.counts["notpositive_definite"] == 1
 
 
 def test_corruption_during_propagation_is_found_by_the_periodic_check():
@@ -194,3 +194,39 @@ def test_the_one_pass_check_gives_the_numpy_checks_matrix_and_findings_bit_for_b
     np.testing.assert_array_equal([x[1] for x in f], [x[1] for x in f_ref])
     np.testing.assert_array_equal(P, before)                  # the input is not modified
     assert got is not P
+
+
+def test_the_blockpositive_definite_test_decides_as_the_whole_cholesky():
+    # the health check factors mutually uncorrelated consider blocks apart (their own factors,
+    # then the Schur complement of the rest); it must decide as one Cholesky of the whole does
+    import scipy.linalg
+
+    from estimator.health import positive_definite
+
+    rng = np.random.default_rng(9)
+    n = 70
+    blocks = [slice(15, 30), slice(30, 52), slice(52, 58)]
+    rest = np.r_[0:15, 58:70]
+    decided = set()
+    for trial in range(60):
+        # the state: each block its own independent part c_b, the rest a mix of them plus its own
+        T = np.zeros((n, n))
+        for sl in blocks:
+            T[sl, sl] = np.eye(sl.stop - sl.start)
+        T[rest, :] = rng.standard_normal((rest.size, n))
+        var = rng.uniform(0.5, 2.0, n)
+        if trial % 3 == 1:          # a negative variance: in a block, or in the rest's own part
+            var[rng.choice(np.r_[20, 40, rest])] = -0.5
+        M = (T * var) @ T.T
+        M = 0.5 * (M + M.T)
+        for a, sa in enumerate(blocks):
+            assert all(not M[sa, sb].any() for sb in blocks[a + 1:])
+        if trial % 3 == 2:          # a correlated pair: the whole factor
+            M[20, 40] = M[40, 20] = 0.05
+        try:
+            whole = bool(np.all(np.isfinite(np.linalg.cholesky(M))))
+        except np.linalg.LinAlgError:
+            whole = False
+        assert positive_definite(M, blocks) == whole
+        decided.add(whole)
+    assert decided == {True, False}
