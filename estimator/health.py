@@ -23,12 +23,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 from numba import njit
 
-from .state import uncorrelated
-
-__all__ = ["HealthEvent", "HealthMonitor", "check_and_repair", "check_and_repair_numpy", "positive_definite"]
+__all__ = ["HealthEvent", "HealthMonitor", "check_and_repair", "check_and_repair_numpy"]
 
 log = logging.getLogger("estimator")
 
@@ -118,37 +115,8 @@ def _scan_kernel(P, psd_tol, S, M):
     return True, (math.nan if nan else asym), pos
 
 
-def positive_definite(M: np.ndarray, blocks=()) -> bool:
-    """Whether ``M`` (n, n, symmetric) has a finite Cholesky factor.
-
-    ``blocks``: slices of diagonal blocks that may be mutually uncorrelated (a filter's map-error
-    consider blocks, which no Schmidt update writes). When their cross blocks are all exactly zero,
-    the factor is taken by blocks: each block's own, then the Schur complement of the rest
-    ``M_oo − Σ_b M_ob M_bb⁻¹ M_bo``. ``M`` is positive definite iff they all are; with four node
-    fields of 86 this is about a tenth of the products of the whole factor (n ≈ 400).
-    """
-    blocks = [sl for sl in blocks if sl.stop > sl.start] if uncorrelated(M, blocks) else []
-    try:
-        if len(blocks) < 2:
-            return bool(np.all(np.isfinite(np.linalg.cholesky(M))))
-        inb = np.zeros(M.shape[0], dtype=bool)
-        for sl in blocks:
-            inb[sl] = True
-        o = np.flatnonzero(~inb)
-        schur = M[np.ix_(o, o)]
-        for sl in blocks:
-            L = np.linalg.cholesky(M[sl, sl])
-            if not np.all(np.isfinite(L)):
-                return False
-            W = scipy.linalg.solve_triangular(L, M[sl][:, o], lower=True, check_finite=False)
-            schur -= W.T @ W
-        return bool(np.all(np.isfinite(np.linalg.cholesky(schur)))) if o.size else True
-    except np.linalg.LinAlgError:
-        return False
-
-
 def check_and_repair(P: np.ndarray, sym_tol: float, eig_floor: float,
-                     fallback_diag: np.ndarray | None = None, psd_tol: float = 1e-9, blocks=()):
+                     fallback_diag: np.ndarray | None = None, psd_tol: float = 1e-9):
     """Check a covariance and return a repaired copy with the findings.
 
     Parameters
@@ -161,8 +129,6 @@ def check_and_repair(P: np.ndarray, sym_tol: float, eig_floor: float,
     fallback_diag : (m,) variances to reset the first m non-finite rows to (e.g. the initial
         covariance of the evolving state); the others, and all when None, take the largest finite
         variance of P ("know nothing").
-    blocks : slices of diagonal blocks that may be mutually uncorrelated: the positive-definite
-        test uses them when they are (:func:`positive_definite`).
 
     Returns
     -------
@@ -179,8 +145,12 @@ def check_and_repair(P: np.ndarray, sym_tol: float, eig_floor: float,
         if finite:
             if asym > sym_tol:
                 findings.append(("asymmetric", asym, ""))
-            if pos and positive_definite(M, blocks):
-                return S, findings
+            if pos:
+                try:
+                    if np.all(np.isfinite(np.linalg.cholesky(M))):
+                        return S, findings
+                except np.linalg.LinAlgError:
+                    pass
     return check_and_repair_numpy(P, sym_tol, eig_floor, fallback_diag, psd_tol)
 
 

@@ -148,11 +148,16 @@ def covariance_product(P: np.ndarray, rows: np.ndarray, idx: np.ndarray, Xt: np.
     uncorrelated. When their cross blocks in ``P`` are all exactly zero (checked: they start so
     and no Schmidt update writes them), a row of block j meets only the columns outside every
     block and block j's own: the product of a map field's rows costs ``c_j (k_o + c_j) m``
-    instead of ``c_j k m`` (a landing's four node fields: about a quarter of the products).
-    Otherwise, or with fewer than two blocks, the dense product.
+    instead of ``c_j k m`` (a landing's four node fields: about a third of the products at
+    n ≈ 380). Otherwise, with fewer than two blocks, or when that saves fewer than 5 million
+    products (what the blocks' indexing costs), the dense product.
     """
     rows = np.asarray(rows)
-    if len(blocks) < 2 or not uncorrelated(P, blocks):
+    # the products the blocks save, against ~0.3 ms of indexing (≈ 5 million products here)
+    sizes = [sl.stop - sl.start for sl in blocks]
+    c, k, m = sum(sizes), idx.size, Xt.shape[1]
+    saved = rows.size * k * m - (sum(d * (k - c + d) for d in sizes) + (rows.size - c) * k) * m
+    if len(blocks) < 2 or saved < 5e6 or not uncorrelated(P, blocks):
         return P[np.ix_(rows, idx)] @ Xt
     which = np.full(P.shape[0], -1)
     for j, sl in enumerate(blocks):
@@ -163,12 +168,26 @@ def covariance_product(P: np.ndarray, rows: np.ndarray, idx: np.ndarray, Xt: np.
     o = np.flatnonzero(row < 0)
     if o.size:
         out[o] = P[np.ix_(rows[o], idx)] @ Xt
-    for j in range(len(blocks)):
+    for j, sl in enumerate(blocks):
         rj = np.flatnonzero(row == j)
         if rj.size:
             cj = np.flatnonzero(col == j)
-            out[rj] = P[np.ix_(rows[rj], idx[free])] @ Xt[free] + P[np.ix_(rows[rj], idx[cj])] @ Xt[cj]
+            r_run, c_run = _run_of(rows, rj, sl), _run_of(idx, cj, sl)
+            # a touched block is read whole: its rows and columns are the slice itself (views)
+            P_jj = P[sl, sl] if r_run and c_run else P[np.ix_(rows[rj], idx[cj])]
+            P_jf = P[sl][:, idx[free]] if r_run else P[np.ix_(rows[rj], idx[free])]
+            prod = P_jf @ Xt[free] + P_jj @ Xt[cj]
+            if rj[-1] - rj[0] + 1 == rj.size:
+                out[rj[0]:rj[-1] + 1] = prod
+            else:
+                out[rj] = prod
     return out
+
+
+def _run_of(ix: np.ndarray, pos: np.ndarray, sl: slice) -> bool:
+    """Whether ``ix[pos]`` is the whole of ``sl``, in order."""
+    return pos.size == sl.stop - sl.start and pos[-1] - pos[0] + 1 == pos.size and ix[pos[0]] == sl.start \
+        and ix[pos[-1]] == sl.stop - 1
 
 
 def kalman_gain(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, R: np.ndarray | None = None,
@@ -437,11 +456,8 @@ def commit_update(state: State, P_new: np.ndarray, dx: np.ndarray) -> None:
 def repair_covariance(state: State, sym_tol: float, eig_floor: float, fallback_diag: np.ndarray,
                       psd_tol: float) -> list:
     """Check ``P`` (symmetry, positive definiteness, finiteness) and replace it by its repair
-    (:func:`estimator.health.check_and_repair`, told the Schmidt consider blocks: its test of
-    positive definiteness takes them apart while they are uncorrelated); returns the findings
-    ``[(kind, value, detail)]``."""
-    blocks = [state.block_slice(name) for name in state.consider if name not in state.estimated]
-    P, findings = check_and_repair(state.P, sym_tol, eig_floor, fallback_diag, psd_tol, blocks)
+    (:func:`estimator.health.check_and_repair`); returns the findings ``[(kind, value, detail)]``."""
+    P, findings = check_and_repair(state.P, sym_tol, eig_floor, fallback_diag, psd_tol)
     state.P = P
     return findings
 

@@ -279,27 +279,39 @@ def test_one_resize_of_several_blocks_is_their_shrinks_and_extensions_in_turn():
         assert np.array_equal(one.P, P0) and one.consider == {"a": 5, "b": 8, "c": 2}
 
 
-def test_covariance_product_uses_uncorrelated_consider_blocks_and_only_them():
+def test_covariance_product_uses_uncorrelated_consider_blocks_and_only_them(monkeypatch):
+    from estimator import state_helper as sh
     from estimator.state_helper import covariance_product
 
     rng = np.random.default_rng(21)
-    n, m = 60, 7
-    X = rng.standard_normal((n, 2 * n))
+    n, m = 330, 200
+    X = rng.standard_normal((n, n + 10))
     P = X @ X.T / n
-    a, b, c = slice(20, 32), slice(32, 41), slice(41, 50)
+    a, b, c = slice(20, 100), slice(100, 180), slice(180, 262)
     for s1, s2 in ((a, b), (a, c), (b, c)):            # three mutually uncorrelated blocks
         P[s1, s2] = 0.0
         P[s2, s1] = 0.0
-    idx = np.r_[3:9, 22:30, 33:41, 44:47]
-    rows = np.r_[0:15, idx]
+    idx = np.r_[300:306, 20:262]
+    rows = np.r_[0:15, 300:330, 20:262]
     Xt = rng.standard_normal((idx.size, m))
     dense = P[np.ix_(rows, idx)] @ Xt
+    seen = []
+    check = sh.uncorrelated
+    monkeypatch.setattr(sh, "uncorrelated", lambda *args: seen.append(check(*args)) or seen[-1])
     got = covariance_product(P, rows, idx, Xt, [a, b, c])
-    np.testing.assert_allclose(got, dense, rtol=1e-12, atol=1e-13 * np.abs(dense).max())
+    assert seen == [True]                                  # the block path ran
+    np.testing.assert_allclose(got, dense, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
+    # rows of a block in another order than its slice: the same
+    perm = np.r_[0:15, 300:330, 261:19:-1]
+    np.testing.assert_allclose(covariance_product(P, perm, idx, Xt, [a, b, c]),
+                               P[np.ix_(perm, idx)] @ Xt, rtol=1e-12, atol=1e-12 * np.abs(dense).max())
     # a correlated pair: the dense product, exactly
     P2 = P.copy()
-    P2[25, 35] = P2[35, 25] = 1e-3
+    P2[25, 135] = P2[135, 25] = 1e-3
     assert np.array_equal(covariance_product(P2, rows, idx, Xt, [a, b, c]), P2[np.ix_(rows, idx)] @ Xt)
-    # one block or none: the dense product
+    assert seen[-1] is False
+    # one block, none, or a product too small to gain: the dense product
     assert np.array_equal(covariance_product(P, rows, idx, Xt, [a]), dense)
     assert np.array_equal(covariance_product(P, rows, idx, Xt), dense)
+    small = covariance_product(P, rows[:50], idx, Xt[:, :3], [a, b, c])
+    assert np.array_equal(small, P[np.ix_(rows[:50], idx)] @ Xt[:, :3]) and len(seen) == 3   # not checked

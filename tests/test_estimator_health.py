@@ -195,38 +195,3 @@ def test_the_one_pass_check_gives_the_numpy_checks_matrix_and_findings_bit_for_b
     np.testing.assert_array_equal(P, before)                  # the input is not modified
     assert got is not P
 
-
-def test_the_blockpositive_definite_test_decides_as_the_whole_cholesky():
-    # the health check factors mutually uncorrelated consider blocks apart (their own factors,
-    # then the Schur complement of the rest); it must decide as one Cholesky of the whole does
-    import scipy.linalg
-
-    from estimator.health import positive_definite
-
-    rng = np.random.default_rng(9)
-    n = 70
-    blocks = [slice(15, 30), slice(30, 52), slice(52, 58)]
-    rest = np.r_[0:15, 58:70]
-    decided = set()
-    for trial in range(60):
-        # the state: each block its own independent part c_b, the rest a mix of them plus its own
-        T = np.zeros((n, n))
-        for sl in blocks:
-            T[sl, sl] = np.eye(sl.stop - sl.start)
-        T[rest, :] = rng.standard_normal((rest.size, n))
-        var = rng.uniform(0.5, 2.0, n)
-        if trial % 3 == 1:          # a negative variance: in a block, or in the rest's own part
-            var[rng.choice(np.r_[20, 40, rest])] = -0.5
-        M = (T * var) @ T.T
-        M = 0.5 * (M + M.T)
-        for a, sa in enumerate(blocks):
-            assert all(not M[sa, sb].any() for sb in blocks[a + 1:])
-        if trial % 3 == 2:          # a correlated pair: the whole factor
-            M[20, 40] = M[40, 20] = 0.05
-        try:
-            whole = bool(np.all(np.isfinite(np.linalg.cholesky(M))))
-        except np.linalg.LinAlgError:
-            whole = False
-        assert positive_definite(M, blocks) == whole
-        decided.add(whole)
-    assert decided == {True, False}
