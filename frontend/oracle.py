@@ -177,11 +177,17 @@ class OracleFrontend:
             uv[front, 0] = cam.fx * p_C[front, 0] / p_C[front, 2] + cam.cx
             uv[front, 1] = cam.fy * p_C[front, 1] / p_C[front, 2] + cam.cy
         else:
-            # where a front end sees them: the true lens, then the calibrated model's undistortion
-            # (of the points the lens images on the sensor only: ~7 % of the candidates)
-            from sim.camera import measured_pixels
+            # where a front end sees them: the true lens, then the calibrated model's undistortion,
+            # for the points whose pinhole pixel can be on the sensor (sim.camera.sensor_box; ~7 %
+            # of the candidates: the rest would come back NaN from the lens round trip)
+            from sim.camera import measured_pixels, sensor_box
 
-            uv[front] = measured_pixels(cam, self.cal, p_C[front])
+            u_lo, u_hi, v_lo, v_hi = sensor_box(cam)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                u = cam.fx * p_C[:, 0] / p_C[:, 2] + cam.cx
+                v = cam.fy * p_C[:, 1] / p_C[:, 2] + cam.cy
+            near = front & (u >= u_lo) & (u <= u_hi) & (v >= v_lo) & (v <= v_hi)
+            uv[near] = measured_pixels(cam, self.cal, p_C[near])
         with np.errstate(invalid="ignore"):
             inside = front & (uv[:, 0] >= b) & (uv[:, 0] <= cam.width - 1 - b) & (uv[:, 1] >= b) \
                 & (uv[:, 1] <= cam.height - 1 - b)

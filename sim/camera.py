@@ -41,7 +41,7 @@ from . import quaternion as Q
 from .errors import SimError
 
 __all__ = ["Camera", "rot_x", "rot_y", "rot_z", "distort", "undistort", "distortion_problem", "rectify_maps",
-           "measured_pixels", "ray_limit", "raw_to_measured", "calibration_errors", "calibration_jacobian", "ZERO_DISTORTION",
+           "measured_pixels", "ray_limit", "sensor_box", "raw_to_measured", "calibration_errors", "calibration_jacobian", "ZERO_DISTORTION",
            "CALIBRATION_PARAMETERS"]
 
 #: The calibration error parameters, in the order :meth:`Camera.calibrated` draws them:
@@ -471,3 +471,34 @@ def measured_pixels(true_cam: Camera, cal: Camera, p_inC, per_point: bool = Fals
     out[ok, 1] = cal.fy * xy[:, 1] + cal.cy
     return out
 
+
+
+@functools.lru_cache(maxsize=64)
+def _sensor_box(fx: float, fy: float, cx: float, cy: float, width: int, height: int, dist: tuple) -> tuple:
+    # :func:`sensor_box` of one camera, once
+    if not any(dist):
+        return (-0.5, width - 0.5, -0.5, height - 0.5)
+    s = np.linspace(0.0, 1.0, 1024)
+    lo_u, hi_u, lo_v, hi_v = -0.5, width - 0.5, -0.5, height - 0.5
+    u = np.r_[lo_u + s * (hi_u - lo_u), np.full(s.size, hi_u), lo_u + s * (hi_u - lo_u), np.full(s.size, lo_u)]
+    v = np.r_[np.full(s.size, lo_v), lo_v + s * (hi_v - lo_v), np.full(s.size, hi_v), lo_v + s * (hi_v - lo_v)]
+    xy = undistort(np.stack([(u - cx) / fx, (v - cy) / fy], axis=1), dist)
+    pu, pv = fx * xy[:, 0] + cx, fy * xy[:, 1] + cy
+    if not (np.all(np.isfinite(pu)) and np.all(np.isfinite(pv))):
+        return (-math.inf, math.inf, -math.inf, math.inf)
+    return (float(pu.min()) - 1.0, float(pu.max()) + 1.0, float(pv.min()) - 1.0, float(pv.max()) + 1.0)
+
+
+def sensor_box(cam: Camera) -> tuple:
+    """``(u_lo, u_hi, v_lo, v_hi)``: the plain pinhole pixels (``cam``'s intrinsics, no lens) of
+    every ray the lens images on the sensor lie in this box — a cheap test that spares the lens
+    round trip of :func:`measured_pixels` for candidates that cannot be seen (an oracle landing
+    projects ~2 million map points, 7 % of them in view).
+
+    Why it holds: within its reach (:func:`ray_limit`) the lens maps rays one-to-one onto its
+    image, so the rays it images on the sensor are those inside the pre-image of the sensor's
+    boundary; that pre-image (the boundary's undistortion, 1,024 points a side, 1 px added for
+    the curve between them) bounds them. Without distortion: the sensor itself.
+    """
+    return _sensor_box(float(cam.fx), float(cam.fy), float(cam.cx), float(cam.cy), int(cam.width), int(cam.height),
+                       tuple(float(v) for v in cam.dist))

@@ -6,6 +6,7 @@ results must not move by a bit, so these compare with ``np.array_equal`` against
 implementation, kept here verbatim as the reference.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -147,3 +148,25 @@ def test_measured_pixels_are_near_the_pinhole_pixel_of_every_ray_they_give():
         # and every ray whose pinhole pixel is well inside the frame is measured
         inner = (pin[:, 0] > 30) & (pin[:, 0] < cam.width - 31) & (pin[:, 1] > 30) & (pin[:, 1] < cam.height - 31)
         assert got[inner].all()
+
+
+def test_the_sensor_box_holds_every_ray_the_lens_images_on_the_sensor():
+    # the oracle projects through the lens only the points whose pinhole pixel lies in the box
+    from sim.camera import sensor_box
+
+    cfg = scenario_config("paper")
+    cam = Camera.from_config(cfg.camera)
+    u_lo, u_hi, v_lo, v_hi = sensor_box(cam)
+    assert -20 < u_lo < -0.5 and cam.width - 0.5 < u_hi < cam.width + 20     # barrel: a few px beyond
+    assert -20 < v_lo < -0.5 and cam.height - 0.5 < v_hi < cam.height + 20
+    rng = np.random.default_rng(8)
+    xy = np.r_[rng.uniform(-3.0, 3.0, (100000, 2)), rng.uniform(-0.45, 0.45, (100000, 2))]
+    u, v = cam.fx * xy[:, 0] + cam.cx, cam.fy * xy[:, 1] + cam.cy
+    inside = (u >= u_lo) & (u <= u_hi) & (v >= v_lo) & (v <= v_hi)
+    for seed in range(3):
+        cal = cam.calibrated(np.random.default_rng(seed), cfg.camera.calib_focal_sigma,
+                             cfg.camera.calib_principal_point_sigma_px, cfg.camera.calib_distortion_sigma)
+        seen = np.isfinite(measured_pixels(cam, cal, np.c_[xy, np.ones(len(xy))])[:, 0])
+        assert seen.sum() > 30000 and not np.any(seen & ~inside)
+    pin = dataclasses.replace(cam, dist=(0.0, 0.0, 0.0, 0.0, 0.0))
+    assert sensor_box(pin) == (-0.5, cam.width - 0.5, -0.5, cam.height - 0.5)
