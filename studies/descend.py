@@ -647,7 +647,7 @@ def run_descent(scenario: str = "paper", frontend: str = "oracle", seed: int = 0
                 pending.append((k + cfg.delay_steps, ev, cid))
         # the samples k..k_end have nothing to do between them (no image, no delayed update, no
         # record): one propagate_many call, the filter's compiled loop (the same steps as one by one)
-        k_end = K - 1 if k + cfg.record_every > K - 1 else k + (-k) % cfg.record_every
+        k_end = min(K - 1, k + (-k) % cfg.record_every)
         if pending:
             k_end = min(k_end, max(pending[0][0], k))
         if ev_i < len(events):

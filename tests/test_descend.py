@@ -58,6 +58,21 @@ def test_outliers_are_gated(tmp_path):
     assert td["pos_err"] < 6.4 and res["nees"]["position"] < 10
 
 
+def test_records_fall_on_their_samples_whatever_the_spacing(short_run):
+    # run_descent propagates the samples between images, delayed updates and records in one call:
+    # a record spacing that does not divide the flight must still give every k % 7 == 0 sample and
+    # the last one, and the same flight
+    r = run_descent("short", "oracle", seed=3, cfg=DescendConfig(record_every=7))
+    t = r["trajectory"][:, TRAJECTORY_COLUMNS.index("t")]
+    t5 = short_run["trajectory"][:, TRAJECTORY_COLUMNS.index("t")]
+    dt = t5[1] - t5[0]                                   # 5 samples
+    K = int(round((t5[-1] - t5[0]) / dt * 5)) + 1       # samples in the flight
+    assert (K - 1) % 7 != 0
+    assert len(t) == (K - 1) // 7 + 2 and t[-1] == t5[-1]
+    np.testing.assert_allclose(np.diff(t[:-1]), 7 * dt / 5, rtol=1e-9)
+    assert r["results"]["phases"] == short_run["results"]["phases"]
+
+
 def test_delayed_updates(tmp_path):
     res = run_descent("short", "oracle", seed=3, cfg=DescendConfig(delay_steps=5))["results"]
     td = _phase(res, "touchdown")
