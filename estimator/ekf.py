@@ -39,7 +39,7 @@ from .params import CameraModel, FilterParams, Planet
 from .propagator import Propagator
 from .state import CLONE_DIM, IMU_DIM, State
 from .state_helper import (add_consider, commit_update, decay_consider, gain_rows, joseph_update, kalman_gain,
-                           repair_covariance, resize_consider, schmidt_gain)
+                           repair_covariance, resize_consider, schmidt_slices)
 from .update_ml import MlBatch, UpdaterML
 from .update_of import OfTrack, UpdaterOF
 from .updater_helper import PixelConsider, UpdateReport, bump, chi2_threshold
@@ -475,7 +475,7 @@ class Ekf:
         rep.rows = L
         P = st.P
         g_rows = gain_rows(st)  # the gain's non-zero rows (None: all)
-        schmidt_blocks = [st.block_slice(name) for name in consider if name not in st.estimated]
+        schmidt_blocks = schmidt_slices(st, consider)
 
         def solve(ml_blocks):
             """(Iterated) solution for the given ML blocks and all OF blocks: (Hc, K, delta)."""
@@ -545,7 +545,6 @@ class Ekf:
                 # landmarks for it
                 K, _, d_read = kalman_gain(P, idx, Hc, rows=g_rows, r=rc, blocks=schmidt_blocks)
                 d_consider = {name: d_read[st.block_slice(name)] for name in consider}
-                schmidt_gain(st, K)                        # consider blocks: never corrected
                 new_delta = K @ rc
                 step = np.max(np.abs(new_delta[idx] - delta[idx]) / np.where(sig > 0, sig, 1.0)) if it else np.inf
                 result = (Hc, K, new_delta, d_consider)

@@ -32,7 +32,7 @@ log = logging.getLogger("estimator")
 
 @dataclass(frozen=True)
 class HealthEvent:
-    """One finding. ``kind``: ``"asymmetric"``, ``"notpositive_definite"``, ``"non_finite"``;
+    """One finding. ``kind``: ``"asymmetric"``, ``"not_positive_definite"``, ``"non_finite"``;
     ``where``: ``"propagate"``, ``"update"``, ``"check"``; ``value``: the asymmetry, the smallest
     correlation eigenvalue or the number of non-finite entries."""
 
@@ -198,7 +198,7 @@ def check_and_repair_numpy(P, sym_tol, eig_floor, fallback_diag=None, psd_tol=1e
     s = np.sqrt(d)
     Cn = P / np.outer(s, s)
     w, V = np.linalg.eigh(0.5 * (Cn + Cn.T))
-    findings.append(("notpositive_definite", float(w.min()),
+    findings.append(("not_positive_definite", float(w.min()),
                      f"{int((w < eig_floor).sum())} correlation eigenvalues floored at {eig_floor:g}"))
     w = np.maximum(w, eig_floor)
     Cn = (V * w) @ V.T

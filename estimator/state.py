@@ -13,8 +13,8 @@ in window order (oldest first). Block keys accepted by :meth:`State.indices`: ``
 
 Consider blocks (Schmidt–Kalman "consider" states) are parameters whose uncertainty the filter
 carries and whose cross-covariances it tracks, but which it never corrects: their estimate stays
-at zero (the value the map gives) and updates zero their rows of the gain
-(:func:`estimator.state_helper.schmidt_gain`). They are constant in time (no process noise).
+at zero (the value the map gives) and updates compute the gain on the other rows only
+(:func:`estimator.state_helper.gain_rows`). They are constant in time (no process noise).
 
 A consider block may instead be *estimated* (``State.estimated`` holds its estimate): its gain rows
 are kept and its correction accumulates in the estimate, like a calibration state of OpenVINS

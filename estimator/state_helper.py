@@ -8,7 +8,7 @@ number of rows, not O(n³).
 - :func:`propagate_covariance`  — eq. 9 with Φ and Q_d of eqs. 10–11
 - :func:`augment_clone`         — eqs. 12–13 (covariance part): ``P ← [[P, PJᵀ], [JP, JPJᵀ]]``
 - :func:`kalman_gain`, :func:`joseph_update`, :func:`ekf_update` — section IV-F
-- :func:`add_consider`, :func:`schmidt_gain` — consider (Schmidt–Kalman) parameters
+- :func:`add_consider`, :func:`gain_rows`, :func:`schmidt_slices` — consider (Schmidt–Kalman) parameters
 - :func:`inject_correction`     — ``x ← δx ⊞ x``, quaternions by ``q ← δq ⊗ q``
 - :func:`marginalize`           — drop a clone's rows and columns
 - :func:`resize_consider` (:func:`extend_consider`, :func:`shrink_consider` for one block),
@@ -44,7 +44,7 @@ __all__ = [
     "resize_consider",
     "extend_consider",
     "shrink_consider",
-    "schmidt_gain",
+    "schmidt_slices",
     "decay_consider",
     "commit_update",
     "repair_covariance",
@@ -281,15 +281,24 @@ def joseph_update(P: np.ndarray, idx: np.ndarray, Hc: np.ndarray, K: np.ndarray,
     return B
 
 
+def schmidt_slices(state: State, names=None) -> list[slice]:
+    """The state slices of the Schmidt consider blocks (never corrected: not in
+    ``state.estimated``) among ``names`` (default: every consider block)."""
+    return [state.block_slice(n) for n in (state.consider if names is None else names)
+            if n in state.consider and n not in state.estimated]
+
+
 def gain_rows(state: State) -> np.ndarray | None:
-    """The rows :func:`schmidt_gain` leaves non-zero (the estimated state), or ``None`` when it
-    leaves all (no consider blocks)."""
+    """The rows a Schmidt–Kalman gain leaves non-zero (the estimated state: every row but the
+    :func:`schmidt_slices`), or ``None`` when it leaves all (no consider blocks). With the Joseph
+    form (:func:`joseph_update`, valid for any gain) the covariance of a gain restricted to them
+    (:func:`kalman_gain` ``rows=``) stays the true one of the suboptimal, never-correcting
+    estimator."""
     if not state.consider:
         return None
     keep = np.ones(state.n, dtype=bool)
-    for name in state.consider:
-        if name not in state.estimated:
-            keep[state.block_slice(name)] = False
+    for sl in schmidt_slices(state):
+        keep[sl] = False
     return np.flatnonzero(keep)
 
 
@@ -462,21 +471,6 @@ def repair_covariance(state: State, sym_tol: float, eig_floor: float, fallback_d
     return findings
 
 
-def schmidt_gain(state: State, K: np.ndarray) -> np.ndarray:
-    """The Schmidt–Kalman gain: ``K`` (n, m) with the consider blocks' rows set to zero (in place,
-    returned). With the Joseph form (:func:`joseph_update`, valid for any gain) the covariance
-    stays the true one of the suboptimal, never-correcting estimator. Estimated blocks
-    (``state.estimated``) keep their rows."""
-    if state.consider:
-        if not state.estimated:
-            K[IMU_DIM:IMU_DIM + state.consider_dim, :] = 0.0
-        else:
-            for name in state.consider:
-                if name not in state.estimated:
-                    K[state.block_slice(name), :] = 0.0
-    return K
-
-
 def ekf_update(state: State, Hc: np.ndarray, r: np.ndarray, blocks: Sequence[Hashable],
                R: np.ndarray | None = None) -> np.ndarray:
     """EKF update with a compact Jacobian: gain, Joseph-form covariance, injection. In place.
@@ -495,8 +489,7 @@ def ekf_update(state: State, Hc: np.ndarray, r: np.ndarray, blocks: Sequence[Has
     """
     idx = state.indices(blocks)
     rows = gain_rows(state)
-    K, _ = kalman_gain(state.P, idx, Hc, R, rows=rows)
-    schmidt_gain(state, K)
+    K, _ = kalman_gain(state.P, idx, Hc, R, rows=rows)     # the Schmidt gain: zero on the consider rows
     dx = K @ r
     Pn = joseph_update(state.P, idx, Hc, K, R, rows=rows)
     state.P = 0.5 * (Pn + Pn.T)

@@ -22,7 +22,7 @@ from sim.quaternion import quat_to_rot_kernel
 
 from .errors import EstimatorError, UnknownCloneError
 from .measurements import project_jacobians
-from .state_helper import covariance_product
+from .state_helper import covariance_product, schmidt_slices
 from .updater_helper import Updater, UpdateReport, bump, chi2_threshold
 
 __all__ = ["MlBatch", "UpdaterML"]
@@ -213,8 +213,8 @@ class UpdaterML(Updater):
             ix = state.indices(blk.blocks())
             # one (k, k) x (k, 2K) product (P's consider blocks kept apart when uncorrelated),
             # then each landmark's 2 x 2 (a stacked matmul over K landmarks is not one BLAS call)
-            schmidt = [state.block_slice(n) for n in blk.consider_names() if n not in state.estimated]
-            HP = covariance_product(state.P, ix, ix, H.reshape(-1, H.shape[2]).T, schmidt).T.reshape(H.shape)
+            HP = covariance_product(state.P, ix, ix, H.reshape(-1, H.shape[2]).T,
+                                    schmidt_slices(state, blk.consider_names())).T.reshape(H.shape)
             S = np.einsum("kij,klj->kil", HP, H) + np.eye(2)
             det = S[:, 0, 0] * S[:, 1, 1] - S[:, 0, 1] * S[:, 1, 0]
             g = (S[:, 1, 1] * r[:, 0] ** 2 - (S[:, 0, 1] + S[:, 1, 0]) * r[:, 0] * r[:, 1]

@@ -41,8 +41,8 @@ from . import quaternion as Q
 from .errors import SimError
 
 __all__ = ["Camera", "rot_x", "rot_y", "rot_z", "distort", "undistort", "distortion_problem", "rectify_maps",
-           "measured_pixels", "ray_limit", "sensor_box", "raw_to_measured", "calibration_errors", "calibration_jacobian", "ZERO_DISTORTION",
-           "CALIBRATION_PARAMETERS"]
+           "measured_pixels", "ray_limit", "sensor_box", "raw_to_measured", "calibration_errors",
+           "calibration_jacobian", "ZERO_DISTORTION", "CALIBRATION_PARAMETERS"]
 
 #: The calibration error parameters, in the order :meth:`Camera.calibrated` draws them:
 #: relative focal-length errors, principal-point errors (px), distortion-coefficient errors.
@@ -217,7 +217,7 @@ class Camera:
     @property
     def max_ray_radius(self) -> float:
         """The largest ideal normalized radius ``r = |(X/Z, Y/Z)|`` the lens images (:func:`ray_limit`)."""
-        return ray_limit(self.dist)
+        return ray_limit(tuple(float(v) for v in self.dist))
 
     @classmethod
     def from_config(cls, cfg) -> "Camera":
@@ -442,7 +442,8 @@ def measured_pixels(true_cam: Camera, cal: Camera, p_inC, per_point: bool = Fals
     calibrated model undistorts it, the calibrated intrinsics make it a pinhole pixel (n, 2).
     ``cal is true_cam`` without distortion: the plain pinhole projection. Points with Z <= 0 give
     NaN, and with a lens so do rays beyond its :attr:`Camera.max_ray_radius` and rays it images
-    off the sensor (outside ``[-0.5, W - 0.5] x [-0.5, H - 0.5]`` raw pixels). ``per_point=True``: each row is, bit for bit, what a call with that row alone gives (the
+    off the sensor (outside ``[-0.5, W - 0.5] x [-0.5, H - 0.5]`` raw pixels).
+    ``per_point=True``: each row is, bit for bit, what a call with that row alone gives (the
     undistortion's Newton stops per point, :func:`undistort`), so one-point calls can be batched.
 
     With a distorted lens and ``cal is true_cam`` the round trip is kept although its exact
@@ -470,7 +471,6 @@ def measured_pixels(true_cam: Camera, cal: Camera, p_inC, per_point: bool = Fals
     out[ok, 0] = cal.fx * xy[:, 0] + cal.cx
     out[ok, 1] = cal.fy * xy[:, 1] + cal.cy
     return out
-
 
 
 @functools.lru_cache(maxsize=64)

@@ -69,13 +69,13 @@ def test_indefinite_covariance_is_floored_and_filter_keeps_running():
     c = 3.0 * math.sqrt(ekf.P[i, i] * ekf.P[j, j])
     ekf.state.P[i, j] = ekf.state.P[j, i] = c
     events = ekf.check_health()
-    assert [e.kind for e in events] == ["notpositive_definite"] and events[0].value < -1.0
+    assert [e.kind for e in events] == ["not_positive_definite"] and events[0].value < -1.0
     P = ekf.P
     d = np.sqrt(np.diag(P))
     assert np.linalg.eigvalsh(P / np.outer(d, d)).min() > 0
     np.linalg.cholesky(P)
     _keep_running(world, ekf, t)
-    assert ekf.health.counts["notpositive_definite"] == 1
+    assert ekf.health.counts["not_positive_definite"] == 1
 
 
 def test_corruption_during_propagation_is_found_by_the_periodic_check():
@@ -194,4 +194,3 @@ def test_the_one_pass_check_gives_the_numpy_checks_matrix_and_findings_bit_for_b
     np.testing.assert_array_equal([x[1] for x in f], [x[1] for x in f_ref])
     np.testing.assert_array_equal(P, before)                  # the input is not modified
     assert got is not P
-
